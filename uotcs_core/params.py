@@ -1,7 +1,7 @@
 """Physical parameters of the UOTCS helicopter (the symbols of the paper's fig. 3a).
 
 The paper prints no values. ``Params()`` is a physically plausible table-top rig fitted
-to eq. (8) and Table 2 of the paper (SPEC section 3); ``benchmarks/../uotcs calibrate``
+to eq. (8) and Table 2 of the paper (SPEC section 3); ``uotcs calibrate``
 reproduces the fit and ``docs/reproduction.md`` shows how close it is.
 
 All values are SI. Lengths follow the DH table (Table 1, fig. 2):
@@ -64,27 +64,31 @@ _NON_NEGATIVE = ("ma", "mh", "Ixc", "Izc", "Ixp", "Izp", "Ixa", "Iya", "Iza", "I
 
 @dataclass(frozen=True)
 class Params:
-    """Parameters of the first (full) model; see the module docstring for the table."""
+    """Parameters of the first (full) model; see the module docstring for the table.
 
-    Laf: float = 0.62
-    Lc: float = 0.08
+    The defaults are ``uotcs calibrate``'s fit rounded to three significant figures, with
+    the paper's Lw = 0.2235 m (the rig rests at −15° with the motors off).
+    """
+
+    Laf: float = 0.441
+    Lc: float = 0.0797
     Lw: float = 0.2235
-    Lh: float = 0.18
-    h: float = 0.021
-    mp: float = 0.32
-    mc: float = 2.9
-    ma: float = 0.45
-    mh: float = 0.36
-    Ixc: float = 1.0e-3
-    Izc: float = 3.0e-3
-    Ixp: float = 2.0e-4
-    Izp: float = 3.0e-4
-    Ixa: float = 0.035
-    Iya: float = 0.035
-    Iza: float = 2.0e-4
-    Ixh: float = 4.0e-3
-    Iyh: float = 2.0e-4
-    Izh: float = 4.0e-3
+    Lh: float = 0.13
+    h: float = 0.0113
+    mp: float = 0.522
+    mc: float = 2.79
+    ma: float = 0.449
+    mh: float = 0.3
+    Ixc: float = 0.001
+    Izc: float = 0.003
+    Ixp: float = 0.000205
+    Izp: float = 0.0003
+    Ixa: float = 0.0346
+    Iya: float = 0.0346
+    Iza: float = 0.0002
+    Ixh: float = 0.0057
+    Iyh: float = 0.0002
+    Izh: float = 0.0057
     g: float = 9.81
 
     def __post_init__(self) -> None:
@@ -100,6 +104,12 @@ class Params:
                 raise ValueError(f"Params.{name} must be >= 0 {PARAM_UNITS[name]}, got {value!r}")
             # Store plain floats so that equality, hashing and TOML output are uniform.
             object.__setattr__(self, name, float(value))
+        import numpy as np
+
+        # Cached read-only row for the compiled kernels (not a dataclass field).
+        row = np.array([getattr(self, name) for name in PARAM_NAMES], dtype=float)
+        row.setflags(write=False)
+        object.__setattr__(self, "_row", row)
 
     # -- variants -----------------------------------------------------------------------
     def replace(self, **changes: float) -> "Params":
@@ -122,10 +132,8 @@ class Params:
         return {name: getattr(self, name) for name in PARAM_NAMES}
 
     def as_array(self):
-        """The fields as a float array in ``PARAM_NAMES`` order (the fast kernels' layout)."""
-        import numpy as np
-
-        return np.array([getattr(self, name) for name in PARAM_NAMES], dtype=float)
+        """The fields as a read-only float array in ``PARAM_NAMES`` order (the kernels' layout)."""
+        return self._row
 
     @classmethod
     def from_dict(cls, values: dict, *, source: str = "parameters") -> "Params":

@@ -1,0 +1,63 @@
+"""Core speed: accelerations per second (one helicopter, a batch of 10,000) and the
+real-time factor of a 20 s open-loop run at dt = 2 ms.
+
+    python benchmarks/bench_core.py
+
+Targets (issue 2): a 20 s run in <= 0.1 s; >= 5 million helicopter-accelerations per
+second in a batch on a 2-core machine. Prints medians of repeated timings.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+
+import numpy as np
+
+from uotcs_core import Params
+from uotcs_core import dynamics
+from uotcs_core.simulation import simulate, step_batch
+
+
+def _median_time(fn, repeats=7):
+    fn()  # warm-up (compiles / loads the numba cache)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def main() -> None:
+    params = Params()
+    rng = np.random.default_rng(0)
+    q1, qd1, u1 = np.array([0.1, -0.3, 0.2]), np.array([0.1, 0.2, -0.1]), np.array([0.05, 0.06])
+    n_single = 2000
+    t = _median_time(lambda: [dynamics.accelerations(params, q1, qd1, u1) for _ in range(n_single)], 3)
+    print(f"accelerations(), one helicopter per call: {t / n_single * 1e6:8.2f} us/call "
+          f"({n_single / t:,.0f} /s, public checked API)")
+
+    n = 10_000
+    Q = rng.uniform(-1, 1, (n, 3))
+    QD = rng.uniform(-1, 1, (n, 3))
+    U = rng.uniform(0, 0.2, (n, 2))
+    t = _median_time(lambda: dynamics.accelerations(params, Q, QD, U))
+    print(f"accelerations(), batch of {n:,}:           {n / t / 1e6:8.2f} million helicopter-accelerations/s")
+
+    X = np.column_stack([Q, QD])
+    steps = 20
+    t = _median_time(lambda: step_batch(params, X, U, n_steps=steps))
+    print(f"step_batch RK4, batch of {n:,} x {steps} steps: {4 * n * steps / t / 1e6:8.2f} million "
+          f"helicopter-accelerations/s ({n * steps / t / 1e6:.2f} million RK4 steps/s)")
+
+    x0 = [0.0, -0.5, 0.2, 0.0, 0.0, 0.0]
+    t = _median_time(lambda: simulate(params, x0, 20.0, inputs=(0.05, 0.06)))
+    print(f"20 s open-loop run, constant thrust:        {t * 1e3:8.2f} ms (real-time factor {20.0 / t:,.0f}x)")
+    t = _median_time(lambda: simulate(params, x0, 20.0, inputs=lambda s: (0.05 + 0.01 * np.sin(s), 0.06),
+                                      input_period=0.01))
+    print(f"20 s open-loop run, thrust sampled at 100 Hz: {t * 1e3:6.2f} ms (real-time factor {20.0 / t:,.0f}x)")
+
+
+if __name__ == "__main__":
+    main()

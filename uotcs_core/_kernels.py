@@ -1,0 +1,145 @@
+"""Compiled (numba) kernels: accelerations and fixed-step RK4 for one or many helicopters.
+
+Private: the checked public wrappers live in ``dynamics`` and ``simulation``. Everything
+here works on float64 arrays in fixed layouts so that numba compiles each function once
+(``cache=True`` keeps the machine code between runs):
+
+* ``p``  (n_params,)        parameters in ``PARAM_NAMES`` order
+* ``x``  (6,)               state (travel, elevation, pitch, their rates) [rad, rad/s]
+* ``u``  (2,)               applied thrust (Ff, Fb) [N]
+* ``fr`` (3,)               viscous joint friction [N m s/rad]
+* ``lo``, ``hi`` (3,)       mechanical stops [rad] (±inf = none)
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from . import _generated_dynamics as gen
+
+_jit = numba.njit(cache=True, error_model="numpy")
+# Batches of independent helicopters split across cores (prange); order-independent, so
+# results are identical to the serial loop.
+_pjit = numba.njit(cache=True, error_model="numpy", parallel=True)
+
+_all_terms = _jit(gen.all_terms)
+_potential = _jit(gen.potential_energy)
+
+
+@_jit
+def accel(p, x0, x1, x2, x3, x4, x5, u0, u1, fr):
+    """q̈ from D q̈ = B u − C q̇ − g − b q̇ (3x3 symmetric solve by cofactors)."""
+    t = _all_terms(p, x0, x1, x2, x3, x4, x5)
+    d00, d01, d02, d11, d12, d22 = t[0], t[1], t[2], t[3], t[4], t[5]
+    r0 = t[12] * u0 + t[13] * u1 - t[6] - t[9] - fr[0] * x3
+    r1 = t[14] * u0 + t[15] * u1 - t[7] - t[10] - fr[1] * x4
+    r2 = t[16] * u0 + t[17] * u1 - t[8] - t[11] - fr[2] * x5
+    c00 = d11 * d22 - d12 * d12
+    c01 = d02 * d12 - d01 * d22
+    c02 = d01 * d12 - d02 * d11
+    c11 = d00 * d22 - d02 * d02
+    c12 = d01 * d02 - d00 * d12
+    c22 = d00 * d11 - d01 * d01
+    inv_det = 1.0 / (d00 * c00 + d01 * c01 + d02 * c02)
+    return ((c00 * r0 + c01 * r1 + c02 * r2) * inv_det,
+            (c01 * r0 + c11 * r1 + c12 * r2) * inv_det,
+            (c02 * r0 + c12 * r1 + c22 * r2) * inv_det)
+
+
+def _accel_rows(P, Q, QD, U, FR, out):
+    """Accelerations of n helicopters: P (n, n_params) ... out (n, 3)."""
+    for k in numba.prange(Q.shape[0]):
+        a = accel(P[k], Q[k, 0], Q[k, 1], Q[k, 2], QD[k, 0], QD[k, 1], QD[k, 2], U[k, 0], U[k, 1], FR[k])
+        out[k, 0] = a[0]
+        out[k, 1] = a[1]
+        out[k, 2] = a[2]
+
+
+# Thread start-up costs ~10 µs: small batches run serially.
+accel_rows_serial = _jit(_accel_rows)
+accel_rows_parallel = _pjit(_accel_rows)
+PARALLEL_MIN = 256
+
+
+@_jit
+def _deriv(p, x, u, fr, k):
+    a = accel(p, x[0], x[1], x[2], x[3], x[4], x[5], u[0], u[1], fr)
+    k[0] = x[3]
+    k[1] = x[4]
+    k[2] = x[5]
+    k[3] = a[0]
+    k[4] = a[1]
+    k[5] = a[2]
+
+
+@_jit
+def _rk4_step(p, x, u, fr, dt, lo, hi, k1, k2, k3, k4, tmp):
+    """One RK4 step in place, then the stops (an inelastic contact: angle clamped,
+    the velocity into the stop removed)."""
+    _deriv(p, x, u, fr, k1)
+    for i in range(6):
+        tmp[i] = x[i] + 0.5 * dt * k1[i]
+    _deriv(p, tmp, u, fr, k2)
+    for i in range(6):
+        tmp[i] = x[i] + 0.5 * dt * k2[i]
+    _deriv(p, tmp, u, fr, k3)
+    for i in range(6):
+        tmp[i] = x[i] + dt * k3[i]
+    _deriv(p, tmp, u, fr, k4)
+    for i in range(6):
+        x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    for j in range(3):
+        if x[j] < lo[j]:
+            x[j] = lo[j]
+            if x[j + 3] < 0.0:
+                x[j + 3] = 0.0
+        elif x[j] > hi[j]:
+            x[j] = hi[j]
+            if x[j + 3] > 0.0:
+                x[j + 3] = 0.0
+
+
+@_jit
+def rk4_record(p, x, u, fr, dt, lo, hi, out):
+    """``out.shape[0]`` RK4 steps of one helicopter with constant ``u``; row i of ``out``
+    is the state after step i+1. ``x`` is updated in place. Returns the index of the first
+    non-finite row, or -1."""
+    k1 = np.empty(6)
+    k2 = np.empty(6)
+    k3 = np.empty(6)
+    k4 = np.empty(6)
+    tmp = np.empty(6)
+    for n in range(out.shape[0]):
+        _rk4_step(p, x, u, fr, dt, lo, hi, k1, k2, k3, k4, tmp)
+        finite = True
+        for i in range(6):
+            out[n, i] = x[i]
+            if not np.isfinite(x[i]):
+                finite = False
+        if not finite:
+            return n
+    return -1
+
+
+@_pjit
+def rk4_batch(P, X, U, FR, dt, n_steps, LO, HI):
+    """``n_steps`` RK4 steps of each of n helicopters, in place on X (n, 6)."""
+    scratch = np.empty((X.shape[0], 5, 6))
+    for k in numba.prange(X.shape[0]):
+        s = scratch[k]
+        x = X[k]
+        for _ in range(n_steps):
+            _rk4_step(P[k], x, U[k], FR[k], dt, LO[k], HI[k], s[0], s[1], s[2], s[3], s[4])
+
+
+@_jit
+def energy_batch(P, Q, QD, out):
+    """Total mechanical energy ½ q̇ᵀ D q̇ + V of n helicopters."""
+    for k in range(Q.shape[0]):
+        q0, q1, q2 = Q[k, 0], Q[k, 1], Q[k, 2]
+        w0, w1, w2 = QD[k, 0], QD[k, 1], QD[k, 2]
+        t = _all_terms(P[k], q0, q1, q2, w0, w1, w2)
+        kinetic = 0.5 * (t[0] * w0 * w0 + t[3] * w1 * w1 + t[5] * w2 * w2) \
+            + t[1] * w0 * w1 + t[2] * w0 * w2 + t[4] * w1 * w2
+        out[k] = kinetic + _potential(P[k], q0, q1, q2)[0]

@@ -1,0 +1,268 @@
+"""Fixed-step simulation of the nonlinear model with a sampled controller.
+
+The blocks, wired like the paper's fig. 3b::
+
+    reference ─► controller (sampled every ``period`` s, zero-order hold)
+              ─► saturation (each motor clipped to [0, Fmax], its own block)
+              ─► plant (RK4 at ``dt``, optional viscous friction and mechanical stops)
+
+A controller is any object with ``period`` [s], ``reset()`` and
+``update(t, x, ref) -> (Ff, Fb)`` (rad, rad/s, N). Open-loop runs pass ``inputs``: a
+constant (Ff, Fb) or a function of time sampled every ``input_period``.
+Runs are deterministic: the same inputs give bit-identical trajectories.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from . import _kernels
+from .dynamics import N_PARAMS, param_rows
+from .params import Params
+
+__all__ = ["STATE_NAMES", "INPUT_NAMES", "CSV_COLUMNS", "Saturation", "Stops", "Trajectory",
+           "SimulationDiverged", "simulate", "step_batch"]
+
+STATE_NAMES = ("travel", "elevation", "pitch", "travel_rate", "elevation_rate", "pitch_rate")
+INPUT_NAMES = ("Ff", "Fb")
+CSV_COLUMNS = ("t_s", "travel_deg", "elevation_deg", "pitch_deg",
+               "travel_ref_deg", "elevation_ref_deg", "pitch_ref_deg", "Ff_N", "Fb_N",
+               "travel_rate_deg_s", "elevation_rate_deg_s", "pitch_rate_deg_s", "Ff_cmd_N", "Fb_cmd_N")
+
+DEFAULT_DT = 0.002
+# A state this large is not a helicopter any more (rad, rad/s): stop instead of printing nonsense.
+_RUNAWAY = 1e6
+
+
+class SimulationDiverged(ValueError):
+    """The state became non-finite (or ran away); the message names the time and state."""
+
+
+@dataclass(frozen=True)
+class Saturation:
+    """Per-motor thrust limits [N]: the paper's "saturation with zero lower limits"."""
+
+    enabled: bool = True
+    f_max: float = 0.5
+    f_min: float = 0.0
+
+    def __post_init__(self):
+        if not (math.isfinite(self.f_max) and math.isfinite(self.f_min)) or self.f_max <= self.f_min:
+            raise ValueError(f"saturation needs finite f_min < f_max [N], got f_min={self.f_min!r}, "
+                             f"f_max={self.f_max!r}")
+
+    def apply(self, u):
+        u = np.asarray(u, dtype=float)
+        return np.clip(u, self.f_min, self.f_max) if self.enabled else u
+
+
+@dataclass(frozen=True)
+class Stops:
+    """Mechanical stops [rad]: ``(low, high)`` per joint, ``None`` = free. Contact is
+    inelastic: the angle is held at the stop and the velocity into it removed."""
+
+    travel: tuple[float, float] | None = None
+    elevation: tuple[float, float] | None = (math.radians(-45.0), math.radians(45.0))
+    pitch: tuple[float, float] | None = (math.radians(-60.0), math.radians(60.0))
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        lo, hi = np.full(3, -np.inf), np.full(3, np.inf)
+        for i, name in enumerate(("travel", "elevation", "pitch")):
+            limits = getattr(self, name)
+            if limits is not None:
+                a, b = map(float, limits)
+                if not a < b:
+                    raise ValueError(f"stop for {name} needs low < high, got {limits!r}")
+                lo[i], hi[i] = a, b
+        return lo, hi
+
+
+_NO_STOPS = (np.full(3, -np.inf), np.full(3, np.inf))
+
+
+@dataclass
+class Trajectory:
+    """A recorded run: every array has one row per sample time ``t`` [s].
+
+    ``x`` (N, 6) state [rad, rad/s] in ``STATE_NAMES`` order; ``u`` (N, 2) applied thrust
+    [N] (after saturation), ``u_cmd`` (N, 2) what the controller asked for; ``ref`` (N, 3)
+    setpoints (travel, elevation, pitch) [rad] (NaN where there is none).
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    u_cmd: np.ndarray
+    ref: np.ndarray
+    meta: dict = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def column(self, name: str) -> np.ndarray:
+        """One labelled signal in the CSV's units (degrees for angles)."""
+        cols = self.columns()
+        if name not in cols:
+            raise KeyError(f"unknown column {name!r}; valid names are {list(cols)}")
+        return cols[name]
+
+    def columns(self) -> dict[str, np.ndarray]:
+        deg = np.degrees
+        return {
+            "t_s": self.t,
+            "travel_deg": deg(self.x[:, 0]), "elevation_deg": deg(self.x[:, 1]), "pitch_deg": deg(self.x[:, 2]),
+            "travel_ref_deg": deg(self.ref[:, 0]), "elevation_ref_deg": deg(self.ref[:, 1]),
+            "pitch_ref_deg": deg(self.ref[:, 2]),
+            "Ff_N": self.u[:, 0], "Fb_N": self.u[:, 1],
+            "travel_rate_deg_s": deg(self.x[:, 3]), "elevation_rate_deg_s": deg(self.x[:, 4]),
+            "pitch_rate_deg_s": deg(self.x[:, 5]),
+            "Ff_cmd_N": self.u_cmd[:, 0], "Fb_cmd_N": self.u_cmd[:, 1],
+        }
+
+    def to_csv(self, path: str | Path, every: int = 1) -> Path:
+        """Write ``CSV_COLUMNS`` (every ``every``-th sample); returns the path."""
+        path = Path(path)
+        cols = self.columns()
+        data = np.column_stack([cols[c][::every] for c in CSV_COLUMNS])
+        np.savetxt(path, data, delimiter=",", header=",".join(CSV_COLUMNS), comments="", fmt="%.9g")
+        return path
+
+
+def _state(x0) -> np.ndarray:
+    x = np.array(x0, dtype=float).reshape(-1)
+    if x.shape == (3,):
+        x = np.concatenate([x, np.zeros(3)])
+    if x.shape != (6,):
+        raise ValueError(f"x0 must be (travel, elevation, pitch[, rates]) in rad: 3 or 6 values, got {x.size}")
+    if not np.all(np.isfinite(x)):
+        raise ValueError(f"x0 must be finite, got {x.tolist()}")
+    return x
+
+
+def _as_function(value, n, name) -> Callable[[float], np.ndarray]:
+    if callable(value):
+        return lambda t: np.asarray(value(t), dtype=float).reshape(n)
+    arr = np.asarray(value, dtype=float).reshape(-1)
+    if arr.shape != (n,):
+        raise ValueError(f"{name} must be {n} numbers or a function of time, got {arr.shape}")
+    return lambda t: arr
+
+
+def _steps_per(period: float, dt: float, name: str) -> int:
+    ratio = period / dt
+    n = int(round(ratio))
+    if n < 1 or abs(ratio - n) > 1e-9 * max(1.0, ratio):
+        raise ValueError(f"{name} = {period!r} s must be a whole multiple of dt = {dt!r} s")
+    return n
+
+
+def _diverged(t: float, x: np.ndarray) -> SimulationDiverged:
+    state = ", ".join(f"{n}={v:.4g}" for n, v in zip(STATE_NAMES, x))
+    return SimulationDiverged(f"diverged at t = {t:.3f} s: state {state} (rad, rad/s)")
+
+
+def simulate(params: Params, x0, t_final: float, *, controller=None, inputs=(0.0, 0.0),
+             input_period: float | None = None, reference=(np.nan, np.nan, np.nan),
+             dt: float = DEFAULT_DT, saturation: Saturation | None = None,
+             friction=None, stops: Stops | None = None) -> Trajectory:
+    """Simulate from ``x0`` for ``t_final`` seconds.
+
+    Parameters
+    ----------
+    params : Params
+    x0 : (3,) or (6,) initial angles [rad] (and rates [rad/s]).
+    t_final : float, duration [s].
+    controller : object with ``period``, ``reset()``, ``update(t, x, ref)``; or None for open loop.
+    inputs : open-loop thrust (Ff, Fb) [N], constant or a function of t (ignored with a controller).
+    input_period : sample period of a time-varying ``inputs`` [s] (default ``dt``).
+    reference : setpoints (travel, elevation, pitch) [rad], constant or a function of t.
+    dt : RK4 step [s] (default 2 ms).
+    saturation : thrust limits; default ``Saturation()`` with a controller, none open loop.
+    friction : viscous joint friction (3,) [N m s/rad], default zero (the paper's model).
+    stops : mechanical stops, default none.
+    """
+    if not isinstance(params, Params):
+        raise TypeError(f"params must be a Params, got {type(params).__name__}")
+    if not (math.isfinite(dt) and 0.0 < dt <= 0.05):
+        raise ValueError(f"dt must be in (0, 0.05] s, got {dt!r}")
+    if not (math.isfinite(t_final) and t_final > 0.0):
+        raise ValueError(f"t_final must be a positive number of seconds, got {t_final!r}")
+    x = _state(x0)
+    p = params.as_array()
+    fr = np.zeros(3) if friction is None else np.asarray(friction, dtype=float).reshape(3)
+    if not np.all(np.isfinite(fr)) or np.any(fr < 0):
+        raise ValueError(f"friction must be 3 finite values >= 0 N m s/rad, got {fr.tolist()}")
+    lo, hi = stops.arrays() if stops is not None else _NO_STOPS
+    ref_of = _as_function(reference, 3, "reference")
+    n_total = int(round(t_final / dt))
+    if controller is not None:
+        period = float(getattr(controller, "period", dt))
+        saturation = Saturation() if saturation is None else saturation
+        controller.reset()
+        command = controller.update
+    else:
+        period = dt if input_period is None else float(input_period)
+        u_of = _as_function(inputs, 2, "inputs")
+        command = lambda t, x, r: u_of(t)  # noqa: E731
+        if not callable(inputs):
+            period = n_total * dt  # constant input: one kernel call for the whole run
+    sat = saturation if saturation is not None else Saturation(enabled=False)
+    n_hold = _steps_per(period, dt, "controller period") if controller is not None or callable(inputs) else n_total
+
+    t = np.arange(n_total + 1) * dt
+    X = np.empty((n_total + 1, 6))
+    U = np.empty((n_total + 1, 2))
+    UC = np.empty((n_total + 1, 2))
+    R = np.empty((n_total + 1, 3))
+    X[0] = x
+    i = 0
+    while i < n_total:
+        r = ref_of(t[i])
+        u_cmd = np.asarray(command(t[i], x.copy(), r), dtype=float).reshape(2)
+        if not np.all(np.isfinite(u_cmd)):
+            raise _diverged(t[i], x)
+        u = sat.apply(u_cmd)
+        n = min(n_hold, n_total - i)
+        U[i:i + n], UC[i:i + n], R[i:i + n] = u, u_cmd, r
+        bad = _kernels.rk4_record(p, x, u, fr, dt, lo, hi, X[i + 1:i + 1 + n])
+        if bad >= 0:
+            raise _diverged(t[i + 1 + bad], X[i + bad])
+        if np.max(np.abs(x)) > _RUNAWAY:
+            raise _diverged(t[i + n], x)
+        i += n
+    # The last row repeats the held input so every column has N rows.
+    U[-1], UC[-1], R[-1] = U[-2], UC[-2], ref_of(t[-1])
+    return Trajectory(t=t, x=X, u=U, u_cmd=UC, ref=R,
+                      meta={"dt": dt, "period": period, "saturation": sat, "params": params})
+
+
+def step_batch(p_rows, x, u, dt: float = DEFAULT_DT, n_steps: int = 1, friction=None,
+               stops: Stops | None = None) -> np.ndarray:
+    """Advance n helicopters ``n_steps`` RK4 steps with held thrust; returns the new states.
+
+    ``p_rows`` (n, n_params) or one Params; ``x`` (n, 6); ``u`` (n, 2) applied thrust [N];
+    ``friction`` (n, 3) or (3,) [N m s/rad]. Used by the lab's session loop: one call steps
+    every student's helicopter.
+    """
+    X = np.array(x, dtype=float, copy=True, order="C")
+    if X.ndim != 2 or X.shape[1] != 6:
+        raise ValueError(f"x must have shape (n, 6), got {X.shape}")
+    n = X.shape[0]
+    P = np.ascontiguousarray(param_rows(p_rows, (n,)), dtype=float)
+    if P.shape != (n, N_PARAMS):
+        raise ValueError(f"p_rows must broadcast to ({n}, {N_PARAMS}), got {np.shape(p_rows)}")
+    U = np.ascontiguousarray(np.broadcast_to(np.asarray(u, dtype=float), (n, 2)))
+    FR = np.ascontiguousarray(np.broadcast_to(np.zeros(3) if friction is None else np.asarray(friction, float),
+                                              (n, 3)))
+    lo, hi = stops.arrays() if stops is not None else _NO_STOPS
+    LO = np.ascontiguousarray(np.broadcast_to(lo, (n, 3)))
+    HI = np.ascontiguousarray(np.broadcast_to(hi, (n, 3)))
+    if not (math.isfinite(dt) and dt > 0) or int(n_steps) < 0:
+        raise ValueError(f"need dt > 0 and n_steps >= 0, got dt={dt!r}, n_steps={n_steps!r}")
+    _kernels.rk4_batch(P, X, U, FR, float(dt), int(n_steps), LO, HI)
+    return X
