@@ -131,7 +131,14 @@ def fit(base: Params | None = None, *, prior_weight: float = 0.01) -> Params:
 
 
 def rounded(params: Params, digits: int = 3) -> Params:
-    """Round every field to ``digits`` significant figures (how defaults are written down)."""
-    def r(x):
-        return float(f"{x:.{digits}g}") if x else 0.0
-    return params.replace(**{k: r(v) for k, v in params.as_dict().items()})
+    """Round every field to ``digits`` significant figures (how defaults are written down),
+    then set Lc (to four figures) so that eq. (8) still gives the paper's Lw = 0.2235 m at
+    −15°: the resting angle moves by ~3° per 0.3 mm of Lw (the rotor body hangs only h
+    below the beam axis), so the rounding must not be allowed to shift it."""
+    def r(x, n=digits):
+        return float(f"{x:.{n}g}") if x else 0.0
+    p = params.replace(**{k: r(v) for k, v in params.as_dict().items()})
+    e = math.radians(-15.0)
+    m_rotor = 2 * p.mp + p.mh
+    lc = (p.mc * 0.2235 - m_rotor * (p.Laf + p.h * math.tan(e))) / p.ma
+    return p.replace(Lc=r(lc, 4), Lw=0.2235)

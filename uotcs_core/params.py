@@ -71,7 +71,7 @@ class Params:
     """
 
     Laf: float = 0.441
-    Lc: float = 0.0797
+    Lc: float = 0.0778
     Lw: float = 0.2235
     Lh: float = 0.13
     h: float = 0.0113

@@ -1,0 +1,21 @@
+from pathlib import Path
+
+from uotcs_core.report import table2_section, write_report
+
+DOC = Path(__file__).resolve().parents[1] / "docs" / "reproduction.md"
+
+
+def test_checked_in_table2_section_is_current():
+    text = DOC.read_text(encoding="utf-8")
+    assert "<!-- section:table2 -->\n" + table2_section() + "<!-- /section:table2 -->" in text, \
+        "docs/reproduction.md is stale: run `uotcs report --section table2`"
+
+
+def test_write_report_keeps_other_sections(tmp_path):
+    path = tmp_path / "r.md"
+    path.write_text("# T\n\n<!-- section:other -->\nkeep me\n<!-- /section:other -->\n")
+    write_report(path, sections=["table2"])
+    text = path.read_text()
+    assert "keep me" in text and "Table 2 and eq. (8)" in text
+    write_report(path, sections=["table2"])  # idempotent
+    assert path.read_text() == text

@@ -1,0 +1,140 @@
+import csv
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from uotcs_core import Params
+from uotcs_core.dynamics import accelerations
+from uotcs_core.simulation import (CSV_COLUMNS, Saturation, SimulationDiverged, Stops, simulate,
+                                   step_batch)
+
+P = Params()
+X0 = [0.0, -0.3, 0.2, 0.1, 0.2, -0.3]
+
+
+def _open_loop_u(t):
+    return (0.05 + 0.02 * math.sin(1.3 * t), 0.06 + 0.02 * math.cos(0.7 * t))
+
+
+def test_rk4_matches_dop853_on_20s_open_loop_run():
+    # piecewise-constant thrust held over 10 ms so both integrators see the same input
+    traj = simulate(P, X0, 20.0, inputs=_open_loop_u, input_period=0.01)
+
+    def held(t):
+        return _open_loop_u(math.floor(t / 0.01 + 1e-9) * 0.01)
+
+    def rhs(t, x):
+        return np.concatenate([x[3:], accelerations(P, x[:3], x[3:], held(t))])
+
+    # integrate segment by segment so DOP853 never steps across an input jump
+    x = np.array(X0, float)
+    ref = [x.copy()]
+    for k in range(2000):
+        sol = solve_ivp(rhs, (k * 0.01, (k + 1) * 0.01), x, method="DOP853", rtol=1e-10, atol=1e-12)
+        x = sol.y[:, -1]
+        ref.append(x.copy())
+    ref = np.array(ref)
+    ours = traj.x[::5]
+    assert np.max(np.abs(ours[:, :3] - ref[:, :3])) < 1e-6
+    assert np.ptp(ref[:, 1]) > 0.1
+
+
+def test_deterministic():
+    a = simulate(P, X0, 5.0, inputs=_open_loop_u)
+    b = simulate(P, X0, 5.0, inputs=_open_loop_u)
+    assert np.array_equal(a.x, b.x) and np.array_equal(a.u, b.u)
+
+
+class _Recorder:
+    """A controller that asks for a large thrust and records when it is sampled."""
+
+    def __init__(self, period):
+        self.period = period
+        self.times = []
+
+    def reset(self):
+        self.times.clear()
+
+    def update(self, t, x, ref):
+        self.times.append(t)
+        return (5.0, -1.0) if len(self.times) % 2 else (0.1, 0.2)
+
+
+def test_controller_zero_order_hold_and_saturation():
+    ctrl = _Recorder(period=0.01)
+    traj = simulate(P, [0, -0.5, 0], 1.0, controller=ctrl, saturation=Saturation(f_max=0.3))
+    np.testing.assert_allclose(ctrl.times, np.arange(100) * 0.01, atol=1e-12)
+    # held for 5 RK4 steps each, clipped to [0, 0.3]
+    assert np.all(traj.u[:5] == [0.3, 0.0]) and np.all(traj.u[5:10] == [0.1, 0.2])
+    assert np.all(traj.u_cmd[:5] == [5.0, -1.0])
+    unsat = simulate(P, [0, -0.5, 0], 1.0, controller=ctrl, saturation=Saturation(enabled=False))
+    assert np.all(unsat.u[:5] == [5.0, -1.0])
+
+
+def test_period_must_be_multiple_of_dt():
+    with pytest.raises(ValueError, match="whole multiple of dt"):
+        simulate(P, X0, 1.0, controller=_Recorder(0.003))
+
+
+def test_stops_hold_the_beam():
+    stops = Stops(elevation=(math.radians(-35), math.radians(35)))
+    traj = simulate(P, [0, math.radians(-34), 0], 5.0, stops=stops)  # rests at −15°: rises, no stop
+    assert traj.x[:, 1].min() >= math.radians(-35) - 1e-15
+    heavy = simulate(P, [0, 0, 0], 5.0, inputs=(2.0, 2.0), stops=stops)  # big thrust: hits the top stop
+    assert heavy.x[-1, 1] == pytest.approx(math.radians(35)) and heavy.x[-1, 4] == 0.0
+    free = simulate(P, [0, 0, 0], 5.0, inputs=(2.0, 2.0))
+    assert free.x[-1, 1] > math.radians(40)
+
+
+def test_divergence_names_time_and_state():
+    class Wild:
+        period = 0.01
+
+        def reset(self):
+            pass
+
+        def update(self, t, x, ref):
+            return (1e300 * (t > 0.5), 0.0)
+
+    with pytest.raises(SimulationDiverged, match=r"diverged at t = 0\.5\d\d s: state travel=.*elevation="):
+        simulate(P, X0, 2.0, controller=Wild(), saturation=Saturation(enabled=False))
+
+
+def test_csv_has_spec_columns_in_degrees(tmp_path):
+    traj = simulate(P, X0, 1.0, reference=(0.0, 0.1, 0.0))
+    path = traj.to_csv(tmp_path / "run.csv")
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    assert list(rows[0]) == list(CSV_COLUMNS)
+    assert len(rows) == len(traj)
+    assert float(rows[0]["elevation_deg"]) == pytest.approx(math.degrees(-0.3), abs=1e-6)
+    assert float(rows[0]["elevation_ref_deg"]) == pytest.approx(math.degrees(0.1), abs=1e-6)
+    with pytest.raises(KeyError, match="valid names"):
+        traj.column("elev")
+
+
+def test_step_batch_equals_simulate():
+    x0 = np.array(X0)
+    traj = simulate(P, x0, 0.2, inputs=(0.05, 0.07))
+    X = step_batch(P, np.stack([x0, x0]), [[0.05, 0.07], [0.0, 0.0]], n_steps=100)
+    np.testing.assert_array_equal(X[0], traj.x[-1])
+    assert not np.allclose(X[1], traj.x[-1])
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"dt": 0.0}, "dt must be in"),
+    ({"dt": 0.1}, "dt must be in"),
+    ({"t_final": -1.0}, "t_final must be a positive"),
+    ({"friction": (0, -1, 0)}, "friction must be"),
+    ({"inputs": (1, 2, 3)}, "inputs must be 2 numbers"),
+])
+def test_bad_arguments(kwargs, match):
+    args = {"t_final": 1.0, **kwargs}
+    with pytest.raises(ValueError, match=match):
+        simulate(P, X0, **args)
+    with pytest.raises(ValueError, match="x0 must be"):
+        simulate(P, [0, 0], 1.0)
+    with pytest.raises(ValueError, match="f_min < f_max"):
+        Saturation(f_max=-1)
