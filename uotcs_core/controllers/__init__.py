@@ -1,0 +1,158 @@
+"""Controllers for the UOTCS helicopter: the paper's FLC, PID/PD, LQR, travel cascade.
+
+``build_controller(params, ControllerConfig(...))`` is the one entry point the scenarios,
+the CLI and the browser lab use; every controller has ``period``, ``reset()`` and
+``update(t, x, ref) -> (Ff, Fb)`` [N] before the saturation block.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+
+from ..params import Params
+from ..simulation import Saturation
+from .base import GainSpec, check_gains
+from .flc import ACTUATOR_SCALE, FLC_SPECS, PAPER_GAINS, FuzzyAxis, rule_base
+from .helicopter import HelicopterController, ManualAxis, Mixer, TravelCascade
+from .lqr import LQR_SPECS, LQRController
+from .pid import PID, pid_specs
+from .tuning import DEFAULT_OMEGA, pole_placement_pd, pole_placement_pid
+
+__all__ = ["ControllerConfig", "build_controller", "gain_specs", "AXIS_KINDS", "TRAVEL_KINDS", "GainSpec",
+           "FuzzyAxis", "PID", "LQRController", "HelicopterController", "Mixer", "ManualAxis", "TravelCascade",
+           "ACTUATOR_SCALE", "PAPER_GAINS", "DEFAULT_FMAX"]
+
+AXIS_KINDS = ("flc", "pid", "pd", "lqr", "manual")
+TRAVEL_KINDS = ("off", "flc", "pid", "lqr")
+DEFAULT_FMAX = 0.5  # N per motor: the saturation limit used with the paper's experiments
+TRAVEL_PITCH_LIMIT = math.radians(15.0)
+
+
+@lru_cache(maxsize=None)
+def _design_channels():
+    """The calibrated rig's linear channels at −30° (PID/PD design point) and the travel
+    lever at level flight (cascade design point)."""
+    from ..equilibrium import trim_thrust
+    from ..linearization import channels, linearize, operating_point
+
+    p, x0, u0 = operating_point(Params(), math.radians(-30.0))
+    ch = channels(*linearize(p, x0, u0))
+    F0 = trim_thrust(Params(), 0.0)
+    A, _ = linearize(Params(), np.zeros(6), np.array([F0, F0]))
+    return ch, -A[3, 2]  # λ̈ = −b θ  (b > 0)
+
+
+@lru_cache(maxsize=None)
+def _specs(kind: str, axis: str) -> dict[str, GainSpec]:
+    if axis not in ("elevation", "pitch", "travel"):
+        raise ValueError(f"unknown axis {axis!r}; valid: elevation, pitch, travel")
+    if kind == "lqr":
+        return dict(LQR_SPECS)
+    if kind == "manual":
+        return {"u": GainSpec(0.0, -2.0, 2.0, "N", f"{axis} command (collective or differential)")}
+    if axis == "travel":
+        ch, b = _design_channels()
+        w = 0.5  # rad/s: well below the pitch loop
+        if kind == "pid":
+            return pid_specs(w**2 / b, 0.0, 2 * w / b)
+        if kind == "flc":
+            return {"ke": GainSpec(2.0, 0.0, 100.0, "1/rad", "travel error normalising gain"),
+                    "kde": GainSpec(3.0, 0.0, 100.0, "s/rad", "travel rate normalising gain"),
+                    "ko": GainSpec(1.0, 0.0, 2.0, "-", "output gain, times the 15° pitch limit"),
+                    "ki": GainSpec(0.0, 0.0, 10.0, "1/s", "integral of the fuzzy output")}
+        raise ValueError(f"unknown travel controller {kind!r}; valid: {list(TRAVEL_KINDS)}")
+    if kind == "flc":
+        return dict(FLC_SPECS[axis])
+    if kind in ("pid", "pd"):
+        ch, _ = _design_channels()
+        c = ch[axis]
+        K, T = abs(c.K), c.T
+        if kind == "pid":
+            return pid_specs(**pole_placement_pid(K, T, DEFAULT_OMEGA[axis]))
+        return pid_specs(**pole_placement_pd(K, T, DEFAULT_OMEGA[axis]), ki=0.0, with_integral=False)
+    raise ValueError(f"unknown controller {kind!r}; valid: {list(AXIS_KINDS)}")
+
+
+def gain_specs(kind: str, axis: str = "elevation") -> dict[str, GainSpec]:
+    """Editable gains of a controller kind on an axis (defaults, ranges, units, labels)."""
+    return dict(_specs(kind, axis))
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """What to build. ``gains`` maps an axis ("elevation", "pitch", "travel", or "lqr")
+    to its gain overrides; missing gains take their defaults.
+
+    ``share``: the paper's "gain ½ / gain 1" (Mixer); ``feedforward``: add the eq. (8)
+    trim thrust at the elevation setpoint; ``rule_table``: "mvw" or "paper" for the FLCs;
+    ``anti_windup``: FLC conditional integration and PID back-calculation (the paper's
+    fig. 3b has neither; the scenarios that reproduce it turn it off).
+    """
+
+    elevation: str = "flc"
+    pitch: str = "flc"
+    travel: str = "off"
+    gains: dict = field(default_factory=dict)
+    share: float = 0.5
+    feedforward: bool = False
+    period: float = 0.01
+    rule_table: str = "mvw"
+    anti_windup: bool = True
+
+    def __post_init__(self):
+        for axis, kind, valid in (("elevation", self.elevation, AXIS_KINDS), ("pitch", self.pitch, AXIS_KINDS),
+                                  ("travel", self.travel, TRAVEL_KINDS)):
+            if kind not in valid:
+                raise ValueError(f"unknown {axis} controller {kind!r}; valid: {list(valid)}")
+        if (self.elevation == "lqr") != (self.pitch == "lqr"):
+            raise ValueError("LQR is a multivariable controller: choose it for both elevation and pitch")
+        if self.travel == "lqr" and self.elevation != "lqr":
+            raise ValueError("travel 'lqr' needs elevation and pitch 'lqr' (one state-feedback law)")
+        unknown = sorted(set(self.gains) - {"elevation", "pitch", "travel", "lqr"})
+        if unknown:
+            raise ValueError(f"unknown gain group(s) {unknown}; valid: elevation, pitch, travel, lqr")
+
+
+def _axis(kind: str, axis: str, gains: dict, rule_table, anti_windup: bool):
+    g = check_gains(f"{axis} {kind}", gains, _specs(kind, axis))
+    if kind == "flc":
+        return FuzzyAxis(rule_base(axis, rule_table), g["ke"], g["kde"], g["ko"], g["ki"], anti_windup=anti_windup,
+                         name=f"{axis} flc")
+    if kind == "pid":
+        return PID(g["kp"], g["ki"], g["kd"], g["tf"], g["tt"] if anti_windup else 1e12, name=f"{axis} pid")
+    if kind == "pd":
+        return PID(g["kp"], 0.0, g["kd"], g["tf"], name=f"{axis} pd")
+    return ManualAxis(g["u"])
+
+
+def build_controller(params: Params, config: ControllerConfig = ControllerConfig(), *,
+                     saturation: Saturation | None = None, initial_thrust: float = 0.0):
+    """The controller ``config`` describes, for the rig ``params``.
+
+    ``initial_thrust`` [N per motor]: start from a held state (the paper's "initial thrust
+    force" runs) — the integrators are preset so the first command holds it.
+    """
+    saturation = saturation if saturation is not None else Saturation(f_max=DEFAULT_FMAX)
+    if config.elevation == "lqr":
+        return LQRController(params, config.gains.get("lqr", {}), travel=config.travel == "lqr",
+                             saturation=saturation, period=config.period)
+    elevation = _axis(config.elevation, "elevation", config.gains.get("elevation", {}), config.rule_table,
+                      config.anti_windup)
+    pitch = _axis(config.pitch, "pitch", config.gains.get("pitch", {}), config.rule_table, config.anti_windup)
+    travel = None
+    if config.travel != "off":
+        tg = check_gains(f"travel {config.travel}", config.gains.get("travel", {}), _specs(config.travel, "travel"))
+        if config.travel == "flc":
+            axis = FuzzyAxis(rule_base("elevation", config.rule_table), tg["ke"], tg["kde"], tg["ko"], tg["ki"],
+                             scale=TRAVEL_PITCH_LIMIT, name="travel flc")
+        else:
+            axis = PID(tg["kp"], tg["ki"], tg["kd"], tg["tf"], tg["tt"], name="travel pid")
+        travel = TravelCascade(axis, TRAVEL_PITCH_LIMIT)
+    controller = HelicopterController(elevation, pitch, travel=travel, mixer=Mixer(config.share),
+                                      saturation=saturation, feedforward=params if config.feedforward else None,
+                                      period=config.period, initial_thrust=initial_thrust)
+    return controller

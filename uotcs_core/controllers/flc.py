@@ -1,0 +1,105 @@
+"""The paper's fuzzy logic controllers (fig. 4) for elevation and pitch — our reading.
+
+Fig. 4 calls the controller "proportional plus integral", but a purely incremental PI-type
+fuzzy controller (du/dt = F(e, ė)) cannot stabilise the undamped K/(T s² + 1) channels
+(SPEC §4: the closed loop has no s² term). The reading that reproduces the paper's fig. 11
+with the paper's gains (docs/controllers.md gives the search and the rejected readings):
+
+    U = F(ke1 · e, ke2 · ė)                    fuzzy PD surface on normalised inputs
+    u = S · ko · (U + ki ∫ U dt)               "PI on the fuzzy output"
+
+* e = r − y and ė = −ẏ (the measured rate; equal to ė for a constant setpoint and free of
+  the derivative kick at a step), both in **radians** and rad/s.
+* F: Mamdani min/min/max/centroid over ``fuzzy.MACVICAR_WHELAN``; elevation uses
+  ``ELEVATION_CENTERS``, pitch ``PITCH_CENTERS``. The printed Table 3 ships too
+  (``rule_table="paper"``) but drives the thrust like a relay (docs/controllers.md).
+* S = ``ACTUATOR_SCALE`` = 0.18 N per controller unit: ONE global constant, shared by both
+  axes, turning the paper's output gains (koe = 18, kop = 17) into newtons.
+* ki = 0.5 1/s integrates the fuzzy output and removes the gravity offset.
+* Anti-windup: the integral stops while the saturation has clipped the axis output in the
+  direction the integral would grow (conditional integration).
+
+The output is the collective (elevation) or differential (pitch) command in N, mixed to
+the motors by ``helicopter.Mixer``.
+"""
+
+from __future__ import annotations
+
+from ..fuzzy import ELEVATION_CENTERS, MACVICAR_WHELAN, PAPER_TABLE, PITCH_CENTERS, RuleBase
+from .base import GainSpec, check_gains
+
+__all__ = ["FuzzyAxis", "ACTUATOR_SCALE", "FLC_SPECS", "PAPER_GAINS", "rule_base"]
+
+ACTUATOR_SCALE = 0.18  # N per unit of controller output (the one global scale)
+
+#: The paper's gains: (ke1, ke2, koe) / (kp1, kp2, kop).
+PAPER_GAINS = {
+    "elevation_linear": {"ke": 0.3, "kde": 0.07, "ko": 15.0},
+    "elevation": {"ke": 0.5, "kde": 0.64, "ko": 18.0},
+    "pitch": {"ke": 0.46, "kde": 0.04, "ko": 17.0},
+}
+
+
+def _specs(ke, kde, ko):
+    return {
+        "ke": GainSpec(ke, 0.0, 100.0, "1/rad", "error normalising gain (ke1 / kp1)"),
+        "kde": GainSpec(kde, 0.0, 100.0, "s/rad", "change-of-error normalising gain (ke2 / kp2)"),
+        "ko": GainSpec(ko, 0.0, 200.0, "-", "output gain (koe / kop), times S = 0.18 N"),
+        "ki": GainSpec(0.5, 0.0, 10.0, "1/s", "integral of the fuzzy output"),
+    }
+
+
+FLC_SPECS = {axis: _specs(**g) for axis, g in PAPER_GAINS.items() if axis != "elevation_linear"}
+
+_TABLES = {"mvw": MACVICAR_WHELAN, "paper": PAPER_TABLE}
+_CENTERS = {"elevation": ELEVATION_CENTERS, "pitch": PITCH_CENTERS}
+
+
+def rule_base(axis: str, rule_table="mvw") -> RuleBase:
+    """The rule base of one axis: table "mvw", "paper" or a 7×7 array; the axis' centres."""
+    if axis not in _CENTERS:
+        raise ValueError(f"unknown fuzzy axis {axis!r}; valid: {list(_CENTERS)}")
+    if isinstance(rule_table, str):
+        if rule_table not in _TABLES:
+            raise ValueError(f"unknown rule table {rule_table!r}; valid: {list(_TABLES)} or a 7x7 array")
+        rule_table = _TABLES[rule_table]
+    return RuleBase(rule_table, _CENTERS[axis])
+
+
+class FuzzyAxis:
+    """Fuzzy controller for one axis (the interface of ``pid.PID``)."""
+
+    def __init__(self, rulebase: RuleBase, ke: float, kde: float, ko: float, ki: float = 0.5, *,
+                 scale: float = ACTUATOR_SCALE, anti_windup: bool = True, name: str = "flc"):
+        g = check_gains(name, {"ke": ke, "kde": kde, "ko": ko, "ki": ki}, _specs(0, 0, 0))
+        if not scale > 0:
+            raise ValueError(f"actuator scale must be > 0 N, got {scale!r}")
+        self.rulebase = rulebase
+        self.anti_windup = bool(anti_windup)
+        self.ke, self.kde, self.ko, self.ki, self.scale = g["ke"], g["kde"], g["ko"], g["ki"], float(scale)
+        self.reset()
+
+    def reset(self) -> None:
+        self.integral = 0.0
+        self._U = 0.0
+        self._u = 0.0
+
+    def surface(self, e: float, de: float) -> float:
+        """The fuzzy PD surface U at error e [rad] and change of error de [rad/s]."""
+        return float(self.rulebase.evaluate(self.ke * e, self.kde * de))
+
+    def update(self, ref: float, y: float, y_rate: float, dt: float) -> float:
+        self._U = self.surface(ref - y, -y_rate)
+        self._u = self.scale * self.ko * (self._U + self.ki * self.integral)
+        return self._u
+
+    def track(self, u_achieved: float, dt: float) -> None:
+        clipped = u_achieved - self._u
+        # integrate unless the saturation already clips the output in that direction
+        if not self.anti_windup or not ((clipped < -1e-12 and self._U > 0) or (clipped > 1e-12 and self._U < 0)):
+            self.integral += dt * self._U
+
+    def preset(self, u: float) -> None:
+        """Start with output ``u`` [N] at zero error (bumpless start from a held state)."""
+        if self.ki > 0 and self.ko > 0:
+            self.integral = u / (self.scale * self.ko * self.ki)

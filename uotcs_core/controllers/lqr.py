@@ -1,0 +1,94 @@
+"""LQR with integral action, built from the linearised model (beyond the paper).
+
+At the setpoint (ε_r, θ_r, λ_r) the plant is linearised with the trim thrust that holds
+ε_r (``linearization.linearize``), augmented with the integrals of the elevation, pitch
+(and travel) errors, and the gain solves the continuous algebraic Riccati equation
+(``scipy.linalg.solve_continuous_are``). Drake's ``LinearQuadraticRegulator(plant,
+context, Q, R)`` in spirit: the controller is made *from* the plant at an operating point.
+
+    u = u_trim − K [x − x_r ; z],   ż = (ε − ε_r, θ − θ_r[, λ − λ_r])
+
+The gain is recomputed (and cached) when the elevation setpoint changes: a scheduled LQR.
+Integration pauses while a motor is saturated (conditional anti-windup).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.linalg import solve_continuous_are
+
+from ..equilibrium import trim_thrust
+from ..linearization import linearize
+from ..params import Params
+from ..simulation import Saturation
+from .base import GainSpec, check_gains
+
+__all__ = ["LQRController", "LQR_SPECS", "lqr_gain"]
+
+LQR_SPECS = {
+    "q_angle": GainSpec(40.0, 1e-3, 1e5, "1/rad²", "weight on elevation and pitch error"),
+    "q_travel": GainSpec(5.0, 0.0, 1e5, "1/rad²", "weight on travel error"),
+    "q_rate": GainSpec(1.0, 0.0, 1e5, "s²/rad²", "weight on the angular rates"),
+    "q_int": GainSpec(5.0, 0.0, 1e5, "1/(rad² s²)", "weight on the error integrals"),
+    "r": GainSpec(100.0, 1e-3, 1e6, "1/N²", "weight on each motor's thrust deviation"),
+}
+
+
+def lqr_gain(params: Params, elevation: float, gains: dict, *, travel: bool) -> tuple[np.ndarray, float]:
+    """(K, trim thrust per motor) at ``elevation`` [rad] for the augmented system."""
+    g = check_gains("lqr", gains, LQR_SPECS)
+    F0 = max(0.0, trim_thrust(params, elevation))
+    A, B = linearize(params, np.array([0.0, elevation, 0.0, 0.0, 0.0, 0.0]), np.array([F0, F0]))
+    # states kept: with travel all six; without it, travel and its rate are left out.
+    keep = [0, 1, 2, 3, 4, 5] if travel else [1, 2, 4, 5]
+    A, B = A[np.ix_(keep, keep)], B[keep]
+    n = len(keep)
+    integrated = [keep.index(1), keep.index(2)] + ([keep.index(0)] if travel else [])
+    m = len(integrated)
+    Aa = np.zeros((n + m, n + m))
+    Aa[:n, :n] = A
+    for row, col in enumerate(integrated):
+        Aa[n + row, col] = 1.0
+    Ba = np.vstack([B, np.zeros((m, 2))])
+    q_state = {0: g["q_travel"], 1: g["q_angle"], 2: g["q_angle"], 3: g["q_rate"], 4: g["q_rate"], 5: g["q_rate"]}
+    Q = np.diag([q_state[k] for k in keep] + [g["q_int"]] * m)
+    R = np.eye(2) * g["r"]
+    P = solve_continuous_are(Aa, Ba, Q, R)
+    return np.linalg.solve(R, Ba.T @ P), F0
+
+
+class LQRController:
+    """MIMO state feedback on (λ, ε, θ, rates) with error integrals; sampled every ``period``."""
+
+    def __init__(self, params: Params, gains: dict | None = None, *, travel: bool = True,
+                 saturation: Saturation = Saturation(), period: float = 0.01):
+        self.params, self.travel, self.saturation, self.period = params, travel, saturation, float(period)
+        self.gains = check_gains("lqr", gains or {}, LQR_SPECS)
+        self._cache: dict[float, tuple[np.ndarray, float]] = {}
+        self.reset()
+
+    def reset(self) -> None:
+        self.z = np.zeros(3 if self.travel else 2)
+
+    def _design(self, elevation: float):
+        key = round(elevation, 6)
+        if key not in self._cache:
+            self._cache[key] = lqr_gain(self.params, elevation, self.gains, travel=self.travel)
+        return self._cache[key]
+
+    def update(self, t: float, x, ref) -> np.ndarray:
+        ref_travel, ref_elev, ref_pitch = (float(v) for v in ref)
+        if not math.isfinite(ref_elev):
+            raise ValueError(f"elevation setpoint must be finite, got {ref_elev!r}")
+        ref_pitch = ref_pitch if math.isfinite(ref_pitch) else 0.0
+        K, F0 = self._design(ref_elev)
+        dx = np.asarray(x, dtype=float) - np.array([ref_travel if math.isfinite(ref_travel) else x[0],
+                                                      ref_elev, ref_pitch, 0.0, 0.0, 0.0])
+        state = dx if self.travel else dx[[1, 2, 4, 5]]
+        u = np.array([F0, F0]) - K @ np.concatenate([state, self.z])
+        errors = [dx[1], dx[2]] + ([dx[0]] if self.travel else [])
+        if np.array_equal(self.saturation.apply(u), u):  # integrate only when unsaturated
+            self.z += self.period * np.array(errors)
+        return u

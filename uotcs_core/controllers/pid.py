@@ -1,0 +1,74 @@
+"""PID and PD axis controllers (derivative on measurement, filtered; anti-windup).
+
+One axis: the elevation controller commands the collective u_e, the pitch controller the
+differential u_p (see ``helicopter.Mixer``); both in N, angles in rad.
+
+    u = kp e + ki ∫e dt − kd · d/dt[y]_filtered,   e = r − y
+
+* Derivative on the measurement, not on the error: a setpoint step gives no derivative
+  kick. The measured rate passes a first-order filter with time constant ``tf`` (s).
+* Anti-windup by back-calculation: the mixer reports the output that survived the thrust
+  saturation and the integrator is pulled toward it with time constant ``tt``
+  (Åström & Hägglund): d/dt I = ki e + (u_achieved − u_commanded) / tt.
+
+Default gains come from ``tuning.pole_placement_pid`` on the linearised channel (the
+paper does not give its PID gains; docs/controllers.md explains the choice).
+"""
+
+from __future__ import annotations
+
+from .base import GainSpec, check_gains
+
+__all__ = ["PID", "pid_specs"]
+
+
+def pid_specs(kp: float, ki: float, kd: float, *, with_integral: bool = True) -> dict[str, GainSpec]:
+    """Gain table of a PID (or, without the integral, a PD) with these defaults."""
+    specs = {
+        "kp": GainSpec(kp, 0.0, 50.0, "N/rad", "proportional gain"),
+        "ki": GainSpec(ki, 0.0, 50.0, "N/(rad s)", "integral gain"),
+        "kd": GainSpec(kd, 0.0, 50.0, "N s/rad", "derivative gain"),
+        "tf": GainSpec(0.02, 0.0, 1.0, "s", "derivative filter time constant"),
+        "tt": GainSpec(1.0, 0.01, 1e12, "s", "anti-windup tracking time constant (huge = off)"),
+    }
+    if not with_integral:
+        del specs["ki"], specs["tt"]
+    return specs
+
+
+class PID:
+    """PID (or PD with ``ki = 0``) for one axis; ``update`` per sample, ``track`` after
+    the saturation has been applied."""
+
+    def __init__(self, kp, ki=0.0, kd=0.0, tf=0.02, tt=1.0, *, name="pid"):
+        g = check_gains(name, {"kp": kp, "ki": ki, "kd": kd, "tf": tf, "tt": tt}, pid_specs(0, 0, 0))
+        self.kp, self.ki, self.kd, self.tf, self.tt = g["kp"], g["ki"], g["kd"], g["tf"], g["tt"]
+        self.reset()
+
+    def reset(self) -> None:
+        self.integral = 0.0
+        self._rate = None
+        self._last_u = 0.0
+
+    def update(self, ref: float, y: float, y_rate: float, dt: float) -> float:
+        """Command for this sample from the setpoint, the measurement and its rate."""
+        if self._rate is None or self.tf == 0.0:
+            self._rate = y_rate
+        else:
+            a = dt / (self.tf + dt)  # backward-Euler first-order filter
+            self._rate += a * (y_rate - self._rate)
+        e = ref - y
+        u = self.kp * e + self.integral - self.kd * self._rate
+        self._e = e
+        self._last_u = u
+        return u
+
+    def preset(self, u: float) -> None:
+        """Start with output ``u`` [N] at zero error (bumpless start from a held state)."""
+        self.integral = float(u) if self.ki > 0 else 0.0
+
+    def track(self, u_achieved: float, dt: float) -> None:
+        """Advance the integrator, pulled back by what the saturation removed."""
+        if self.ki == 0.0:
+            return
+        self.integral += dt * (self.ki * self._e + (u_achieved - self._last_u) / self.tt)
