@@ -92,6 +92,48 @@ def cmd_report(args) -> int:
     return 0
 
 
+def cmd_list(args) -> int:
+    from .scenarios import SCENARIOS
+
+    for name, sc in SCENARIOS.items():
+        print(f"{name:7s} {sc.title}  [curves: {', '.join(c.label for c in sc.curves)}]")
+    return 0
+
+
+def cmd_run(args) -> int:
+    import json
+
+    from .plotting import plot_scenario
+    from .scenarios import get_scenario, run_scenario
+
+    scenario = get_scenario(args.scenario)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    def progress(i, n, label):
+        print(f"[{i + 1}/{n}] {scenario.name} curve {label}: {scenario.curve(label).description}", flush=True)
+
+    results = run_scenario(scenario.name, duration=args.duration, base=_params(args), progress=progress)
+    metrics = {}
+    for label, res in results.items():
+        res.trajectory.to_csv(out / f"{label}.csv", every=args.every)
+        metrics[label] = {"description": res.curve.description,
+                          **{axis: m.as_dict() for axis, m in res.metrics.items()},
+                          "paper": scenario.paper.get(label, {})}
+        summary = ", ".join(f"{axis} overshoot {m.overshoot_pct:.1f} % settling {m.settling_time_s:.1f} s"
+                            for axis, m in res.metrics.items())
+        print(f"    {label}: {summary}")
+    (out / "metrics.json").write_text(json.dumps({"scenario": scenario.name, "title": scenario.title,
+                                                  "curves": metrics}, indent=2, allow_nan=False) + "\n")
+    try:
+        png = plot_scenario(scenario, results, out / f"{scenario.name}.png")
+        print(f"wrote {png}")
+    except ImportError as exc:
+        print(f"note: no plot ({exc})")
+    print(f"wrote {len(results)} CSV files and metrics.json to {out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="uotcs", description="UOTCS helicopter: headless model and experiments")
     parser.add_argument("--params", type=Path, help="TOML parameter file (default: the calibrated rig)")
@@ -108,6 +150,16 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("calibrate", help="fit the parameters to eq. (8) and Table 2 and compare")
     p.add_argument("--out", type=Path, help="write the fitted set as TOML")
     p.set_defaults(func=cmd_calibrate)
+
+    p = sub.add_parser("list", help="the paper's experiments (scenarios) and their curves")
+    p.set_defaults(func=cmd_list)
+
+    p = sub.add_parser("run", help="run one scenario: a CSV per curve, metrics.json and a PNG plot")
+    p.add_argument("scenario", help="e.g. fig11 (see `uotcs list`)")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--duration", type=float, help="override the scenario's duration [s]")
+    p.add_argument("--every", type=int, default=5, help="write every n-th 2 ms sample (default 5: 100 Hz)")
+    p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("report", help="regenerate docs/reproduction.md")
     p.add_argument("--out", default="docs/reproduction.md")

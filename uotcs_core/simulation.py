@@ -26,7 +26,7 @@ from .dynamics import N_PARAMS, param_rows
 from .params import Params
 
 __all__ = ["STATE_NAMES", "INPUT_NAMES", "CSV_COLUMNS", "Saturation", "Stops", "Trajectory",
-           "SimulationDiverged", "simulate", "step_batch"]
+           "SimulationDiverged", "simulate", "simulate_linear", "step_batch"]
 
 STATE_NAMES = ("travel", "elevation", "pitch", "travel_rate", "elevation_rate", "pitch_rate")
 INPUT_NAMES = ("Ff", "Fb")
@@ -125,11 +125,15 @@ class Trajectory:
         }
 
     def to_csv(self, path: str | Path, every: int = 1) -> Path:
-        """Write ``CSV_COLUMNS`` (every ``every``-th sample); returns the path."""
+        """Write ``CSV_COLUMNS`` (every ``every``-th sample); returns the path. A missing
+        setpoint (NaN, e.g. travel when nothing commands it) is written as an empty field."""
         path = Path(path)
         cols = self.columns()
         data = np.column_stack([cols[c][::every] for c in CSV_COLUMNS])
-        np.savetxt(path, data, delimiter=",", header=",".join(CSV_COLUMNS), comments="", fmt="%.9g")
+        text = np.char.mod("%.9g", data)
+        text[np.isnan(data)] = ""
+        lines = [",".join(CSV_COLUMNS)] + [",".join(row) for row in text]
+        path.write_text("\n".join(lines) + "\n", encoding="utf-8")
         return path
 
 
@@ -239,6 +243,44 @@ def simulate(params: Params, x0, t_final: float, *, controller=None, inputs=(0.0
     U[-1], UC[-1], R[-1] = U[-2], UC[-2], ref_of(t[-1])
     return Trajectory(t=t, x=X, u=U, u_cmd=UC, ref=R,
                       meta={"dt": dt, "period": period, "saturation": sat, "params": params})
+
+
+def simulate_linear(A, B, x_op, u_op, x0, t_final: float, *, controller, reference,
+                    dt: float = DEFAULT_DT, saturation: Saturation | None = None) -> Trajectory:
+    """Closed loop on the linear model ẋ = A (x − x_op) + B (u − u_op) (paper eq. 9).
+
+    Exact zero-order-hold discretisation over ``dt`` (matrix exponential), the controller
+    sampled every ``controller.period`` like ``simulate``. Used for the paper's fig. 6.
+    """
+    from scipy.linalg import expm
+
+    A, B = np.asarray(A, float), np.asarray(B, float)
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = A * dt, B * dt
+    E = expm(M)
+    Ad, Bd = E[:n, :n], E[:n, n:]
+    sat = saturation if saturation is not None else Saturation(enabled=False)
+    ref_of = _as_function(reference, 3, "reference")
+    n_total = int(round(t_final / dt))
+    n_hold = _steps_per(float(controller.period), dt, "controller period")
+    t = np.arange(n_total + 1) * dt
+    X, U, UC, R = np.empty((n_total + 1, n)), np.empty((n_total + 1, m)), np.empty((n_total + 1, m)), \
+        np.empty((n_total + 1, 3))
+    dx = np.asarray(x0, float) - x_op
+    X[0] = x0
+    controller.reset()
+    for i in range(n_total):
+        if i % n_hold == 0:
+            r = ref_of(t[i])
+            u_cmd = np.asarray(controller.update(t[i], x_op + dx, r), float)
+            u = sat.apply(u_cmd)
+        dx = Ad @ dx + Bd @ (u - u_op)
+        if not np.all(np.isfinite(dx)) or np.max(np.abs(dx)) > _RUNAWAY:
+            raise _diverged(t[i + 1], x_op + dx)
+        X[i + 1], U[i], UC[i], R[i] = x_op + dx, u, u_cmd, r
+    U[-1], UC[-1], R[-1] = U[-2], UC[-2], R[-2]
+    return Trajectory(t=t, x=X, u=U, u_cmd=UC, ref=R, meta={"dt": dt, "linear": True})
 
 
 def step_batch(p_rows, x, u, dt: float = DEFAULT_DT, n_steps: int = 1, friction=None,

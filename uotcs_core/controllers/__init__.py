@@ -20,7 +20,7 @@ from .flc import ACTUATOR_SCALE, FLC_SPECS, PAPER_GAINS, FuzzyAxis, rule_base
 from .helicopter import HelicopterController, ManualAxis, Mixer, TravelCascade
 from .lqr import LQR_SPECS, LQRController
 from .pid import PID, pid_specs
-from .tuning import DEFAULT_OMEGA, pole_placement_pd, pole_placement_pid
+from .tuning import DEFAULT_OMEGA, pole_placement_pid
 
 __all__ = ["ControllerConfig", "build_controller", "gain_specs", "AXIS_KINDS", "TRAVEL_KINDS", "GainSpec",
            "FuzzyAxis", "PID", "LQRController", "HelicopterController", "Mixer", "ManualAxis", "TravelCascade",
@@ -36,14 +36,19 @@ TRAVEL_PITCH_LIMIT = math.radians(15.0)
 def _design_channels():
     """The calibrated rig's linear channels at −30° (PID/PD design point) and the travel
     lever at level flight (cascade design point)."""
+    from ..dynamics import generalized_forces, mass_matrix
     from ..equilibrium import trim_thrust
     from ..linearization import channels, linearize, operating_point
 
     p, x0, u0 = operating_point(Params(), math.radians(-30.0))
     ch = channels(*linearize(p, x0, u0))
+    # Travel lever with the pitch loop closed (quasi-static): tilting by θ at level hover
+    # gives λ̈ ≈ −b θ with b = −∂Q_λ/∂θ / D_λλ = Laf ΣF / D_λλ.
     F0 = trim_thrust(Params(), 0.0)
-    A, _ = linearize(Params(), np.zeros(6), np.array([F0, F0]))
-    return ch, -A[3, 2]  # λ̈ = −b θ  (b > 0)
+    dq = np.array([0.0, 0.0, 1e-6])
+    dQ = (generalized_forces(Params(), dq, [F0, F0]) - generalized_forces(Params(), -dq, [F0, F0]))[0] / 2e-6
+    b = -dQ / mass_matrix(Params(), np.zeros(3))[0, 0]
+    return ch, float(b)
 
 
 @lru_cache(maxsize=None)
@@ -60,8 +65,9 @@ def _specs(kind: str, axis: str) -> dict[str, GainSpec]:
         if kind == "pid":
             return pid_specs(w**2 / b, 0.0, 2 * w / b)
         if kind == "flc":
-            return {"ke": GainSpec(2.0, 0.0, 100.0, "1/rad", "travel error normalising gain"),
-                    "kde": GainSpec(3.0, 0.0, 100.0, "s/rad", "travel rate normalising gain"),
+            # chosen by a small sweep (30° travel step, FLC inner loops): 0 % / 19 s
+            return {"ke": GainSpec(3.0, 0.0, 100.0, "1/rad", "travel error normalising gain"),
+                    "kde": GainSpec(20.0, 0.0, 200.0, "s/rad", "travel rate normalising gain"),
                     "ko": GainSpec(1.0, 0.0, 2.0, "-", "output gain, times the 15° pitch limit"),
                     "ki": GainSpec(0.0, 0.0, 10.0, "1/s", "integral of the fuzzy output")}
         raise ValueError(f"unknown travel controller {kind!r}; valid: {list(TRAVEL_KINDS)}")
@@ -71,9 +77,11 @@ def _specs(kind: str, axis: str) -> dict[str, GainSpec]:
         ch, _ = _design_channels()
         c = ch[axis]
         K, T = abs(c.K), c.T
-        if kind == "pid":
-            return pid_specs(**pole_placement_pid(K, T, DEFAULT_OMEGA[axis]))
-        return pid_specs(**pole_placement_pd(K, T, DEFAULT_OMEGA[axis]), ki=0.0, with_integral=False)
+        gains = pole_placement_pid(K, T, DEFAULT_OMEGA[axis])
+        if kind == "pd":
+            # The paper's PD is its PID without the integral: same kp, kd (tuning.py).
+            return pid_specs(gains["kp"], 0.0, gains["kd"], with_integral=False)
+        return pid_specs(**gains)
     raise ValueError(f"unknown controller {kind!r}; valid: {list(AXIS_KINDS)}")
 
 

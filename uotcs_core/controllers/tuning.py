@@ -6,7 +6,10 @@ or the differential (pitch) thrust at "gain ½" so that the loop sees exactly G:
 
 * PID u = kp e + ki ∫e − kd ẏ: closed loop T s³ + K kd s² + (1 + K kp) s + K ki; placing
   all three poles at −ω gives kd = 3 ω T / K, kp = (3 ω² T − 1) / K, ki = ω³ T / K.
-* PD (ki = 0): T s² + K kd s + (1 + K kp) = T (s + ω)²: kd = 2 ω T / K, kp = (ω² T − 1) / K.
+* PD: the PID above with its integral removed (as the paper compares them: the same
+  controller with and without I). It leaves the steady-state error 1 / (1 + K kp) of a
+  constant load. ``pole_placement_pd`` (double pole at −ω) is kept for students who want
+  a PD designed on its own; its kp = (ω² T − 1) / K is tiny for the fast pitch channel.
 
 ω is the one design knob: the triple pole's speed (rad/s). Defaults: elevation ω = 0.8
 (a settling time of about 8–10 s, the paper's range), pitch ω = 2.5 rad/s.
