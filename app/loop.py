@@ -1,0 +1,407 @@
+"""The lab's one real-time thread: it steps every session's helicopters as one batch.
+
+Each tick (40 Hz by default):
+
+1. every session hands over its queued commands and an input snapshot
+   (``Session.take_inputs``); the loop applies the commands (reset, push, new controller);
+2. the wall time since the last tick, times the session's speed, becomes a whole number
+   of controller periods owed (an accumulator keeps the fractions), so the simulator step
+   ``dt`` never changes with the speed -- only the number of steps does;
+3. all helicopters owing steps advance together: sample the controllers at their period
+   (zero-order hold, noise on the measured angles, then saturation), record history
+   samples, one ``step_batch`` call for every row, repeat until nobody owes steps;
+4. scene poses go out at ``scene_hz`` and plots at ``plot_hz``, staggered across the
+   sessions so that no tick carries all of them.
+
+A tick that comes more than ``max_lag`` late (a stalled machine) drops the excess time
+instead of racing to catch up: the simulation slows down for a moment rather than
+spiralling. The drop is counted in ``stats``. Views push to viser's per-client buffers,
+which never block, and a view busy with a rebuild is skipped for that frame, so one slow
+tab cannot hold up the others.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+import traceback
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from uotcs_core.simulation import DEFAULT_DT, Stops, step_batch
+
+__all__ = ["LabLoop", "History", "Rig", "Snapshot", "StepEvent", "warm_up", "STOPS", "RECORD_PERIOD"]
+
+AXES = ("travel", "elevation", "pitch")
+STOPS = Stops()  # the rig's mechanical range (the setpoint limits stay inside it)
+RECORD_PERIOD = 0.02  # s: 50 Hz into the history (plots, metrics, CSV)
+HISTORY_SECONDS = 30 * 60  # the CSV keeps the last 30 min of a run
+
+class History:
+    """Samples of a run, oldest first: grows on demand, then becomes a ring at capacity.
+
+    Columns are ``COLUMNS`` in core units (s, rad, rad/s, N); ghost columns are NaN while
+    compare mode is off.
+    """
+
+    COLUMNS = ("t", "travel", "elevation", "pitch", "travel_rate", "elevation_rate", "pitch_rate",
+               "travel_ref", "elevation_ref", "pitch_ref", "Ff", "Fb", "Ff_cmd", "Fb_cmd",
+               "ghost_travel", "ghost_elevation", "ghost_pitch", "ghost_Ff", "ghost_Fb")
+
+    def __init__(self, capacity: int):
+        self.capacity = int(capacity)
+        # Start small: most sessions never record the full 30 min.
+        self._buf = np.empty((min(1024, self.capacity), len(self.COLUMNS)))
+        self._count = 0  # rows appended since the last clear
+
+    def __len__(self) -> int:
+        return min(self._count, self.capacity)
+
+    @property
+    def total(self) -> int:
+        """Rows appended since the last clear (also those that fell off a full ring)."""
+        return self._count
+
+    @property
+    def dropped(self) -> int:
+        """Rows that fell off the start of a run longer than the capacity."""
+        return max(0, self._count - self.capacity)
+
+    def clear(self) -> None:
+        self._count = 0
+
+    def append(self, row) -> None:
+        n = self._count
+        if n < self.capacity and n == self._buf.shape[0]:
+            grown = np.empty((min(2 * n, self.capacity), self._buf.shape[1]))
+            grown[:n] = self._buf
+            self._buf = grown
+        self._buf[n % self.capacity] = row
+        self._count = n + 1
+
+    def last(self, n: int | None = None) -> np.ndarray:
+        """A copy of the newest ``n`` rows (all rows when ``None``), oldest first."""
+        size = len(self)
+        n = size if n is None else max(0, min(int(n), size))
+        if self._count <= self.capacity:
+            return self._buf[size - n:size].copy()
+        end = self._count % self.capacity
+        return self._buf[np.arange(end - n, end) % self.capacity]
+
+    def column(self, rows: np.ndarray, name: str) -> np.ndarray:
+        return rows[:, self.COLUMNS.index(name)]
+
+
+@dataclass
+class Rig:
+    """One simulated helicopter of a session: the main one or the compare-mode ghost."""
+
+    name: str
+    x: np.ndarray
+    controller: object  # app.session's driver: reset(), update(t, x, ref, manual)
+    u: np.ndarray = field(default_factory=lambda: np.zeros(2))  # applied thrust, held (ZOH)
+    u_cmd: np.ndarray = field(default_factory=lambda: np.zeros(2))  # before saturation
+
+    def reset(self, x0: np.ndarray) -> None:
+        self.x = x0.copy()
+        self.u = np.zeros(2)
+        self.u_cmd = np.zeros(2)
+        self.controller.reset()
+
+
+class Snapshot:
+    """A copy of a session's history made by the loop thread (the history's only writer)."""
+
+    def __init__(self):
+        self._done = threading.Event()
+        self.rows: np.ndarray | None = None
+        self.dropped = 0
+
+    def fill(self, history: "History") -> None:
+        self.rows, self.dropped = history.last(), history.dropped
+        self._done.set()
+
+    def wait(self, timeout: float = 5.0) -> np.ndarray:
+        """The rows, oldest first; raises TimeoutError if the loop is not running."""
+        if not self._done.wait(timeout):
+            raise TimeoutError(f"the simulation loop did not answer within {timeout} s")
+        return self.rows
+
+
+@dataclass(frozen=True)
+class StepEvent:
+    """A setpoint change on one axis, in simulated time (the metrics start here)."""
+
+    t: float
+    y_initial_deg: float
+    ref_deg: float
+
+
+_STEP_EPS_DEG = 0.05  # a setpoint change smaller than this is no step worth measuring
+
+
+def warm_up(dt: float = DEFAULT_DT) -> float:
+    """Run the batch kernel once so that numba compiles (or loads its cache) now, not
+    in the first student's first tick. Returns the time it took, s."""
+    from uotcs_core import Params
+
+    t0 = time.perf_counter()
+    step_batch(Params().as_array()[None, :], np.zeros((1, 6)), np.zeros((1, 2)), dt, 1,
+               np.zeros((1, 3)), stops=STOPS)
+    return time.perf_counter() - t0
+
+
+class LabLoop:
+    """Steps all registered sessions in real time on one thread.
+
+    Parameters
+    ----------
+    dt : float
+        Simulator step, s (fixed; the speed changes the number of steps).
+    tick_hz, scene_hz, plot_hz : float
+        Loop rate, scene-pose push rate and plot push rate, Hz.
+    max_lag : float
+        Largest wall-clock interval one tick catches up, s.
+    clock : callable
+        Monotonic clock in s (tests pass a fake one and call :meth:`tick` directly).
+    """
+
+    def __init__(self, *, dt: float = DEFAULT_DT, tick_hz: float = 40.0, scene_hz: float = 40.0,
+                 plot_hz: float = 10.0, max_lag: float = 0.1, clock=time.perf_counter):
+        self.dt = float(dt)
+        self.tick_hz = float(tick_hz)
+        self.scene_every = max(1, round(tick_hz / scene_hz))
+        self.plot_every = max(1, round(tick_hz / plot_hz))
+        self.max_lag = float(max_lag)
+        self.clock = clock
+        self._sessions: list["Session"] = []
+        self._lock = threading.Lock()
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._last: float | None = None
+        self.ticks = 0
+        # CPU seconds of this thread per phase (thread_time, so other load does not count).
+        self.stats = {"tick_s_mean": 0.0, "tick_s_max": 0.0, "dropped_s": 0.0, "overruns": 0,
+                      "batch_calls": 0, "rows_stepped": 0, "cpu_step_s": 0.0, "cpu_push_s": 0.0}
+
+    # ------------------------------------------------------------------ registry
+    def add(self, session: "Session") -> None:
+        if session.dt != self.dt:
+            raise ValueError(f"session dt = {session.dt} s differs from the loop's dt = {self.dt} s")
+        with self._lock:
+            self._sessions.append(session)
+
+    def remove(self, session: "Session") -> None:
+        with self._lock:
+            if session in self._sessions:
+                self._sessions.remove(session)
+
+    def sessions(self) -> list["Session"]:
+        with self._lock:
+            return list(self._sessions)
+
+    # ------------------------------------------------------------------ thread
+    def start(self) -> None:
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name="uotcs-lab-loop", daemon=True)
+        self._thread.start()
+
+    def stop(self, timeout: float = 2.0) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout)
+            self._thread = None
+
+    def _run(self) -> None:
+        import numba
+
+        # The batch is small (tens of rows x a few steps, ~0.1 ms of work) and runs 60
+        # times a second: waking numba's worker pool for its prange costs more than the
+        # work, and on a busy 2-core machine the worker may wait milliseconds for a core.
+        # The setting is per thread, so other users of the kernels keep their threads.
+        numba.set_num_threads(1)
+        period = 1.0 / self.tick_hz
+        deadline = self.clock()
+        while not self._stop.is_set():
+            start = self.clock()
+            try:
+                self.tick(start)
+            except Exception:  # keep serving everyone else; the traceback names the culprit
+                traceback.print_exc()
+            took = self.clock() - start
+            st = self.stats
+            st["tick_s_mean"] += 0.02 * (took - st["tick_s_mean"])
+            st["tick_s_max"] = max(st["tick_s_max"], took)
+            deadline += period
+            now = self.clock()
+            if now > deadline + period:  # more than a whole tick behind: start afresh
+                st["overruns"] += 1
+                deadline = now
+            self._stop.wait(max(0.0, deadline - now))
+
+    # ------------------------------------------------------------------ one tick
+    def tick(self, now: float | None = None) -> None:
+        """Advance every session by the wall time since the previous tick, then push views."""
+        now = self.clock() if now is None else now
+        wall_dt = 0.0 if self._last is None else now - self._last
+        self._last = now
+        if wall_dt > self.max_lag:
+            self.stats["dropped_s"] += wall_dt - self.max_lag
+            wall_dt = self.max_lag
+        sessions = self.sessions()
+        work = []
+        for s in sessions:
+            inputs = s.take_inputs()
+            n = self._begin(s, inputs, wall_dt)
+            if n > 0:
+                work.append([s, inputs, n])
+        c0 = time.thread_time()
+        self._advance(work)
+        c1 = time.thread_time()
+        self._push(sessions)
+        self.stats["cpu_step_s"] += c1 - c0
+        self.stats["cpu_push_s"] += time.thread_time() - c1
+        self.ticks += 1
+
+    def _begin(self, s: "Session", inp: "Inputs", wall_dt: float) -> int:
+        """Apply the queued commands; return the steps owed (whole controller periods)."""
+        extra = 0
+        for cmd in inp.commands:
+            extra += self._apply(s, cmd)
+        if not np.array_equal(inp.ref, s.applied_ref):
+            _note_steps(s, inp.ref)
+            s.applied_ref = inp.ref
+        if inp.playing:
+            s.owed += inp.speed * wall_dt / (s.n_ctrl * self.dt)
+        else:
+            s.owed = 0.0
+        periods = int(s.owed)
+        s.owed -= periods
+        return periods * s.n_ctrl + extra
+
+    def _apply(self, s: "Session", cmd: tuple) -> int:
+        kind = cmd[0]
+        if kind == "reset":
+            x0 = s.rest_state()
+            s.main.controller, s.n_ctrl, s.n_rec = cmd[1], *cmd[3]
+            if s.ghost is not None and cmd[2] is not None:
+                s.ghost.controller = cmd[2]
+            for rig in s.rigs():
+                rig.reset(x0)
+            s.k = 0
+            s.owed = 0.0
+            s.history.clear()
+            s.steps.clear()
+            s.applied_ref = np.full(3, np.nan)  # re-notes a step on every axis away from rest
+        elif kind == "step":
+            return round(cmd[1] / (s.n_ctrl * self.dt)) * s.n_ctrl
+        elif kind == "snapshot":
+            cmd[1].fill(s.history)
+        elif kind == "push":
+            for rig in s.rigs():
+                rig.x[4] += cmd[1]
+                rig.x[5] += cmd[2]
+        elif kind == "controller":
+            s.main.controller = cmd[1]
+            s.n_ctrl, s.n_rec = cmd[2]
+        elif kind == "ghost_controller" and s.ghost is not None:
+            s.ghost.controller = cmd[1]
+        elif kind == "compare":
+            # The ghost starts from the main helicopter's state: a fair side-by-side run.
+            m = s.main
+            s.ghost = None if cmd[1] is None else Rig("ghost", m.x.copy(), cmd[1], m.u.copy(), m.u_cmd.copy())
+        return 0
+
+    def _advance(self, work: list) -> None:
+        """Step every session in ``work`` ([session, inputs, steps owed]) to completion."""
+        while work:
+            n = None
+            for s, inp, remaining in work:
+                if s.k % s.n_ctrl == 0:
+                    self._control(s, inp)
+                if s.k % s.n_rec == 0:
+                    _record(s)
+                chunk = min(remaining, s.n_ctrl - s.k % s.n_ctrl)
+                n = chunk if n is None else min(n, chunk)
+            rows = [(s, inp, rig) for s, inp, _ in work for rig in s.rigs()]
+            P = np.stack([inp.p_row for _, inp, _ in rows])
+            X = np.stack([rig.x for _, _, rig in rows])
+            U = np.stack([rig.u for _, _, rig in rows])
+            FR = np.stack([inp.friction for _, inp, _ in rows])
+            X = step_batch(P, X, U, self.dt, n, FR, stops=STOPS)
+            self.stats["batch_calls"] += 1
+            self.stats["rows_stepped"] += len(rows) * n
+            for (s, _, rig), x in zip(rows, X):
+                rig.x = x
+            for item in work:
+                item[0].k += n
+                item[2] -= n
+            for item in [w for w in work if not np.all(np.isfinite(w[0].main.x))]:
+                self._diverged(item[0])
+            work[:] = [w for w in work if w[2] > 0 and np.all(np.isfinite(w[0].main.x))]
+
+    def _control(self, s: "Session", inp: "Inputs") -> None:
+        t = s.t
+        for rig in s.rigs():
+            x_meas = rig.x.copy()
+            if inp.noise_rad > 0.0:
+                x_meas[:3] += s.rng.normal(0.0, inp.noise_rad, 3)
+            try:
+                u_cmd = np.asarray(rig.controller.update(t, x_meas, inp.ref, inp.manual_u), dtype=float)
+            except Exception as exc:  # a controller bug must not stop the other tabs
+                traceback.print_exc()
+                u_cmd = np.zeros(2)
+                s.set_playing(False)
+                _notify(s, "Controller error, paused", f"{type(exc).__name__}: {exc}")
+            if not np.all(np.isfinite(u_cmd)):
+                u_cmd = np.zeros(2)
+            rig.u_cmd = u_cmd
+            rig.u = np.asarray(inp.saturation.apply(u_cmd), dtype=float)
+
+    def _diverged(self, s: "Session") -> None:
+        s.set_playing(False)
+        s.request_reset()
+        _notify(s, "Simulation diverged", "The state became infinite; the rig was reset and paused.")
+
+    # ------------------------------------------------------------------ views
+    def _push(self, sessions: list["Session"]) -> None:
+        tick = self.ticks
+        for i, s in enumerate(sessions):
+            view = s.view
+            if view is None:
+                continue
+            try:
+                if (tick + i) % self.scene_every == 0:
+                    view.push_scene()
+                if (tick + i) % self.plot_every == 0:
+                    view.push_plots()
+            except Exception:  # e.g. the tab closed mid-push; the disconnect removes it
+                traceback.print_exc()
+
+
+def _note_steps(s: "Session", ref: np.ndarray) -> None:
+    for i, axis in enumerate(AXES):
+        if ref[i] == s.applied_ref[i]:
+            continue
+        y = math.degrees(s.main.x[i])
+        r = math.degrees(ref[i])
+        if abs(r - y) > _STEP_EPS_DEG:
+            s.steps[axis] = StepEvent(s.t, y, r)
+        else:
+            s.steps.pop(axis, None)
+
+
+def _record(s: "Session") -> None:
+    m, g = s.main, s.ghost
+    ghost = (g.x[0], g.x[1], g.x[2], g.u[0], g.u[1]) if g is not None else (np.nan,) * 5
+    s.history.append((s.t, *m.x, *s.applied_ref, *m.u, *m.u_cmd, *ghost))
+
+
+def _notify(s: "Session", title: str, body: str) -> None:
+    if s.client is not None:
+        try:
+            s.client.add_notification(title, body, color="red", auto_close_seconds=8.0)
+        except Exception:
+            traceback.print_exc()

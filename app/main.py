@@ -1,0 +1,278 @@
+"""``uotcs-lab``: serve the browser lab, one isolated simulation per tab.
+
+    uotcs-lab [--host 127.0.0.1] [--port 8080] [--max-sessions 40] [--lesson NAME]
+
+The server binds loopback by default. viser has no login: binding any other address
+opens every session's controls to the network, so it is done only when asked and with a
+printed warning. The share button (a public tunnel through share.viser.studio) is hidden
+and share requests are refused on the server, whatever a page sends.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ipaddress
+import sys
+import threading
+import time
+import traceback
+
+__all__ = ["Lab", "main", "parse_args"]
+
+_T_START = time.perf_counter()
+
+FULL_MESSAGE = ("## The lab is full\n\nAll {n} simulation places are taken. Close an unused "
+                "tab, or ask your instructor to start the lab with a larger `--max-sessions`, "
+                "then reload this page.")
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="uotcs-lab", description="Browser lab for the UOTCS 3-DOF helicopter.")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="address to bind (default 127.0.0.1; 0.0.0.0 opens the lab to the network)")
+    p.add_argument("--port", type=int, default=8080,
+                   help="port (default 8080; if taken, the next free one is used and printed)")
+    p.add_argument("--max-sessions", type=int, default=40, metavar="N",
+                   help="concurrent tabs with a simulation (default 40); later tabs see 'lab is full'")
+    p.add_argument("--lesson", metavar="NAME", help="start every session from this lesson")
+    args = p.parse_args(argv)
+    if not 1 <= args.max_sessions <= 500:
+        p.error(f"--max-sessions {args.max_sessions} is out of range; allowed 1 to 500")
+    if not 0 <= args.port <= 65535:
+        p.error(f"--port {args.port} is out of range; allowed 0 to 65535 (0 = any free port)")
+    if args.lesson is not None:
+        try:
+            args.lesson = _load_lesson(args.lesson)
+        except ValueError as exc:
+            p.error(str(exc))
+    return args
+
+
+def _load_lesson(name: str):
+    try:
+        from uotcs_core import lessons
+    except ImportError:
+        raise ValueError(f"unknown lesson {name!r}: this version of the lab has no lessons yet") from None
+    return lessons.load_lesson(name)  # raises ValueError naming the known lessons
+
+
+def is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def _refuse_share_requests(server) -> None:
+    """Remove viser's ShareUrlRequest handler and answer such requests with a notice.
+
+    viser 1.1.1 registers ``ViserServer.request_share_url`` for every ShareUrlRequest
+    message in ``ViserServer.__init__``; hiding the button alone would still let a
+    hand-made message open a public tunnel.
+    """
+    from viser import _messages
+
+    ws = server._websock_server
+    ws.unregister_handler(_messages.ShareUrlRequest)
+    server.request_share_url = _no_share  # belt and braces: any other caller is refused too
+
+    def refuse(client_id, _msg) -> None:
+        client = server.get_clients().get(client_id)
+        if client is not None:
+            client.add_notification("Sharing is disabled", "This lab has no login, so public "
+                                    "share links are turned off.", color="red", auto_close_seconds=6.0)
+
+    ws.register_handler(_messages.ShareUrlRequest, refuse)
+
+
+def speed_up_viser() -> bool:
+    """Replace two hot helpers of viser 1.1.1 by equivalents that do the same, faster.
+
+    Measured with 30 tabs: the loop thread and viser's event loop share one GIL, and
+    two checks in viser's setters took a third of it:
+
+    * every ``handle.wxyz = ...`` / ``handle.position = ...`` first tests whether the
+      value changed with ``np.allclose`` on 3-4 numbers (~30 us each, 6 nodes x 30 tabs
+      x 30 Hz); the replacement makes the same test (same tolerances) on plain floats;
+    * every property assignment casts by comparing its type hint with freshly built
+      ``npt.NDArray[...]`` aliases (~10 us per array of a uPlot data tuple); the
+      replacement compares with aliases built once.
+
+    Applied only to the exact version they were written against (``tests/test_app_server``
+    checks that they behave like the originals); returns whether they were applied.
+    """
+    import numpy as np
+    import numpy.typing as npt
+    import viser
+    import viser._assignable_props_api as props_api
+    import viser._scene_handles as handles
+
+    if viser.__version__ != "1.1.1" or getattr(handles._set_pose_vector, "_uotcs", False):
+        return False
+    from viser._scene_api import cast_vector
+
+    def _set_pose_vector(current, value, length, queue, make_message) -> None:
+        value_cast = cast_vector(value, length)
+        # np.allclose(a, b): |a - b| <= atol + rtol * |b| elementwise, atol=1e-8, rtol=1e-5.
+        if all(abs(a - b) <= 1e-8 + 1e-5 * abs(b) for a, b in zip(value_cast, current.tolist())):
+            return
+        current[:] = value_cast
+        queue(make_message(value_cast))
+
+    casts = {npt.NDArray[np.float16]: np.float16, npt.NDArray[np.float32]: np.float32,
+             npt.NDArray[np.float64]: np.float64}
+    uint8 = npt.NDArray[np.uint8]
+    original = props_api.AssignablePropsBase._cast_value_recursive
+
+    def _cast_value_recursive(self, hint, value, prop_name):
+        try:
+            dtype = casts.get(hint)
+        except TypeError:  # an unhashable hint is no array hint
+            dtype = None
+        if dtype is not None:
+            return np.asarray(value).astype(dtype)
+        if hint == uint8 and "color" in prop_name:
+            return original(self, hint, value, prop_name)
+        if isinstance(value, np.ndarray):
+            return value
+        args = getattr(hint, "__args__", None)
+        if isinstance(value, tuple) and getattr(hint, "__origin__", None) is tuple \
+                and args is not None and len(args) == 2 and args[1] is ...:
+            return tuple(_cast_value_recursive(self, args[0], item, prop_name) for item in value)
+        return value
+
+    _set_pose_vector._uotcs = True
+    handles._set_pose_vector = _set_pose_vector
+    props_api.AssignablePropsBase._cast_value_recursive = _cast_value_recursive
+    return True
+
+
+def _no_share(*_args, **_kwargs):
+    print("uotcs-lab: a share URL was requested and refused (sharing is disabled)", file=sys.stderr)
+    return None
+
+
+class Lab:
+    """The running lab: a viser server, the real-time loop and one session per tab.
+
+    Parameters
+    ----------
+    host, port : str, int
+        Where to listen (port 0 = any free port).
+    max_sessions : int
+        Tabs beyond this many get a "lab is full" page and no simulation.
+    lesson : optional
+        A loaded lesson whose settings start every session (``uotcs_core.lessons``).
+    warm : bool
+        Compile (or load) the numba kernels in a background thread before the loop runs.
+    """
+
+    def __init__(self, host: str = "127.0.0.1", port: int = 8080, *, max_sessions: int = 40,
+                 lesson=None, warm: bool = True, verbose: bool = False):
+        import viser
+
+        from .loop import LabLoop
+
+        speed_up_viser()
+        self.max_sessions = int(max_sessions)
+        self.lesson = lesson
+        self.server = viser.ViserServer(host=host, port=port, verbose=verbose)
+        self.server.gui.configure_theme(show_share_button=False, control_width="large")
+        _refuse_share_requests(self.server)
+        self.server.scene.set_up_direction("+z")
+        self.server.initial_camera.position = (0.9, -1.5, 0.55)
+        self.server.initial_camera.look_at = (0.15, 0.0, -0.1)
+        self.server.initial_camera.up = (0.0, 0.0, 1.0)
+        self.loop = LabLoop()
+        self.sessions: dict[int, object] = {}
+        self.turned_away = 0
+        self._lock = threading.Lock()
+        self.ready = threading.Event()  # set once the kernels are warm and the loop runs
+        self.server.on_client_connect(self._connect)
+        self.server.on_client_disconnect(self._disconnect)
+        if warm:
+            threading.Thread(target=self._warm_and_start, name="uotcs-lab-warmup", daemon=True).start()
+        else:
+            self.loop.start()
+            self.ready.set()
+
+    @property
+    def port(self) -> int:
+        return self.server.get_port()
+
+    def _warm_and_start(self) -> None:
+        from .loop import warm_up
+
+        try:
+            warm_up(self.loop.dt)
+        except Exception:
+            traceback.print_exc()
+        self.loop.start()
+        self.ready.set()
+
+    def _connect(self, client) -> None:
+        from .panels import build_session_ui
+        from .session import Session
+
+        with self._lock:
+            full = len(self.sessions) >= self.max_sessions
+            if full:
+                self.turned_away += 1
+            else:
+                self.sessions[client.client_id] = None  # claim the place before building
+        if full:
+            client.gui.add_markdown(FULL_MESSAGE.format(n=self.max_sessions))
+            return
+        try:
+            session = Session(self.loop.dt, client=client)
+            if self.lesson is not None and hasattr(self.lesson, "apply"):
+                self.lesson.apply(session)
+            session.view = build_session_ui(client, session)
+        except Exception:
+            with self._lock:
+                self.sessions.pop(client.client_id, None)
+            traceback.print_exc()
+            client.add_notification("Could not start your session", "See the server log.", color="red")
+            return
+        with self._lock:
+            if client.client_id not in self.sessions:  # the tab closed while we were building
+                return
+            self.sessions[client.client_id] = session
+        self.loop.add(session)
+
+    def _disconnect(self, client) -> None:
+        with self._lock:
+            session = self.sessions.pop(client.client_id, None)
+        if session is not None:
+            self.loop.remove(session)
+
+    def stop(self) -> None:
+        self.loop.stop()
+        self.server.stop()
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    if not is_loopback(args.host):
+        print(f"WARNING: binding {args.host}: the lab has NO login. Anyone who can reach this "
+              "address can open a session. Use only on a network you trust.", file=sys.stderr)
+    lab = Lab(args.host, args.port, max_sessions=args.max_sessions, lesson=args.lesson)
+    shown = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
+    if ":" in shown:
+        shown = f"[{shown}]"
+    print(f"UOTCS Lab ready in {time.perf_counter() - _T_START:.1f} s: open http://{shown}:{lab.port}/ "
+          f"(up to {args.max_sessions} sessions; Ctrl+C stops)", flush=True)
+    try:
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        print("\nuotcs-lab: stopping")
+    finally:
+        lab.stop()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

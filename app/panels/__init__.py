@@ -1,0 +1,41 @@
+"""The lab's GUI, one tab at a time: every widget lives in ``client.gui`` and every
+scene node in ``client.scene``, so no tab can see or change another's session.
+
+:func:`build_session_ui` lays out one tab and returns its :class:`SessionView`.
+"""
+
+from __future__ import annotations
+
+from ..session import Session
+from .controller import ControllerPanel
+from .export import build_export_panel
+from .plots import LivePlots
+from .rig import build_rig_panel
+from .run import build_run_panel, build_setpoint_panel
+from .view import SessionView, build_display_panel
+
+__all__ = ["build_session_ui", "SessionView"]
+
+
+def build_session_ui(client, session: Session) -> SessionView:
+    """Scene, controls and charts for ``session`` in ``client``'s tab."""
+    gui = client.gui
+    view = SessionView(client, session)
+    handles = {}
+    with gui.add_folder("Simulation"):
+        handles["run"] = build_run_panel(gui, session)
+    view.status = handles["run"]["status"]
+    tabs = gui.add_tab_group()
+    with tabs.add_tab("Setpoints"):
+        handles["setpoints"] = build_setpoint_panel(gui, session)
+    with tabs.add_tab("Controller"):
+        handles["controller"] = ControllerPanel(gui, session, view)
+    with tabs.add_tab("Rig"):
+        handles["rig"] = build_rig_panel(gui, session, view)
+    with tabs.add_tab("View"):
+        handles["display"] = build_display_panel(gui, view)
+        handles["export"] = build_export_panel(gui, session)
+    with gui.add_folder("Live plots (last 30 s)"):
+        view.plots = LivePlots(gui, session)
+    view.handles = handles
+    return view

@@ -1,0 +1,208 @@
+"""Controller choice per axis with editable gains, manual thrust, and compare mode.
+
+Every edit builds a new ``ControllerConfig`` and hands it to the session, which builds
+the controller before anything changes; a refused edit (unknown combination, a gain out
+of its range) puts the widget back and says why. The gain widgets of an axis are
+rebuilt whenever its controller kind changes, from ``gain_specs`` (defaults, ranges,
+units and labels live in the core, not here).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from uotcs_core.controllers import AXIS_KINDS, TRAVEL_KINDS, ControllerConfig, gain_specs
+
+from ..session import RefusedChange, Session, is_manual
+from .common import bind, refuse, slider_range
+
+__all__ = ["ControllerPanel", "COMPARE_PRESETS", "ghost_config"]
+
+KIND_LABELS = {"flc": "FLC (fuzzy)", "pid": "PID", "pd": "PD", "lqr": "LQR (both axes)", "manual": "manual"}
+TRAVEL_LABELS = {"off": "off (travel free)", "flc": "FLC cascade", "pid": "PID cascade", "lqr": "LQR"}
+SHARES = {"½ (each motor gets half)": 0.5, "1 (each motor gets all)": 1.0}
+TABLES = {"MacVicar-Whelan": "mvw", "paper (Table 3)": "paper"}
+# The ghost of compare mode: (elevation, pitch) kinds, with their default gains.
+COMPARE_PRESETS = {"PID / PID (fig. 11 b)": ("pid", "pid"), "FLC / FLC": ("flc", "flc"),
+                   "FLC / PD (fig. 14)": ("flc", "pd"), "PD / PD": ("pd", "pd"), "LQR": ("lqr", "lqr")}
+
+
+def _key(mapping: dict, value) -> str:
+    return next(k for k, v in mapping.items() if v == value)
+
+
+def ghost_config(main: ControllerConfig, preset: str) -> ControllerConfig:
+    """The compare-mode controller: the preset's kinds with default gains, otherwise the
+    main controller's settings (share, feedforward, rule table, period, travel loop)."""
+    e, p = COMPARE_PRESETS[preset]
+    travel = main.travel
+    if e == "lqr":
+        travel = "off" if travel == "off" else "lqr"
+    elif travel == "lqr":
+        travel = "pid"
+    gains = {"travel": main.gains["travel"]} if travel == main.travel and "travel" in main.gains else {}
+    return dataclasses.replace(main, elevation=e, pitch=p, travel=travel, gains=gains)
+
+
+def _groups(cfg: ControllerConfig) -> list[tuple[str, str]]:
+    """(gain group, kind) pairs whose gains the student can edit."""
+    if cfg.elevation == "lqr":
+        return [("lqr", "lqr")]
+    out = [] if is_manual(cfg) else [("elevation", cfg.elevation), ("pitch", cfg.pitch)]
+    if cfg.travel != "off":
+        out.append(("travel", cfg.travel))
+    return out
+
+
+class ControllerPanel:
+    """The "Controller" tab of one session."""
+
+    def __init__(self, gui, session: Session, view):
+        self.gui, self.session, self.view = gui, session, view
+        self.client = session.client
+        cfg = session.config or ControllerConfig(elevation="manual", pitch="manual")
+        self.kinds = {}
+        for axis in ("elevation", "pitch"):
+            dd = gui.add_dropdown(f"{axis} controller", [KIND_LABELS[k] for k in AXIS_KINDS],
+                                  initial_value=KIND_LABELS[getattr(cfg, axis)])
+            dd.on_update(self._kind_changed(axis, dd))
+            self.kinds[axis] = dd
+        self.travel = gui.add_dropdown("travel controller", [TRAVEL_LABELS[k] for k in TRAVEL_KINDS],
+                                       initial_value=TRAVEL_LABELS[cfg.travel],
+                                       hint="A cascade: the travel loop sets the pitch setpoint")
+        bind(self.client, self.travel, lambda v: self._apply(travel=_key(TRAVEL_LABELS, v)),
+             lambda: TRAVEL_LABELS[self._cfg().travel])
+        with gui.add_folder("options", expand_by_default=False):
+            self.share = gui.add_dropdown("controller output per motor (gain)", tuple(SHARES),
+                                          initial_value=_key(SHARES, cfg.share),
+                                          hint="The paper's 'gain ½' and 'gain 1' curves")
+            bind(self.client, self.share, lambda v: self._apply(share=SHARES[v]),
+                 lambda: _key(SHARES, self._cfg().share))
+            self.table = gui.add_dropdown("fuzzy rule table", tuple(TABLES),
+                                          initial_value=_key(TABLES, cfg.rule_table))
+            bind(self.client, self.table, lambda v: self._apply(rule_table=TABLES[v]),
+                 lambda: _key(TABLES, self._cfg().rule_table))
+            self.ff = gui.add_checkbox("trim feedforward (eq. 8)", cfg.feedforward,
+                                       hint="Adds the thrust that holds the elevation setpoint")
+            bind(self.client, self.ff, lambda v: self._apply(feedforward=bool(v)), lambda: self._cfg().feedforward)
+            self.aw = gui.add_checkbox("anti-windup", cfg.anti_windup,
+                                       hint="The paper's fig. 3b has none; the reproduced figures turn it off")
+            bind(self.client, self.aw, lambda v: self._apply(anti_windup=bool(v)), lambda: self._cfg().anti_windup)
+        self.gains_folder = gui.add_folder("gains")
+        self.gain_handles: list = []
+        lo, hi = slider_range("thrust")
+        self.manual_folder = gui.add_folder("manual thrust (both axes manual)")
+        self.manual = {}
+        with self.manual_folder:
+            for i, name in enumerate(("Ff", "Fb")):
+                motor = "front" if name == "Ff" else "back"
+                h = gui.add_slider(f"{name} {motor} motor (N)", lo, hi, 0.005, float(session.manual_u[i]))
+                bind(self.client, h, lambda v, n=name: session.set_manual_thrust(**{n: v}),
+                     lambda i=i: float(session.manual_u[i]))
+                self.manual[name] = h
+        with gui.add_folder("compare mode"):
+            self.compare = gui.add_checkbox("show a ghost helicopter", False,
+                                            hint="A translucent second rig with another controller, "
+                                                 "same setpoints and parameters")
+            self.preset = gui.add_dropdown("ghost controller (elevation / pitch)", tuple(COMPARE_PRESETS))
+        self.compare.on_update(self._compare_changed)
+        self.preset.on_update(self._compare_changed)
+        self._rebuild_gains()
+
+    def _cfg(self) -> ControllerConfig:
+        return self.session.config or ControllerConfig(elevation="manual", pitch="manual")
+
+    # ------------------------------------------------------------------ edits
+    def _apply(self, **changes) -> None:
+        try:
+            new = dataclasses.replace(self._cfg(), **changes)
+        except (TypeError, ValueError) as exc:
+            raise RefusedChange(str(exc)) from None
+        self.session.set_controller(new)
+        if {"elevation", "pitch", "travel"} & set(changes):
+            self._rebuild_gains()
+        if self.compare.value:
+            self._compare_changed(None)
+
+    def _kind_changed(self, axis: str, dd):
+        other = "pitch" if axis == "elevation" else "elevation"
+
+        def _(event) -> None:
+            if event.client is None:
+                return
+            kind = _key(KIND_LABELS, dd.value)
+            cfg = self._cfg()
+            changes = {axis: kind}
+            # LQR is one law for both axes: choosing it (or leaving it) on one moves the other.
+            if kind == "lqr" or getattr(cfg, other) == "lqr":
+                changes[other] = kind
+            if kind != "lqr" and cfg.travel == "lqr":
+                changes["travel"] = "off"
+            if kind == "lqr" and cfg.travel not in ("off", "lqr"):
+                changes["travel"] = "lqr"
+            # A new kind starts from its default gains; the other groups keep theirs.
+            changed = {a for a, k in changes.items() if k != getattr(cfg, a)}
+            drop = changed | ({"lqr"} if changed & {"elevation", "pitch"} else set())
+            changes["gains"] = {g: v for g, v in cfg.gains.items() if g not in drop}
+            try:
+                self._apply(**changes)
+            except RefusedChange as exc:
+                refuse(self.client, exc)
+            self._sync_dropdowns()
+
+        return _
+
+    def _sync_dropdowns(self) -> None:
+        cfg = self._cfg()
+        for axis, dd in self.kinds.items():
+            if dd.value != KIND_LABELS[getattr(cfg, axis)]:
+                dd.value = KIND_LABELS[getattr(cfg, axis)]
+        if self.travel.value != TRAVEL_LABELS[cfg.travel]:
+            self.travel.value = TRAVEL_LABELS[cfg.travel]
+
+    def _rebuild_gains(self) -> None:
+        for h in self.gain_handles:
+            h.remove()
+        self.gain_handles = []
+        cfg = self._cfg()
+        self.manual_folder.visible = is_manual(cfg)
+        with self.gains_folder:
+            for group, kind in _groups(cfg):
+                title = "LQR weights" if group == "lqr" else f"{group} {KIND_LABELS[kind]}"
+                self.gain_handles.append(self.gui.add_markdown(f"**{title}**"))
+                specs = gain_specs(kind, "elevation" if group == "lqr" else group)
+                current = cfg.gains.get(group, {})
+                for name, spec in specs.items():
+                    value = float(current.get(name, spec.default))
+                    h = self.gui.add_number(f"{name} ({spec.unit})", round(value, 6), min=spec.lo,
+                                            max=spec.hi, step=_step(spec), hint=spec.label)
+                    bind(self.client, h, lambda v, g=group, n=name: self._set_gain(g, n, v),
+                         lambda g=group, n=name, d=spec.default: self._cfg().gains.get(g, {}).get(n, d))
+                    self.gain_handles.append(h)
+
+    def _set_gain(self, group: str, name: str, value: float) -> None:
+        cfg = self._cfg()
+        gains = {g: dict(v) for g, v in cfg.gains.items()}
+        gains.setdefault(group, {})[name] = float(value)
+        self._apply(gains=gains)
+
+    def _compare_changed(self, event) -> None:
+        if event is not None and event.client is None:
+            return
+        try:
+            on = bool(self.compare.value) and not is_manual(self.session.config)
+            if self.compare.value and not on:
+                raise RefusedChange("compare mode needs a controller on the main rig, not manual thrust")
+            self.session.set_compare(on, ghost_config(self._cfg(), self.preset.value) if on else None)
+            self.view.show_ghost(on)
+        except RefusedChange as exc:
+            refuse(self.client, exc)
+            self.compare.value = self.session.compare_on
+
+
+def _step(spec) -> float:
+    """A number-input step of about 1 % of the default (or of the range, for a zero default)."""
+    import math
+
+    base = abs(spec.default) if spec.default else min(spec.hi - spec.lo, 1.0)
+    return 10.0 ** math.floor(math.log10(base / 100.0)) if base > 0 else 0.01

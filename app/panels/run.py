@@ -1,0 +1,76 @@
+"""Run controls (play, pause, single step, reset, speed) and the three setpoints."""
+
+from __future__ import annotations
+
+import math
+
+from ..session import SINGLE_STEP, Session
+from .common import bind, guarded, slider_range
+
+__all__ = ["build_run_panel", "build_setpoint_panel", "STEP_TARGETS_DEG"]
+
+# One click re-creates the paper's manoeuvres: elevation -30 -> 0 (fig. 11), -15 -> 20
+# (figs 8-10), -10 -> 30 (fig. 7b); pitch 0 -> +-5 (figs 7a, 12-16).
+STEP_TARGETS_DEG = {
+    "elevation": ("-30", "-15", "0", "20", "30"),
+    "pitch": ("-5", "0", "5"),
+    "travel": ("-90", "0", "90"),
+}
+
+
+def build_run_panel(gui, session: Session) -> dict:
+    """Play/pause/step/reset buttons, speed slider and a status line; returns the handles."""
+    client = session.client
+    run = gui.add_button_group("run", ("Play", "Pause", f"Step {SINGLE_STEP:g} s", "Reset"),
+                               hint="Single step advances a paused run; reset returns to rest at t = 0")
+
+    @run.on_click
+    def _(event) -> None:
+        choice = event.target.value
+        if choice == "Play":
+            session.set_playing(True)
+        elif choice == "Pause":
+            session.set_playing(False)
+        elif choice.startswith("Step"):
+            session.request_single_step()
+        else:
+            session.request_reset()
+
+    lo, hi = slider_range("speed")
+    speed = gui.add_slider("speed (x real time)", lo, hi, 0.25, session.speed,
+                           marks=((0.25, "¼"), (1.0, "1"), (2.0, "2"), (4.0, "4")))
+    bind(client, speed, session.set_speed, lambda: session.speed)
+    status = gui.add_markdown(_status(session))
+    return {"run": run, "speed": speed, "status": status}
+
+
+def status_text(session: Session) -> str:
+    return _status(session)
+
+
+def _status(session: Session) -> str:
+    state = "running" if session.playing else "paused"
+    return f"t = {session.t:6.1f} s · {state} at {session.speed:g}× · {session.model} model"
+
+
+def build_setpoint_panel(gui, session: Session) -> dict:
+    """Setpoint sliders (deg) with one-click steps; returns the slider handles by axis."""
+    client = session.client
+    sliders = {}
+    for i, axis in enumerate(("elevation", "pitch", "travel")):
+        index = ("travel", "elevation", "pitch").index(axis)
+        lo, hi = slider_range(axis)
+        initial = round(math.degrees(session.ref[index]) * 2) / 2  # the slider's 0.5 deg grid
+        slider = gui.add_slider(f"{axis} setpoint (deg)", lo, hi, 0.5, min(max(initial, lo), hi))
+        bind(client, slider, lambda v, a=axis: session.set_setpoint(a, v),
+             lambda a=index: math.degrees(session.ref[a]))
+        steps = gui.add_button_group(f"step {axis} to (deg)", STEP_TARGETS_DEG[axis])
+
+        def _step(event, axis=axis, slider=slider) -> None:
+            target = float(event.target.value)
+            guarded(client, lambda: session.set_setpoint(axis, target))(event)
+            slider.value = target  # fires on_update with client None: ignored by bind
+
+        steps.on_click(_step)
+        sliders[axis] = slider
+    return sliders

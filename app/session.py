@@ -1,0 +1,384 @@
+"""One browser tab's simulation: its inputs, its helicopter(s) and its recorded run.
+
+Two kinds of code touch a :class:`Session`, on different threads:
+
+* GUI callbacks (viser's thread pool) call the ``set_*`` / ``request_*`` methods. Each
+  validates the *whole* change first and raises :class:`RefusedChange` (a ``ValueError``)
+  naming the value and the allowed range; only a valid change is written, under
+  ``Session.lock``. Callbacks never step physics.
+* The real-time loop (``app.loop``, one thread) takes the queued commands and a snapshot
+  of the inputs (``take_inputs``) once per tick. It alone changes the helicopters' state,
+  the step counter and the history (the attributes documented as loop-owned).
+
+Edits are serialised by ``_edit_lock`` (held while a controller is built, which may take
+milliseconds) and written under ``lock`` (held for microseconds), so a slow edit in one
+tab never stalls the loop that serves every tab.
+
+Units: the core works in rad, N and s; degrees appear only in the ``*_deg`` arguments
+of the GUI-facing methods and in the exported CSV.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from dataclasses import dataclass
+
+import numpy as np
+
+from uotcs_core import Params
+from uotcs_core.equilibrium import counterweight_length, resting_elevation
+from uotcs_core.controllers import DEFAULT_FMAX
+from uotcs_core.simulation import Saturation
+
+from .loop import AXES, HISTORY_SECONDS, RECORD_PERIOD, STOPS, History, Rig, Snapshot, StepEvent
+
+__all__ = ["Session", "Inputs", "RefusedChange", "LIMITS", "AXES", "build_driver", "default_config"]
+
+
+
+class RefusedChange(ValueError):
+    """A requested change is out of range; nothing of it was applied."""
+
+
+class _Driver:
+    """What the loop samples each controller period: a core controller, or, with
+    ``controller=None``, the manual thrust sliders."""
+
+    def __init__(self, controller=None):
+        self.controller = controller
+
+    def reset(self) -> None:
+        if self.controller is not None:
+            self.controller.reset()
+
+    def update(self, t: float, x: np.ndarray, ref: np.ndarray, manual: np.ndarray) -> np.ndarray:
+        if self.controller is None:
+            return manual.copy()
+        return self.controller.update(t, x, ref)
+
+
+def is_manual(cfg) -> bool:
+    return cfg is None or (cfg.elevation == "manual" and cfg.pitch == "manual")
+
+
+def build_driver(params: Params, cfg, saturation: Saturation | None = None,
+                 initial_thrust: float = 0.0) -> _Driver:
+    """Build (and reset) the controller of ``cfg`` for ``params``.
+
+    ``cfg`` is a core ``ControllerConfig``, or ``None`` (or manual on both axes) for the
+    two thrust sliders. The controller knows ``saturation`` for its anti-windup.
+    ``initial_thrust`` (N per motor) presets the integrators to hold the current thrust,
+    so that a controller rebuilt mid-run (new gain, new Lw) takes over without a bump.
+    Building validates: a bad kind or gain raises RefusedChange naming it.
+    """
+    if is_manual(cfg):
+        return _Driver(None)
+    from uotcs_core.controllers import build_controller
+
+    try:
+        ctrl = build_controller(params, cfg, saturation=saturation,
+                                initial_thrust=max(0.0, float(initial_thrust)))
+    except (TypeError, ValueError) as exc:
+        raise RefusedChange(f"controller not changed: {exc}") from None
+    ctrl.reset()
+    return _Driver(ctrl)
+
+
+def default_config():
+    """FLC on elevation and pitch with the paper's gains, travel free."""
+    from uotcs_core.controllers import ControllerConfig
+
+    return ControllerConfig(elevation="flc", pitch="flc", travel="off")
+
+
+@dataclass(frozen=True)
+class Range:
+    """Allowed closed interval of one input, with its unit for the error message."""
+
+    lo: float
+    hi: float
+    unit: str
+
+    def check(self, label: str, value) -> float:
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            raise RefusedChange(f"{label} must be a number in {self.unit}, got {value!r}") from None
+        if not math.isfinite(v) or not (self.lo <= v <= self.hi):
+            raise RefusedChange(f"{label} = {value!r} {self.unit} is out of range; "
+                                f"allowed {self.lo:g} to {self.hi:g} {self.unit}")
+        return v
+
+
+# The rig's mechanical range (stops in the core) bounds the setpoints; the rest are
+# teaching ranges wide enough to show the effect and narrow enough to stay sane.
+LIMITS: dict[str, Range] = {
+    "travel": Range(-180.0, 180.0, "deg"),
+    "elevation": Range(-45.0, 45.0, "deg"),
+    "pitch": Range(-45.0, 45.0, "deg"),
+    "speed": Range(0.25, 4.0, "x real time"),
+    "f_max": Range(0.05, 2.0, "N"),
+    "thrust": Range(0.0, 2.0, "N"),
+    "friction": Range(0.0, 0.5, "N m s/rad"),
+    "noise": Range(0.0, 5.0, "deg"),
+    "push": Range(-120.0, 120.0, "deg/s"),
+    "Lw": Range(0.05, 0.6, "m"),
+}
+
+_DEFAULT = object()  # "use default_config()" (None already means manual thrust)
+SINGLE_STEP = 0.1  # s of simulated time per "single step" press
+
+
+@dataclass(frozen=True)
+class Inputs:
+    """A consistent snapshot of a session's inputs, taken by the loop once per tick."""
+
+    ref: np.ndarray  # setpoints (travel, elevation, pitch), rad
+    playing: bool
+    speed: float
+    saturation: Saturation
+    friction: np.ndarray  # N m s/rad per joint
+    noise_rad: float
+    manual_u: np.ndarray  # (Ff, Fb) N
+    p_row: np.ndarray  # Params.as_array()
+    commands: list
+
+
+class Session:
+    """State and inputs of one tab; see the module docstring for the threading rules.
+
+    Parameters
+    ----------
+    dt : float
+        Simulator step in s (the loop's fixed RK4 step).
+    params : Params, optional
+        First-model parameters to start from (default: the calibrated ``Params()``).
+    client : optional
+        The viser ``ClientHandle`` (``None`` in tests and benchmarks).
+    config : ControllerConfig or None, optional
+        Controller of the main helicopter (``None``: manual thrust; default: FLC).
+    seed : int, optional
+        Seed of the sensor-noise generator (for reproducible tests).
+    """
+
+    def __init__(self, dt: float, *, params: Params | None = None, client=None,
+                 config=_DEFAULT, seed: int | None = None):
+        self.lock = threading.Lock()
+        self._edit_lock = threading.Lock()
+        self.client = client
+        self.view = None  # set by app.main: pushes scene and plots (None = headless)
+        self.dt = float(dt)
+        self.base_params = params if params is not None else Params()  # first-model values
+        self.model = "first"
+        self.params = self.base_params
+        self._p_row = self.params.as_array()
+        self.config = default_config() if config is _DEFAULT else config
+        self.compare_on = False
+        self.compare_config = None
+        self.saturation = Saturation(enabled=True, f_max=DEFAULT_FMAX)
+        self.friction = np.zeros(3)
+        self.noise_rad = 0.0
+        self.manual_u = np.zeros(2)
+        self.speed = 1.0
+        self.playing = True
+        self._commands: list[tuple] = []
+        self.version = 0  # bumped on every accepted change
+        self.rng = np.random.default_rng(seed)
+
+        # Loop-owned: changed only by the loop thread once the session is registered.
+        self.k = 0  # simulator steps since reset
+        self.owed = 0.0  # controller periods owed to real time (fractional)
+        self.history = History(capacity=int(HISTORY_SECONDS / RECORD_PERIOD))
+        self.steps: dict[str, StepEvent] = {}
+        self.main = Rig("main", self.rest_state(), build_driver(self.params, self.config, self.saturation))
+        self.ghost: Rig | None = None
+        self.ref = np.zeros(3)
+        self.ref[1] = self.main.x[1]  # start at rest with the setpoint where the rig lies
+        self.applied_ref = self.ref.copy()
+        self.n_ctrl, self.n_rec = self.periods(self.config)
+
+    # ------------------------------------------------------------------ derived values
+    @property
+    def t(self) -> float:
+        """Simulated time since reset, s."""
+        return self.k * self.dt
+
+    def rest_state(self) -> np.ndarray:
+        """Where the rig lies with its motors off: balanced by Lw, or on its stop."""
+        lo, hi = STOPS.arrays()
+        x0 = np.zeros(6)
+        x0[1] = min(max(resting_elevation(self.params), lo[1]), hi[1])
+        return x0
+
+    def rigs(self) -> list[Rig]:
+        return [self.main] if self.ghost is None else [self.main, self.ghost]
+
+    def periods(self, config) -> tuple[int, int]:
+        """Controller period and history period in simulator steps.
+
+        Both are whole numbers of steps and the history period a whole number of
+        controller periods, so every session with the same controller period stays
+        phase-aligned and the loop steps all of them in one batch call. The ghost is
+        sampled with the main controller's period.
+        """
+        period = 0.01 if config is None else float(config.period)
+        n_ctrl = max(1, round(period / self.dt))
+        return n_ctrl, n_ctrl * max(1, round(RECORD_PERIOD / (n_ctrl * self.dt)))
+
+    def _write(self, **attrs) -> None:
+        """Apply already-validated attributes and queued commands in one short critical section."""
+        commands = attrs.pop("commands", ())
+        with self.lock:
+            for name, value in attrs.items():
+                setattr(self, name, value)
+            self._commands.extend(commands)
+            self.version += 1
+
+    def take_inputs(self) -> Inputs:
+        """Pop the queued commands and snapshot the inputs (the loop, once per tick)."""
+        with self.lock:
+            commands, self._commands = self._commands, []
+            return Inputs(self.ref.copy(), self.playing, self.speed, self.saturation,
+                          self.friction.copy(), self.noise_rad, self.manual_u.copy(),
+                          self._p_row, commands)
+
+    # ------------------------------------------------------------------ GUI-facing API
+    def set_setpoint(self, axis: str, value_deg: float) -> None:
+        """Setpoint of ``axis`` ('travel', 'elevation' or 'pitch'), deg."""
+        if axis not in AXES:
+            raise RefusedChange(f"unknown axis {axis!r}; use one of {AXES}")
+        v = LIMITS[axis].check(f"{axis} setpoint", value_deg)
+        with self.lock:
+            self.ref = self.ref.copy()
+            self.ref[AXES.index(axis)] = math.radians(v)
+            self.version += 1
+
+    def set_playing(self, playing: bool) -> None:
+        self._write(playing=bool(playing))
+
+    def set_speed(self, speed: float) -> None:
+        """Simulated seconds per wall-clock second, 0.25 to 4."""
+        self._write(speed=LIMITS["speed"].check("speed", speed))
+
+    def set_saturation(self, *, enabled: bool | None = None, f_max: float | None = None) -> None:
+        """Per-motor thrust limits [0, f_max] N, on or off (the controllers' anti-windup
+        is rebuilt to know them)."""
+        with self._edit_lock:
+            old = self.saturation
+            fm = old.f_max if f_max is None else LIMITS["f_max"].check("Fmax", f_max)
+            en = old.enabled if enabled is None else bool(enabled)
+            self._install(saturation=Saturation(enabled=en, f_max=fm))
+
+    def set_friction(self, **values: float) -> None:
+        """Viscous joint friction, e.g. ``set_friction(elevation=0.02)``, N m s/rad."""
+        with self._edit_lock:
+            new = self.friction.copy()
+            for axis, value in values.items():
+                if axis not in AXES:
+                    raise RefusedChange(f"unknown joint {axis!r}; use one of {AXES}")
+                new[AXES.index(axis)] = LIMITS["friction"].check(f"{axis} friction", value)
+            self._write(friction=new)
+
+    def set_noise(self, std_deg: float) -> None:
+        """Standard deviation of the noise on the measured angles, deg."""
+        self._write(noise_rad=math.radians(LIMITS["noise"].check("sensor noise", std_deg)))
+
+    def set_manual_thrust(self, Ff: float | None = None, Fb: float | None = None) -> None:
+        """Thrust of the front and back motor used in manual mode, N."""
+        with self._edit_lock:
+            u = self.manual_u.copy()
+            if Ff is not None:
+                u[0] = LIMITS["thrust"].check("Ff", Ff)
+            if Fb is not None:
+                u[1] = LIMITS["thrust"].check("Fb", Fb)
+            self._write(manual_u=u)
+
+    def set_params(self, **changes: float) -> None:
+        """Change first-model parameters (e.g. ``Lw``); the controllers are rebuilt for them."""
+        with self._edit_lock:
+            if "Lw" in changes:
+                LIMITS["Lw"].check("counterweight Lw", changes["Lw"])
+            try:
+                base = self.base_params.replace(**changes)
+            except (TypeError, ValueError) as exc:
+                raise RefusedChange(str(exc)) from None
+            self._install(base=base)
+
+    def set_model(self, model: str) -> None:
+        """'first' (full model) or 'second' (massless main beam and pendulum link)."""
+        if model not in ("first", "second"):
+            raise RefusedChange(f"model {model!r} is not allowed; use 'first' or 'second'")
+        with self._edit_lock:
+            self._install(model=model)
+
+    def balance_at_setpoint(self) -> float:
+        """Set Lw by eq. (8) so that the rig balances at the elevation setpoint with no
+        thrust; returns the new Lw in m."""
+        elevation = float(self.ref[1])
+        try:
+            lw = float(counterweight_length(self.params, elevation))
+        except ValueError as exc:
+            raise RefusedChange(f"cannot balance at {math.degrees(elevation):.1f} deg: {exc}") from None
+        self.set_params(Lw=lw)
+        return lw
+
+    def set_controller(self, config) -> None:
+        """Controller of the main helicopter; built (and so checked) before it is used."""
+        with self._edit_lock:
+            self._install(config=config)
+
+    def set_compare(self, enabled: bool, config=None) -> None:
+        """Run (or stop) a ghost helicopter with controller ``config`` beside the main one."""
+        with self._edit_lock:
+            self._install(compare_on=bool(enabled), compare_config=config)
+
+    def _install(self, *, base=None, model=None, config=_DEFAULT, compare_on=None,
+                 compare_config=_DEFAULT, saturation=None, reset=False) -> None:
+        # Everything that depends on params, saturation or a controller choice goes through
+        # here: build all controllers first, so that a failure leaves the session as it was.
+        base = self.base_params if base is None else base
+        model = self.model if model is None else model
+        config = self.config if config is _DEFAULT else config
+        compare_on = self.compare_on if compare_on is None else compare_on
+        compare_config = self.compare_config if compare_config is _DEFAULT else compare_config
+        saturation = self.saturation if saturation is None else saturation
+        params = base.second_model() if model == "second" else base
+        # Bumpless: a rebuilt controller starts holding what its rig gets now (a fresh
+        # read of loop-owned arrays; one tick stale at worst). A reset starts from rest.
+        hold = (lambda rig: 0.0) if reset else (lambda rig: float(np.mean(rig.u)) if rig else 0.0)
+        main = build_driver(params, config, saturation, hold(self.main))
+        ghost = build_driver(params, compare_config, saturation, hold(self.ghost)) if compare_on else None
+        if reset:
+            commands = [("reset", main, ghost, self.periods(config))]
+        else:
+            commands = [("controller", main, self.periods(config))]
+            if compare_on != self.compare_on:
+                commands.append(("compare", ghost))
+            elif ghost is not None:
+                commands.append(("ghost_controller", ghost))
+        self._write(base_params=base, model=model, params=params, _p_row=params.as_array(),
+                    config=config, compare_on=compare_on, compare_config=compare_config,
+                    saturation=saturation, commands=commands)
+
+    def request_reset(self) -> None:
+        """Back to rest at t = 0 with an empty history and fresh controllers (setpoints,
+        parameters and settings are kept)."""
+        with self._edit_lock:
+            self._install(reset=True)
+
+    def request_snapshot(self) -> "Snapshot":
+        """Ask the loop for a consistent copy of the history; wait on the returned object."""
+        snap = Snapshot()
+        self._write(commands=[("snapshot", snap)])
+        return snap
+
+    def request_single_step(self) -> None:
+        """Advance ``SINGLE_STEP`` s of simulated time (meant for a paused session)."""
+        self._write(commands=[("step", SINGLE_STEP)])
+
+    def push(self, elevation_rate_deg_s: float = 30.0, pitch_rate_deg_s: float = 0.0) -> None:
+        """An impulsive disturbance: a sudden change of the elevation and pitch rates."""
+        de = LIMITS["push"].check("elevation push", elevation_rate_deg_s)
+        dp = LIMITS["push"].check("pitch push", pitch_rate_deg_s)
+        self._write(commands=[("push", math.radians(de), math.radians(dp))])

@@ -1,0 +1,60 @@
+"""Helpers for driving the lab's page in Chromium (viser's DOM: Mantine widgets)."""
+
+from __future__ import annotations
+
+import io
+import time
+
+import numpy as np
+
+
+def open_tab(browser, lab, *, reuse_first: bool = True, timeout: float = 45.0):
+    """Open the lab in a page; return (page, session) once the server has its session."""
+    before = set(lab.sessions)
+    page = browser.pages[0] if reuse_first and browser.pages and browser.pages[0].url == "about:blank" \
+        else browser.new_page()
+    page.goto(f"http://127.0.0.1:{lab.port}/")
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        new = [cid for cid, s in lab.sessions.items() if cid not in before and s is not None]
+        if new and lab.sessions[new[0]].view is not None:
+            page.get_by_text("elevation setpoint (deg)").first.wait_for(timeout=20_000)
+            close_toasts(page)
+            return page, lab.sessions[new[0]]
+        page.wait_for_timeout(200)
+    raise AssertionError(f"no session for the new tab within {timeout} s (clients: {lab.server.get_clients()})")
+
+
+def close_toasts(page) -> None:
+    """Close viser's notifications (e.g. 'Software WebGL rendering detected')."""
+    for button in page.locator(".mantine-Notification-closeButton").all():
+        try:
+            button.click(timeout=1000)
+        except Exception:
+            pass
+
+
+def slider_thumb(page, label: str):
+    """The Mantine slider thumb that belongs to ``label`` (aria-label is empty)."""
+    target = page.locator("label", has_text=label).first.get_attribute("for")
+    return page.locator(f'[id="{target}"] [role=slider]')
+
+
+def view_picture(page) -> np.ndarray:
+    """The 3D view (left of the control panel) as an RGB array."""
+    import imageio.v3 as iio
+
+    png = page.screenshot(clip={"x": 200, "y": 120, "width": 420, "height": 520})
+    return iio.imread(io.BytesIO(png))[..., :3].astype(float)
+
+
+def wait_until(predicate, timeout: float, page=None, what: str = "condition"):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        if page is not None:
+            page.wait_for_timeout(100)
+        else:
+            time.sleep(0.1)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")

@@ -1,0 +1,98 @@
+"""Shared fixtures for the lab's tests: a raw websocket "tab" that speaks viser's protocol.
+
+A :class:`RawTab` is what a browser tab is to the server, minus the rendering: it opens
+the websocket with viser's subprotocol, sends the first camera message (viser counts a
+tab as a client only after it) and decodes every frame the server sends. Server-side
+tests use it to drive the real lab quickly, without Chromium.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import msgspec
+import pytest
+import zstandard
+
+
+def _encode(message: dict) -> bytes:
+    return msgspec.msgpack.encode(message)
+
+
+def camera_message() -> dict:
+    return {"type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [1.0, -1.5, 0.5],
+            "fov": 0.9, "near": 0.01, "far": 100.0, "image_height": 720, "image_width": 1280,
+            "look_at": [0.0, 0.0, 0.0], "up_direction": [0.0, 0.0, 1.0]}
+
+
+class RawTab:
+    """A minimal viser client on ``ws://127.0.0.1:port`` (sync API, reader thread)."""
+
+    def __init__(self, port: int):
+        import viser
+        from websockets.sync.client import connect
+
+        self.ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"],
+                          max_size=None, compression=None, open_timeout=10)
+        self.messages: list[dict] = []
+        self._lock = threading.Lock()
+        self._dctx = zstandard.ZstdDecompressor()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+        self.send(camera_message())
+
+    def _read(self) -> None:
+        try:
+            for raw in self.ws:
+                n_inner = int.from_bytes(raw[0:8], "little")
+                n_comp = int.from_bytes(raw[8:16], "little")
+                inner = self._dctx.decompress(raw[16:16 + n_comp], max_output_size=n_inner)
+                with self._lock:
+                    self.messages.extend(msgspec.msgpack.decode(inner)["messages"])
+        except Exception:  # closed: the test decides whether that matters
+            pass
+
+    def send(self, message: dict) -> None:
+        self.ws.send(_encode(message))
+
+    def wait_for(self, predicate, timeout: float = 10.0):
+        """The first received message satisfying ``predicate``; fails after ``timeout``."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with self._lock:
+                for m in self.messages:
+                    if predicate(m):
+                        return m
+            time.sleep(0.02)
+        raise AssertionError(f"no matching message within {timeout} s")
+
+    def widget_uuid(self, label: str, timeout: float = 10.0) -> str:
+        m = self.wait_for(lambda m: m.get("props", {}).get("label") == label, timeout)
+        return m["uuid"]
+
+    def set_widget(self, uuid: str, value) -> None:
+        """What a browser sends when the student moves a widget."""
+        self.send({"type": "GuiUpdateMessage", "uuid": uuid, "updates": {"value": value}})
+
+    def click(self, uuid: str, value=True) -> None:
+        """A button click (a button group passes the clicked option as ``value``)."""
+        self.set_widget(uuid, value)
+
+    def close(self) -> None:
+        self.ws.close()
+
+
+@pytest.fixture
+def raw_tab():
+    """Factory: ``raw_tab(port)`` opens a tab; all are closed after the test."""
+    tabs = []
+
+    def make(port: int) -> RawTab:
+        tab = RawTab(port)
+        tabs.append(tab)
+        return tab
+
+    yield make
+    for tab in tabs:
+        tab.close()

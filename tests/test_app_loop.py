@@ -1,0 +1,182 @@
+"""The real-time loop: simulated time follows wall time (times the speed), controllers are
+sampled at their period, lag is dropped rather than chased, commands act at the next tick."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from app.loop import LabLoop
+from app.session import SINGLE_STEP, Session
+from uotcs_core.simulation import DEFAULT_DT
+
+from test_app_session import run
+
+
+class Recorder:
+    """A controller stand-in that records when and what it was asked."""
+
+    def __init__(self, u=(0.0, 0.0)):
+        self.calls: list[tuple[float, np.ndarray]] = []
+        self.u = np.array(u, dtype=float)
+
+    def reset(self):
+        self.calls.clear()
+
+    def update(self, t, x, ref, manual):
+        self.calls.append((t, x.copy()))
+        return self.u.copy()
+
+
+def session_with(loop: LabLoop, controller=None) -> Session:
+    s = Session(loop.dt, config=None, seed=3)
+    if controller is not None:
+        s.main.controller = controller
+    loop.add(s)
+    return s
+
+
+def test_simulated_time_follows_wall_time():
+    loop = LabLoop()
+    s = session_with(loop)
+    run(loop, 2.0)
+    assert s.t == pytest.approx(2.0, abs=s.n_ctrl * loop.dt + 1e-9)
+
+
+@pytest.mark.parametrize("speed", [0.25, 2.0, 4.0])
+def test_speed_scales_the_number_of_fixed_steps(speed):
+    loop = LabLoop()
+    s = session_with(loop)
+    s.set_speed(speed)
+    run(loop, 2.0)
+    assert s.t == pytest.approx(2.0 * speed, abs=s.n_ctrl * loop.dt + 1e-9)
+    assert loop.dt == DEFAULT_DT  # the step never changes, only how many
+
+
+def test_pause_holds_and_single_step_advances_a_fixed_amount():
+    loop = LabLoop()
+    s = session_with(loop)
+    t = run(loop, 0.5)
+    s.set_playing(False)
+    t = run(loop, 0.2, t0=t)
+    held = s.t
+    t = run(loop, 0.5, t0=t)
+    assert s.t == held
+    s.request_single_step()
+    run(loop, 0.1, t0=t)
+    assert s.t == pytest.approx(held + SINGLE_STEP)
+
+
+def test_a_stall_is_dropped_not_chased():
+    loop = LabLoop(max_lag=0.1)
+    s = session_with(loop)
+    t = run(loop, 1.0)
+    loop.tick(t + 5.0)  # the machine froze for 5 s
+    assert s.t == pytest.approx(1.1, abs=0.011)
+    assert loop.stats["dropped_s"] == pytest.approx(4.9, abs=1e-6)
+
+
+def test_controller_is_sampled_at_its_period_and_held():
+    loop = LabLoop()
+    rec = Recorder(u=(0.2, 0.25))
+    s = session_with(loop, rec)
+    run(loop, 1.0)
+    times = np.array([c[0] for c in rec.calls])
+    assert np.allclose(np.diff(times), s.n_ctrl * loop.dt)
+    assert np.allclose(s.main.u, (0.2, 0.25))  # held between samples, after saturation
+
+
+def test_saturation_clips_what_reaches_the_plant():
+    loop = LabLoop()
+    s = session_with(loop)
+    s.manual_u = np.array([-0.3, 2.0])  # beyond the sliders' range on purpose
+    s.set_saturation(f_max=0.6)
+    run(loop, 0.1)
+    assert np.allclose(s.main.u, (0.0, 0.6)) and np.allclose(s.main.u_cmd, (-0.3, 2.0))
+    s.set_saturation(enabled=False)
+    run(loop, 0.1, t0=1.0)
+    assert np.allclose(s.main.u, (-0.3, 2.0))
+
+
+def test_noise_reaches_the_controller_not_the_plant():
+    loop = LabLoop()
+    rec = Recorder()
+    s = session_with(loop, rec)
+    s.set_noise(1.0)
+    run(loop, 1.0)
+    seen = np.array([c[1][1] for c in rec.calls])
+    true = s.history.last()[:, 2]  # elevation, recorded on the same grid every 2nd sample
+    assert 0.5 < math.degrees(np.std(seen - np.median(true))) < 1.5
+    assert np.ptp(true) < 1e-9  # the rig itself did not move
+
+
+def test_push_kicks_the_rates_once():
+    loop = LabLoop()
+    s = session_with(loop)
+    s.set_setpoint("elevation", 0.0)
+    run(loop, 0.2)
+    s.push(30.0, 60.0)
+    loop.tick(0.2 + 1 / 60)
+    assert abs(s.main.x[2]) > 0.0 or abs(s.main.x[5]) > 0.5  # pitch moving
+    assert s.main.x[4] != 0.0
+
+
+def test_setpoint_change_becomes_a_step_event_in_simulated_time():
+    loop = LabLoop()
+    s = session_with(loop)
+    t = run(loop, 0.5)
+    s.set_setpoint("elevation", 20.0)
+    run(loop, 0.1, t0=t)
+    ev = s.steps["elevation"]
+    assert ev.ref_deg == pytest.approx(20.0) and 0.45 <= ev.t <= 0.55
+    assert ev.y_initial_deg == pytest.approx(math.degrees(s.rest_state()[1]), abs=1e-6)
+
+
+def test_reset_returns_to_rest_and_clears_the_run():
+    loop = LabLoop()
+    s = session_with(loop)
+    s.set_manual_thrust(0.3, 0.3)
+    t = run(loop, 1.0)
+    s.request_reset()
+    s.set_manual_thrust(0.0, 0.0)
+    run(loop, 1 / 60, t0=t)
+    assert s.t <= 0.02 and len(s.history) <= 1
+    assert np.allclose(s.main.x, s.rest_state(), atol=1e-6)
+
+
+def test_one_batch_call_steps_every_session():
+    loop = LabLoop()
+    sessions = [session_with(loop) for _ in range(12)]
+    for i, s in enumerate(sessions):
+        s.set_manual_thrust(0.1 + 0.01 * i, 0.1)
+    run(loop, 0.5)
+    calls_per_tick = loop.stats["batch_calls"] / loop.ticks
+    assert calls_per_tick <= 2.0  # 1.67 controller periods per tick at 60 Hz, all aligned
+    assert len({round(float(s.main.x[1]), 9) for s in sessions}) == 12
+
+
+def test_the_thread_keeps_real_time():
+    loop = LabLoop()
+    s = session_with(loop)
+    loop.start()
+    try:
+        t0 = time.perf_counter()
+        time.sleep(1.0)
+        elapsed, sim = time.perf_counter() - t0, s.t
+    finally:
+        loop.stop()
+    assert sim == pytest.approx(elapsed, abs=0.15)
+
+
+def test_a_failing_controller_pauses_only_its_session():
+    class Broken(Recorder):
+        def update(self, *a):
+            raise RuntimeError("bug")
+
+    loop = LabLoop()
+    bad, good = session_with(loop, Broken()), session_with(loop)
+    run(loop, 0.5)
+    assert not bad.playing and good.playing and good.t == pytest.approx(0.5, abs=0.011)
