@@ -45,6 +45,13 @@ def main() -> None:
     t = _median_time(lambda: dynamics.accelerations(params, Q, QD, U))
     print(f"accelerations(), batch of {n:,}:           {n / t / 1e6:8.2f} million helicopter-accelerations/s")
 
+    from uotcs_core import _kernels
+
+    P = np.ascontiguousarray(np.broadcast_to(params.as_array(), (n, len(params.as_array()))))
+    FR, out = np.zeros((n, 3)), np.empty((n, 3))
+    t = _median_time(lambda: _kernels.accel_rows_serial(P, Q, QD, U, FR, out))
+    print(f"  of which the compiled kernel on one core: {n / t / 1e6:8.2f} million/s (parallel above: both cores)")
+
     X = np.column_stack([Q, QD])
     steps = 20
     t = _median_time(lambda: step_batch(params, X, U, n_steps=steps))

@@ -19,3 +19,13 @@ def test_write_report_keeps_other_sections(tmp_path):
     assert "keep me" in text and "Table 2 and eq. (8)" in text
     write_report(path, sections=["table2"])  # idempotent
     assert path.read_text() == text
+
+
+def test_checked_in_figures_section_is_current(tmp_path):
+    from uotcs_core.report import figures_section
+
+    text = DOC.read_text(encoding="utf-8")
+    fresh = figures_section(img_dir=tmp_path)
+    assert "<!-- section:figures -->\n" + fresh + "<!-- /section:figures -->" in text, \
+        "docs/reproduction.md is stale: run `uotcs report`"
+    assert (tmp_path / "fig11.png").stat().st_size > 10_000

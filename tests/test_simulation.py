@@ -119,7 +119,8 @@ def test_step_batch_equals_simulate():
     x0 = np.array(X0)
     traj = simulate(P, x0, 0.2, inputs=(0.05, 0.07))
     X = step_batch(P, np.stack([x0, x0]), [[0.05, 0.07], [0.0, 0.0]], n_steps=100)
-    np.testing.assert_array_equal(X[0], traj.x[-1])
+    # same RK4 step, compiled into two kernels (fast-math may round differently)
+    np.testing.assert_allclose(X[0], traj.x[-1], rtol=1e-12, atol=1e-14)
     assert not np.allclose(X[1], traj.x[-1])
 
 

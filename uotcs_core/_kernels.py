@@ -18,10 +18,12 @@ import numpy as np
 
 from . import _generated_dynamics as gen
 
-_jit = numba.njit(cache=True, error_model="numpy")
+# Fast-math without the no-NaN/no-inf assumptions: divergence checks must still see them.
+_FASTMATH = {"reassoc", "contract", "arcp", "nsz", "afn"}
+_jit = numba.njit(cache=True, error_model="numpy", fastmath=_FASTMATH)
 # Batches of independent helicopters split across cores (prange); order-independent, so
 # results are identical to the serial loop.
-_pjit = numba.njit(cache=True, error_model="numpy", parallel=True)
+_pjit = numba.njit(cache=True, error_model="numpy", fastmath=_FASTMATH, parallel=True)
 
 _all_terms = _jit(gen.all_terms)
 _potential = _jit(gen.potential_energy)
