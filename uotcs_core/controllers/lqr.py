@@ -9,7 +9,8 @@ context, Q, R)`` in spirit: the controller is made *from* the plant at an operat
     u = u_trim − K [x − x_r ; z],   ż = (ε − ε_r, θ − θ_r[, λ − λ_r])
 
 The gain is recomputed (and cached) when the elevation setpoint changes: a scheduled LQR.
-Integration pauses while a motor is saturated (conditional anti-windup).
+Integration pauses while a motor is saturated and while an error exceeds 5° (conditional
+anti-windup with integral separation).
 """
 
 from __future__ import annotations
@@ -27,12 +28,16 @@ from .base import GainSpec, check_gains
 
 __all__ = ["LQRController", "LQR_SPECS", "lqr_gain"]
 
+INTEGRAL_BAND = np.radians(5.0)  # integrate an error only when it is this small [rad]
+
 LQR_SPECS = {
-    "q_angle": GainSpec(40.0, 1e-3, 1e5, "1/rad²", "weight on elevation and pitch error"),
+    # Defaults from a small grid search on the fig 13 manoeuvre (−30° → 0° with pitch 0 → 5°,
+    # saturation on): elevation 9 % / 8.2 s, pitch 0 % / 9.3 s.
+    "q_angle": GainSpec(10.0, 1e-3, 1e5, "1/rad²", "weight on elevation and pitch error"),
     "q_travel": GainSpec(5.0, 0.0, 1e5, "1/rad²", "weight on travel error"),
-    "q_rate": GainSpec(1.0, 0.0, 1e5, "s²/rad²", "weight on the angular rates"),
+    "q_rate": GainSpec(20.0, 0.0, 1e5, "s²/rad²", "weight on the angular rates"),
     "q_int": GainSpec(5.0, 0.0, 1e5, "1/(rad² s²)", "weight on the error integrals"),
-    "r": GainSpec(100.0, 1e-3, 1e6, "1/N²", "weight on each motor's thrust deviation"),
+    "r": GainSpec(30.0, 1e-3, 1e6, "1/N²", "weight on each motor's thrust deviation"),
 }
 
 
@@ -89,6 +94,10 @@ class LQRController:
         state = dx if self.travel else dx[[1, 2, 4, 5]]
         u = np.array([F0, F0]) - K @ np.concatenate([state, self.z])
         errors = [dx[1], dx[2]] + ([dx[0]] if self.travel else [])
-        if np.array_equal(self.saturation.apply(u), u):  # integrate only when unsaturated
-            self.z += self.period * np.array(errors)
+        # Conditional integration: not while a motor is saturated, and not far from the
+        # setpoint (integral separation): over a 30° transient the integral would otherwise
+        # wind up and overshoot — the linear design only holds near its operating point.
+        near = np.abs(errors) < INTEGRAL_BAND
+        if np.array_equal(self.saturation.apply(u), u):
+            self.z += self.period * np.where(near, errors, 0.0)
         return u
