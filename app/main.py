@@ -182,8 +182,8 @@ class Lab:
         self.server.gui.configure_theme(show_share_button=False, control_width="large")
         _refuse_share_requests(self.server)
         self.server.scene.set_up_direction("+z")
-        self.server.initial_camera.position = (0.9, -1.5, 0.55)
-        self.server.initial_camera.look_at = (0.15, 0.0, -0.1)
+        self.server.initial_camera.position = (0.72, -1.02, 0.36)
+        self.server.initial_camera.look_at = (0.12, 0.0, -0.06)
         self.server.initial_camera.up = (0.0, 0.0, 1.0)
         self.loop = LabLoop()
         self.sessions: dict[int, object] = {}

@@ -16,6 +16,8 @@ from .view import SessionView, build_display_panel
 
 __all__ = ["build_session_ui", "SessionView"]
 
+PLOT_PANEL_WIDTH = 390  # px
+
 
 def build_session_ui(client, session: Session) -> SessionView:
     """Scene, controls and charts for ``session`` in ``client``'s tab."""
@@ -35,7 +37,13 @@ def build_session_ui(client, session: Session) -> SessionView:
     with tabs.add_tab("View"):
         handles["display"] = build_display_panel(gui, view)
         handles["export"] = build_export_panel(gui, session)
-    with gui.add_folder("Live plots (last 30 s)"):
+    # The charts get their own panel on the left, so that they stay in sight while the
+    # controls on the right scroll; the 3D view sits between them.
+    plots = gui.add_panel()
+    with plots.add_tab("Live plots (last 30 s)"):
         view.plots = LivePlots(gui, session)
+    plots.dock_left()
+    plots.set_width(PLOT_PANEL_WIDTH)
+    gui.main_panel.dock_right()
     view.handles = handles
     return view

@@ -1,0 +1,80 @@
+"""Take the lab screenshots in docs/img/ (run by hand: python tests/browser/make_screenshots.py).
+
+Drives the real page like a student would: the fig. 11 manoeuvre (rest at -30 deg, step
+to 0 deg) with FLC, then compare mode against PID, the DH frames and the controller tab.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parents[1]
+sys.path[:0] = [str(ROOT), str(HERE)]
+
+from conftest import CHROMIUM, FLAGS  # noqa: E402
+from lab_page import close_toasts, open_tab, wait_until  # noqa: E402
+
+OUT = ROOT / "docs" / "img"
+
+
+def main() -> None:
+    from playwright.sync_api import sync_playwright
+
+    from app.main import Lab
+
+    OUT.mkdir(parents=True, exist_ok=True)
+    lab = Lab("127.0.0.1", 0)
+    lab.ready.wait(30)
+    with sync_playwright() as p:
+        ctx = p.chromium.launch_persistent_context(tempfile.mkdtemp(), executable_path=CHROMIUM, headless=True,
+                                                   args=FLAGS, viewport={"width": 1440, "height": 900})
+        page, s = open_tab(ctx, lab)
+        # fig. 11: rest at -30 deg (Lw by eq. 8), FLC steps to level flight.
+        s.set_setpoint("elevation", -30.0)
+        s.balance_at_setpoint()
+        s.view.params_changed()
+        s.request_reset()
+        page.wait_for_timeout(1500)
+        page.get_by_role("button", name="0", exact=True).first.click()  # "step elevation to 0"
+        wait_until(lambda: s.t > 12.0 and abs(math.degrees(s.main.x[1])) < 1.0, 60, page, "the step")
+        page.wait_for_timeout(1200)
+        close_toasts(page)
+        page.screenshot(path=str(OUT / "lab_overview.png"))
+
+        # Compare mode: the ghost runs PID on the same manoeuvre.
+        page.get_by_role("tab", name="Controller").click()
+        page.get_by_text("show a ghost helicopter").click()
+        wait_until(lambda: s.ghost is not None, 10, page, "the ghost")
+        s.set_setpoint("elevation", -30.0)
+        s.request_reset()
+        page.wait_for_timeout(1500)
+        s.set_setpoint("elevation", 0.0)
+        t0 = time.monotonic()
+        wait_until(lambda: time.monotonic() - t0 > 2.5, 10, page, "mid-manoeuvre")
+        close_toasts(page)
+        page.screenshot(path=str(OUT / "lab_compare_moving.png"))
+        wait_until(lambda: s.t > 14.0, 40, page, "the end of the step")
+        page.get_by_role("tab", name="Setpoints").click()
+        close_toasts(page)
+        page.screenshot(path=str(OUT / "lab_compare.png"))
+
+        # The DH frames of fig. 2.
+        page.get_by_role("tab", name="View").click()
+        page.get_by_text("show DH frames O0–O7").click()
+        page.get_by_role("button", name="side").click()
+        page.mouse.move(700, 600)  # no tooltip in the picture
+        page.wait_for_timeout(1500)
+        close_toasts(page)
+        page.screenshot(path=str(OUT / "lab_frames.png"))
+        ctx.close()
+    lab.stop()
+    print("wrote", sorted(str(p.relative_to(ROOT)) for p in OUT.glob("lab_*.png")))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,73 @@
+"""CSV export of a session's run: the columns of ``uotcs run``, degrees and newtons, the
+ghost's columns only when compare mode ran, a snapshot taken by the loop thread."""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+
+import numpy as np
+import pytest
+
+from app.loop import RECORD_PERIOD, LabLoop
+from app.panels.export import GHOST_COLUMNS, csv_bytes
+from app.session import Session
+from uotcs_core.controllers import ControllerConfig
+from uotcs_core.simulation import CSV_COLUMNS
+
+from test_app_session import run
+
+
+def _parse(data: bytes):
+    rows = list(csv.reader(io.StringIO(data.decode())))
+    values = np.array([[float(v) if v else np.nan for v in r] for r in rows[1:]])
+    return tuple(rows[0]), values
+
+
+def _snapshot(loop, s, t):
+    snap = s.request_snapshot()
+    loop.tick(t + 1 / 60)
+    return snap.wait(1.0)
+
+
+def test_csv_has_the_run_columns_in_degrees_and_newtons():
+    loop = LabLoop()
+    s = Session(loop.dt, config=None)
+    loop.add(s)
+    s.set_manual_thrust(0.2, 0.25)
+    s.set_setpoint("elevation", 12.0)
+    t = run(loop, 2.0)
+    rows = _snapshot(loop, s, t)
+    header, v = _parse(csv_bytes(rows))
+    assert header == CSV_COLUMNS
+    col = {name: v[:, i] for i, name in enumerate(header)}
+    assert np.allclose(np.diff(col["t_s"]), RECORD_PERIOD)
+    assert len(v) == pytest.approx(2.0 / RECORD_PERIOD, abs=3)
+    assert np.all(col["elevation_ref_deg"][-10:] == pytest.approx(12.0))
+    assert np.allclose(col["Ff_N"][1:], 0.2) and np.allclose(col["Fb_N"][1:], 0.25)
+    assert np.allclose(col["Ff_cmd_N"][1:], 0.2)
+    last = rows[-1]
+    assert col["elevation_deg"][-1] == pytest.approx(math.degrees(last[2]))
+    assert col["pitch_rate_deg_s"][-1] == pytest.approx(math.degrees(last[6]))
+
+
+def test_ghost_columns_appear_only_after_compare_mode_ran():
+    loop = LabLoop()
+    s = Session(loop.dt)  # FLC
+    loop.add(s)
+    t = run(loop, 0.5)
+    header, _ = _parse(csv_bytes(_snapshot(loop, s, t)))
+    assert header == CSV_COLUMNS
+    s.set_compare(True, ControllerConfig(elevation="pid", pitch="pid"))
+    s.set_setpoint("elevation", 0.0)
+    t = run(loop, 1.0, t0=t + 0.1)
+    header, v = _parse(csv_bytes(_snapshot(loop, s, t)))
+    assert header == CSV_COLUMNS + GHOST_COLUMNS
+    ghost = v[:, header.index("ghost_elevation_deg")]
+    assert np.isnan(ghost[0]) and np.all(np.isfinite(ghost[-10:]))
+
+
+def test_empty_run_gives_a_header_only():
+    header, v = _parse(csv_bytes(np.empty((0, 19))))
+    assert header == CSV_COLUMNS and v.size == 0

@@ -1,0 +1,151 @@
+"""The lab's server without a browser: raw websocket tabs (tests/conftest.py) against a
+real ``Lab`` on a free loopback port -- capacity limit, share refusal, per-tab
+isolation through the GUI messages, start-up time, the command line, viser speed-ups."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from app.main import FULL_MESSAGE, Lab, is_loopback, parse_args, speed_up_viser
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def lab():
+    lab = Lab("127.0.0.1", 0, max_sessions=2)
+    assert lab.ready.wait(30)
+    yield lab
+    lab.stop()
+
+
+def _wait(predicate, timeout=10.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+@pytest.fixture(autouse=True)
+def _no_tabs_left(lab):
+    """Every test starts with the tabs of the previous one gone (places are limited)."""
+    assert _wait(lambda: not lab.sessions, 10.0), f"sessions left over: {list(lab.sessions)}"
+
+
+def _markdown(tab, text):
+    return tab.wait_for(lambda m: m.get("type") == "GuiMarkdownMessage" and text in m["props"]["_markdown"])
+
+
+def test_tabs_get_isolated_sessions_and_the_third_is_turned_away(lab, raw_tab):
+    a, b = raw_tab(lab.port), raw_tab(lab.port)
+    assert _wait(lambda: len([s for s in lab.sessions.values() if s is not None and s.view]) == 2)
+    sa, sb = (lab.sessions[c] for c in sorted(lab.sessions))
+    uuid_a = a.widget_uuid("elevation setpoint (deg)")
+    uuid_b = b.widget_uuid("elevation setpoint (deg)")
+    assert uuid_a != uuid_b  # each tab its own widgets (client.gui)
+    a.set_widget(uuid_a, 10.0)
+    assert _wait(lambda: math.isclose(math.degrees(sa.ref[1]), 10.0))
+    time.sleep(0.2)
+    assert not math.isclose(math.degrees(sb.ref[1]), 10.0)
+    b.set_widget(uuid_a, 30.0)  # tab b using tab a's widget id: nothing happens
+    time.sleep(0.3)
+    assert math.isclose(math.degrees(sa.ref[1]), 10.0) and not math.isclose(math.degrees(sb.ref[1]), 30.0)
+
+    c = raw_tab(lab.port)
+    _markdown(c, "The lab is full")
+    assert len(lab.sessions) == 2 and lab.turned_away >= 1
+    a.close()
+    assert _wait(lambda: len(lab.sessions) == 1)
+    d = raw_tab(lab.port)  # a place came free
+    d.widget_uuid("elevation setpoint (deg)")
+
+
+def test_out_of_range_value_from_a_tab_is_refused_with_a_notification(lab, raw_tab):
+    tab = raw_tab(lab.port)
+    uuid = tab.widget_uuid("speed (x real time)")
+    session = _session_of_newest(lab)
+    tab.set_widget(uuid, 50.0)  # a doctored message: the slider itself stops at 4
+    note = tab.wait_for(lambda m: m.get("type") == "NotificationShowMessage" and "speed" in m["props"]["body"])
+    assert "allowed 0.25 to 4" in note["props"]["body"]
+    assert session.speed == 1.0
+
+
+def _session_of_newest(lab):
+    assert _wait(lambda: lab.sessions and lab.sessions[max(lab.sessions)] is not None)
+    return lab.sessions[max(lab.sessions)]
+
+
+def test_share_requests_are_refused(lab, raw_tab):
+    tab = raw_tab(lab.port)
+    tab.widget_uuid("elevation setpoint (deg)")
+    theme = tab.wait_for(lambda m: m.get("type") == "ThemeConfigurationMessage")
+    assert theme["show_share_button"] is False
+    tab.send({"type": "ShareUrlRequest"})
+    tab.wait_for(lambda m: m.get("type") == "NotificationShowMessage" and "Sharing is disabled" in m["props"]["title"])
+    assert lab.server._share_tunnel is None
+    assert lab.server.request_share_url() is None
+
+
+def test_full_message_is_friendly():
+    assert "full" in FULL_MESSAGE and "{n}" in FULL_MESSAGE
+
+
+def test_command_line_defaults_to_loopback():
+    args = parse_args([])
+    assert (args.host, args.port, args.max_sessions, args.lesson) == ("127.0.0.1", 8080, 40, None)
+    assert is_loopback("127.0.0.1") and is_loopback("localhost") and is_loopback("::1")
+    assert not is_loopback("0.0.0.0") and not is_loopback("192.168.1.5")
+
+
+@pytest.mark.parametrize("argv, message", [(["--max-sessions", "0"], "out of range"),
+                                           (["--port", "70000"], "out of range"),
+                                           (["--lesson", "no-such-lesson"], "unknown lesson")])
+def test_command_line_errors_name_the_problem(argv, message, capsys):
+    with pytest.raises(SystemExit):
+        parse_args(argv)
+    assert message in capsys.readouterr().err
+
+
+def test_starts_serving_within_three_seconds():
+    t0 = time.perf_counter()
+    proc = subprocess.Popen([sys.executable, "-u", "-m", "app.main", "--port", "0", "--host", "0.0.0.0"],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = ""
+        while "ready" not in line:
+            line = proc.stdout.readline()
+            assert line, "uotcs-lab exited before it was ready"
+        elapsed = time.perf_counter() - t0
+    finally:
+        proc.terminate()
+        _, err = proc.communicate(timeout=10)
+    assert elapsed < 3.0, f"ready after {elapsed:.2f} s"
+    assert "http://127.0.0.1:" in line
+    assert "NO login" in err  # a non-loopback bind warns
+
+
+def test_viser_speedups_behave_like_the_originals():
+    import numpy.typing as npt
+    import viser._assignable_props_api as props_api
+    import viser._scene_handles as handles
+
+    speed_up_viser()
+    sent = []
+    current = np.array([1.0, 0.0, 0.0, 0.0])
+    handles._set_pose_vector(current, (1.0, 0.0, 0.0, 1e-9), 4, sent.append, lambda v: v)
+    assert sent == []  # within np.allclose's tolerance: no message
+    handles._set_pose_vector(current, (0.0, 1.0, 0.0, 0.0), 4, sent.append, lambda v: v)
+    assert sent == [(0.0, 1.0, 0.0, 0.0)] and np.array_equal(current, [0.0, 1.0, 0.0, 0.0])
+    cast = props_api.AssignablePropsBase._cast_value_recursive
+    out = cast(None, tuple[npt.NDArray[np.float64], ...], (np.arange(3), np.ones(2, np.float32)), "data")
+    assert all(a.dtype == np.float64 for a in out)
+    assert cast(None, int, 3, "order") == 3
