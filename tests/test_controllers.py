@@ -340,10 +340,6 @@ def test_lqr_gain_matches_python_control_and_is_stabilising(params, elevation_de
     assert np.max(np.linalg.eigvals(Aa - Ba @ K).real) < -1e-3
 
 
-@pytest.mark.xfail(strict=True, reason="lqr.py lqr_gain: with travel=True it integrates three errors (elevation, "
-                                       "pitch, travel) with two inputs; rank [A B; C 0] = 8 < 9, so the augmented "
-                                       "system is not stabilisable and solve_continuous_are raises LinAlgError "
-                                       "'Failed to find a finite solution' (e.g. at level hover)")
 def test_lqr_with_travel_reaches_a_travel_setpoint():
     F0 = trim_thrust(P, 0.0)
     K, _ = lqr_gain(P, 0.0, {}, travel=True)  # level hover: the lab's default operating point
@@ -388,10 +384,6 @@ def test_lqr_integral_removes_a_model_error():
     assert abs(np.degrees(traj.x[-1, 1])) > 0.2  # without it a visible offset stays
 
 
-@pytest.mark.xfail(strict=True, reason="lqr.py LQRController.update (INTEGRAL_BAND = 5°, integration only while "
-                                       "|error| < 5°): when the model error makes the proportional part settle more "
-                                       "than 5° from the setpoint the integral never starts and the offset stays "
-                                       "for ever (here −9.8° at 0° with the counterweight 5 mm off)")
 def test_lqr_integral_removes_a_larger_model_error():
     plant = P30.replace(Lw=P30.Lw - 0.005)  # the 0° trim is 2.6x the design's: still well inside 0.5 N
     assert trim_thrust(plant, 0.0) < 0.5
@@ -450,10 +442,6 @@ def test_feedforward_first_command_at_zero_error_is_the_trim(kind, elevation_deg
     assert plain.update(0.0, _rest(e), (NO_REF, e, 0.0)) == pytest.approx([0.0, 0.0], abs=1e-12)
 
 
-@pytest.mark.xfail(strict=True, reason="helicopter.py HelicopterController.reset presets the elevation integrator "
-                                       "with the whole initial_thrust and update() adds the trim feedforward on "
-                                       "top: with feedforward=True the first command is ff + initial_thrust (2x "
-                                       "at the trim), not the held thrust build_controller documents")
 @pytest.mark.parametrize("kind", ["flc", "pid"])
 def test_feedforward_with_initial_thrust_holds_the_thrust(kind):
     F0 = trim_thrust(P, 0.0)

@@ -104,9 +104,9 @@ class HelicopterController:
                 c.reset()
         self.pitch_ref = 0.0
         self._ff_cache: tuple[float, float] | None = None
-        if self.initial_thrust and hasattr(self.elevation, "preset"):
-            # held start (the paper's "initial thrust force"): the first command holds it
-            self.elevation.preset(self.initial_thrust / self.mixer.share)
+        # A held start (the paper's "initial thrust force"): preset at the first update,
+        # when the setpoint — and so the feedforward part of the thrust — is known.
+        self._preset_pending = bool(self.initial_thrust) and hasattr(self.elevation, "preset")
 
     def _trim(self, ref_elevation: float) -> float:
         """Gravity-trim feedforward per motor at the elevation setpoint (eq. 8 balance)."""
@@ -126,9 +126,12 @@ class HelicopterController:
         elif not math.isfinite(ref_pitch):
             ref_pitch = 0.0
         self.pitch_ref = ref_pitch
+        ff = self._trim(ref_elev)
+        if self._preset_pending:
+            self.elevation.preset((self.initial_thrust - ff) / self.mixer.share)
+            self._preset_pending = False
         u_e = self.elevation.update(ref_elev, x[1], x[4], dt)
         u_p = self.pitch.update(ref_pitch, x[2], x[5], dt)
-        ff = self._trim(ref_elev)
         Ff, Fb = self.mixer.mix(u_e, u_p)
         Ff, Fb = Ff + ff, Fb + ff
         Fs = self.saturation.apply((Ff, Fb))

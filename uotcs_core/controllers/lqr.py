@@ -6,11 +6,11 @@ At the setpoint (ε_r, θ_r, λ_r) the plant is linearised with the trim thrust 
 (``scipy.linalg.solve_continuous_are``). Drake's ``LinearQuadraticRegulator(plant,
 context, Q, R)`` in spirit: the controller is made *from* the plant at an operating point.
 
-    u = u_trim − K [x − x_r ; z],   ż = (ε − ε_r, θ − θ_r[, λ − λ_r])
+    u = u_trim − K [x − x_r ; z],   ż = (ε − ε_r, θ − θ_r)  or, with travel, (ε − ε_r, λ − λ_r)
 
 The gain is recomputed (and cached) when the elevation setpoint changes: a scheduled LQR.
-Integration pauses while a motor is saturated and while an error exceeds 5° (conditional
-anti-windup with integral separation).
+Integration pauses while a motor is saturated, and errors are integrated clipped to ±5°
+(conditional anti-windup with a bounded integration rate).
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from .base import GainSpec, check_gains
 
 __all__ = ["LQRController", "LQR_SPECS", "lqr_gain"]
 
-INTEGRAL_BAND = np.radians(5.0)  # integrate an error only when it is this small [rad]
+INTEGRAL_BAND = np.radians(5.0)  # errors are integrated clipped to ±5° [rad]
 
 LQR_SPECS = {
     # Defaults from a small grid search on the fig 13 manoeuvre (−30° → 0° with pitch 0 → 5°,
@@ -50,7 +50,9 @@ def lqr_gain(params: Params, elevation: float, gains: dict, *, travel: bool) -> 
     keep = [0, 1, 2, 3, 4, 5] if travel else [1, 2, 4, 5]
     A, B = A[np.ix_(keep, keep)], B[keep]
     n = len(keep)
-    integrated = [keep.index(1), keep.index(2)] + ([keep.index(0)] if travel else [])
+    # Two inputs can hold at most two integrals at zero: (ε, θ) without travel, (ε, λ) with
+    # it — then the pitch is the travel loop's means and settles at 0 by itself.
+    integrated = [keep.index(1), keep.index(0)] if travel else [keep.index(1), keep.index(2)]
     m = len(integrated)
     Aa = np.zeros((n + m, n + m))
     Aa[:n, :n] = A
@@ -75,7 +77,7 @@ class LQRController:
         self.reset()
 
     def reset(self) -> None:
-        self.z = np.zeros(3 if self.travel else 2)
+        self.z = np.zeros(2)
 
     def _design(self, elevation: float):
         key = round(elevation, 6)
@@ -87,17 +89,17 @@ class LQRController:
         ref_travel, ref_elev, ref_pitch = (float(v) for v in ref)
         if not math.isfinite(ref_elev):
             raise ValueError(f"elevation setpoint must be finite, got {ref_elev!r}")
-        ref_pitch = ref_pitch if math.isfinite(ref_pitch) else 0.0
+        # with travel control the pitch is the travel loop's means: its setpoint is level
+        ref_pitch = ref_pitch if math.isfinite(ref_pitch) and not self.travel else 0.0
         K, F0 = self._design(ref_elev)
         dx = np.asarray(x, dtype=float) - np.array([ref_travel if math.isfinite(ref_travel) else x[0],
                                                       ref_elev, ref_pitch, 0.0, 0.0, 0.0])
         state = dx if self.travel else dx[[1, 2, 4, 5]]
         u = np.array([F0, F0]) - K @ np.concatenate([state, self.z])
-        errors = [dx[1], dx[2]] + ([dx[0]] if self.travel else [])
-        # Conditional integration: not while a motor is saturated, and not far from the
-        # setpoint (integral separation): over a 30° transient the integral would otherwise
-        # wind up and overshoot — the linear design only holds near its operating point.
-        near = np.abs(errors) < INTEGRAL_BAND
+        errors = np.array([dx[1], dx[0]] if self.travel else [dx[1], dx[2]])
+        # Conditional integration: not while a motor is saturated, and a large error is
+        # integrated at most at the band's rate, so a 30° transient cannot wind the
+        # integral up while a lasting offset of any size is still removed.
         if np.array_equal(self.saturation.apply(u), u):
-            self.z += self.period * np.where(near, errors, 0.0)
+            self.z += self.period * np.clip(errors, -INTEGRAL_BAND, INTEGRAL_BAND)
         return u
