@@ -333,14 +333,18 @@ class LabLoop:
             X = step_batch(P, X, U, self.dt, n, FR, stops=STOPS)
             self.stats["batch_calls"] += 1
             self.stats["rows_stepped"] += len(rows) * n
-            for (s, _, rig), x in zip(rows, X):
+            bad = set()
+            finite = np.isfinite(X).all(axis=1)
+            for (s, _, rig), x, ok in zip(rows, X, finite):
                 rig.x = x
+                if not ok:
+                    bad.add(id(s))
             for item in work:
                 item[0].k += n
                 item[2] -= n
-            for item in [w for w in work if not np.all(np.isfinite(w[0].main.x))]:
-                self._diverged(item[0])
-            work[:] = [w for w in work if w[2] > 0 and np.all(np.isfinite(w[0].main.x))]
+                if id(item[0]) in bad:
+                    self._diverged(item[0])
+            work[:] = [w for w in work if w[2] > 0 and id(w[0]) not in bad]
 
     def _control(self, s: "Session", inp: "Inputs") -> None:
         t = s.t
@@ -355,7 +359,7 @@ class LabLoop:
                 u_cmd = np.zeros(2)
                 s.set_playing(False)
                 _notify(s, "Controller error, paused", f"{type(exc).__name__}: {exc}")
-            if not np.all(np.isfinite(u_cmd)):
+            if u_cmd.shape != (2,) or not (math.isfinite(u_cmd[0]) and math.isfinite(u_cmd[1])):
                 u_cmd = np.zeros(2)
             rig.u_cmd = u_cmd
             rig.u = np.asarray(inp.saturation.apply(u_cmd), dtype=float)

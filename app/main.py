@@ -34,7 +34,8 @@ def parse_args(argv=None) -> argparse.Namespace:
                    help="port (default 8080; if taken, the next free one is used and printed)")
     p.add_argument("--max-sessions", type=int, default=40, metavar="N",
                    help="concurrent tabs with a simulation (default 40); later tabs see 'lab is full'")
-    p.add_argument("--lesson", metavar="NAME", help="start every session from this lesson")
+    p.add_argument("--lesson", metavar="NAME",
+                   help="start every session from this lesson (lessons/NAME.toml: rig, controllers, start)")
     args = p.parse_args(argv)
     if not 1 <= args.max_sessions <= 500:
         p.error(f"--max-sessions {args.max_sessions} is out of range; allowed 1 to 500")
@@ -49,11 +50,9 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 
 def _load_lesson(name: str):
-    try:
-        from uotcs_core import lessons
-    except ImportError:
-        raise ValueError(f"unknown lesson {name!r}: this version of the lab has no lessons yet") from None
-    return lessons.load_lesson(name)  # raises ValueError naming the known lessons
+    from uotcs_core.lessons import load_lesson
+
+    return load_lesson(name)  # a LessonError (ValueError) names the known lessons
 
 
 def is_loopback(host: str) -> bool:
@@ -227,8 +226,8 @@ class Lab:
             return
         try:
             session = Session(self.loop.dt, client=client)
-            if self.lesson is not None and hasattr(self.lesson, "apply"):
-                self.lesson.apply(session)
+            if self.lesson is not None:
+                session.apply_lesson(self.lesson)
             session.view = build_session_ui(client, session)
         except Exception:
             with self._lock:

@@ -185,6 +185,7 @@ class Session:
         self._commands: list[tuple] = []
         self.version = 0  # bumped on every accepted change
         self.rng = np.random.default_rng(seed)
+        self.lesson = None
 
         # Loop-owned: changed only by the loop thread once the session is registered.
         self.k = 0  # simulator steps since reset
@@ -197,6 +198,34 @@ class Session:
         self.ref[1] = self.main.x[1]  # start at rest with the setpoint where the rig lies
         self.applied_ref = self.ref.copy()
         self.n_ctrl, self.n_rec = self.periods(self.config)
+
+    def apply_lesson(self, lesson) -> None:
+        """Start from a lesson (``uotcs_core.lessons.Lesson``): its rig, controller (and
+        ghost), saturation, friction, start state and first setpoints.
+
+        Only before the session is registered with the loop (the state is loop-owned
+        afterwards). The lesson's schedule, texts, outcomes and control locks are not
+        played here.
+        """
+        params, hold = lesson.params, lesson.initial_thrust()
+        main = build_driver(params, lesson.controller, lesson.saturation, hold)
+        compare = lesson.compare.config if lesson.compare is not None else None
+        ghost = build_driver(params, compare, lesson.saturation, hold) if compare is not None else None
+        ref = lesson.setpoints(0)
+        x0 = lesson.x0()
+        self.base_params, self.model, self.params = lesson.base_params, lesson.model, params
+        self._p_row = params.as_array()
+        self.config, self.compare_on, self.compare_config = lesson.controller, compare is not None, compare
+        self.saturation, self.friction = lesson.saturation, np.array(lesson.friction, dtype=float)
+        manual = lesson.manual_thrust()
+        if manual is not None:
+            self.manual_u = np.clip(np.array(manual, dtype=float), LIMITS["thrust"].lo, LIMITS["thrust"].hi)
+        self.ref = np.where(np.isfinite(ref), ref, x0[:3])  # no setpoint: hold the start
+        self.applied_ref = self.ref.copy()
+        self.main = Rig("main", x0, main)
+        self.ghost = Rig("ghost", x0.copy(), ghost) if ghost is not None else None
+        self.n_ctrl, self.n_rec = self.periods(self.config)
+        self.lesson = lesson
 
     # ------------------------------------------------------------------ derived values
     @property

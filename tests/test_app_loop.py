@@ -180,3 +180,13 @@ def test_a_failing_controller_pauses_only_its_session():
     bad, good = session_with(loop, Broken()), session_with(loop)
     run(loop, 0.5)
     assert not bad.playing and good.playing and good.t == pytest.approx(0.5, abs=0.011)
+
+
+def test_a_diverging_session_is_reset_and_paused_alone():
+    loop = LabLoop()
+    bad, good = session_with(loop), session_with(loop)
+    t = run(loop, 0.2)
+    bad.main.x = np.full(6, np.nan)  # what a blown-up integration leaves behind
+    t = run(loop, 0.2, t0=t)
+    assert not bad.playing and np.all(np.isfinite(bad.main.x)) and bad.t == 0.0
+    assert good.playing and good.t == pytest.approx(0.4, abs=0.011)

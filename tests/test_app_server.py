@@ -106,6 +106,25 @@ def test_command_line_defaults_to_loopback():
     assert not is_loopback("0.0.0.0") and not is_loopback("192.168.1.5")
 
 
+def test_a_lesson_sets_every_new_session(raw_tab):
+    from uotcs_core.lessons import load_lesson
+
+    lesson = parse_args(["--lesson", "fig11"]).lesson
+    assert lesson.name == load_lesson("fig11").name
+    lab = Lab("127.0.0.1", 0, max_sessions=1, lesson=lesson)
+    try:
+        tab = raw_tab(lab.port)
+        tab.widget_uuid("show a ghost helicopter")
+        assert _wait(lambda: lab.sessions and next(iter(lab.sessions.values())) is not None)
+        s = next(iter(lab.sessions.values()))
+        assert s.lesson is lesson and s.compare_on and s.ghost is not None
+        assert s.params == lesson.params and s.config == lesson.controller
+        assert math.degrees(s.ref[1]) == pytest.approx(lesson.initial.elevation_deg)
+        assert s.view.ghost_scene is not None
+    finally:
+        lab.stop()
+
+
 @pytest.mark.parametrize("argv, message", [(["--max-sessions", "0"], "out of range"),
                                            (["--port", "70000"], "out of range"),
                                            (["--lesson", "no-such-lesson"], "unknown lesson")])

@@ -101,13 +101,15 @@ class ControllerPanel:
                      lambda i=i: float(session.manual_u[i]))
                 self.manual[name] = h
         with gui.add_folder("compare mode"):
-            self.compare = gui.add_checkbox("show a ghost helicopter", False,
+            self.compare = gui.add_checkbox("show a ghost helicopter", session.compare_on,
                                             hint="A translucent second rig with another controller, "
                                                  "same setpoints and parameters")
             self.preset = gui.add_dropdown("ghost controller (elevation / pitch)", tuple(COMPARE_PRESETS))
         self.compare.on_update(self._compare_changed)
         self.preset.on_update(self._compare_changed)
         self._rebuild_gains()
+        if session.compare_on:  # e.g. a lesson starts with a ghost
+            view.show_ghost(True)
 
     def _cfg(self) -> ControllerConfig:
         return self.session.config or ControllerConfig(elevation="manual", pitch="manual")

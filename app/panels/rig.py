@@ -14,20 +14,23 @@ MODELS = {"first (full model)": "first", "second (massless beam and link)": "sec
 PUSHES = {"elevation +30°/s": (30.0, 0.0), "elevation −30°/s": (-30.0, 0.0), "pitch +60°/s": (0.0, 60.0)}
 
 
+def _model_label(model: str) -> str:
+    return next(k for k, v in MODELS.items() if v == model)
+
+
 def build_rig_panel(gui, session: Session, view) -> dict:
     """Build the rig folder; ``view.params_changed()`` is told about new parameters."""
     client = session.client
     h = {}
 
-    model = gui.add_dropdown("model", tuple(MODELS), initial_value=next(iter(MODELS)),
+    model = gui.add_dropdown("model", tuple(MODELS), initial_value=_model_label(session.model),
                              hint="The second model (the paper's ref. [1]) drops the beam and link masses")
 
     def set_model(label: str) -> None:
         session.set_model(MODELS[label])
         view.params_changed()
 
-    bind(client, model, set_model,
-         lambda: next(k for k, v in MODELS.items() if v == session.model))
+    bind(client, model, set_model, lambda: _model_label(session.model))
     h["model"] = model
 
     lo, hi = slider_range("Lw")

@@ -91,3 +91,15 @@ def test_compare_mode_draws_the_ghost(first):
     assert np.mean(np.abs(after - before) > 20.0) > 0.002
     wait_until(lambda: np.isfinite(s.history.last(1)[0, s.history.COLUMNS.index("ghost_elevation")]),
                5, page, "the ghost's trace")
+
+
+def test_png_of_the_view_downloads(first):
+    import imageio.v3 as iio
+
+    page, s = first
+    page.get_by_role("tab", name="View").click()
+    with page.expect_download(timeout=30_000) as info:
+        page.get_by_role("button", name="download PNG of the view").click()
+    image = iio.imread(info.value.path())
+    assert image.ndim == 3 and image.shape[0] >= 240 and image.shape[1] >= 320
+    assert image[..., :3].std() > 5.0  # a picture, not a blank frame
