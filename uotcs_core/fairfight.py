@@ -1,0 +1,666 @@
+"""A fair fight: PID and FLC tuned for one objective, and a Monte Carlo robustness study.
+
+The paper compares its tuned FLC with a PID whose gains it does not give. Here both are
+tuned by ``scipy.optimize.differential_evolution`` for the same objective and budget, and
+every controller then flies the same set of perturbed rigs.
+
+Manoeuvre (``MANOEUVRE`` = the fig. 13 scenario): elevation −30° → 0° (fig. 11) with a
+simultaneous pitch step 0 → 5°, from rest at −30° with Lw balanced there by eq. (8),
+saturation on (each motor in [0, ``DEFAULT_FMAX``] N), 25 s, anti-windup on for every
+controller (PID back-calculation, FLC and LQR conditional integration).
+
+Objective, on the 100 Hz record (one sample per controller period), angles in degrees::
+
+    J = ITAE_elev + ITAE_pitch + w (OS_elev² + OS_pitch²),    ITAE = ∫₀ᵀ t |r − y| dt  [deg s²]
+
+OS is the overshoot in % of the step (``metrics.step_metrics``' definition) and
+``OVERSHOOT_WEIGHT`` w = 1 deg s² per %²: a 10 % overshoot costs 100, about the ITAE of a
+whole 30° elevation response settling in ~6 s, so overshoot is penalised hard, yet a
+sluggish response without overshoot does not win by default.
+
+Robustness: mp, mc, ma, mh and the ten I** are each multiplied by an independent
+U(1 − spread, 1 + spread) factor; lengths are kept and Lw is re-balanced by eq. (8) at −30°
+per rig (the instructor rebalances a rig before a run), so every rig starts at rest in
+equilibrium. Controllers are designed on the nominal rig (LQR gain and trim) and never see
+the perturbation; all controllers fly the same rigs (common random numbers).
+
+``batch_closed_loop`` is ``simulate`` for n helicopters at once: the numba RK4 of
+``simulation.step_batch`` (all rows in one call per controller period) and the
+controllers in numpy, with the arithmetic of ``FuzzyAxis``, ``PID``, ``Mixer`` and
+``LQRController`` in the same order, so every row equals the scalar run bit for bit
+(tests/test_fairfight.py).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numba
+import numpy as np
+
+from .controllers import DEFAULT_FMAX, ControllerConfig, gain_specs
+from .controllers.base import check_gains
+from .controllers.flc import ACTUATOR_SCALE, rule_base
+from .controllers.helicopter import Mixer
+from .controllers.lqr import INTEGRAL_BAND, lqr_gain
+from .dynamics import N_PARAMS
+from .equilibrium import counterweight_length, trim_thrust
+from .metrics import step_metrics
+from .params import PARAM_NAMES, Params
+from .scenarios import get_scenario, rig
+from .simulation import DEFAULT_DT, Saturation, step_batch
+
+__all__ = ["BatchRun", "batch_closed_loop", "manoeuvre", "run_manoeuvre", "manoeuvre_metrics", "objective",
+           "TuneResult", "tune", "perturbed_rigs", "robustness", "fair_fight", "report_section", "plot_results",
+           "register_cli", "MANOEUVRE", "OVERSHOOT_WEIGHT", "VARIED", "TUNED_GAINS", "BUDGETS"]
+
+MANOEUVRE = "fig13"
+OVERSHOOT_WEIGHT = 1.0  # deg s² per %²
+PENALTY = 1e9  # J of a diverged run: finite, so that DE's population statistics stay finite
+VARIED = ("mp", "mc", "ma", "mh", "Ixc", "Izc", "Ixp", "Izp", "Ixa", "Iya", "Iza", "Ixh", "Iyh", "Izh")
+TUNED_GAINS = {"pid": ("kp", "ki", "kd"), "flc": ("ke", "kde", "ko", "ki")}
+AXES = ("elevation", "pitch")
+# The same budget for both kinds: ~40 members (DE's popsize is per dimension, so it is
+# derived) for 40 generations, ~1700 evaluations; measured 30-50 s each on the 2-core box.
+BUDGETS = {"full": {"members": 40, "maxiter": 40}, "quick": {"members": 12, "maxiter": 6}}
+_RUNAWAY = 1e6  # rad, rad/s (as simulation)
+
+
+@dataclass
+class BatchRun:
+    """n runs sampled once per controller period: ``t`` (m,) [s], ``x`` (n, m, 6) [rad,
+    rad/s], ``u`` (n, m, 2) applied thrust [N] (held to the next sample), ``ref`` (3,)
+    [rad], ``diverged`` (n,): the state became non-finite or ran away; that row is frozen
+    from then on and its record is meaningless."""
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    ref: np.ndarray
+    diverged: np.ndarray
+
+
+class _FuzzyRows:
+    """``flc.FuzzyAxis`` for n rows (same operations in the same order)."""
+
+    def __init__(self, rulebase, g, anti_windup):
+        self.rulebase, self.anti_windup = rulebase, anti_windup
+        self.ke, self.kde, self.ko, self.ki = g["ke"], g["kde"], g["ko"], g["ki"]
+        self.integral = np.zeros_like(self.ke)
+
+    def preset(self, u, rows):
+        ok = rows & (self.ki > 0) & (self.ko > 0)
+        self.integral = np.where(ok, u / np.where(ok, ACTUATOR_SCALE * self.ko * self.ki, 1.0), self.integral)
+
+    def update(self, ref, y, y_rate, dt):
+        self._U = self.rulebase.evaluate(self.ke * (ref - y), self.kde * -y_rate)
+        self._u = ACTUATOR_SCALE * self.ko * (self._U + self.ki * self.integral)
+        return self._u
+
+    def track(self, u_achieved, dt):
+        clipped = u_achieved - self._u
+        held = ((clipped < -1e-12) & (self._U > 0)) | ((clipped > 1e-12) & (self._U < 0))
+        self.integral = np.where(~self.anti_windup | ~held, self.integral + dt * self._U, self.integral)
+
+
+class _PIDRows:
+    """``pid.PID`` for n rows; a PD row has ki = 0."""
+
+    def __init__(self, g, anti_windup):
+        n = len(g["kp"])
+        self.kp, self.kd, self.tf = g["kp"], g["kd"], g["tf"]
+        self.ki = g.get("ki", np.zeros(n))
+        # as build_controller: without anti-windup tt = 1e12; a PD keeps PID's default tt
+        self.tt = np.where(anti_windup, g["tt"], 1e12) if "tt" in g else np.ones(n)
+        self.integral, self._rate = np.zeros(n), None
+
+    def preset(self, u, rows):
+        self.integral = np.where(rows, np.where(self.ki > 0, u, 0.0), self.integral)
+
+    def update(self, ref, y, y_rate, dt):
+        if self._rate is None:
+            self._rate = y_rate.copy()
+        else:
+            a = dt / (self.tf + dt)
+            self._rate = np.where(self.tf == 0.0, y_rate, self._rate + a * (y_rate - self._rate))
+        self._e = ref - y
+        self._last_u = self.kp * self._e + self.integral - self.kd * self._rate
+        return self._last_u
+
+    def track(self, u_achieved, dt):
+        grown = self.integral + dt * (self.ki * self._e + (u_achieved - self._last_u) / self.tt)
+        self.integral = np.where(self.ki == 0.0, self.integral, grown)
+
+
+def _gain_rows(configs, axis, kind, gains):
+    """Per-row gain arrays: defaults, each config's gains, then the ``gains`` arrays."""
+    group = "lqr" if kind == "lqr" else axis
+    specs = gain_specs(kind, "elevation" if kind == "lqr" else axis)
+    table = [check_gains(f"{axis} {kind}", c.gains.get(group, {}), specs) for c in configs]
+    out = {name: np.array([g[name] for g in table]) for name in specs}
+    for name, value in gains.get(group, {}).items():
+        if name not in specs:
+            raise ValueError(f"{axis} {kind}: unknown gain {name!r}; valid gains are {list(specs)}")
+        arr = np.broadcast_to(np.asarray(value, dtype=float), (len(configs),)).copy()
+        s = specs[name]
+        bad = ~np.isfinite(arr) | (arr < s.lo) | (arr > s.hi)
+        if bad.any():
+            raise ValueError(f"{axis} {kind} gain {name} = {float(arr[bad][0])!r} (row {int(np.argmax(bad))}) is "
+                             f"out of range: allowed [{s.lo:g}, {s.hi:g}] {s.unit}")
+        out[name] = arr
+    return out
+
+
+def batch_closed_loop(param_rows, controller, x0, ref, t_final: float, *, saturation: Saturation,
+                      gains: dict | None = None, dt: float = DEFAULT_DT, period: float | None = None,
+                      initial_thrust=0.0, design: Params | None = None, threads: int | None = 1) -> BatchRun:
+    """Simulate n helicopters in closed loop at once (the vectorised ``simulate``).
+
+    Parameters
+    ----------
+    param_rows : Params or array_like (n, n_params)
+        The rigs as ``Params.as_array()`` rows; one Params is shared by all rows.
+    controller : ControllerConfig or sequence of n ControllerConfig
+        Rows must share the axis kinds, rule table, feedforward and period; gains, share
+        and anti_windup may differ. Elevation and pitch "flc", "pid" or "pd" (the two may
+        differ), or both "lqr"; travel "off".
+    x0 : array_like (n, 6) or (6,)
+        Initial states [rad, rad/s].
+    ref : array_like (3,)
+        Constant setpoints (travel, elevation, pitch) [rad]; a NaN pitch means 0.
+    t_final : float
+        Duration [s], a whole number of controller periods.
+    saturation : Saturation
+        Thrust limits, applied to the plant and known to the anti-windup.
+    gains : dict, optional
+        Per-row gain arrays over the configs, ``{"elevation": {"kp": (n,)}, ...}`` (group
+        "lqr" for LQR), checked against ``gain_specs``.
+    dt, period : float
+        RK4 step and controller period [s] (default: the configs' period).
+    initial_thrust : float or (n,)
+        Held start [N per motor]: the elevation integrator is preset as ``build_controller``.
+    design : Params, optional
+        Rig the model-based parts (LQR gain and trim, feedforward) are designed on;
+        default each row's own rig, as ``build_controller(row_params, ...)``.
+    threads : int or None
+        numba threads for the plant (None: leave the setting). Default 1: on the shared
+        2-core machine a second thread made step calls 5-30x slower whenever the other
+        core was busy and only 1.3-1.6x faster when it was idle (measured).
+
+    Returns
+    -------
+    BatchRun
+        Row k at sample j equals ``simulate(...).x[j * period / dt]`` for that rig and config.
+    """
+    configs = [controller] if isinstance(controller, ControllerConfig) else list(controller)
+    if not configs or not all(isinstance(c, ControllerConfig) for c in configs):
+        raise TypeError("controller must be a ControllerConfig or a non-empty sequence of them")
+    P = param_rows.as_array() if isinstance(param_rows, Params) else np.asarray(param_rows, dtype=float)
+    X = np.array(x0, dtype=float, ndmin=2)
+    gains = gains or {}
+    unknown = sorted(set(gains) - {"elevation", "pitch", "lqr"})
+    if unknown:
+        raise ValueError(f"unknown gain group(s) {unknown}; valid: elevation, pitch, lqr")
+    sizes = {len(configs), len(P) if P.ndim == 2 else 1, len(X)}
+    sizes |= {np.size(v) for group in gains.values() for v in group.values()}
+    if len(sizes - {1}) > 1:
+        raise ValueError(f"batch sizes disagree: {len(configs)} configs, param_rows {P.shape}, x0 {X.shape}, "
+                         f"gain arrays {sorted(sizes)}")
+    sizes -= {1}
+    n = sizes.pop() if sizes else 1
+    if X.shape not in ((1, 6), (n, 6)) or not np.isfinite(X).all():
+        raise ValueError(f"x0 must be finite with shape ({n}, 6) or (6,), got {np.shape(x0)}")
+    if P.ndim > 2 or P.shape[-1:] != (N_PARAMS,):
+        raise ValueError(f"param_rows must be a Params or shape (n, {N_PARAMS}) in PARAM_NAMES order, got {P.shape}")
+    X, P = np.ascontiguousarray(np.broadcast_to(X, (n, 6))), np.ascontiguousarray(np.broadcast_to(P, (n, N_PARAMS)))
+    configs = configs * n if len(configs) == 1 else configs
+    for attr in ("elevation", "pitch", "travel", "feedforward", "period", "rule_table"):
+        if len({repr(getattr(c, attr)) for c in configs}) > 1:
+            raise ValueError(f"all rows of a batch need the same {attr}; got several")
+    c0 = configs[0]
+    if c0.travel != "off" or "manual" in (c0.elevation, c0.pitch):
+        raise ValueError(f"batch_closed_loop supports axes flc, pid, pd, lqr with travel 'off'; got elevation "
+                         f"{c0.elevation!r}, pitch {c0.pitch!r}, travel {c0.travel!r}")
+    period = float(c0.period if period is None else period)
+    hold, steps = int(round(period / dt)), int(round(t_final / period))
+    if hold < 1 or abs(hold * dt - period) > 1e-9 * period or steps < 1 or abs(steps * period - t_final) > 1e-9:
+        raise ValueError(f"need period = k dt and t_final = m period (k, m >= 1), got dt={dt!r}, "
+                         f"period={period!r}, t_final={t_final!r}")
+    ref = np.asarray(ref, dtype=float).reshape(3)
+    r_elev, r_pitch = float(ref[1]), (float(ref[2]) if math.isfinite(ref[2]) else 0.0)
+    if not math.isfinite(r_elev):
+        raise ValueError(f"elevation setpoint must be finite, got {r_elev!r}")
+    share = np.array([Mixer(c.share).share for c in configs])
+    anti = np.array([c.anti_windup for c in configs])
+    F_init = np.broadcast_to(np.asarray(initial_thrust, dtype=float), (n,))
+    lo, hi = (saturation.f_min, saturation.f_max) if saturation.enabled else (-np.inf, np.inf)
+    designs = [design or Params(**dict(zip(PARAM_NAMES, map(float, row)))) for row in P] \
+        if c0.feedforward or c0.elevation == "lqr" else []
+    ff = np.array([max(0.0, trim_thrust(d, r_elev)) for d in designs]) if c0.feedforward else np.zeros(n)
+
+    if c0.elevation == "lqr":
+        g = _gain_rows(configs, "lqr", "lqr", gains)
+        K, F0, z, cache = np.empty((n, 2, 6)), np.empty(n), np.zeros((n, 2)), {}
+        for k, d in enumerate(designs):
+            key = (d, tuple(g[v][k] for v in g))
+            if key not in cache:
+                cache[key] = lqr_gain(d, r_elev, {v: g[v][k] for v in g}, travel=False)
+            K[k], F0[k] = cache[key]
+
+        def command(X):
+            nonlocal z
+            dx = X - np.array([0.0, r_elev, r_pitch, 0.0, 0.0, 0.0])  # no travel loop: dx[0] unused
+            u = F0[:, None] - np.matmul(K, np.concatenate([dx[:, [1, 2, 4, 5]], z], axis=1)[:, :, None])[:, :, 0]
+            Fs = np.clip(u, lo, hi)
+            e = np.clip(dx[:, [1, 2]], -INTEGRAL_BAND, INTEGRAL_BAND)  # bounded rate, only while unsaturated
+            z = np.where(np.all(Fs == u, axis=1)[:, None], z + period * e, z)
+            return Fs
+    else:
+        axes = [_FuzzyRows(rule_base(axis, c0.rule_table), _gain_rows(configs, axis, kind, gains), anti)
+                if kind == "flc" else _PIDRows(_gain_rows(configs, axis, kind, gains), anti)
+                for axis, kind in zip(AXES, (c0.elevation, c0.pitch))]
+        held = F_init != 0  # held start: preset at the first sample, net of the feedforward
+
+        def command(X):
+            nonlocal held
+            if held.any():
+                axes[0].preset((F_init - ff) / share, held)
+                held = np.zeros(n, dtype=bool)
+            u_e = axes[0].update(r_elev, X[:, 1], X[:, 4], period)
+            u_p = axes[1].update(r_pitch, X[:, 2], X[:, 5], period)
+            Fs = np.clip(np.stack([share * (u_e - u_p) + ff, share * (u_e + u_p) + ff], axis=1), lo, hi)
+            a, b = Fs[:, 0] - ff, Fs[:, 1] - ff
+            axes[0].track((a + b) / (2 * share), period)
+            axes[1].track((b - a) / (2 * share), period)
+            return Fs
+
+    previous = numba.get_num_threads()
+    numba.set_num_threads(min(int(threads), numba.config.NUMBA_NUM_THREADS) if threads else previous)
+    try:
+        rec, rec_u = np.empty((n, steps + 1, 6)), np.empty((n, steps + 1, 2))
+        rec[:, 0] = X
+        diverged = np.zeros(n, dtype=bool)
+        for j in range(steps):
+            rec_u[:, j] = Fs = command(X)
+            X_new = step_batch(P, X, Fs, dt, hold)
+            bad = ~np.isfinite(X_new).all(axis=1) | (np.abs(X_new).max(axis=1) > _RUNAWAY)
+            if bad.any():  # freeze the row: NaN must not reach the controllers (the fuzzy input rejects it)
+                diverged |= bad
+                X_new[bad] = X[bad]
+            rec[:, j + 1] = X = X_new
+        rec_u[:, -1] = rec_u[:, -2]
+    finally:
+        numba.set_num_threads(previous)
+    return BatchRun(t=np.arange(steps + 1) * period, x=rec, u=rec_u, ref=ref, diverged=diverged)
+
+
+# --- the manoeuvre and the objective ----------------------------------------------------------
+
+def manoeuvre(base: Params | None = None):
+    """(rig, x0, ref, duration) of the fig. 11/13 manoeuvre: rest at −30° → (0°, 5°)."""
+    sc = get_scenario(MANOEUVRE)
+    x0 = np.array([0.0, math.radians(sc.start_elevation), 0.0, 0.0, 0.0, 0.0])
+    ref = np.array([math.nan, math.radians(sc.elevation_ref), math.radians(sc.pitch_ref)])
+    return rig(sc, base=base), x0, ref, sc.duration
+
+
+def run_manoeuvre(controller, param_rows=None, *, gains=None, design=None) -> BatchRun:
+    """The manoeuvre for a batch (default: the nominal rig), saturation [0, ``DEFAULT_FMAX``]."""
+    params, x0, ref, duration = manoeuvre()
+    return batch_closed_loop(params if param_rows is None else param_rows, controller, x0, ref, duration,
+                             gains=gains, design=design, saturation=Saturation(f_max=DEFAULT_FMAX))
+
+
+def manoeuvre_metrics(run: BatchRun) -> dict[str, np.ndarray]:
+    """Per row: ``{axis}_overshoot_pct`` [%] and ``{axis}_itae`` [deg s², from t = 0]."""
+    out = {}
+    for axis, idx in (("elevation", 1), ("pitch", 2)):
+        y, r = np.degrees(run.x[:, :, idx]), math.degrees(run.ref[idx])
+        size = r - y[:, 0]
+        out[f"{axis}_overshoot_pct"] = 100 * np.maximum(0.0, np.max(np.sign(size)[:, None] * (y - r), axis=1)) \
+            / np.abs(size)
+        f = run.t * np.abs(r - y)
+        out[f"{axis}_itae"] = np.sum(0.5 * (f[:, 1:] + f[:, :-1]) * np.diff(run.t), axis=1)
+    return out
+
+
+def objective(run: BatchRun) -> np.ndarray:
+    """J per row (module docstring); ``PENALTY`` for a row that diverged."""
+    m = manoeuvre_metrics(run)
+    J = m["elevation_itae"] + m["pitch_itae"] \
+        + OVERSHOOT_WEIGHT * (m["elevation_overshoot_pct"] ** 2 + m["pitch_overshoot_pct"] ** 2)
+    return np.where(run.diverged | ~np.isfinite(J), PENALTY, J)
+
+
+def _step_metrics(run: BatchRun, k: int) -> dict:
+    """``step_metrics`` of row k on both axes (the report's definitions), JSON-ready."""
+    return {axis: step_metrics(run.t, np.degrees(run.x[k, :, idx]), t_step=0.0,
+                               y_final_ref=math.degrees(run.ref[idx])).as_dict()
+            for axis, idx in (("elevation", 1), ("pitch", 2))}
+
+
+# --- tuning --------------------------------------------------------------------------------------
+
+@dataclass
+class TuneResult:
+    """Best gains and, for comparison, the start (the paper's FLC / the default PID gains)."""
+
+    kind: str
+    config: ControllerConfig
+    objective: float
+    metrics: dict
+    start_config: ControllerConfig
+    start_objective: float
+    start_metrics: dict
+    history: list = field(default_factory=list)  # best J after each generation
+    evaluations: int = 0
+    seconds: float = 0.0
+
+
+def tune(kind: str = "pid", *, members: int | None = None, maxiter: int | None = None, seed: int = 0,
+         progress: Callable[[str], None] | None = print) -> TuneResult:
+    """Tune the elevation and pitch gains of "pid" (kp, ki, kd) or "flc" (ke, kde, ko, ki).
+
+    Differential evolution with ``vectorized=True`` (each generation is ONE batch run),
+    ~``members`` population members, ``maxiter`` generations (default ``BUDGETS["full"]``),
+    ``seed`` fixed, no polishing, started from the default gains (DE keeps its best
+    member, so the result is never worse than the start). It searches log10 of each gain
+    over the four decades below ``gain_specs``' upper bound (0 has no log): the gains span
+    decades, and a linear search of the PID box [0, 50]⁶ stalled at J ≈ 490 (elevation
+    kd ≈ 41) after 2200 evaluations, where the log search reaches J < 80 in 1700.
+    ``progress`` gets one line per generation.
+    """
+    if kind not in TUNED_GAINS:
+        raise ValueError(f"unknown kind {kind!r}; valid: {list(TUNED_GAINS)}")
+    from scipy.optimize import differential_evolution
+
+    members = BUDGETS["full"]["members"] if members is None else members
+    maxiter = BUDGETS["full"]["maxiter"] if maxiter is None else maxiter
+    if not (isinstance(members, int) and members >= 5 and isinstance(maxiter, int) and maxiter >= 0):
+        raise ValueError(f"need integers members >= 5 and maxiter >= 0, got members={members!r}, maxiter={maxiter!r}")
+    start = ControllerConfig(kind, kind)
+    names = [(axis, name) for axis in AXES for name in TUNED_GAINS[kind]]
+    specs = {axis: gain_specs(kind, axis) for axis in AXES}
+    bounds = [(math.log10(specs[a][g].hi) - 4.0, math.log10(specs[a][g].hi)) for a, g in names]
+    count, t0, history = [0], time.perf_counter(), []
+
+    def gains_of(S):  # (n_gains, S) log10 gains -> per-row arrays, clipped to the box
+        G = 10.0 ** np.asarray(S, dtype=float).reshape(len(names), -1)
+        out = {axis: {} for axis in AXES}
+        for (axis, name), row in zip(names, G):
+            out[axis][name] = np.minimum(row, specs[axis][name].hi)
+        return out, G.shape[1]
+
+    def cost(S):
+        gains, m = gains_of(S)
+        count[0] += m
+        return objective(run_manoeuvre(start, np.broadcast_to(manoeuvre()[0].as_array(), (m, N_PARAMS)), gains=gains))
+
+    def callback(intermediate_result):
+        history.append(float(intermediate_result.fun))
+        if progress is not None:
+            progress(f"tune {kind}: generation {len(history)}/{maxiter}  best J = {history[-1]:.2f}  "
+                     f"({count[0]} evaluations, {time.perf_counter() - t0:.1f} s)")
+
+    res = differential_evolution(cost, bounds, popsize=math.ceil(members / len(names)), maxiter=maxiter, rng=seed,
+                                 x0=np.log10([specs[a][g].default for a, g in names]), vectorized=True,
+                                 updating="deferred", polish=False, callback=callback)
+    best = gains_of(res.x)[0]
+    best = ControllerConfig(kind, kind, gains={a: {k: float(v[0]) for k, v in best[a].items()} for a in AXES})
+    runs = run_manoeuvre([best, start])
+    J = objective(runs)
+    if J[0] > J[1]:  # 10 ** log10(default) is off by an ulp: never hand back worse than the start
+        best = ControllerConfig(kind, kind, gains={a: {k: specs[a][k].default for k in TUNED_GAINS[kind]}
+                                                   for a in AXES})
+        J[0] = J[1]
+    return TuneResult(kind, best, float(J[0]), _step_metrics(runs, 0), start, float(J[1]), _step_metrics(runs, 1),
+                      history, count[0], time.perf_counter() - t0)
+
+
+# --- robustness ---------------------------------------------------------------------------------------
+
+def perturbed_rigs(n_rigs: int = 200, spread: float = 0.2, seed: int = 0) -> np.ndarray:
+    """(n_rigs, n_params) rows: ``VARIED`` × U(1 ± spread), Lw re-balanced by eq. (8) at −30°."""
+    if isinstance(n_rigs, bool) or not isinstance(n_rigs, (int, np.integer)) or n_rigs < 1:
+        raise ValueError(f"n_rigs must be an integer >= 1, got {n_rigs!r}")
+    if isinstance(spread, bool) or not isinstance(spread, (int, float)) or not 0.0 <= spread < 1.0:
+        raise ValueError(f"spread must be a fraction in [0, 1) (0.2 = ±20 %), got {spread!r}")
+    nominal, e0 = manoeuvre()[0], math.radians(get_scenario(MANOEUVRE).balance_at)
+    rows = []
+    for f in np.random.default_rng(seed).uniform(1.0 - spread, 1.0 + spread, size=(n_rigs, len(VARIED))):
+        p = nominal.replace(**{name: getattr(nominal, name) * fk for name, fk in zip(VARIED, f)})
+        rows.append(p.replace(Lw=counterweight_length(p, e0)).as_array())
+    return np.array(rows)
+
+
+def robustness(configs: dict[str, ControllerConfig], n_rigs: int = 200, spread: float = 0.2, seed: int = 0,
+               progress: Callable[[str], None] | None = None) -> dict:
+    """Fly every controller over the same ``perturbed_rigs``, one batch per controller.
+
+    Returns ``{name: {"values": {metric: [n_rigs]}, "percentiles": {metric: [p5, p50, p95]},
+    "failures": int, "diverged": int}}`` for ``{elevation,pitch}_{overshoot_pct,
+    settling_time_s}`` (``step_metrics``, 2 % band, 100 Hz record). Percentiles are order
+    statistics (no interpolation) so that a rig that never settles (inf) stays inf; a
+    failure is a rig that never settles on an axis (or diverged).
+    """
+    if not configs:
+        raise ValueError("configs must name at least one controller")
+    P, nominal, out = perturbed_rigs(n_rigs, spread, seed), manoeuvre()[0], {}
+    for name, cfg in configs.items():
+        t0 = time.perf_counter()
+        run = run_manoeuvre(cfg, P, design=nominal)
+        values = {f"{a}_{m}": np.empty(n_rigs) for a in AXES for m in ("overshoot_pct", "settling_time_s")}
+        for k in range(n_rigs):
+            for a, m in _step_metrics(run, k).items():
+                for key in ("overshoot_pct", "settling_time_s"):
+                    v = m[key]
+                    values[f"{a}_{key}"][k] = math.inf if run.diverged[k] or v is None else v
+        failed = ~np.isfinite(values["elevation_settling_time_s"]) | ~np.isfinite(values["pitch_settling_time_s"])
+        out[name] = {"values": {k: v.tolist() for k, v in values.items()},
+                     "percentiles": {k: np.percentile(v, (5, 50, 95), method="inverted_cdf").tolist()
+                                     for k, v in values.items()},
+                     "failures": int(failed.sum()), "diverged": int(run.diverged.sum())}
+        if progress is not None:
+            progress(f"robustness {name}: {n_rigs} rigs in {time.perf_counter() - t0:.1f} s, "
+                     f"{out[name]['failures']} failures")
+    return out
+
+
+# --- the whole study, its report section, plots and CLI ---------------------------------------------
+
+def _jsonable(obj):
+    """inf and NaN as None (JSON has neither); tuples as lists."""
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if math.isfinite(obj) else None
+    return obj
+
+
+def fair_fight(kinds=("pid", "flc"), *, n_rigs: int = 200, spread: float = 0.2, seed: int = 0,
+               budget: str = "full", progress: Callable[[str], None] | None = print) -> dict:
+    """Tune ``kinds``, compare every controller on the nominal manoeuvre, run ``robustness``.
+
+    Returns a JSON-ready dict (inf stored as None): the cache ``report_section``,
+    ``plot_results`` and ``uotcs tune`` read. ``budget``: "full" or "quick" (``BUDGETS``).
+    """
+    kinds = tuple(kinds)
+    bad = [k for k in kinds if k not in TUNED_GAINS]
+    if bad or budget not in BUDGETS:
+        raise ValueError(f"unknown kind(s) {bad} or budget {budget!r}; valid kinds {list(TUNED_GAINS)}, "
+                         f"budgets {list(BUDGETS)}")
+    perturbed_rigs(n_rigs, spread, seed)  # fail on bad inputs before the long tuning
+    t0 = time.perf_counter()
+    tuned = {kind: tune(kind, seed=seed, progress=progress, **BUDGETS[budget]) for kind in kinds}
+    configs = {"FLC (paper gains)": ControllerConfig("flc", "flc"), "FLC (tuned)": tuned.get("flc"),
+               "PID (default)": ControllerConfig("pid", "pid"), "PID (tuned)": tuned.get("pid"),
+               "LQR": ControllerConfig("lqr", "lqr")}
+    configs = {k: getattr(c, "config", c) for k, c in configs.items() if c is not None}
+    nominal = {}
+    for name, cfg in configs.items():
+        run = run_manoeuvre(cfg)
+        nominal[name] = {"config": {k: v for k, v in asdict(cfg).items() if k in ("elevation", "pitch", "gains")},
+                         "objective": float(objective(run)[0]), "metrics": _step_metrics(run, 0)}
+    t1 = time.perf_counter()
+    robust = robustness(configs, n_rigs, spread, seed, progress=progress)
+    return _jsonable({
+        "manoeuvre": f"{MANOEUVRE}: elevation −30° → 0° with pitch 0 → 5°, Lw by eq. (8) at −30°, "
+                     f"saturation [0, {DEFAULT_FMAX}] N, 25 s", "overshoot_weight": OVERSHOOT_WEIGHT,
+        "budget": budget, "seed": seed,
+        "tune": {k: {"gains": r.config.gains, "objective": r.objective, "start_objective": r.start_objective,
+                     "evaluations": r.evaluations, "generations": len(r.history), "seconds": r.seconds,
+                     "history": r.history} for k, r in tuned.items()},
+        "controllers": nominal,
+        "robustness": {"n_rigs": n_rigs, "spread": spread, "seed": seed, "seconds": time.perf_counter() - t1,
+                       "controllers": robust},
+        "seconds": time.perf_counter() - t0})
+
+
+def _fmt(v, unit=""):
+    return "∞" if v is None else f"{v:.1f}{unit}"
+
+
+def _answer(res: dict) -> str:
+    """The one honest sentence, decided by the numbers of this run."""
+    c, rb = res["controllers"], res["robustness"]["controllers"]
+    if "PID (tuned)" not in c:
+        return "No PID was tuned in this run, so the question stays open."
+    J = {k: v["objective"] for k, v in c.items()}
+    fp, pt, ft = J["FLC (paper gains)"], J["PID (tuned)"], J.get("FLC (tuned)")
+    if fp <= pt:
+        head = (f"**Yes: the paper's conclusion survives a tuned PID** — the tuned PID (J = {pt:.0f}) does not beat "
+                f"the FLC with the paper's gains (J = {fp:.0f})")
+    elif ft is not None and ft <= pt:
+        head = (f"**The paper's conclusion survives a tuned PID only in part: the tuned PID (J = {pt:.0f}) beats "
+                f"the FLC with the paper's gains (J = {fp:.0f}); the FLC is ahead again only when it is tuned too "
+                f"(J = {ft:.0f})**")
+    else:
+        head = (f"**No, the paper's conclusion does not survive a tuned PID: it (J = {pt:.0f}) beats the FLC with "
+                f"the paper's gains (J = {fp:.0f})"
+                + (f" and the tuned FLC (J = {ft:.0f})**" if ft is not None else "**"))
+    n = res["robustness"]["n_rigs"]
+    tail = f". Over the {n} perturbed rigs (95th-percentile elevation overshoot; rigs that never settle): " + "; ".join(
+        f"{k} {_fmt(rb[k]['percentiles']['elevation_overshoot_pct'][2], ' %')}, {rb[k]['failures']} of {n}"
+        for k in ("FLC (paper gains)", "FLC (tuned)", "PID (tuned)") if k in rb)
+    quick = " (quick budget: a smoke test, not a verdict)" if res.get("budget") == "quick" else ""
+    return head + tail + "." + quick
+
+
+def report_section(results=None, *, img_dir: str | Path | None = None) -> str:
+    """Markdown section "A fair fight", generated from ``results``: ``fair_fight()``'s dict,
+    the path of its JSON, or None to run the full study (~1.5-2 min). With ``img_dir`` the
+    ``fairfight_*.png`` plots are written there and linked as ``img/<name>``."""
+    if results is None:
+        results = fair_fight(progress=None)
+    elif isinstance(results, (str, Path)):
+        results = json.loads(Path(results).read_text(encoding="utf-8"))
+    rb = results["robustness"]
+    lines = ["## A fair fight: tuned PID vs FLC, and robustness", "",
+             f"Manoeuvre: {results['manoeuvre']}; anti-windup on for every controller. Objective: J = ITAE_elev "
+             f"+ ITAE_pitch [deg s², from t = 0] + {results['overshoot_weight']:g} · (OS_elev² + OS_pitch²) "
+             "[OS in %], on the 100 Hz record. Both kinds tuned by differential evolution (scipy; one batch run per "
+             "generation; log-scaled gains below the `gain_specs` bounds; same budget; seeded; started from the "
+             "default gains) — `uotcs tune`, `uotcs_core/fairfight.py`.", "",
+             "| tuned | elevation gains | pitch gains | J: start → tuned | evaluations | time |",
+             "|---|---|---|---:|---:|---:|"]
+    for kind, t in results["tune"].items():
+        g = {a: ", ".join(f"{k} = {v:.3g}" for k, v in t["gains"][a].items()) for a in AXES}
+        lines.append(f"| {kind.upper()} | {g['elevation']} | {g['pitch']} | {t['start_objective']:.1f} → "
+                     f"{t['objective']:.1f} | {t['evaluations']} | {t['seconds']:.0f} s |")
+    lines += ["", "Nominal rig (settling: 2 % band):", "",
+              "| controller | J | elev. overshoot | elev. settling | elev. ITAE | pitch overshoot | pitch settling "
+              "| pitch ITAE |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for name, c in results["controllers"].items():
+        e, p = c["metrics"]["elevation"], c["metrics"]["pitch"]
+        lines.append(f"| {name} | {c['objective']:.1f} | {_fmt(e['overshoot_pct'], ' %')} | "
+                     f"{_fmt(e['settling_time_s'], ' s')} | {e['itae']:.1f} | {_fmt(p['overshoot_pct'], ' %')} | "
+                     f"{_fmt(p['settling_time_s'], ' s')} | {p['itae']:.1f} |")
+    lines += ["", f"Robustness: {rb['n_rigs']} rigs, each mass and inertia × U(1 ± {rb['spread']:g}) (seed "
+              f"{rb['seed']}), lengths kept, Lw re-balanced by eq. (8) at −30° per rig; controllers designed on the "
+              "nominal rig. Percentiles 5 / 50 / 95 (order statistics); a failure never settles on an axis.", "",
+              "| controller | elev. overshoot [%] | elev. settling [s] | pitch overshoot [%] | pitch settling [s] "
+              "| failures |", "|---|---|---|---|---|---:|"]
+    for name, r in rb["controllers"].items():
+        cells = [" / ".join(_fmt(v) for v in r["percentiles"][f"{a}_{m}"])
+                 for a in AXES for m in ("overshoot_pct", "settling_time_s")]
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | {r['failures']} / {rb['n_rigs']} |")
+    lines += ["", _answer(results), ""]
+    if img_dir is not None:
+        lines += [f"![{png.stem}](img/{png.name})" for png in plot_results(results, img_dir)] + [""]
+    return "\n".join(lines)
+
+
+def plot_results(results: dict, out_dir: str | Path) -> list[Path]:
+    """``fairfight_robustness.png`` (boxplots, whiskers 5-95 %) and ``fairfight_responses.png``."""
+    from .plotting import _pyplot
+
+    plt, out = _pyplot(), Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rb = results["robustness"]["controllers"]
+    fig, axes = plt.subplots(2, 2, figsize=(10, 6.5))
+    for ax, (a, m) in zip(axes.ravel(), [(a, m) for a in AXES for m in ("overshoot_pct", "settling_time_s")]):
+        data = [[v for v in r["values"][f"{a}_{m}"] if v is not None] for r in rb.values()]
+        ax.boxplot(data, whis=(5, 95))
+        fails = [f"\n{len(r['values'][f'{a}_{m}']) - len(d)} fail" if m == "settling_time_s" else ""
+                 for r, d in zip(rb.values(), data)]
+        ax.set_xticks(range(1, len(rb) + 1), [k + f for k, f in zip(rb, fails)], fontsize=7)
+        ax.set_title(f"{a} {m.replace('_pct', ' [%]').replace('_time_s', ' time [s]')}", fontsize=9)
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"{results['robustness']['n_rigs']} rigs, masses and inertias ±"
+                 f"{100 * results['robustness']['spread']:.0f} %", fontsize=10)
+    fig.tight_layout()
+    paths = [out / "fairfight_robustness.png", out / "fairfight_responses.png"]
+    fig.savefig(paths[0], dpi=110)
+    plt.close(fig)
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for name, c in results["controllers"].items():
+        run = run_manoeuvre(ControllerConfig(**c["config"]))
+        for ax, idx in zip(axes, (1, 2)):
+            ax.plot(run.t, np.degrees(run.x[0, :, idx]), lw=1.3, label=name)
+    for ax, a, idx in zip(axes, AXES, (1, 2)):
+        ax.axhline(math.degrees(run.ref[idx]), color="k", ls="--", lw=0.8)
+        ax.set_ylabel(f"{a} [deg]")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    axes[1].set_xlabel("time [s]")
+    fig.suptitle("fig. 11/13 manoeuvre, nominal rig, saturation on", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(paths[1], dpi=110)
+    plt.close(fig)
+    return paths
+
+
+def _cmd_tune(args) -> int:
+    rigs = args.rigs if args.rigs is not None else (32 if args.quick else 200)
+    res = fair_fight(("pid", "flc") if args.kind == "both" else (args.kind,), n_rigs=rigs, seed=args.seed,
+                     budget="quick" if args.quick else "full")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "fairfight.json").write_text(json.dumps(res, indent=1, allow_nan=False) + "\n", encoding="utf-8")
+    print("\n" + report_section(res))
+    try:
+        for png in plot_results(res, out):
+            print(f"wrote {png}")
+    except ImportError as exc:
+        print(f"note: no plots ({exc})")
+    print(f"wrote {out / 'fairfight.json'} ({res['seconds']:.0f} s in all)")
+    return 0
+
+
+def register_cli(subparsers) -> None:
+    """Add ``uotcs tune`` to the CLI's subparsers (cli.py: ``fairfight.register_cli(sub)``)."""
+    p = subparsers.add_parser("tune", help="tune PID and/or FLC for one objective, then a Monte Carlo robustness "
+                                           "study on the fig. 11/13 manoeuvre")
+    p.add_argument("--kind", choices=("pid", "flc", "both"), default="both", help="what to tune (default both)")
+    p.add_argument("--rigs", type=int, help="Monte Carlo rigs (default 200; 32 with --quick)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the optimiser and of the rigs (default 0)")
+    p.add_argument("--out", default="fairfight", help="directory for fairfight.json and the PNGs (default ./fairfight)")
+    p.add_argument("--quick", action="store_true", help="tiny tuning budget: a smoke test in seconds")
+    p.set_defaults(func=_cmd_tune)
