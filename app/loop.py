@@ -27,17 +27,22 @@ import threading
 import time
 import traceback
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from uotcs_core.simulation import DEFAULT_DT, Stops, step_batch
 
-__all__ = ["LabLoop", "History", "Rig", "Snapshot", "StepEvent", "warm_up", "STOPS", "RECORD_PERIOD"]
+if TYPE_CHECKING:  # the session module imports this one, not the other way round
+    from .session import Inputs, Session
+
+__all__ = ["LabLoop", "History", "Rig", "Snapshot", "StepEvent", "STOPS", "RECORD_PERIOD"]
 
 AXES = ("travel", "elevation", "pitch")
 STOPS = Stops()  # the rig's mechanical range (the setpoint limits stay inside it)
 RECORD_PERIOD = 0.02  # s: 50 Hz into the history (plots, metrics, CSV)
 HISTORY_SECONDS = 30 * 60  # the CSV keeps the last 30 min of a run
+
 
 class History:
     """Samples of a run, oldest first: grows on demand, then becomes a ring at capacity.
@@ -90,9 +95,6 @@ class History:
         end = self._count % self.capacity
         return self._buf[np.arange(end - n, end) % self.capacity]
 
-    def column(self, rows: np.ndarray, name: str) -> np.ndarray:
-        return rows[:, self.COLUMNS.index(name)]
-
 
 @dataclass
 class Rig:
@@ -117,10 +119,9 @@ class Snapshot:
     def __init__(self):
         self._done = threading.Event()
         self.rows: np.ndarray | None = None
-        self.dropped = 0
 
-    def fill(self, history: "History") -> None:
-        self.rows, self.dropped = history.last(), history.dropped
+    def fill(self, history: History) -> None:
+        self.rows = history.last()
         self._done.set()
 
     def wait(self, timeout: float = 5.0) -> np.ndarray:
@@ -140,17 +141,6 @@ class StepEvent:
 
 
 _STEP_EPS_DEG = 0.05  # a setpoint change smaller than this is no step worth measuring
-
-
-def warm_up(dt: float = DEFAULT_DT) -> float:
-    """Run the batch kernel once so that numba compiles (or loads its cache) now, not
-    in the first student's first tick. Returns the time it took, s."""
-    from uotcs_core import Params
-
-    t0 = time.perf_counter()
-    step_batch(Params().as_array()[None, :], np.zeros((1, 6)), np.zeros((1, 2)), dt, 1,
-               np.zeros((1, 3)), stops=STOPS)
-    return time.perf_counter() - t0
 
 
 class LabLoop:
@@ -176,7 +166,7 @@ class LabLoop:
         self.plot_every = max(1, round(tick_hz / plot_hz))
         self.max_lag = float(max_lag)
         self.clock = clock
-        self._sessions: list["Session"] = []
+        self._sessions: list[Session] = []
         self._lock = threading.Lock()
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
@@ -187,18 +177,18 @@ class LabLoop:
                       "batch_calls": 0, "rows_stepped": 0, "cpu_step_s": 0.0, "cpu_push_s": 0.0}
 
     # ------------------------------------------------------------------ registry
-    def add(self, session: "Session") -> None:
+    def add(self, session: Session) -> None:
         if session.dt != self.dt:
             raise ValueError(f"session dt = {session.dt} s differs from the loop's dt = {self.dt} s")
         with self._lock:
             self._sessions.append(session)
 
-    def remove(self, session: "Session") -> None:
+    def remove(self, session: Session) -> None:
         with self._lock:
             if session in self._sessions:
                 self._sessions.remove(session)
 
-    def sessions(self) -> list["Session"]:
+    def sessions(self) -> list[Session]:
         with self._lock:
             return list(self._sessions)
 
@@ -217,7 +207,7 @@ class LabLoop:
     def _run(self) -> None:
         import numba
 
-        # The batch is small (tens of rows x a few steps, ~0.1 ms of work) and runs 60
+        # The batch is small (tens of rows x a few steps, ~0.1 ms of work) and runs 40
         # times a second: waking numba's worker pool for its prange costs more than the
         # work, and on a busy 2-core machine the worker may wait milliseconds for a core.
         # The setting is per thread, so other users of the kernels keep their threads.
@@ -265,7 +255,7 @@ class LabLoop:
         self.stats["cpu_push_s"] += time.thread_time() - c1
         self.ticks += 1
 
-    def _begin(self, s: "Session", inp: "Inputs", wall_dt: float) -> int:
+    def _begin(self, s: Session, inp: Inputs, wall_dt: float) -> int:
         """Apply the queued commands; return the steps owed (whole controller periods)."""
         extra = 0
         for cmd in inp.commands:
@@ -281,13 +271,10 @@ class LabLoop:
         s.owed -= periods
         return periods * s.n_ctrl + extra
 
-    def _apply(self, s: "Session", cmd: tuple) -> int:
+    def _apply(self, s: Session, cmd: tuple) -> int:
         kind = cmd[0]
-        if kind == "reset":
-            x0 = s.rest_state()
-            s.main.controller, s.n_ctrl, s.n_rec = cmd[1], *cmd[3]
-            if s.ghost is not None and cmd[2] is not None:
-                s.ghost.controller = cmd[2]
+        if kind == "reset":  # after the ("controller", ...) built for it
+            x0 = s.start_state()
             for rig in s.rigs():
                 rig.reset(x0)
             s.k = 0
@@ -346,7 +333,7 @@ class LabLoop:
                     self._diverged(item[0])
             work[:] = [w for w in work if w[2] > 0 and id(w[0]) not in bad]
 
-    def _control(self, s: "Session", inp: "Inputs") -> None:
+    def _control(self, s: Session, inp: Inputs) -> None:
         t = s.t
         for rig in s.rigs():
             x_meas = rig.x.copy()
@@ -364,13 +351,13 @@ class LabLoop:
             rig.u_cmd = u_cmd
             rig.u = np.asarray(inp.saturation.apply(u_cmd), dtype=float)
 
-    def _diverged(self, s: "Session") -> None:
+    def _diverged(self, s: Session) -> None:
         s.set_playing(False)
         s.request_reset()
         _notify(s, "Simulation diverged", "The state became infinite; the rig was reset and paused.")
 
     # ------------------------------------------------------------------ views
-    def _push(self, sessions: list["Session"]) -> None:
+    def _push(self, sessions: list[Session]) -> None:
         tick = self.ticks
         for i, s in enumerate(sessions):
             view = s.view
@@ -385,7 +372,7 @@ class LabLoop:
                 traceback.print_exc()
 
 
-def _note_steps(s: "Session", ref: np.ndarray) -> None:
+def _note_steps(s: Session, ref: np.ndarray) -> None:
     for i, axis in enumerate(AXES):
         if ref[i] == s.applied_ref[i]:
             continue
@@ -397,13 +384,13 @@ def _note_steps(s: "Session", ref: np.ndarray) -> None:
             s.steps.pop(axis, None)
 
 
-def _record(s: "Session") -> None:
+def _record(s: Session) -> None:
     m, g = s.main, s.ghost
     ghost = (g.x[0], g.x[1], g.x[2], g.u[0], g.u[1]) if g is not None else (np.nan,) * 5
     s.history.append((s.t, *m.x, *s.applied_ref, *m.u, *m.u_cmd, *ghost))
 
 
-def _notify(s: "Session", title: str, body: str) -> None:
+def _notify(s: Session, title: str, body: str) -> None:
     if s.client is not None:
         try:
             s.client.add_notification(title, body, color="red", auto_close_seconds=8.0)

@@ -16,6 +16,7 @@ import sys
 import threading
 import time
 import traceback
+import warnings
 
 __all__ = ["Lab", "main", "parse_args"]
 
@@ -153,6 +154,22 @@ def _no_share(*_args, **_kwargs):
     return None
 
 
+def warm_up(dt: float) -> float:
+    """Run the batch kernel once so that numba compiles (or loads its cache) now, not
+    in the first student's first tick. Returns the time it took, s."""
+    import numpy as np
+
+    from uotcs_core import Params
+    from uotcs_core.simulation import step_batch
+
+    from .loop import STOPS
+
+    t0 = time.perf_counter()
+    step_batch(Params().as_array()[None, :], np.zeros((1, 6)), np.zeros((1, 2)), dt, 1,
+               np.zeros((1, 3)), stops=STOPS)
+    return time.perf_counter() - t0
+
+
 class Lab:
     """The running lab: a viser server, the real-time loop and one session per tab.
 
@@ -175,6 +192,8 @@ class Lab:
         from .loop import LabLoop
 
         speed_up_viser()
+        # A tab that closes mid-frame gets one last pose update; viser warns, nothing is wrong.
+        warnings.filterwarnings("ignore", message=r"Queued a \w+ on a closed connection")
         self.max_sessions = int(max_sessions)
         self.lesson = lesson
         self.server = viser.ViserServer(host=host, port=port, verbose=verbose)
@@ -202,8 +221,6 @@ class Lab:
         return self.server.get_port()
 
     def _warm_and_start(self) -> None:
-        from .loop import warm_up
-
         try:
             warm_up(self.loop.dt)
         except Exception:
@@ -245,6 +262,7 @@ class Lab:
         with self._lock:
             session = self.sessions.pop(client.client_id, None)
         if session is not None:
+            session.view = None  # the loop stops drawing for the closed tab at once
             self.loop.remove(session)
 
     def stop(self) -> None:

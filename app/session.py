@@ -28,13 +28,12 @@ import numpy as np
 
 from uotcs_core import Params
 from uotcs_core.equilibrium import counterweight_length, resting_elevation
-from uotcs_core.controllers import DEFAULT_FMAX
+from uotcs_core.controllers import DEFAULT_FMAX, ControllerConfig, build_controller
 from uotcs_core.simulation import Saturation
 
 from .loop import AXES, HISTORY_SECONDS, RECORD_PERIOD, STOPS, History, Rig, Snapshot, StepEvent
 
 __all__ = ["Session", "Inputs", "RefusedChange", "LIMITS", "AXES", "build_driver", "default_config"]
-
 
 
 class RefusedChange(ValueError):
@@ -74,8 +73,6 @@ def build_driver(params: Params, cfg, saturation: Saturation | None = None,
     """
     if is_manual(cfg):
         return _Driver(None)
-    from uotcs_core.controllers import build_controller
-
     try:
         ctrl = build_controller(params, cfg, saturation=saturation,
                                 initial_thrust=max(0.0, float(initial_thrust)))
@@ -85,10 +82,8 @@ def build_driver(params: Params, cfg, saturation: Saturation | None = None,
     return _Driver(ctrl)
 
 
-def default_config():
+def default_config() -> ControllerConfig:
     """FLC on elevation and pitch with the paper's gains, travel free."""
-    from uotcs_core.controllers import ControllerConfig
-
     return ControllerConfig(elevation="flc", pitch="flc", travel="off")
 
 
@@ -200,38 +195,30 @@ class Session:
         self.n_ctrl, self.n_rec = self.periods(self.config)
 
     def apply_lesson(self, lesson) -> None:
-        """Start from a lesson (``uotcs_core.lessons.Lesson``): its rig, controller (and
-        ghost), saturation, friction, start state and first setpoints.
-
-        Only before the session is registered with the loop (the state is loop-owned
-        afterwards). The lesson's schedule, texts, outcomes and control locks are not
-        played here.
-        """
-        params, hold = lesson.params, lesson.initial_thrust()
-        main = build_driver(params, lesson.controller, lesson.saturation, hold)
-        compare = lesson.compare.config if lesson.compare is not None else None
-        ghost = build_driver(params, compare, lesson.saturation, hold) if compare is not None else None
+        """Start over from a lesson (``uotcs_core.lessons.Lesson``): its rig, controller
+        (and ghost), saturation, friction, start state and first setpoints. The lesson's
+        schedule, texts, outcomes and control locks are not played here."""
         ref = lesson.setpoints(0)
-        x0 = lesson.x0()
-        self.base_params, self.model, self.params = lesson.base_params, lesson.model, params
-        self._p_row = params.as_array()
-        self.config, self.compare_on, self.compare_config = lesson.controller, compare is not None, compare
-        self.saturation, self.friction = lesson.saturation, np.array(lesson.friction, dtype=float)
-        manual = lesson.manual_thrust()
-        if manual is not None:
-            self.manual_u = np.clip(np.array(manual, dtype=float), LIMITS["thrust"].lo, LIMITS["thrust"].hi)
-        self.ref = np.where(np.isfinite(ref), ref, x0[:3])  # no setpoint: hold the start
-        self.applied_ref = self.ref.copy()
-        self.main = Rig("main", x0, main)
-        self.ghost = Rig("ghost", x0.copy(), ghost) if ghost is not None else None
-        self.n_ctrl, self.n_rec = self.periods(self.config)
-        self.lesson = lesson
+        with self._edit_lock:
+            self.lesson = lesson  # read by start_state() and the reset's initial thrust
+            manual = lesson.manual_thrust()
+            self._write(friction=np.array(lesson.friction, dtype=float),
+                        ref=np.where(np.isfinite(ref), ref, lesson.x0()[:3]),  # no setpoint: hold the start
+                        manual_u=self.manual_u if manual is None else np.clip(manual, 0.0, LIMITS["thrust"].hi))
+            self._install(base=lesson.base_params, model=lesson.model, config=lesson.controller,
+                          compare_on=lesson.compare is not None,
+                          compare_config=lesson.compare.config if lesson.compare is not None else None,
+                          saturation=lesson.saturation, reset=True)
 
     # ------------------------------------------------------------------ derived values
     @property
     def t(self) -> float:
         """Simulated time since reset, s."""
         return self.k * self.dt
+
+    def start_state(self) -> np.ndarray:
+        """Where a reset puts the rig: the lesson's start, or at rest."""
+        return self.lesson.x0() if self.lesson is not None else self.rest_state()
 
     def rest_state(self) -> np.ndarray:
         """Where the rig lies with its motors off: balanced by Lw, or on its stop."""
@@ -374,18 +361,18 @@ class Session:
         saturation = self.saturation if saturation is None else saturation
         params = base.second_model() if model == "second" else base
         # Bumpless: a rebuilt controller starts holding what its rig gets now (a fresh
-        # read of loop-owned arrays; one tick stale at worst). A reset starts from rest.
-        hold = (lambda rig: 0.0) if reset else (lambda rig: float(np.mean(rig.u)) if rig else 0.0)
+        # read of loop-owned arrays; one tick stale at worst). A reset starts afresh.
+        start_hold = self.lesson.initial_thrust() if self.lesson is not None else 0.0
+        hold = (lambda rig: start_hold) if reset else (lambda rig: float(np.mean(rig.u)) if rig else 0.0)
         main = build_driver(params, config, saturation, hold(self.main))
         ghost = build_driver(params, compare_config, saturation, hold(self.ghost)) if compare_on else None
+        commands = [("controller", main, self.periods(config))]
+        if compare_on != self.compare_on:
+            commands.append(("compare", ghost))
+        elif ghost is not None:
+            commands.append(("ghost_controller", ghost))
         if reset:
-            commands = [("reset", main, ghost, self.periods(config))]
-        else:
-            commands = [("controller", main, self.periods(config))]
-            if compare_on != self.compare_on:
-                commands.append(("compare", ghost))
-            elif ghost is not None:
-                commands.append(("ghost_controller", ghost))
+            commands.append(("reset",))
         self._write(base_params=base, model=model, params=params, _p_row=params.as_array(),
                     config=config, compare_on=compare_on, compare_config=compare_config,
                     saturation=saturation, commands=commands)

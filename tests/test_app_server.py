@@ -117,7 +117,8 @@ def test_a_lesson_sets_every_new_session(raw_tab):
         tab.widget_uuid("show a ghost helicopter")
         assert _wait(lambda: lab.sessions and next(iter(lab.sessions.values())) is not None)
         s = next(iter(lab.sessions.values()))
-        assert s.lesson is lesson and s.compare_on and s.ghost is not None
+        assert _wait(lambda: s.ghost is not None)  # made by the loop's next tick
+        assert s.lesson is lesson and s.compare_on
         assert s.params == lesson.params and s.config == lesson.controller
         assert math.degrees(s.ref[1]) == pytest.approx(lesson.initial.elevation_deg)
         assert s.view.ghost_scene is not None
