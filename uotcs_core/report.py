@@ -134,7 +134,15 @@ def figures_section(img_dir: Path | None = None) -> str:
     return "\n".join(lines)
 
 
-SECTIONS: dict[str, Callable[[], str]] = {"table2": table2_section, "figures": figures_section}
+def fairfight_section() -> str:
+    """Tuned PID vs FLC, and the Monte Carlo robustness study (``uotcs tune``, ~1–2 min)."""
+    from . import fairfight
+
+    return fairfight.report_section(None, img_dir=DOCS / "img")
+
+
+SECTIONS: dict[str, Callable[[], str]] = {"table2": table2_section, "figures": figures_section,
+                                          "fairfight": fairfight_section}
 
 
 def _fence(name: str, body: str) -> str:
