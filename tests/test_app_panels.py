@@ -1,0 +1,109 @@
+"""The controls, driven through viser's GUI messages from a raw websocket tab: step
+buttons, the eq. (8) balance button, controller choice (LQR couples the axes), gains
+refused out of range, compare mode. Each refusal must leave the session unchanged."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import pytest
+
+from app.main import Lab
+from uotcs_core.controllers import gain_specs
+from uotcs_core.equilibrium import counterweight_length
+
+
+@pytest.fixture(scope="module")
+def lab():
+    lab = Lab("127.0.0.1", 0, max_sessions=4)
+    assert lab.ready.wait(30)
+    yield lab
+    lab.stop()
+
+
+def _wait(predicate, timeout=10.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+@pytest.fixture
+def tab(lab, raw_tab):
+    """A fresh tab and its session."""
+    before = set(lab.sessions)
+    t = raw_tab(lab.port)
+    t.widget_uuid("elevation setpoint (deg)")
+    assert _wait(lambda: any(c not in before and s is not None and s.view for c, s in lab.sessions.items()))
+    cid = next(c for c in lab.sessions if c not in before)
+    return t, lab.sessions[cid]
+
+
+def _notified(t, text):
+    return t.wait_for(lambda m: m.get("type") == "NotificationShowMessage" and text in m["props"]["body"])
+
+
+def test_step_button_sets_the_setpoint(tab):
+    t, s = tab
+    t.click(t.widget_uuid("step elevation to (deg)"), "20")
+    assert _wait(lambda: math.isclose(math.degrees(s.ref[1]), 20.0))
+
+
+def test_balance_button_applies_eq8_at_the_setpoint(tab):
+    t, s = tab
+    t.set_widget(t.widget_uuid("elevation setpoint (deg)"), -30.0)
+    assert _wait(lambda: math.isclose(math.degrees(s.ref[1]), -30.0))
+    t.click(t.widget_uuid("balance at the elevation setpoint (eq. 8)"))
+    want = counterweight_length(s.params, math.radians(-30.0))
+    assert _wait(lambda: math.isclose(s.base_params.Lw, want, rel_tol=1e-9))
+
+
+def test_choosing_lqr_on_one_axis_moves_the_other(tab):
+    t, s = tab
+    t.set_widget(t.widget_uuid("elevation controller"), "LQR (both axes)")
+    assert _wait(lambda: s.config.elevation == "lqr" and s.config.pitch == "lqr")
+    t.set_widget(t.widget_uuid("pitch controller"), "PID")
+    assert _wait(lambda: s.config.elevation == "pid" and s.config.pitch == "pid")
+
+
+def test_a_gain_out_of_range_is_refused_and_nothing_changes(tab):
+    t, s = tab
+    before = s.config
+    hi = gain_specs("flc", "elevation")["ko"].hi
+    t.set_widget(t.widget_uuid("ko (-)"), hi * 10)  # the first 'ko' widget: elevation's
+    note = _notified(t, "ko")
+    assert "out of range" in note["props"]["body"]
+    time.sleep(0.2)
+    assert s.config == before
+
+
+def test_a_gain_in_range_rebuilds_the_controller(tab):
+    t, s = tab
+    old = s.main.controller
+    t.set_widget(t.widget_uuid("ko (-)"), 12.0)
+    assert _wait(lambda: s.config.gains.get("elevation", {}).get("ko") == 12.0)
+    assert _wait(lambda: s.main.controller is not old)
+
+
+def test_compare_mode_runs_a_ghost_with_the_chosen_controller(tab):
+    t, s = tab
+    t.set_widget(t.widget_uuid("show a ghost helicopter"), True)
+    assert _wait(lambda: s.ghost is not None and s.view.ghost_scene is not None)
+    assert s.compare_config.elevation == "pid"
+    t.set_widget(t.widget_uuid("ghost controller (elevation / pitch)"), "FLC / PD (fig. 14)")
+    assert _wait(lambda: s.compare_config.pitch == "pd")
+    t.set_widget(t.widget_uuid("show a ghost helicopter"), False)
+    assert _wait(lambda: s.ghost is None and s.view.ghost_scene is None)
+
+
+def test_saturation_and_model_controls(tab):
+    t, s = tab
+    t.set_widget(t.widget_uuid("Fmax per motor (N)"), 0.8)
+    assert _wait(lambda: s.saturation.f_max == 0.8)
+    t.set_widget(t.widget_uuid("saturation 0 ≤ F ≤ Fmax"), False)
+    assert _wait(lambda: not s.saturation.enabled)
+    t.set_widget(t.widget_uuid("model"), "second (massless beam and link)")
+    assert _wait(lambda: s.params.is_second_model)
