@@ -155,18 +155,21 @@ def _no_share(*_args, **_kwargs):
 
 
 def warm_up(dt: float) -> float:
-    """Run the batch kernel once so that numba compiles (or loads its cache) now, not
-    in the first student's first tick. Returns the time it took, s."""
+    """Run the batch kernel and the default (fuzzy) controller once, so that numba
+    compiles them (or loads its cache) now rather than in the first student's first
+    tick, where it would stall every tab. Returns the time it took, s."""
     import numpy as np
 
     from uotcs_core import Params
     from uotcs_core.simulation import step_batch
 
     from .loop import STOPS
+    from .session import build_driver, default_config
 
     t0 = time.perf_counter()
     step_batch(Params().as_array()[None, :], np.zeros((1, 6)), np.zeros((1, 2)), dt, 1,
                np.zeros((1, 3)), stops=STOPS)
+    build_driver(Params(), default_config()).update(0.0, np.zeros(6), np.zeros(3), np.zeros(2))
     return time.perf_counter() - t0
 
 

@@ -44,12 +44,15 @@ _HELPER: up.Series = {"label": "", "stroke": "rgba(0,0,0,0)", "width": 0.0, "poi
 
 
 def _span_helper(values: np.ndarray, n: int, min_span: float) -> np.ndarray:
-    """``n`` points alternating ``min_span`` apart around the middle of ``values``: any
-    part of the x range the chart shows holds both extremes."""
+    """``n`` points alternating between two levels that hold ``values`` with a 10 %
+    margin and lie at least ``min_span`` apart: any part of the x range the chart shows
+    holds both, so uPlot's auto range keeps the lines off the frame."""
     v = values[np.isfinite(values)]
-    mid = 0.5 * (float(v.min()) + float(v.max())) if v.size else 0.0
-    out = np.full(n, mid - min_span / 2)
-    out[1::2] = mid + min_span / 2
+    lo, hi = (float(v.min()), float(v.max())) if v.size else (0.0, 0.0)
+    half = max(0.6 * (hi - lo), 0.5 * min_span)
+    mid = 0.5 * (lo + hi)
+    out = np.full(n, mid - half)
+    out[1::2] = mid + half
     return out
 
 
@@ -168,13 +171,15 @@ def metrics_markdown(s: Session, cache: dict | None = None) -> str:
                 m = step_metrics(t[ok], y[ok], t_step=ev.t, y_final_ref=ev.ref_deg)
             except ValueError:  # e.g. the ghost started after this step
                 continue
+            # The steady-state error means something only once the response has settled.
+            error = m.steady_state_error if math.isfinite(m.settling_time_s) else math.nan
             mine.append(f"| {label} | {who} | {_fmt(m.overshoot_pct, '%')} | "
-                        f"{_fmt(m.settling_time_s, 's')} | {_fmt(m.steady_state_error, '°', 2)} |")
+                        f"{_fmt(m.settling_time_s, 's')} | {_fmt(error, '°', 2)} |")
             label = ""
         if s.t - ev.t > _LIVE_S:
             cache[(ev, ghost)] = mine
         lines.extend(mine)
     if not lines:
         return "*Measuring the step…*"
-    return ("**Step metrics** — settling: into ±2 % of the step for good (— until then); "
-            "error: steady-state, over the last second\n\n" + head + "\n".join(lines))
+    return ("**Step metrics** — settling: into ±2 % of the step for good; error: steady-state, "
+            "mean of the last second (both — until settled)\n\n" + head + "\n".join(lines))

@@ -50,9 +50,10 @@ def build_rig_panel(gui, session: Session, view) -> dict:
         if not lo <= new_lw <= hi:  # pragma: no cover - set_params already refused it
             return
         lw.value = round(new_lw, 4)
-        client is not None and client.add_notification(
-            "Counterweight moved", f"Lw = {new_lw:.4f} m balances "
-            f"{math.degrees(session.ref[1]):.1f}° with zero thrust (eq. 8)", auto_close_seconds=5.0)
+        if client is not None:
+            client.add_notification("Counterweight moved", f"Lw = {new_lw:.4f} m balances "
+                                    f"{math.degrees(session.ref[1]):.1f}° with zero thrust (eq. 8)",
+                                    auto_close_seconds=5.0)
 
     balance.on_click(guarded(client, do_balance))
     h.update(lw=lw, balance=balance)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import math
 
-from ..session import SINGLE_STEP, Session
-from .common import bind, guarded, slider_range
+from ..session import AXES, SINGLE_STEP, RefusedChange, Session
+from .common import bind, refuse, slider_range
 
 __all__ = ["build_run_panel", "build_setpoint_panel", "STEP_TARGETS_DEG"]
 
@@ -40,15 +40,12 @@ def build_run_panel(gui, session: Session) -> dict:
     speed = gui.add_slider("speed (x real time)", lo, hi, 0.25, session.speed,
                            marks=((0.25, "¼"), (1.0, "1"), (2.0, "2"), (4.0, "4")))
     bind(client, speed, session.set_speed, lambda: session.speed)
-    status = gui.add_markdown(_status(session))
+    status = gui.add_markdown(status_text(session))
     return {"run": run, "speed": speed, "status": status}
 
 
 def status_text(session: Session) -> str:
-    return _status(session)
-
-
-def _status(session: Session) -> str:
+    """One line under the run buttons: simulated time, state, speed, model."""
     state = "running" if session.playing else "paused"
     return f"t = {session.t:6.1f} s · {state} at {session.speed:g}× · {session.model} model"
 
@@ -57,8 +54,8 @@ def build_setpoint_panel(gui, session: Session) -> dict:
     """Setpoint sliders (deg) with one-click steps; returns the slider handles by axis."""
     client = session.client
     sliders = {}
-    for i, axis in enumerate(("elevation", "pitch", "travel")):
-        index = ("travel", "elevation", "pitch").index(axis)
+    for axis in ("elevation", "pitch", "travel"):
+        index = AXES.index(axis)
         lo, hi = slider_range(axis)
         initial = round(math.degrees(session.ref[index]) * 2) / 2  # the slider's 0.5 deg grid
         slider = gui.add_slider(f"{axis} setpoint (deg)", lo, hi, 0.5, min(max(initial, lo), hi))
@@ -68,7 +65,11 @@ def build_setpoint_panel(gui, session: Session) -> dict:
 
         def _step(event, axis=axis, slider=slider) -> None:
             target = float(event.target.value)
-            guarded(client, lambda: session.set_setpoint(axis, target))(event)
+            try:
+                session.set_setpoint(axis, target)
+            except RefusedChange as exc:
+                refuse(client, exc)
+                return
             slider.value = target  # fires on_update with client None: ignored by bind
 
         steps.on_click(_step)
