@@ -124,8 +124,7 @@ def rk4_record(p, x, u, fr, dt, lo, hi, out):
     return -1
 
 
-@_pjit
-def rk4_batch(P, X, U, FR, dt, n_steps, LO, HI):
+def _rk4_rows(P, X, U, FR, dt, n_steps, LO, HI):
     """``n_steps`` RK4 steps of each of n helicopters, in place on X (n, 6)."""
     scratch = np.empty((X.shape[0], 5, 6))
     for k in numba.prange(X.shape[0]):
@@ -133,6 +132,10 @@ def rk4_batch(P, X, U, FR, dt, n_steps, LO, HI):
         x = X[k]
         for _ in range(n_steps):
             _rk4_step(P[k], x, U[k], FR[k], dt, LO[k], HI[k], s[0], s[1], s[2], s[3], s[4])
+
+
+rk4_batch_serial = _jit(_rk4_rows)
+rk4_batch = _pjit(_rk4_rows)
 
 
 @_jit

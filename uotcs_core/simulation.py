@@ -306,5 +306,8 @@ def step_batch(p_rows, x, u, dt: float = DEFAULT_DT, n_steps: int = 1, friction=
     HI = np.ascontiguousarray(np.broadcast_to(hi, (n, 3)))
     if not (math.isfinite(dt) and dt > 0) or int(n_steps) < 0:
         raise ValueError(f"need dt > 0 and n_steps >= 0, got dt={dt!r}, n_steps={n_steps!r}")
-    _kernels.rk4_batch(P, X, U, FR, float(dt), int(n_steps), LO, HI)
+    # Waking numba's worker threads costs milliseconds on a busy machine: the lab's small,
+    # frequent batches (one row per student) run serially, big studies on every core.
+    kernel = _kernels.rk4_batch if n * int(n_steps) >= 4 * _kernels.PARALLEL_MIN else _kernels.rk4_batch_serial
+    kernel(P, X, U, FR, float(dt), int(n_steps), LO, HI)
     return X
