@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from uotcs_core import fairfight as ff
+from uotcs_core import fairfight_report as ffr
 from uotcs_core.controllers import DEFAULT_FMAX, ControllerConfig, build_controller
 from uotcs_core.equilibrium import trim_thrust
 from uotcs_core.metrics import step_metrics
@@ -141,7 +142,7 @@ def test_report_section_is_generated_from_a_run(tmp_path):
     res = ff.fair_fight(("pid",), n_rigs=2, budget="quick", progress=None)
     json.dumps(res, allow_nan=False)  # the cache is plain JSON
     (tmp_path / "r.json").write_text(json.dumps(res))
-    text = ff.report_section(tmp_path / "r.json")
+    text = ffr.report_section(tmp_path / "r.json")
     assert text.startswith("## A fair fight: tuned PID vs FLC, and robustness")
     for name in ("FLC (paper gains)", "PID (default)", "PID (tuned)", "LQR"):
         assert f"| {name} |" in text
@@ -151,7 +152,7 @@ def test_report_section_is_generated_from_a_run(tmp_path):
 
 def test_register_cli_adds_tune():
     parser = argparse.ArgumentParser()
-    ff.register_cli(parser.add_subparsers(dest="command"))
+    ffr.register_cli(parser.add_subparsers(dest="command"))
     args = parser.parse_args(["tune", "--kind", "pid", "--rigs", "16", "--quick", "--out", "x"])
     assert (args.kind, args.rigs, args.quick, args.out, args.seed) == ("pid", 16, True, "x", 0)
     assert callable(args.func)

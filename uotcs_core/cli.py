@@ -161,9 +161,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--every", type=int, default=5, help="write every n-th 2 ms sample (default 5: 100 Hz)")
     p.set_defaults(func=cmd_run)
 
-    from . import fairfight
+    from . import fairfight_report
 
-    fairfight.register_cli(sub)
+    fairfight_report.register_cli(sub)
 
     p = sub.add_parser("report", help="regenerate docs/reproduction.md")
     p.add_argument("--out", default="docs/reproduction.md")

@@ -33,11 +33,9 @@ controllers in numpy, with the arithmetic of ``FuzzyAxis``, ``PID``, ``Mixer`` a
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 from typing import Callable
 
 import numba
@@ -56,8 +54,7 @@ from .scenarios import get_scenario, rig
 from .simulation import DEFAULT_DT, Saturation, step_batch
 
 __all__ = ["BatchRun", "batch_closed_loop", "manoeuvre", "run_manoeuvre", "manoeuvre_metrics", "objective",
-           "TuneResult", "tune", "perturbed_rigs", "robustness", "fair_fight", "report_section", "plot_results",
-           "register_cli", "MANOEUVRE", "OVERSHOOT_WEIGHT", "VARIED", "TUNED_GAINS", "BUDGETS"]
+           "TuneResult", "tune", "perturbed_rigs", "robustness", "fair_fight", "MANOEUVRE", "OVERSHOOT_WEIGHT", "VARIED", "TUNED_GAINS", "BUDGETS"]
 
 MANOEUVRE = "fig13"
 OVERSHOOT_WEIGHT = 1.0  # deg s² per %²
@@ -521,146 +518,3 @@ def fair_fight(kinds=("pid", "flc"), *, n_rigs: int = 200, spread: float = 0.2, 
         "robustness": {"n_rigs": n_rigs, "spread": spread, "seed": seed, "seconds": time.perf_counter() - t1,
                        "controllers": robust},
         "seconds": time.perf_counter() - t0})
-
-
-def _fmt(v, unit=""):
-    return "∞" if v is None else f"{v:.1f}{unit}"
-
-
-def _answer(res: dict) -> str:
-    """The one honest sentence, decided by the numbers of this run."""
-    c, rb = res["controllers"], res["robustness"]["controllers"]
-    if "PID (tuned)" not in c:
-        return "No PID was tuned in this run, so the question stays open."
-    J = {k: v["objective"] for k, v in c.items()}
-    fp, pt, ft = J["FLC (paper gains)"], J["PID (tuned)"], J.get("FLC (tuned)")
-    if fp <= pt:
-        head = (f"**Yes: the paper's conclusion survives a tuned PID** — the tuned PID (J = {pt:.0f}) does not beat "
-                f"the FLC with the paper's gains (J = {fp:.0f})")
-    elif ft is not None and ft <= pt:
-        head = (f"**The paper's conclusion survives a tuned PID only in part: the tuned PID (J = {pt:.0f}) beats "
-                f"the FLC with the paper's gains (J = {fp:.0f}); the FLC is ahead again only when it is tuned too "
-                f"(J = {ft:.0f})**")
-    else:
-        head = (f"**No, the paper's conclusion does not survive a tuned PID: it (J = {pt:.0f}) beats the FLC with "
-                f"the paper's gains (J = {fp:.0f})"
-                + (f" and the tuned FLC (J = {ft:.0f})**" if ft is not None else "**"))
-    n = res["robustness"]["n_rigs"]
-    tail = f". Over the {n} perturbed rigs (95th-percentile elevation overshoot; rigs that never settle): " + "; ".join(
-        f"{k} {_fmt(rb[k]['percentiles']['elevation_overshoot_pct'][2], ' %')}, {rb[k]['failures']} of {n}"
-        for k in ("FLC (paper gains)", "FLC (tuned)", "PID (tuned)") if k in rb)
-    quick = " (quick budget: a smoke test, not a verdict)" if res.get("budget") == "quick" else ""
-    return head + tail + "." + quick
-
-
-def report_section(results=None, *, img_dir: str | Path | None = None) -> str:
-    """Markdown section "A fair fight", generated from ``results``: ``fair_fight()``'s dict,
-    the path of its JSON, or None to run the full study (~1.5-2 min). With ``img_dir`` the
-    ``fairfight_*.png`` plots are written there and linked as ``img/<name>``."""
-    if results is None:
-        results = fair_fight(progress=None)
-    elif isinstance(results, (str, Path)):
-        results = json.loads(Path(results).read_text(encoding="utf-8"))
-    rb = results["robustness"]
-    lines = ["## A fair fight: tuned PID vs FLC, and robustness", "",
-             f"Manoeuvre: {results['manoeuvre']}; anti-windup on for every controller. Objective: J = ITAE_elev "
-             f"+ ITAE_pitch [deg s², from t = 0] + {results['overshoot_weight']:g} · (OS_elev² + OS_pitch²) "
-             "[OS in %], on the 100 Hz record. Both kinds tuned by differential evolution (scipy; one batch run per "
-             "generation; log-scaled gains below the `gain_specs` bounds; same budget; seeded; started from the "
-             "default gains) — `uotcs tune`, `uotcs_core/fairfight.py`.", "",
-             "| tuned | elevation gains | pitch gains | J: start → tuned | evaluations | time |",
-             "|---|---|---|---:|---:|---:|"]
-    for kind, t in results["tune"].items():
-        g = {a: ", ".join(f"{k} = {v:.3g}" for k, v in t["gains"][a].items()) for a in AXES}
-        lines.append(f"| {kind.upper()} | {g['elevation']} | {g['pitch']} | {t['start_objective']:.1f} → "
-                     f"{t['objective']:.1f} | {t['evaluations']} | {t['seconds']:.0f} s |")
-    lines += ["", "Nominal rig (settling: 2 % band):", "",
-              "| controller | J | elev. overshoot | elev. settling | elev. ITAE | pitch overshoot | pitch settling "
-              "| pitch ITAE |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
-    for name, c in results["controllers"].items():
-        e, p = c["metrics"]["elevation"], c["metrics"]["pitch"]
-        lines.append(f"| {name} | {c['objective']:.1f} | {_fmt(e['overshoot_pct'], ' %')} | "
-                     f"{_fmt(e['settling_time_s'], ' s')} | {e['itae']:.1f} | {_fmt(p['overshoot_pct'], ' %')} | "
-                     f"{_fmt(p['settling_time_s'], ' s')} | {p['itae']:.1f} |")
-    lines += ["", f"Robustness: {rb['n_rigs']} rigs, each mass and inertia × U(1 ± {rb['spread']:g}) (seed "
-              f"{rb['seed']}), lengths kept, Lw re-balanced by eq. (8) at −30° per rig; controllers designed on the "
-              "nominal rig. Percentiles 5 / 50 / 95 (order statistics); a failure never settles on an axis.", "",
-              "| controller | elev. overshoot [%] | elev. settling [s] | pitch overshoot [%] | pitch settling [s] "
-              "| failures |", "|---|---|---|---|---|---:|"]
-    for name, r in rb["controllers"].items():
-        cells = [" / ".join(_fmt(v) for v in r["percentiles"][f"{a}_{m}"])
-                 for a in AXES for m in ("overshoot_pct", "settling_time_s")]
-        lines.append(f"| {name} | " + " | ".join(cells) + f" | {r['failures']} / {rb['n_rigs']} |")
-    lines += ["", _answer(results), ""]
-    if img_dir is not None:
-        lines += [f"![{png.stem}](img/{png.name})" for png in plot_results(results, img_dir)] + [""]
-    return "\n".join(lines)
-
-
-def plot_results(results: dict, out_dir: str | Path) -> list[Path]:
-    """``fairfight_robustness.png`` (boxplots, whiskers 5-95 %) and ``fairfight_responses.png``."""
-    from .plotting import _pyplot
-
-    plt, out = _pyplot(), Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    rb = results["robustness"]["controllers"]
-    fig, axes = plt.subplots(2, 2, figsize=(10, 6.5))
-    for ax, (a, m) in zip(axes.ravel(), [(a, m) for a in AXES for m in ("overshoot_pct", "settling_time_s")]):
-        data = [[v for v in r["values"][f"{a}_{m}"] if v is not None] for r in rb.values()]
-        ax.boxplot(data, whis=(5, 95))
-        fails = [f"\n{len(r['values'][f'{a}_{m}']) - len(d)} fail" if m == "settling_time_s" else ""
-                 for r, d in zip(rb.values(), data)]
-        ax.set_xticks(range(1, len(rb) + 1), [k + f for k, f in zip(rb, fails)], fontsize=7)
-        ax.set_title(f"{a} {m.replace('_pct', ' [%]').replace('_time_s', ' time [s]')}", fontsize=9)
-        ax.grid(alpha=0.3)
-    fig.suptitle(f"{results['robustness']['n_rigs']} rigs, masses and inertias ±"
-                 f"{100 * results['robustness']['spread']:.0f} %", fontsize=10)
-    fig.tight_layout()
-    paths = [out / "fairfight_robustness.png", out / "fairfight_responses.png"]
-    fig.savefig(paths[0], dpi=110)
-    plt.close(fig)
-    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    for name, c in results["controllers"].items():
-        run = run_manoeuvre(ControllerConfig(**c["config"]))
-        for ax, idx in zip(axes, (1, 2)):
-            ax.plot(run.t, np.degrees(run.x[0, :, idx]), lw=1.3, label=name)
-    for ax, a, idx in zip(axes, AXES, (1, 2)):
-        ax.axhline(math.degrees(run.ref[idx]), color="k", ls="--", lw=0.8)
-        ax.set_ylabel(f"{a} [deg]")
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8)
-    axes[1].set_xlabel("time [s]")
-    fig.suptitle("fig. 11/13 manoeuvre, nominal rig, saturation on", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(paths[1], dpi=110)
-    plt.close(fig)
-    return paths
-
-
-def _cmd_tune(args) -> int:
-    rigs = args.rigs if args.rigs is not None else (32 if args.quick else 200)
-    res = fair_fight(("pid", "flc") if args.kind == "both" else (args.kind,), n_rigs=rigs, seed=args.seed,
-                     budget="quick" if args.quick else "full")
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "fairfight.json").write_text(json.dumps(res, indent=1, allow_nan=False) + "\n", encoding="utf-8")
-    print("\n" + report_section(res))
-    try:
-        for png in plot_results(res, out):
-            print(f"wrote {png}")
-    except ImportError as exc:
-        print(f"note: no plots ({exc})")
-    print(f"wrote {out / 'fairfight.json'} ({res['seconds']:.0f} s in all)")
-    return 0
-
-
-def register_cli(subparsers) -> None:
-    """Add ``uotcs tune`` to the CLI's subparsers (cli.py: ``fairfight.register_cli(sub)``)."""
-    p = subparsers.add_parser("tune", help="tune PID and/or FLC for one objective, then a Monte Carlo robustness "
-                                           "study on the fig. 11/13 manoeuvre")
-    p.add_argument("--kind", choices=("pid", "flc", "both"), default="both", help="what to tune (default both)")
-    p.add_argument("--rigs", type=int, help="Monte Carlo rigs (default 200; 32 with --quick)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the optimiser and of the rigs (default 0)")
-    p.add_argument("--out", default="fairfight", help="directory for fairfight.json and the PNGs (default ./fairfight)")
-    p.add_argument("--quick", action="store_true", help="tiny tuning budget: a smoke test in seconds")
-    p.set_defaults(func=_cmd_tune)

@@ -136,9 +136,9 @@ def figures_section(img_dir: Path | None = None) -> str:
 
 def fairfight_section() -> str:
     """Tuned PID vs FLC, and the Monte Carlo robustness study (``uotcs tune``, ~1–2 min)."""
-    from . import fairfight
+    from . import fairfight_report
 
-    return fairfight.report_section(None, img_dir=DOCS / "img")
+    return fairfight_report.report_section(None, img_dir=DOCS / "img")
 
 
 SECTIONS: dict[str, Callable[[], str]] = {"table2": table2_section, "figures": figures_section,
