@@ -10,8 +10,16 @@ Each tick (40 Hz by default):
 3. all helicopters owing steps advance together: sample the controllers at their period
    (zero-order hold, noise on the measured angles, then saturation), record history
    samples, one ``step_batch`` call for every row, repeat until nobody owes steps;
-4. scene poses go out at ``scene_hz`` and plots at ``plot_hz``, staggered across the
-   sessions so that no tick carries all of them.
+4. scene poses go out at ``scene_hz``, plots at ``plot_hz`` and the lesson panel (its
+   progress, outcomes, and widgets following changes made by code) at ``lesson_hz``,
+   staggered across the sessions so that no tick carries all of them.
+
+A session started from a lesson plays the lesson's schedule on its own clock, the
+simulated time since its last reset: at every controller sample the loop asks
+``lesson.progress(t)`` and, when a new entry has taken effect, writes
+``lesson.reference(t)`` into the session's setpoints (an axis without a scheduled
+setpoint keeps its own). So a step lands on the controller sample at its ``t_s``,
+exactly as in the headless ``run_lesson``, whatever the speed or the tick rate.
 
 A tick that comes more than ``max_lag`` late (a stalled machine) drops the excess time
 instead of racing to catch up: the simulation slows down for a moment rather than
@@ -22,6 +30,7 @@ tab cannot hold up the others.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 import time
@@ -33,67 +42,18 @@ import numpy as np
 
 from uotcs_core.simulation import DEFAULT_DT, Stops, step_batch
 
+from .history import HISTORY_SECONDS, RECORD_PERIOD, History, Snapshot, StepEvent
+from .limits import LIMITS
+
 if TYPE_CHECKING:  # the session module imports this one, not the other way round
     from .session import Inputs, Session
 
-__all__ = ["LabLoop", "History", "Rig", "Snapshot", "StepEvent", "STOPS", "RECORD_PERIOD"]
+__all__ = ["LabLoop", "History", "Rig", "Snapshot", "StepEvent", "STOPS", "RECORD_PERIOD", "HISTORY_SECONDS"]
 
 AXES = ("travel", "elevation", "pitch")
 STOPS = Stops()  # the rig's mechanical range (the setpoint limits stay inside it)
-RECORD_PERIOD = 0.02  # s: 50 Hz into the history (plots, metrics, CSV)
-HISTORY_SECONDS = 30 * 60  # the CSV keeps the last 30 min of a run
-
-
-class History:
-    """Samples of a run, oldest first: grows on demand, then becomes a ring at capacity.
-
-    Columns are ``COLUMNS`` in core units (s, rad, rad/s, N); ghost columns are NaN while
-    compare mode is off.
-    """
-
-    COLUMNS = ("t", "travel", "elevation", "pitch", "travel_rate", "elevation_rate", "pitch_rate",
-               "travel_ref", "elevation_ref", "pitch_ref", "Ff", "Fb", "Ff_cmd", "Fb_cmd",
-               "ghost_travel", "ghost_elevation", "ghost_pitch", "ghost_Ff", "ghost_Fb")
-
-    def __init__(self, capacity: int):
-        self.capacity = int(capacity)
-        # Start small: most sessions never record the full 30 min.
-        self._buf = np.empty((min(1024, self.capacity), len(self.COLUMNS)))
-        self._count = 0  # rows appended since the last clear
-
-    def __len__(self) -> int:
-        return min(self._count, self.capacity)
-
-    @property
-    def total(self) -> int:
-        """Rows appended since the last clear (also those that fell off a full ring)."""
-        return self._count
-
-    @property
-    def dropped(self) -> int:
-        """Rows that fell off the start of a run longer than the capacity."""
-        return max(0, self._count - self.capacity)
-
-    def clear(self) -> None:
-        self._count = 0
-
-    def append(self, row) -> None:
-        n = self._count
-        if n < self.capacity and n == self._buf.shape[0]:
-            grown = np.empty((min(2 * n, self.capacity), self._buf.shape[1]))
-            grown[:n] = self._buf
-            self._buf = grown
-        self._buf[n % self.capacity] = row
-        self._count = n + 1
-
-    def last(self, n: int | None = None) -> np.ndarray:
-        """A copy of the newest ``n`` rows (all rows when ``None``), oldest first."""
-        size = len(self)
-        n = size if n is None else max(0, min(int(n), size))
-        if self._count <= self.capacity:
-            return self._buf[size - n:size].copy()
-        end = self._count % self.capacity
-        return self._buf[np.arange(end - n, end) % self.capacity]
+_REF_LO = np.radians([LIMITS[a].lo for a in AXES])
+_REF_HI = np.radians([LIMITS[a].hi for a in AXES])
 
 
 @dataclass
@@ -113,33 +73,6 @@ class Rig:
         self.controller.reset()
 
 
-class Snapshot:
-    """A copy of a session's history made by the loop thread (the history's only writer)."""
-
-    def __init__(self):
-        self._done = threading.Event()
-        self.rows: np.ndarray | None = None
-
-    def fill(self, history: History) -> None:
-        self.rows = history.last()
-        self._done.set()
-
-    def wait(self, timeout: float = 5.0) -> np.ndarray:
-        """The rows, oldest first; raises TimeoutError if the loop is not running."""
-        if not self._done.wait(timeout):
-            raise TimeoutError(f"the simulation loop did not answer within {timeout} s")
-        return self.rows
-
-
-@dataclass(frozen=True)
-class StepEvent:
-    """A setpoint change on one axis, in simulated time (the metrics start here)."""
-
-    t: float
-    y_initial_deg: float
-    ref_deg: float
-
-
 _STEP_EPS_DEG = 0.05  # a setpoint change smaller than this is no step worth measuring
 
 
@@ -150,8 +83,8 @@ class LabLoop:
     ----------
     dt : float
         Simulator step, s (fixed; the speed changes the number of steps).
-    tick_hz, scene_hz, plot_hz : float
-        Loop rate, scene-pose push rate and plot push rate, Hz.
+    tick_hz, scene_hz, plot_hz, lesson_hz : float
+        Loop rate, scene-pose, plot and lesson-panel push rates, Hz.
     max_lag : float
         Largest wall-clock interval one tick catches up, s.
     clock : callable
@@ -159,11 +92,12 @@ class LabLoop:
     """
 
     def __init__(self, *, dt: float = DEFAULT_DT, tick_hz: float = 40.0, scene_hz: float = 40.0,
-                 plot_hz: float = 10.0, max_lag: float = 0.1, clock=time.perf_counter):
+                 plot_hz: float = 10.0, lesson_hz: float = 2.0, max_lag: float = 0.1, clock=time.perf_counter):
         self.dt = float(dt)
         self.tick_hz = float(tick_hz)
         self.scene_every = max(1, round(tick_hz / scene_hz))
         self.plot_every = max(1, round(tick_hz / plot_hz))
+        self.lesson_every = max(1, round(tick_hz / lesson_hz))
         self.max_lag = float(max_lag)
         self.clock = clock
         self._sessions: list[Session] = []
@@ -282,6 +216,9 @@ class LabLoop:
             s.history.clear()
             s.steps.clear()
             s.applied_ref = np.full(3, np.nan)  # re-notes a step on every axis away from rest
+            s.runs += 1
+            s.clock_lesson = s.lesson  # the lesson clock restarts at 0 with the run
+            s.lesson_step = -1  # the first sample writes the start setpoints (entry 0 or 1)
         elif kind == "step":
             return round(cmd[1] / (s.n_ctrl * self.dt)) * s.n_ctrl
         elif kind == "snapshot":
@@ -305,8 +242,11 @@ class LabLoop:
         """Step every session in ``work`` ([session, inputs, steps owed]) to completion."""
         while work:
             n = None
-            for s, inp, remaining in work:
+            for item in work:
+                s, inp, remaining = item
                 if s.k % s.n_ctrl == 0:
+                    if s.clock_lesson is not None:
+                        inp = item[1] = _play_schedule(s, inp)
                     self._control(s, inp)
                 if s.k % s.n_rec == 0:
                     _record(s)
@@ -344,7 +284,7 @@ class LabLoop:
             except Exception as exc:  # a controller bug must not stop the other tabs
                 traceback.print_exc()
                 u_cmd = np.zeros(2)
-                s.set_playing(False)
+                s.set_playing(False, override=True)
                 _notify(s, "Controller error, paused", f"{type(exc).__name__}: {exc}")
             if u_cmd.shape != (2,) or not (math.isfinite(u_cmd[0]) and math.isfinite(u_cmd[1])):
                 u_cmd = np.zeros(2)
@@ -352,8 +292,8 @@ class LabLoop:
             rig.u = np.asarray(inp.saturation.apply(u_cmd), dtype=float)
 
     def _diverged(self, s: Session) -> None:
-        s.set_playing(False)
-        s.request_reset()
+        s.set_playing(False, override=True)
+        s.request_reset(override=True)
         _notify(s, "Simulation diverged", "The state became infinite; the rig was reset and paused.")
 
     # ------------------------------------------------------------------ views
@@ -368,6 +308,10 @@ class LabLoop:
                     view.push_scene()
                 if (tick + i) % self.plot_every == 0:
                     view.push_plots()
+                # The lesson panel is attached by app.panels (None: a view without one).
+                lesson = getattr(view, "lesson", None)
+                if lesson is not None and (tick + i) % self.lesson_every == 0:
+                    lesson.push()
             except Exception:  # e.g. the tab closed mid-push; the disconnect removes it
                 traceback.print_exc()
 
@@ -382,6 +326,25 @@ def _note_steps(s: Session, ref: np.ndarray) -> None:
             s.steps[axis] = StepEvent(s.t, y, r)
         else:
             s.steps.pop(axis, None)
+
+
+def _play_schedule(s: Session, inp: Inputs) -> Inputs:
+    """At a controller sample: apply the lesson's schedule entry that took effect now."""
+    lesson = s.clock_lesson
+    k = lesson.progress(s.t)
+    if k == s.lesson_step:
+        return inp
+    s.lesson_step = k
+    # Within the lab's setpoint range (fig. 6's linear-model steps of 1 rad exceed it).
+    target = np.clip(lesson.reference(s.t), _REF_LO, _REF_HI)
+    with s.lock:
+        ref = np.where(np.isfinite(target), target, s.ref)
+        s.ref = ref
+        s.version += 1
+    if not np.array_equal(ref, s.applied_ref):
+        _note_steps(s, ref)
+        s.applied_ref = ref
+    return dataclasses.replace(inp, ref=ref.copy())
 
 
 def _record(s: Session) -> None:

@@ -1,11 +1,15 @@
 """``uotcs-lab``: serve the browser lab, one isolated simulation per tab.
 
     uotcs-lab [--host 127.0.0.1] [--port 8080] [--max-sessions 40] [--lesson NAME]
+              [--instructor-token TOKEN]
 
 The server binds loopback by default. viser has no login: binding any other address
 opens every session's controls to the network, so it is done only when asked and with a
 printed warning. The share button (a public tunnel through share.viser.studio) is hidden
 and share requests are refused on the server, whatever a page sends.
+
+The instructor token (printed at start, or given with ``--instructor-token``) unlocks
+the instructor tools in a tab that enters it (``app.instructor``).
 """
 
 from __future__ import annotations
@@ -36,16 +40,25 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--max-sessions", type=int, default=40, metavar="N",
                    help="concurrent tabs with a simulation (default 40); later tabs see 'lab is full'")
     p.add_argument("--lesson", metavar="NAME",
-                   help="start every session from this lesson (lessons/NAME.toml: rig, controllers, start)")
+                   help="start every session from this lesson (lessons/NAME.toml, or a path to a .toml file)")
+    p.add_argument("--instructor-token", metavar="TOKEN",
+                   help="the token that unlocks the instructor tools (default: a fresh random one, printed)")
     args = p.parse_args(argv)
     if not 1 <= args.max_sessions <= 500:
         p.error(f"--max-sessions {args.max_sessions} is out of range; allowed 1 to 500")
     if not 0 <= args.port <= 65535:
         p.error(f"--port {args.port} is out of range; allowed 0 to 65535 (0 = any free port)")
+    if args.instructor_token is not None:
+        from .instructor import check_token_format
+
+        try:
+            check_token_format(args.instructor_token)
+        except ValueError as exc:
+            p.error(str(exc))
     if args.lesson is not None:
         try:
             args.lesson = _load_lesson(args.lesson)
-        except ValueError as exc:
+        except ValueError as exc:  # exit status 2 with the message (it lists the known lessons)
             p.error(str(exc))
     return args
 
@@ -184,14 +197,18 @@ class Lab:
         Tabs beyond this many get a "lab is full" page and no simulation.
     lesson : optional
         A loaded lesson whose settings start every session (``uotcs_core.lessons``).
+    instructor_token : str, optional
+        The token of the instructor tools (default: a fresh one; read it from
+        ``lab.desk.token``).
     warm : bool
         Compile (or load) the numba kernels in a background thread before the loop runs.
     """
 
     def __init__(self, host: str = "127.0.0.1", port: int = 8080, *, max_sessions: int = 40,
-                 lesson=None, warm: bool = True, verbose: bool = False):
+                 lesson=None, instructor_token: str | None = None, warm: bool = True, verbose: bool = False):
         import viser
 
+        from .instructor import InstructorDesk
         from .loop import LabLoop
 
         speed_up_viser()
@@ -211,6 +228,8 @@ class Lab:
         self.turned_away = 0
         self._lock = threading.Lock()
         self.ready = threading.Event()  # set once the kernels are warm and the loop runs
+        self.desk = InstructorDesk(instructor_token, sessions=self.live_sessions, clients=self.server.get_clients,
+                                   turned_away=lambda: self.turned_away)
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
         if warm:
@@ -223,6 +242,11 @@ class Lab:
     def port(self) -> int:
         return self.server.get_port()
 
+    def live_sessions(self) -> list:
+        """The sessions of the connected tabs that are fully built."""
+        with self._lock:
+            return [s for s in self.sessions.values() if s is not None]
+
     def _warm_and_start(self) -> None:
         try:
             warm_up(self.loop.dt)
@@ -233,7 +257,7 @@ class Lab:
 
     def _connect(self, client) -> None:
         from .panels import build_session_ui
-        from .session import Session
+        from .session import RefusedChange, Session
 
         with self._lock:
             full = len(self.sessions) >= self.max_sessions
@@ -243,12 +267,19 @@ class Lab:
                 self.sessions[client.client_id] = None  # claim the place before building
         if full:
             client.gui.add_markdown(FULL_MESSAGE.format(n=self.max_sessions))
+            self.desk.sessions_changed()
             return
         try:
             session = Session(self.loop.dt, client=client)
+            refused = None
             if self.lesson is not None:
-                session.apply_lesson(self.lesson)
-            session.view = build_session_ui(client, session)
+                try:
+                    session.apply_lesson(self.lesson)
+                except RefusedChange as exc:  # the tab starts free and shows why
+                    refused = exc
+            session.view = build_session_ui(client, session, desk=self.desk)
+            if refused is not None:
+                session.view.lesson.show_error(self.lesson.name, refused)
         except Exception:
             with self._lock:
                 self.sessions.pop(client.client_id, None)
@@ -260,6 +291,7 @@ class Lab:
                 return
             self.sessions[client.client_id] = session
         self.loop.add(session)
+        self.desk.sessions_changed()
 
     def _disconnect(self, client) -> None:
         with self._lock:
@@ -267,6 +299,7 @@ class Lab:
         if session is not None:
             session.view = None  # the loop stops drawing for the closed tab at once
             self.loop.remove(session)
+        self.desk.sessions_changed()
 
     def stop(self) -> None:
         self.loop.stop()
@@ -278,12 +311,15 @@ def main(argv=None) -> int:
     if not is_loopback(args.host):
         print(f"WARNING: binding {args.host}: the lab has NO login. Anyone who can reach this "
               "address can open a session. Use only on a network you trust.", file=sys.stderr)
-    lab = Lab(args.host, args.port, max_sessions=args.max_sessions, lesson=args.lesson)
+    lab = Lab(args.host, args.port, max_sessions=args.max_sessions, lesson=args.lesson,
+              instructor_token=args.instructor_token)
     shown = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
     if ":" in shown:
         shown = f"[{shown}]"
     print(f"UOTCS Lab ready in {time.perf_counter() - _T_START:.1f} s: open http://{shown}:{lab.port}/ "
           f"(up to {args.max_sessions} sessions; Ctrl+C stops)", flush=True)
+    # The terminal is the only place the token appears: no tab is ever sent it.
+    print(f"Instructor token: {lab.desk.token}  (enter it in the Instructor folder of your tab)", flush=True)
     try:
         while True:
             time.sleep(3600)

@@ -8,7 +8,13 @@ Two kinds of code touch a :class:`Session`, on different threads:
   ``Session.lock``. Callbacks never step physics.
 * The real-time loop (``app.loop``, one thread) takes the queued commands and a snapshot
   of the inputs (``take_inputs``) once per tick. It alone changes the helicopters' state,
-  the step counter and the history (the attributes documented as loop-owned).
+  the step counter and the history (the attributes documented as loop-owned), and it
+  plays a lesson's setpoint schedule on the session's clock.
+
+Controls a lesson or the instructor has locked (``locked``, names from the lesson
+format's ``CONTROL_NAMES``) are refused by the setters themselves with
+:class:`ControlLocked`, so a hand-made GUI message cannot get round a greyed-out widget.
+The loop's own calls (pause and reset after a divergence) pass ``override=True``.
 
 Edits are serialised by ``_edit_lock`` (held while a controller is built, which may take
 milliseconds) and written under ``lock`` (held for microseconds), so a slow edit in one
@@ -20,6 +26,7 @@ of the GUI-facing methods and in the exported CSV.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 from dataclasses import dataclass
@@ -28,98 +35,18 @@ import numpy as np
 
 from uotcs_core import Params
 from uotcs_core.equilibrium import counterweight_length, resting_elevation
-from uotcs_core.controllers import DEFAULT_FMAX, ControllerConfig, build_controller
+from uotcs_core.controllers import DEFAULT_FMAX
 from uotcs_core.simulation import Saturation
 
-from .loop import AXES, HISTORY_SECONDS, RECORD_PERIOD, STOPS, History, Rig, Snapshot, StepEvent
+from .drivers import build_driver, default_config, is_manual
+from .history import HISTORY_SECONDS, RECORD_PERIOD, History, Snapshot, StepEvent
+from .limits import CONTROL_NAMES, LIMITS, ControlLocked, Range, RefusedChange, check_control_names
+from .loop import AXES, STOPS, Rig
 
-__all__ = ["Session", "Inputs", "RefusedChange", "LIMITS", "AXES", "build_driver", "default_config"]
+__all__ = ["Session", "Inputs", "RefusedChange", "ControlLocked", "LIMITS", "Range", "AXES", "CONTROL_NAMES",
+           "build_driver", "default_config", "is_manual", "History", "Snapshot", "StepEvent", "RECORD_PERIOD",
+           "SINGLE_STEP"]
 
-
-class RefusedChange(ValueError):
-    """A requested change is out of range; nothing of it was applied."""
-
-
-class _Driver:
-    """What the loop samples each controller period: a core controller, or, with
-    ``controller=None``, the manual thrust sliders."""
-
-    def __init__(self, controller=None):
-        self.controller = controller
-
-    def reset(self) -> None:
-        if self.controller is not None:
-            self.controller.reset()
-
-    def update(self, t: float, x: np.ndarray, ref: np.ndarray, manual: np.ndarray) -> np.ndarray:
-        if self.controller is None:
-            return manual.copy()
-        return self.controller.update(t, x, ref)
-
-
-def is_manual(cfg) -> bool:
-    return cfg is None or (cfg.elevation == "manual" and cfg.pitch == "manual")
-
-
-def build_driver(params: Params, cfg, saturation: Saturation | None = None,
-                 initial_thrust: float = 0.0) -> _Driver:
-    """Build (and reset) the controller of ``cfg`` for ``params``.
-
-    ``cfg`` is a core ``ControllerConfig``, or ``None`` (or manual on both axes) for the
-    two thrust sliders. The controller knows ``saturation`` for its anti-windup.
-    ``initial_thrust`` (N per motor) presets the integrators to hold the current thrust,
-    so that a controller rebuilt mid-run (new gain, new Lw) takes over without a bump.
-    Building validates: a bad kind or gain raises RefusedChange naming it.
-    """
-    if is_manual(cfg):
-        return _Driver(None)
-    try:
-        ctrl = build_controller(params, cfg, saturation=saturation,
-                                initial_thrust=max(0.0, float(initial_thrust)))
-    except (TypeError, ValueError) as exc:
-        raise RefusedChange(f"controller not changed: {exc}") from None
-    ctrl.reset()
-    return _Driver(ctrl)
-
-
-def default_config() -> ControllerConfig:
-    """FLC on elevation and pitch with the paper's gains, travel free."""
-    return ControllerConfig(elevation="flc", pitch="flc", travel="off")
-
-
-@dataclass(frozen=True)
-class Range:
-    """Allowed closed interval of one input, with its unit for the error message."""
-
-    lo: float
-    hi: float
-    unit: str
-
-    def check(self, label: str, value) -> float:
-        try:
-            v = float(value)
-        except (TypeError, ValueError):
-            raise RefusedChange(f"{label} must be a number in {self.unit}, got {value!r}") from None
-        if not math.isfinite(v) or not (self.lo <= v <= self.hi):
-            raise RefusedChange(f"{label} = {value!r} {self.unit} is out of range; "
-                                f"allowed {self.lo:g} to {self.hi:g} {self.unit}")
-        return v
-
-
-# The rig's mechanical range (stops in the core) bounds the setpoints; the rest are
-# teaching ranges wide enough to show the effect and narrow enough to stay sane.
-LIMITS: dict[str, Range] = {
-    "travel": Range(-180.0, 180.0, "deg"),
-    "elevation": Range(-45.0, 45.0, "deg"),
-    "pitch": Range(-45.0, 45.0, "deg"),
-    "speed": Range(0.25, 4.0, "x real time"),
-    "f_max": Range(0.05, 2.0, "N"),
-    "thrust": Range(0.0, 2.0, "N"),
-    "friction": Range(0.0, 0.5, "N m s/rad"),
-    "noise": Range(0.0, 5.0, "deg"),
-    "push": Range(-120.0, 120.0, "deg/s"),
-    "Lw": Range(0.05, 0.6, "m"),
-}
 
 _DEFAULT = object()  # "use default_config()" (None already means manual thrust)
 SINGLE_STEP = 0.1  # s of simulated time per "single step" press
@@ -180,7 +107,9 @@ class Session:
         self._commands: list[tuple] = []
         self.version = 0  # bumped on every accepted change
         self.rng = np.random.default_rng(seed)
-        self.lesson = None
+        self.lesson = None  # uotcs_core.lessons.Lesson the session was started from
+        self.locked: frozenset = frozenset()  # CONTROL_NAMES the setters refuse
+        self.instructor = False  # set by app.instructor once this tab entered the token
 
         # Loop-owned: changed only by the loop thread once the session is registered.
         self.k = 0  # simulator steps since reset
@@ -193,22 +122,50 @@ class Session:
         self.ref[1] = self.main.x[1]  # start at rest with the setpoint where the rig lies
         self.applied_ref = self.ref.copy()
         self.n_ctrl, self.n_rec = self.periods(self.config)
+        self.runs = 0  # resets so far: a new run (and lesson clock) starts with each
+        self.clock_lesson = None  # the lesson whose schedule plays on this run
+        self.lesson_step = 0  # schedule entries applied so far on this run
 
     def apply_lesson(self, lesson) -> None:
         """Start over from a lesson (``uotcs_core.lessons.Lesson``): its rig, controller
-        (and ghost), saturation, friction, start state and first setpoints. The lesson's
-        schedule, texts, outcomes and control locks are not played here."""
+        (and ghost), saturation, friction, start state, first setpoints and locks (every
+        control it hides or locks). The loop then plays its schedule from t = 0. Sensor
+        noise is turned off and the run plays, so that the outcomes mean what they say.
+
+        Raises RefusedChange (and changes nothing) if a controller cannot be built."""
         ref = lesson.setpoints(0)
+        manual = lesson.manual_thrust()
+        hidden = {n for n in CONTROL_NAMES if not lesson.controls.is_editable(n)}
         with self._edit_lock:
-            self.lesson = lesson  # read by start_state() and the reset's initial thrust
-            manual = lesson.manual_thrust()
-            self._write(friction=np.array(lesson.friction, dtype=float),
-                        ref=np.where(np.isfinite(ref), ref, lesson.x0()[:3]),  # no setpoint: hold the start
-                        manual_u=self.manual_u if manual is None else np.clip(manual, 0.0, LIMITS["thrust"].hi))
             self._install(base=lesson.base_params, model=lesson.model, config=lesson.controller,
                           compare_on=lesson.compare is not None,
                           compare_config=lesson.compare.config if lesson.compare is not None else None,
-                          saturation=lesson.saturation, reset=True)
+                          saturation=lesson.saturation, reset=True, lesson=lesson,
+                          friction=np.array(lesson.friction, dtype=float),
+                          ref=np.where(np.isfinite(ref), ref, lesson.x0()[:3]),  # no setpoint: hold the start
+                          manual_u=self.manual_u if manual is None else np.clip(manual, 0.0, LIMITS["thrust"].hi),
+                          noise_rad=0.0, playing=True, locked=frozenset(hidden))
+
+    def clear_lesson(self) -> None:
+        """Back to the free lab: the calibrated rig at rest, the default controller, no
+        ghost, no schedule, nothing locked."""
+        base = Params()
+        with self._edit_lock:
+            self._install(base=base, model="first", config=default_config(), compare_on=False, compare_config=None,
+                          saturation=Saturation(enabled=True, f_max=DEFAULT_FMAX), reset=True, lesson=None,
+                          friction=np.zeros(3), ref=self.rest_state(base)[:3], manual_u=np.zeros(2),
+                          noise_rad=0.0, playing=True, locked=frozenset())
+
+    def set_locks(self, names) -> None:
+        """Lock exactly the controls ``names`` (from ``CONTROL_NAMES``); the others are free."""
+        locked = check_control_names(names)
+        if locked != self.locked:  # unchanged: no version bump, so no scene re-send
+            self._write(locked=locked)
+
+    def _allow(self, name: str, what: str = "", override: bool = False) -> None:
+        # self.locked is replaced whole, never mutated: one read is a consistent value.
+        if not override and name in self.locked:
+            raise ControlLocked(name, what)
 
     # ------------------------------------------------------------------ derived values
     @property
@@ -220,11 +177,12 @@ class Session:
         """Where a reset puts the rig: the lesson's start, or at rest."""
         return self.lesson.x0() if self.lesson is not None else self.rest_state()
 
-    def rest_state(self) -> np.ndarray:
-        """Where the rig lies with its motors off: balanced by Lw, or on its stop."""
+    def rest_state(self, params: Params | None = None) -> np.ndarray:
+        """Where the rig lies with its motors off (with ``params``, default the session's):
+        balanced by Lw, or on its stop."""
         lo, hi = STOPS.arrays()
         x0 = np.zeros(6)
-        x0[1] = min(max(resting_elevation(self.params), lo[1]), hi[1])
+        x0[1] = min(max(resting_elevation(self.params if params is None else params), lo[1]), hi[1])
         return x0
 
     def rigs(self) -> list[Rig]:
@@ -264,22 +222,27 @@ class Session:
         """Setpoint of ``axis`` ('travel', 'elevation' or 'pitch'), deg."""
         if axis not in AXES:
             raise RefusedChange(f"unknown axis {axis!r}; use one of {AXES}")
+        self._allow(f"{axis}_setpoint", f"{axis} setpoint = {value_deg!r} deg")
         v = LIMITS[axis].check(f"{axis} setpoint", value_deg)
         with self.lock:
             self.ref = self.ref.copy()
             self.ref[AXES.index(axis)] = math.radians(v)
             self.version += 1
 
-    def set_playing(self, playing: bool) -> None:
+    def set_playing(self, playing: bool, *, override: bool = False) -> None:
+        """Play or pause (``override``: also when "run" is locked; for the loop itself)."""
+        self._allow("run", "play" if playing else "pause", override)
         self._write(playing=bool(playing))
 
     def set_speed(self, speed: float) -> None:
         """Simulated seconds per wall-clock second, 0.25 to 4."""
+        self._allow("run", f"speed = {speed!r}")
         self._write(speed=LIMITS["speed"].check("speed", speed))
 
     def set_saturation(self, *, enabled: bool | None = None, f_max: float | None = None) -> None:
         """Per-motor thrust limits [0, f_max] N, on or off (the controllers' anti-windup
         is rebuilt to know them)."""
+        self._allow("saturation", f"enabled = {enabled!r}, Fmax = {f_max!r} N")
         with self._edit_lock:
             old = self.saturation
             fm = old.f_max if f_max is None else LIMITS["f_max"].check("Fmax", f_max)
@@ -288,6 +251,7 @@ class Session:
 
     def set_friction(self, **values: float) -> None:
         """Viscous joint friction, e.g. ``set_friction(elevation=0.02)``, N m s/rad."""
+        self._allow("friction", ", ".join(f"{a} = {v!r}" for a, v in values.items()))
         with self._edit_lock:
             new = self.friction.copy()
             for axis, value in values.items():
@@ -298,10 +262,12 @@ class Session:
 
     def set_noise(self, std_deg: float) -> None:
         """Standard deviation of the noise on the measured angles, deg."""
+        self._allow("noise", f"{std_deg!r} deg")
         self._write(noise_rad=math.radians(LIMITS["noise"].check("sensor noise", std_deg)))
 
     def set_manual_thrust(self, Ff: float | None = None, Fb: float | None = None) -> None:
         """Thrust of the front and back motor used in manual mode, N."""
+        self._allow("thrust", f"Ff = {Ff!r}, Fb = {Fb!r} N")
         with self._edit_lock:
             u = self.manual_u.copy()
             if Ff is not None:
@@ -312,6 +278,8 @@ class Session:
 
     def set_params(self, **changes: float) -> None:
         """Change first-model parameters (e.g. ``Lw``); the controllers are rebuilt for them."""
+        if "Lw" in changes:
+            self._allow("counterweight", f"Lw = {changes['Lw']!r} m")
         with self._edit_lock:
             if "Lw" in changes:
                 LIMITS["Lw"].check("counterweight Lw", changes["Lw"])
@@ -325,12 +293,14 @@ class Session:
         """'first' (full model) or 'second' (massless main beam and pendulum link)."""
         if model not in ("first", "second"):
             raise RefusedChange(f"model {model!r} is not allowed; use 'first' or 'second'")
+        self._allow("model", f"model = {model!r}")
         with self._edit_lock:
             self._install(model=model)
 
     def balance_at_setpoint(self) -> float:
         """Set Lw by eq. (8) so that the rig balances at the elevation setpoint with no
         thrust; returns the new Lw in m."""
+        self._allow("counterweight", "balance at the setpoint")
         elevation = float(self.ref[1])
         try:
             lw = float(counterweight_length(self.params, elevation))
@@ -340,19 +310,30 @@ class Session:
         return lw
 
     def set_controller(self, config) -> None:
-        """Controller of the main helicopter; built (and so checked) before it is used."""
+        """Controller of the main helicopter; built (and so checked) before it is used.
+
+        A change of a gain only needs "gains" unlocked; any other change (a kind, an
+        option, the rule table) needs "controller"."""
+        changed = _changed_fields(self.config, config)
+        if changed - {"gains"}:
+            self._allow("controller", ", ".join(sorted(changed - {"gains"})))
+        elif changed:
+            self._allow("gains")
         with self._edit_lock:
             self._install(config=config)
 
     def set_compare(self, enabled: bool, config=None) -> None:
         """Run (or stop) a ghost helicopter with controller ``config`` beside the main one."""
+        self._allow("compare", "ghost on" if enabled else "ghost off")
         with self._edit_lock:
             self._install(compare_on=bool(enabled), compare_config=config)
 
     def _install(self, *, base=None, model=None, config=_DEFAULT, compare_on=None,
-                 compare_config=_DEFAULT, saturation=None, reset=False) -> None:
+                 compare_config=_DEFAULT, saturation=None, reset=False, lesson=_DEFAULT, **extra) -> None:
         # Everything that depends on params, saturation or a controller choice goes through
         # here: build all controllers first, so that a failure leaves the session as it was.
+        # ``extra``: validated attributes written in the same critical section.
+        lesson = self.lesson if lesson is _DEFAULT else lesson
         base = self.base_params if base is None else base
         model = self.model if model is None else model
         config = self.config if config is _DEFAULT else config
@@ -362,7 +343,7 @@ class Session:
         params = base.second_model() if model == "second" else base
         # Bumpless: a rebuilt controller starts holding what its rig gets now (a fresh
         # read of loop-owned arrays; one tick stale at worst). A reset starts afresh.
-        start_hold = self.lesson.initial_thrust() if self.lesson is not None else 0.0
+        start_hold = lesson.initial_thrust() if lesson is not None else 0.0
         hold = (lambda rig: start_hold) if reset else (lambda rig: float(np.mean(rig.u)) if rig else 0.0)
         main = build_driver(params, config, saturation, hold(self.main))
         ghost = build_driver(params, compare_config, saturation, hold(self.ghost)) if compare_on else None
@@ -375,26 +356,38 @@ class Session:
             commands.append(("reset",))
         self._write(base_params=base, model=model, params=params, _p_row=params.as_array(),
                     config=config, compare_on=compare_on, compare_config=compare_config,
-                    saturation=saturation, commands=commands)
+                    saturation=saturation, lesson=lesson, commands=commands, **extra)
 
-    def request_reset(self) -> None:
-        """Back to rest at t = 0 with an empty history and fresh controllers (setpoints,
-        parameters and settings are kept)."""
+    def request_reset(self, *, override: bool = False) -> None:
+        """Back to the start at t = 0 with an empty history and fresh controllers
+        (parameters and settings are kept; a lesson's schedule starts again)."""
+        self._allow("run", "reset", override)
         with self._edit_lock:
             self._install(reset=True)
 
-    def request_snapshot(self) -> "Snapshot":
-        """Ask the loop for a consistent copy of the history; wait on the returned object."""
+    def request_snapshot(self, *, override: bool = False) -> "Snapshot":
+        """Ask the loop for a consistent copy of the history (the CSV download; refused
+        when "export" is locked, unless ``override``); wait on the returned object."""
+        self._allow("export", "CSV download", override)
         snap = Snapshot()
         self._write(commands=[("snapshot", snap)])
         return snap
 
     def request_single_step(self) -> None:
         """Advance ``SINGLE_STEP`` s of simulated time (meant for a paused session)."""
+        self._allow("run", "single step")
         self._write(commands=[("step", SINGLE_STEP)])
 
     def push(self, elevation_rate_deg_s: float = 30.0, pitch_rate_deg_s: float = 0.0) -> None:
         """An impulsive disturbance: a sudden change of the elevation and pitch rates."""
+        self._allow("disturbance", f"push {elevation_rate_deg_s!r}, {pitch_rate_deg_s!r} deg/s")
         de = LIMITS["push"].check("elevation push", elevation_rate_deg_s)
         dp = LIMITS["push"].check("pitch push", pitch_rate_deg_s)
         self._write(commands=[("push", math.radians(de), math.radians(dp))])
+
+
+def _changed_fields(old, new) -> set[str]:
+    """Names of the ``ControllerConfig`` fields that differ (None = manual thrust)."""
+    if old is None or new is None:
+        return set() if old is new else {"elevation"}
+    return {f.name for f in dataclasses.fields(new) if getattr(old, f.name) != getattr(new, f.name)}

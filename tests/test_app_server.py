@@ -120,7 +120,8 @@ def test_a_lesson_sets_every_new_session(raw_tab):
         assert _wait(lambda: s.ghost is not None)  # made by the loop's next tick
         assert s.lesson is lesson and s.compare_on
         assert s.params == lesson.params and s.config == lesson.controller
-        assert math.degrees(s.ref[1]) == pytest.approx(lesson.initial.elevation_deg)
+        # the loop plays the schedule: fig. 11's one step (at t = 0) to level
+        assert _wait(lambda: math.isclose(s.ref[1], lesson.setpoints(1)[1], abs_tol=1e-12))
         assert s.view.ghost_scene is not None
     finally:
         lab.stop()

@@ -9,6 +9,7 @@ from __future__ import annotations
 from ..session import Session
 from .controller import ControllerPanel
 from .export import build_export_panel
+from .lesson import LessonPanel
 from .plots import LivePlots
 from .rig import build_rig_panel
 from .run import build_run_panel, build_setpoint_panel
@@ -19,17 +20,24 @@ __all__ = ["build_session_ui", "SessionView"]
 PLOT_PANEL_WIDTH = 390  # px
 
 
-def build_session_ui(client, session: Session) -> SessionView:
-    """Scene, controls and charts for ``session`` in ``client``'s tab."""
+def build_session_ui(client, session: Session, desk=None) -> SessionView:
+    """Scene, controls and charts for ``session`` in ``client``'s tab.
+
+    ``desk``: the lab's ``app.instructor.InstructorDesk`` (None: no instructor folder).
+    """
     gui = client.gui
     view = SessionView(client, session)
     handles = {}
+    # The lesson's picker, progress and outcomes sit above everything else.
+    lesson = LessonPanel(gui, session, view, overrides=desk.overrides_now if desk is not None else None)
     with gui.add_folder("Simulation"):
         handles["run"] = build_run_panel(gui, session)
     view.status = handles["run"]["status"]
     tabs = gui.add_tab_group()
     with tabs.add_tab("Setpoints"):
         handles["setpoints"] = build_setpoint_panel(gui, session)
+    with tabs.add_tab("Lesson"):
+        lesson.build_text(gui)
     with tabs.add_tab("Controller"):
         handles["controller"] = ControllerPanel(gui, session, view)
     with tabs.add_tab("Rig"):
@@ -46,4 +54,8 @@ def build_session_ui(client, session: Session) -> SessionView:
     plots.set_width(PLOT_PANEL_WIDTH)
     gui.main_panel.dock_right()
     view.handles = handles
+    lesson.attach(handles)
+    view.lesson = lesson  # from here on the loop pushes its progress and outcomes
+    if desk is not None:
+        desk.build_folder(gui, session)
     return view

@@ -51,7 +51,8 @@ def status_text(session: Session) -> str:
 
 
 def build_setpoint_panel(gui, session: Session) -> dict:
-    """Setpoint sliders (deg) with one-click steps; returns the slider handles by axis."""
+    """Setpoint sliders (deg) with one-click steps; returns the slider handles by axis and
+    the step button groups as ``"<axis>_steps"`` (a lesson locks both together)."""
     client = session.client
     sliders = {}
     for axis in ("elevation", "pitch", "travel"):
@@ -74,4 +75,5 @@ def build_setpoint_panel(gui, session: Session) -> dict:
 
         steps.on_click(_step)
         sliders[axis] = slider
+        sliders[f"{axis}_steps"] = steps
     return sliders

@@ -1,0 +1,324 @@
+"""The instructor's desk: one token per lab, and tools only a tab that entered it gets.
+
+``uotcs-lab`` prints an instructor token when it starts (``secrets.token_urlsafe(16)``,
+or the one given with ``--instructor-token``). Every tab has a small "Instructor"
+folder holding a token field and an "unlock" button, nothing else. A tab that enters
+the right token gets the tools, created only then:
+
+* how many sessions are connected (updated on every connect and disconnect);
+* push a lesson to every session (each tab installs it as its own "load lesson" would);
+* lock or unlock a control for every session (any of the lesson format's
+  ``CONTROL_NAMES``), or give it back to what each session's lesson says;
+* broadcast a short message (at most ``MAX_MESSAGE`` characters), shown as a
+  notification in every tab.
+
+Why this is safe enough for a classroom without logins:
+
+* the tools do not exist in a tab before it unlocks (no hidden widgets a hand-made
+  message could reach), and every action re-checks ``Session.instructor`` on the
+  server, so a message for another tab's widget is refused as well;
+* the token is compared with ``hmac.compare_digest`` (constant time), wrong tokens are
+  limited to ``MAX_ATTEMPTS`` per ``ATTEMPT_WINDOW_S`` per tab, and the token is never
+  sent to any tab: the field is cleared after every attempt and no message quotes it;
+* the field is masked in the page with CSS (viser has no password input).
+"""
+
+from __future__ import annotations
+
+import hmac
+import secrets
+import threading
+import time
+import traceback
+from collections import deque
+
+from uotcs_core.lessons import LessonError, list_lessons, load_lesson
+
+from .limits import CONTROL_LABELS, CONTROL_NAMES, RefusedChange
+from .panels.common import guarded, refuse
+from .panels.lesson import error_card
+
+__all__ = ["InstructorDesk", "NotInstructor", "new_token", "check_token_format", "MAX_MESSAGE", "MAX_ATTEMPTS",
+           "ATTEMPT_WINDOW_S", "TOKEN_FIELD", "UNLOCK_LABEL", "PUSH_LABEL", "LOCK_LABEL", "BROADCAST_LABEL"]
+
+MAX_MESSAGE = 200  # characters of a broadcast: a notification, not a letter
+MAX_ATTEMPTS = 5  # wrong tokens per tab ...
+ATTEMPT_WINDOW_S = 60.0  # ... per this many seconds
+MAX_TOKEN_CHARS = 128
+TOKEN_FIELD = "instructor token"
+UNLOCK_LABEL = "unlock instructor tools"
+PUSH_LABEL = "push lesson to every session"
+LOCK_LABEL = "for every session"
+BROADCAST_LABEL = "broadcast message"
+LOCK_CHOICES = {"lock": "locked", "unlock": "unlocked", "as the lesson says": None}
+
+
+class NotInstructor(RefusedChange):
+    """An instructor action from a tab that has not entered the token."""
+
+    def __init__(self, action: str):
+        super().__init__(f"{action} refused: this tab has not entered the instructor token. "
+                         "Allowed: the instructor tools of a tab that unlocked them")
+
+
+def new_token() -> str:
+    """A fresh token, 128 random bits in URL-safe text (22 characters)."""
+    return secrets.token_urlsafe(16)
+
+
+def check_token_format(token: str) -> str:
+    """``token`` if it can serve as an instructor token, else ValueError saying why."""
+    if not isinstance(token, str) or not 8 <= len(token) <= MAX_TOKEN_CHARS or any(c.isspace() for c in token):
+        raise ValueError(f"instructor token of {len(token) if isinstance(token, str) else '?'} characters is not "
+                         f"allowed; use 8 to {MAX_TOKEN_CHARS} characters without spaces (or leave it out: "
+                         "uotcs-lab then makes one)")
+    return token
+
+
+def _mask_css(handle) -> str:
+    # viser labels an input with <label for=uuid> inside its row: mask the row's input.
+    uuid = handle._impl.uuid
+    return (f'<style>div:has(> div > p > label[for="{uuid}"]) input '
+            "{-webkit-text-security: disc; text-security: disc;}</style>")
+
+
+class _Tools:
+    """The instructor widgets of one unlocked tab."""
+
+    def __init__(self, desk: "InstructorDesk", gui, session):
+        client = session.client
+        self.count = gui.add_markdown(desk.count_text())
+        self.lesson = gui.add_dropdown("lesson to push", list_lessons() or ["(no lessons)"])
+        self.push = gui.add_button(PUSH_LABEL, hint="Every tab starts this lesson from t = 0")
+        self.result = gui.add_markdown("", visible=False)
+        self.control = gui.add_dropdown("control", CONTROL_NAMES)
+        self.lock = gui.add_button_group(LOCK_LABEL, tuple(LOCK_CHOICES))
+        self.overrides = gui.add_markdown(desk.overrides_text())
+        self.message = gui.add_text(f"message (≤ {MAX_MESSAGE} characters)", "")
+        self.send = gui.add_button(BROADCAST_LABEL)
+        self.push.on_click(guarded(client, lambda: desk.push_lesson(session, self.lesson.value)))
+        self.lock.on_click(lambda event: guarded(client, lambda: desk.set_control(
+            session, self.control.value, LOCK_CHOICES.get(event.target.value, "?")))(event))
+        self.send.on_click(guarded(client, lambda: self._send(desk, session)))
+
+    def _send(self, desk, session) -> None:
+        n = desk.broadcast(session, self.message.value)
+        self.message.value = ""
+        session.client.add_notification("Message sent", f"to {n} tab(s)", auto_close_seconds=4.0)
+
+
+class InstructorDesk:
+    """Token, class-wide control overrides, and the instructor actions of one lab.
+
+    Parameters
+    ----------
+    token : str, optional
+        The instructor token (default: :func:`new_token`).
+    sessions : callable
+        Returns the lab's live sessions (each with ``.client`` and ``.view.lesson``).
+    clients : callable
+        Returns ``{client_id: ClientHandle}`` of every connected tab (also those turned
+        away because the lab is full): the broadcast reaches them all.
+    turned_away : callable, optional
+        Returns how many tabs found the lab full so far.
+    clock : callable
+        Monotonic seconds, for the attempt limit (tests pass a fake one).
+    """
+
+    def __init__(self, token: str | None = None, *, sessions, clients, turned_away=lambda: 0,
+                 clock=time.monotonic):
+        self._token = check_token_format(token) if token is not None else new_token()
+        self.sessions, self.clients, self.turned_away, self.clock = sessions, clients, turned_away, clock
+        self._lock = threading.Lock()
+        self._overrides: dict[str, str] = {}
+        self._failures: dict[int, deque] = {}  # id(session) -> times of wrong tokens
+        self._tools: dict[int, tuple] = {}  # id(session) -> (session, _Tools)
+
+    @property
+    def token(self) -> str:
+        """For the terminal that started the lab only; never sent to a tab."""
+        return self._token
+
+    # ------------------------------------------------------------------ token
+    def check_token(self, session, entered) -> bool:
+        """Compare ``entered`` with the token (constant time); True unlocks ``session``.
+
+        Raises RefusedChange, without comparing, once the tab has had ``MAX_ATTEMPTS``
+        wrong tokens within ``ATTEMPT_WINDOW_S``.
+        """
+        now = self.clock()
+        with self._lock:
+            failures = self._failures.setdefault(id(session), deque())
+            while failures and now - failures[0] >= ATTEMPT_WINDOW_S:
+                failures.popleft()
+            if len(failures) >= MAX_ATTEMPTS:
+                wait = ATTEMPT_WINDOW_S - (now - failures[0])
+                raise RefusedChange(f"too many wrong instructor tokens from this tab ({MAX_ATTEMPTS} in "
+                                    f"{ATTEMPT_WINDOW_S:g} s); allowed again in {wait:.0f} s")
+            text = entered if isinstance(entered, str) else ""
+            ok = len(text) <= MAX_TOKEN_CHARS and hmac.compare_digest(text.encode("utf-8"),
+                                                                      self._token.encode("utf-8"))
+            if not ok:
+                failures.append(now)
+                return False
+            failures.clear()
+        session.instructor = True
+        return True
+
+    def attempts_left(self, session) -> int:
+        with self._lock:
+            return MAX_ATTEMPTS - len(self._failures.get(id(session), ()))
+
+    def _require(self, session, action: str) -> None:
+        if not getattr(session, "instructor", False):
+            raise NotInstructor(action)
+
+    # ------------------------------------------------------------------ actions
+    def push_lesson(self, session, name: str) -> int:
+        """Load lesson ``name`` and install it in every session; returns how many took it.
+
+        A lesson that does not load changes nobody: its error card shows in the
+        instructor's tab, and RefusedChange says why.
+        """
+        self._require(session, "pushing a lesson")
+        tools = self._tools.get(id(session), (None, None))[1]
+        try:
+            lesson = load_lesson(name)
+        except Exception as exc:  # LessonError, or a loader bug: a card either way, never a dead tab
+            if not isinstance(exc, LessonError):
+                traceback.print_exc()
+            if tools is not None:
+                tools.result.content = error_card(name, exc)
+                tools.result.visible = True
+            raise RefusedChange(f"lesson {name!r} not pushed, no session changed: {exc}") from None
+        done, failed = 0, 0
+        for s in self.sessions():
+            panel = getattr(s.view, "lesson", None) if s.view is not None else None
+            if panel is None:
+                continue  # a tab still being built starts as the lab was started
+            if panel.install(lesson):
+                done += 1
+                _notify(s.client, "New lesson", f"Your instructor started “{lesson.title}”.")
+            else:
+                failed += 1
+        if tools is not None:
+            tools.result.content = (f"Pushed **{lesson.name}** to {done} session(s)"
+                                    + (f"; {failed} refused it (their tabs show why)." if failed else "."))
+            tools.result.visible = True
+        return done
+
+    def set_control(self, session, name: str, state) -> None:
+        """Lock (``"locked"``), unlock (``"unlocked"``) or release (None) control ``name``
+        for every session, now and for every lesson loaded later."""
+        self._require(session, "locking a control")
+        if name not in CONTROL_NAMES:
+            raise RefusedChange(f"unknown control {name!r}; allowed: {', '.join(CONTROL_NAMES)}")
+        if state not in ("locked", "unlocked", None):
+            raise RefusedChange(f"unknown lock state {state!r}; allowed: lock, unlock, as the lesson says")
+        with self._lock:
+            if state is None:
+                self._overrides.pop(name, None)
+            else:
+                self._overrides[name] = state
+        what = {"locked": "locked", "unlocked": "unlocked", None: "gave back to the lesson"}[state]
+        for s in self.sessions():
+            panel = getattr(s.view, "lesson", None) if s.view is not None else None
+            if panel is not None:
+                panel.apply_controls()
+                _notify(s.client, "Controls changed", f"Your instructor {what}: {CONTROL_LABELS[name].lower()}.")
+        self._refresh_tools()
+
+    def broadcast(self, session, text) -> int:
+        """Show ``text`` (one line, 1 to ``MAX_MESSAGE`` characters) in every tab; returns
+        how many tabs it went to."""
+        self._require(session, "broadcasting")
+        message = " ".join(str(text).split())  # one line: a notification has no room for layout
+        if not message:
+            raise RefusedChange(f"the message is empty; allowed: 1 to {MAX_MESSAGE} characters")
+        if len(message) > MAX_MESSAGE:
+            raise RefusedChange(f"the message has {len(message)} characters; allowed: at most {MAX_MESSAGE}")
+        clients = list(self.clients().values())
+        for client in clients:
+            _notify(client, "Message from your instructor", message, color="blue", seconds=20.0)
+        return len(clients)
+
+    # ------------------------------------------------------------------ state shown
+    def overrides_now(self) -> dict[str, str]:
+        """The class-wide ``{control: "locked" | "unlocked"}`` (a copy)."""
+        with self._lock:
+            return dict(self._overrides)
+
+    def count_text(self) -> str:
+        n, away = len(self.sessions()), self.turned_away()
+        full = f" · {away} tab(s) found the lab full" if away else ""
+        return f"**{n} session(s) connected**{full}"
+
+    def overrides_text(self) -> str:
+        ov = self.overrides_now()
+        if not ov:
+            return "*Every control as each session's lesson says.*"
+        return "For every session: " + "; ".join(f"{name} **{state}**" for name, state in sorted(ov.items()))
+
+    def sessions_changed(self) -> None:
+        """A tab connected or left: refresh the counts (and forget closed tabs)."""
+        alive = {id(s) for s in self.sessions()}
+        with self._lock:
+            for key in [k for k in self._tools if k not in alive]:
+                del self._tools[key]
+            for key in [k for k in self._failures if k not in alive]:
+                del self._failures[key]
+        self._refresh_tools()
+
+    def _refresh_tools(self) -> None:
+        count, overrides = self.count_text(), self.overrides_text()
+        with self._lock:
+            tools = [t for _, t in self._tools.values()]
+        for t in tools:
+            try:
+                t.count.content = count
+                t.overrides.content = overrides
+            except RuntimeError:  # the tab closed meanwhile; its disconnect forgets it
+                pass
+
+    # ------------------------------------------------------------------ per tab
+    def build_folder(self, gui, session) -> None:
+        """The "Instructor" folder of one tab: a token field and "unlock", nothing more."""
+        client = session.client
+        with gui.add_folder("Instructor", expand_by_default=False) as folder:
+            field = gui.add_text(TOKEN_FIELD, "", hint="Printed by uotcs-lab when it started")
+            mask = gui.add_html(_mask_css(field))
+            unlock = gui.add_button(UNLOCK_LABEL)
+
+        def _(_event) -> None:
+            if session.instructor:
+                return  # a second click on its way while the first one unlocked
+            entered = field.value
+            field.value = ""  # the token does not stay in the page (or in the server's copy)
+            try:
+                ok = self.check_token(session, entered)
+            except RefusedChange as exc:
+                refuse(client, exc)
+                return
+            if not ok:
+                refuse(client, RefusedChange(f"wrong instructor token; {self.attempts_left(session)} attempt(s) "
+                                             f"left in this minute. Allowed: the token uotcs-lab printed"))
+                return
+            for h in (field, mask, unlock):
+                h.remove()
+            with folder:
+                tools = _Tools(self, gui, session)
+            with self._lock:
+                self._tools[id(session)] = (session, tools)
+            _notify(client, "Instructor tools unlocked", "This tab can now push lessons, lock controls "
+                    "and broadcast to every session.", color="green", seconds=5.0)
+
+        unlock.on_click(_)
+
+
+def _notify(client, title: str, body: str, *, color: str | None = None, seconds: float = 8.0) -> None:
+    if client is None:
+        return
+    try:
+        client.add_notification(title, body, color=color, auto_close_seconds=seconds)
+    except Exception:  # a tab that just closed must not stop the message reaching the others
+        traceback.print_exc()

@@ -1,0 +1,349 @@
+"""The lesson panel of one tab: pick a lesson, read it, follow its schedule and outcomes.
+
+The "Lesson" folder at the top of the controls holds the picker (every file of
+``lessons/``, read afresh when "load lesson" is pressed, so an edited file is picked up),
+the lesson's title, a progress bar and the schedule, and the expected outcomes, ticked
+off while the run goes on: ⏳ waiting for their window, 📏 measuring (the value so far),
+✅ passed or ❌ failed with the measured value. The lesson's text (intro, tasks,
+questions) fills the "Lesson" tab.
+
+A lesson that does not load (or cannot be installed) shows an error card with the
+``LessonError`` message and leaves the session as it was; nothing is raised further, so
+a broken file never takes the server down.
+
+Threads. "load lesson" runs in viser's callback pool, an instructor's push in the
+instructor's callback thread; :meth:`LessonPanel.push` runs in the loop thread at
+``LabLoop.lesson_hz``. ``ui_lock`` keeps an install and a push from interleaving; the
+loop only tries it and skips a beat while an install runs.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import traceback
+
+import numpy as np
+
+from uotcs_core.lessons import METRICS, LessonError, evaluate_outcomes, list_lessons, load_lesson, run_lesson
+
+from ..history import History, RECORD_PERIOD
+from ..limits import CONTROL_LABELS, ControlLocked, RefusedChange
+from ..session import AXES, Session
+from .common import guarded
+from .lesson_controls import Follower, apply_controls, control_states, install_gate
+
+__all__ = ["LessonPanel", "FREE_LAB", "outcomes_markdown", "schedule_markdown", "lesson_text", "error_card"]
+
+FREE_LAB = "(no lesson: free lab)"
+NO_LESSON = "*No lesson loaded: the lab is free. Pick a lesson and press **load lesson**.*"
+NO_LESSON_TEXT = "*No lesson loaded. Pick one in the **Lesson** folder above and press **load lesson**.*"
+_COLS = {name: i for i, name in enumerate(History.COLUMNS)}
+_X = [_COLS[a] for a in AXES]
+_U = [_COLS["Ff"], _COLS["Fb"]]
+_GX = [_COLS[f"ghost_{a}"] for a in AXES]
+_GU = [_COLS["ghost_Ff"], _COLS["ghost_Fb"]]
+
+
+# --------------------------------------------------------------------------- text
+def _deg(v: float) -> str:
+    return f"{v:g}°".replace("-", "−")
+
+
+def schedule_markdown(lesson, k: int, t: float) -> str:
+    """Where the run stands: ``k`` schedule entries applied at lesson time ``t`` [s]."""
+    n = len(lesson.schedule)
+    if t >= lesson.duration_s:
+        head = f"**Finished** at {lesson.duration_s:g} s: the outcomes are final. **Reset** runs it again."
+    elif n == 0:
+        head = f"t = {t:.1f} s of {lesson.duration_s:g} s (no setpoint schedule)"
+    else:
+        where = "before the first step" if k <= 0 else f"step {min(k, n)} of {n}"
+        head = f"**{where[0].upper() + where[1:]}** · t = {t:.1f} s of {lesson.duration_s:g} s"
+    lines = [head]
+    for i, e in enumerate(lesson.schedule):
+        moves = [f"{a} → {_deg(getattr(e, f'{a}_deg'))}" for a in ("elevation", "pitch", "travel")
+                 if getattr(e, f"{a}_deg") is not None]
+        mark = "▶" if i == k - 1 else ("✔" if i < k else "○")
+        text = f"{mark} {e.t_s:g} s: {', '.join(moves)}"
+        lines.append(f"- **{text}**" if i == k - 1 else f"- {text}")
+    return "\n".join(lines)
+
+
+def _value(status) -> str:
+    v, unit = status.value, METRICS[status.outcome.metric][0]
+    if math.isnan(v):
+        return "not measurable"
+    if math.isinf(v):
+        return "never"
+    return f"{v:.3g} {unit}"
+
+
+def outcomes_markdown(statuses, note: str = "") -> str:
+    """The expected outcomes, one line each, ticked off as their windows close."""
+    if not statuses:
+        return "*This lesson lists no expected outcomes.*"
+    done = [s for s in statuses if s.state == "done"]
+    passed = sum(1 for s in done if s.passed)
+    head = f"**Expected outcomes** — {passed} of {len(statuses)} passed" if done else "**Expected outcomes**"
+    lines = [head + (f" {note}" if note else "")]
+    for s in statuses:
+        what = s.outcome.describe()
+        if s.state == "waiting":
+            lines.append(f"- ⏳ {what} — waiting (from t = {s.t_start:g} s)")
+        elif s.state == "measuring":
+            lines.append(f"- 📏 {what} — measuring: {_value(s)} so far")
+        else:
+            lines.append(f"- {'✅' if s.passed else '❌'} {what} — **{_value(s)}**")
+    return "\n".join(lines)
+
+
+def lesson_text(lesson) -> str:
+    """Title, intro, tasks and questions as markdown (the "Lesson" tab)."""
+    parts = [f"### {lesson.title}"]
+    if lesson.intro.strip():
+        parts.append(lesson.intro.strip())
+    for title, items in (("Tasks", lesson.tasks), ("Questions", lesson.questions)):
+        if items:
+            parts.append(f"**{title}**\n\n" + "\n".join(f"{i}. {item}" for i, item in enumerate(items, 1)))
+    return "\n\n".join(parts)
+
+
+def _title(lesson, states: dict) -> str:
+    lines = [f"**{lesson.title}**"]
+    if lesson.summary:
+        lines.append(lesson.summary)
+    if lesson.compare is not None:
+        lines.append(f"*Ghost:* {lesson.compare.label}")
+    locked = [n for n, (shown, lock) in states.items() if shown and lock]
+    if locked:
+        lines.append("🔒 *Locked:* " + ", ".join(CONTROL_LABELS[n].lower() for n in locked))
+    if lesson.linear:
+        lines.append("*This figure runs on the linearised model: the live rig is nonlinear and its "
+                     "setpoints stop at ±45°; the outcomes below are those of the headless run.*")
+    return "\n\n".join(lines)
+
+
+def error_card(name: str, exc: Exception) -> str:
+    """The card a broken lesson shows: its message, and what to do."""
+    body = "\n".join("    " + line for line in str(exc).splitlines() or [""])  # a code block, whatever it holds
+    return (f"**⚠ The lesson `{name}` could not be loaded**\n\n{body}\n\nNothing in your session changed. "
+            "Fix the file (see `docs/lessons.md`; `python -m uotcs_core.lessons check` shows every "
+            "problem) and press **load lesson** again.")
+
+
+# --------------------------------------------------------------------------- headless runs
+_HEADLESS: dict[int, tuple] = {}  # id(lesson) -> (lesson, statuses or None while running)
+_HEADLESS_LOCK = threading.Lock()
+
+
+def _headless(lesson):
+    """The outcomes of the headless run of a ``linear`` lesson (None until computed)."""
+    with _HEADLESS_LOCK:
+        entry = _HEADLESS.get(id(lesson))
+        if entry is not None and entry[0] is lesson:
+            return entry[1]
+        _HEADLESS[id(lesson)] = (lesson, None)
+
+    def work() -> None:
+        try:
+            results = run_lesson(lesson).results
+        except Exception:  # shown as "not measurable" rather than never
+            traceback.print_exc()
+            results = ()
+        with _HEADLESS_LOCK:
+            _HEADLESS[id(lesson)] = (lesson, results)
+
+    threading.Thread(target=work, name=f"uotcs-lesson-{lesson.name}", daemon=True).start()
+    return None
+
+
+# --------------------------------------------------------------------------- the panel
+class LessonPanel:
+    """Picker, title, progress and outcomes of one tab (see the module docstring).
+
+    Parameters
+    ----------
+    gui : viser GuiApi
+        The tab's ``client.gui``; the folder goes where the caller builds it.
+    session : Session
+    view : SessionView
+        For the geometry (``params_changed``) and the ghost (``show_ghost``).
+    overrides : callable, optional
+        Returns the instructor's class-wide ``{control: "locked" | "unlocked"}``.
+    """
+
+    def __init__(self, gui, session: Session, view, *, overrides=None):
+        self.session, self.view, self.client = session, view, session.client
+        self.overrides = overrides or dict
+        self.ui_lock = threading.RLock()
+        self.handles: dict | None = None
+        self.follower: Follower | None = None
+        self.text = None
+        self._uuids: dict[str, str] = {}
+        self._final = None  # (run, lesson id) whose outcomes are all final: nothing left to measure
+        self._paths: dict[str, object] = {}  # lessons loaded from a path outside lessons/
+        lesson = session.lesson
+        names = [FREE_LAB] + list_lessons()
+        if lesson is not None and lesson.name not in names:
+            names.append(lesson.name)
+            self._paths[lesson.name] = lesson.path
+        with gui.add_folder("Lesson"):
+            self.picker = gui.add_dropdown("lesson", names, initial_value=lesson.name if lesson else FREE_LAB,
+                                           hint="The instructor's presets in lessons/: one per paper figure, "
+                                                "and teaching lessons")
+            self.load = gui.add_button("load lesson", hint="Starts the lesson from t = 0: rig, controllers, "
+                                                           "schedule, locked controls")
+            self.error = gui.add_markdown("", visible=False)
+            self.title = gui.add_markdown(NO_LESSON)
+            self.bar = gui.add_progress_bar(0.0, visible=False, color="teal")
+            self.progress = gui.add_markdown("", visible=False)
+            self.outcomes = gui.add_markdown("", visible=False)
+        self.load.on_click(guarded(self.client, lambda: self.load_named(self.picker.value)))
+
+    def build_text(self, gui) -> None:
+        """The lesson's text, in the container the caller opened (the "Lesson" tab)."""
+        self.text = gui.add_markdown(NO_LESSON_TEXT)
+
+    def attach(self, handles: dict) -> None:
+        """Take over this tab's widgets (``build_session_ui``'s handles) once they exist."""
+        with self.ui_lock:
+            self.handles = handles
+            self.follower = Follower(self.session, handles)
+            if self.client is not None:
+                install_gate(self.client, self.refusal)
+            self.apply_controls()
+            self._show(self.session.lesson)
+
+    # ------------------------------------------------------------------ loading
+    def load_named(self, name: str) -> bool:
+        """Load lesson ``name`` from disk (freshly: edits are picked up) and install it."""
+        if name == FREE_LAB:
+            return self.install(None)
+        try:
+            lesson = load_lesson(self._paths.get(name, name))
+        except LessonError as exc:
+            self.show_error(name, exc)
+            return False
+        except Exception as exc:  # a bug in the loader must give a card too, never a dead tab
+            traceback.print_exc()
+            self.show_error(name, RuntimeError(f"{type(exc).__name__}: {exc}"))
+            return False
+        return self.install(lesson)
+
+    def install(self, lesson) -> bool:
+        """Start the session from ``lesson`` (None: the free lab) and bring every widget
+        in line; returns False (and shows the card) if the session refused it."""
+        with self.ui_lock:
+            try:
+                if lesson is None:
+                    self.session.clear_lesson()
+                else:
+                    self.session.apply_lesson(lesson)
+            except RefusedChange as exc:
+                self.show_error(lesson.name, exc)
+                return False
+            self.error.visible = False
+            self._final = None
+            if self.handles is not None:
+                self._resync()
+            self._show(lesson)
+            name = FREE_LAB if lesson is None else lesson.name
+            if name in self.picker.options:
+                self.picker.value = name
+        return True
+
+    def show_error(self, name: str, exc: Exception) -> None:
+        self.error.content = error_card(name, exc)
+        self.error.visible = True
+        if self.client is not None:
+            self.client.add_notification("Lesson not loaded", f"{name}: {exc}", color="red",
+                                         auto_close_seconds=10.0)
+
+    def _resync(self) -> None:
+        # The controller tab builds its gain fields per kind; the rest follows by value.
+        view, cp = self.view, self.handles["controller"]
+        view.params_changed()
+        cp._rebuild_gains()
+        self.follower.follow()
+        view.show_ghost(self.session.compare_on)
+        self.apply_controls()
+
+    def _show(self, lesson) -> None:
+        on = lesson is not None
+        for h in (self.bar, self.progress, self.outcomes):
+            h.visible = on
+        if self.text is not None:
+            self.text.content = lesson_text(lesson) if on else NO_LESSON_TEXT
+        if not on:
+            self.title.content = NO_LESSON
+            return
+        self.bar.value = 0.0
+        self.title.content = _title(lesson, control_states(lesson, self.overrides()))
+        self.progress.content = schedule_markdown(lesson, 0, 0.0)
+        self.outcomes.content = outcomes_markdown(evaluate_outcomes(lesson, [], np.empty((0, 3))))
+        if lesson.linear:
+            _headless(lesson)
+
+    # ------------------------------------------------------------------ locks
+    def apply_controls(self) -> None:
+        """Lesson locks with the instructor's overrides on top, onto widgets and session."""
+        with self.ui_lock:
+            lesson = self.session.lesson
+            states = control_states(lesson, self.overrides())
+            self._uuids = apply_controls(self.session, self.handles, states)
+            if lesson is not None:
+                self.title.content = _title(lesson, states)
+
+    def refusal(self, uuid: str, value=None) -> str | None:
+        """The gate's question: may a message setting widget ``uuid`` to ``value`` pass?
+        None if so, else the notification (runs on viser's event loop: a lookup only)."""
+        name = self._uuids.get(uuid)
+        if name is None or name not in self.session.locked:
+            return None
+        return str(ControlLocked(name, "the click" if isinstance(value, bool) else f"the value {value!r}"))
+
+    # ------------------------------------------------------------------ loop thread
+    def push(self) -> None:
+        """Follow the session, re-apply the locks, tick the progress and the outcomes."""
+        if self.handles is None or not self.ui_lock.acquire(blocking=False):
+            return  # an install is running: it brings everything up to date itself
+        try:
+            self.follower.follow()
+            self.apply_controls()  # the controller tab may have rebuilt its gain fields
+            self._tick()
+        finally:
+            self.ui_lock.release()
+
+    def _tick(self) -> None:
+        s = self.session
+        lesson = s.clock_lesson
+        if lesson is None or lesson is not s.lesson:
+            return  # no lesson, or a new one not yet started by the loop
+        key = (s.runs, id(lesson))
+        if self._final == key:
+            return
+        t = s.t
+        self.bar.value = round(100.0 * min(t / lesson.duration_s, 1.0), 1)
+        self.progress.content = schedule_markdown(lesson, max(s.lesson_step, 0), t)
+        if lesson.linear:
+            results = _headless(lesson)
+            self.outcomes.content = (outcomes_markdown(results, "(headless run)") if results is not None
+                                     else "**Expected outcomes** — *running the headless model…*")
+            if results is not None and t >= lesson.duration_s:
+                self._final = key
+            return
+        statuses = self._measure(lesson, t)
+        self.outcomes.content = outcomes_markdown(statuses)
+        if t >= lesson.duration_s and all(st.state == "done" for st in statuses):
+            self._final = key
+
+    def _measure(self, lesson, t: float):
+        # Only the rows of the lesson's duration count; they are the oldest of the run.
+        h = self.session.history
+        rows = h.head(int(min(t, lesson.duration_s) / RECORD_PERIOD) + 2)
+        rows = rows[rows[:, 0] <= lesson.duration_s + 1e-9]
+        compare = None
+        if lesson.compare is not None and len(rows) and np.isfinite(rows[:, _GX[1]]).all():
+            compare = (rows[:, _GX], rows[:, _GU])  # the ghost ran the whole time: its outcomes count
+        return evaluate_outcomes(lesson, rows[:, 0], rows[:, _X], rows[:, _U], compare=compare, t_now=t)

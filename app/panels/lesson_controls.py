@@ -1,0 +1,231 @@
+"""A lesson's control names mapped onto one tab's widgets: shown, locked, and following.
+
+A lesson (and the instructor, class-wide) decides which of ``CONTROL_NAMES`` a student
+sees and may change. For one tab this module
+
+* finds the widgets of each name (:func:`widgets_of`; the gain fields are looked up
+  afresh each time, since the Controller tab rebuilds them when a kind changes);
+* works out what holds now (:func:`control_states`: the lesson's ``[controls]``, with
+  the instructor's "locked"/"unlocked" overrides on top) and applies it
+  (:func:`apply_controls`): ``visible``/``disabled`` on the widgets (a locked button
+  group is hidden: viser 1.1.1 cannot grey one out), and
+  ``Session.set_locks`` so that the session's setters refuse a locked change whatever
+  message arrives;
+* drops GUI messages aimed at a locked widget before viser runs its callbacks
+  (:func:`install_gate`), which also covers the widgets that change no session state
+  (the DH-frames toggle, the PNG download);
+* makes the widgets follow changes made by code -- the schedule moving a setpoint, a
+  lesson being loaded or pushed (:class:`Follower`). viser runs ``on_update`` when
+  Python assigns ``handle.value``; the lab's callbacks ignore such calls
+  (``event.client is None``), and the follower assigns only values that differ, and
+  never to a widget the student touched in the last ``USER_GRACE_S``, so it cannot
+  fight a slider being dragged.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+import traceback
+
+from viser import GuiButtonGroupHandle
+
+from ..drivers import is_manual
+from ..limits import CONTROL_NAMES, LIMITS
+from ..session import AXES, Session
+from .controller import KIND_LABELS, SHARES, TABLES, TRAVEL_LABELS
+from .rig import MODELS
+
+__all__ = ["widgets_of", "control_states", "apply_controls", "Follower", "install_gate", "USER_GRACE_S"]
+
+USER_GRACE_S = 1.0  # s after a student's own change during which the follower leaves a widget alone
+
+
+def widgets_of(handles: dict, name: str) -> list:
+    """The input widgets of control ``name`` in a tab built by ``build_session_ui``."""
+    sp, cp, rig, run = handles["setpoints"], handles["controller"], handles["rig"], handles["run"]
+    if name.endswith("_setpoint"):
+        axis = name[: -len("_setpoint")]
+        return [sp[axis], sp[f"{axis}_steps"]]
+    table = {
+        "controller": lambda: [*cp.kinds.values(), cp.travel, cp.share, cp.table, cp.ff, cp.aw],
+        "gains": lambda: [h for h in cp.gain_handles if "disabled" in h._prop_hints],
+        "thrust": lambda: list(cp.manual.values()),
+        "saturation": lambda: [rig["saturation"], rig["f_max"]],
+        "counterweight": lambda: [rig["lw"], rig["balance"]],
+        "model": lambda: [rig["model"]],
+        "friction": lambda: [rig[f"friction_{a}"] for a in AXES],
+        "disturbance": lambda: [rig["push"]],
+        "noise": lambda: [rig["noise"]],
+        "compare": lambda: [cp.compare, cp.preset],
+        "run": lambda: [run["run"], run["speed"]],
+        "frames": lambda: [handles["display"]["frames"]],
+        "export": lambda: [handles["export"]["csv"], handles["export"]["png"]],
+    }
+    return table[name]()
+
+
+def control_states(lesson, overrides: dict) -> dict[str, tuple[bool, bool]]:
+    """name -> (shown, locked) for every control.
+
+    ``lesson``: the session's lesson (None: everything shown and free); ``overrides``:
+    the instructor's ``{name: "locked" | "unlocked"}``. "unlocked" also shows a control
+    the lesson hides: the instructor means the class to use it.
+    """
+    out = {}
+    for name in CONTROL_NAMES:
+        shown = lesson is None or lesson.controls.is_shown(name)
+        locked = lesson is not None and lesson.controls.is_locked(name)
+        state = overrides.get(name)
+        if state == "locked":
+            locked = True
+        elif state == "unlocked":
+            shown, locked = True, False
+        out[name] = (shown, locked)
+    return out
+
+
+def _set(handle, prop: str, value) -> None:
+    # viser compares before it sends, so re-applying an unchanged state costs no message.
+    if not handle._impl.removed and prop in handle._prop_hints and getattr(handle, prop) != value:
+        setattr(handle, prop, value)
+
+
+def _folder_of(handle):
+    """The folder (or other container) a widget sits in, or None."""
+    impl = handle._impl
+    return impl.gui_api._container_handle_from_uuid.get(impl.parent_container_id)
+
+
+def apply_controls(session: Session, handles: dict, states: dict) -> dict[str, str]:
+    """Show, hide, enable and disable this tab's widgets; lock the session's setters.
+
+    Returns ``{widget uuid: control name}`` for the message gate. Hidden controls are
+    locked too: what a student cannot see, a hand-made message must not change.
+    """
+    session.set_locks({n for n, (shown, locked) in states.items() if locked or not shown})
+    cp = handles["controller"]
+    uuids = {}
+    for name, (shown, locked) in states.items():
+        for h in widgets_of(handles, name):
+            if isinstance(h, GuiButtonGroupHandle):
+                _set(h, "visible", shown and not locked)  # viser cannot grey out a button group
+            else:
+                _set(h, "visible", shown)
+                _set(h, "disabled", locked)
+            uuids[h._impl.uuid] = name
+    # Folders that would stand empty go too.
+    _set(cp.gains_folder, "visible", states["gains"][0])
+    _set(cp.manual_folder, "visible", states["thrust"][0] and is_manual(session.config))
+    for name, anchor in (("compare", cp.compare), ("controller", cp.share)):
+        folder = _folder_of(anchor)
+        if folder is not None and "visible" in folder._prop_hints:
+            _set(folder, "visible", states[name][0])
+    return uuids
+
+
+def _close(a, b) -> bool:
+    if isinstance(a, float) or isinstance(b, float):
+        try:
+            return math.isclose(float(a), float(b), rel_tol=1e-9, abs_tol=1e-9)
+        except (TypeError, ValueError):
+            return False
+    return a == b
+
+
+def _label(mapping: dict, value):
+    """The dropdown label of ``value``, or None if the widget cannot show it (e.g. a
+    lesson's share of 0.8, an edited rule table): then the widget is left as it is."""
+    return next((k for k, v in mapping.items() if v == value), None)
+
+
+class Follower:
+    """Keeps one tab's value widgets equal to its session's values.
+
+    ``follow()`` runs from the loop thread at the lesson-panel rate and from the code
+    that installs a lesson; the caller serialises the two (``LessonPanel.ui_lock``).
+    """
+
+    def __init__(self, session: Session, handles: dict, clock=time.time):
+        self.session, self.handles, self.clock = session, handles, clock
+        self._set_at: dict[str, float] = {}  # uuid -> when the follower last assigned it
+
+    def targets(self) -> list:
+        """(handle, value the session says it should show) for every followed widget."""
+        s, h = self.session, self.handles
+        sp, cp, rig = h["setpoints"], h["controller"], h["rig"]
+        out = []
+        for i, axis in enumerate(AXES):
+            lim = LIMITS[axis]
+            deg = round(math.degrees(float(s.ref[i])) * 2.0) / 2.0  # the slider's 0.5° grid
+            out.append((sp[axis], min(max(deg, lim.lo), lim.hi)))
+        out += [(h["run"]["speed"], s.speed), (rig["model"], _label(MODELS, s.model)),
+                (rig["lw"], round(s.base_params.Lw, 4)), (rig["saturation"], s.saturation.enabled),
+                (rig["f_max"], s.saturation.f_max), (rig["noise"], math.degrees(s.noise_rad)),
+                (cp.manual["Ff"], float(s.manual_u[0])), (cp.manual["Fb"], float(s.manual_u[1])),
+                (cp.compare, s.compare_on)]
+        out += [(rig[f"friction_{a}"], float(s.friction[i])) for i, a in enumerate(AXES)]
+        cfg = s.config
+        if cfg is not None:
+            out += [(cp.kinds[a], KIND_LABELS.get(getattr(cfg, a))) for a in ("elevation", "pitch")]
+            out += [(cp.travel, TRAVEL_LABELS.get(cfg.travel)), (cp.share, _label(SHARES, cfg.share)),
+                    (cp.table, _label(TABLES, cfg.rule_table)), (cp.ff, cfg.feedforward),
+                    (cp.aw, cfg.anti_windup)]
+        return out
+
+    def follow(self) -> int:
+        """Assign every widget whose value differs from the session's; returns how many."""
+        now = self.clock()
+        changed = 0
+        for handle, value in self.targets():
+            impl = handle._impl
+            if value is None or impl.removed or _close(impl.value, value):
+                continue
+            touched = impl.update_timestamp > self._set_at.get(impl.uuid, 0.0) + 1e-6
+            if touched and now - impl.update_timestamp < USER_GRACE_S:
+                continue  # the student's change may still be on its way to the session
+            try:
+                handle.value = value
+            except Exception:  # one odd widget must not stop the others from following
+                traceback.print_exc()
+                continue
+            self._set_at[impl.uuid] = impl.update_timestamp
+            changed += 1
+        return changed
+
+
+def install_gate(client, refusal) -> bool:
+    """Drop GUI messages for refused widgets before viser dispatches them.
+
+    ``refusal(uuid, value)`` returns None to let the message through, or the text of
+    the notification to show instead. viser 1.1.1 registers ``GuiApi._handle_gui_updates``
+    on each tab's connection; the gate takes its place and calls it for every other
+    message. Returns False (and the session-level locks remain the only guard) where
+    viser's internals differ.
+    """
+    import viser
+    from viser import _messages
+
+    conn = getattr(client, "_websock_connection", None)
+    original = getattr(client.gui, "_handle_gui_updates", None)
+    handlers = getattr(conn, "_incoming_handlers", {}).get(_messages.GuiUpdateMessage, [])
+    if viser.__version__ != "1.1.1" or original is None or original not in handlers:
+        print(f"uotcs-lab: viser {viser.__version__}: no GUI message gate; locked controls are refused "
+              "by the session only", file=sys.stderr)
+        return False
+
+    async def gated(client_id, message) -> None:
+        text = refusal(message.uuid, message.updates.get("value"))
+        if text is None:
+            await original(client_id, message)
+            return
+        client.add_notification("Not applied", text, color="red", auto_close_seconds=6.0)
+        # A page that changed the widget anyway shows the value that holds again.
+        handle = client.gui._gui_input_handle_from_uuid.get(message.uuid)
+        if handle is not None and not handle._impl.is_button:
+            conn.queue_message(_messages.GuiUpdateMessage(message.uuid, {"value": handle._impl.value}))
+
+    conn.unregister_handler(_messages.GuiUpdateMessage, original)
+    conn.register_handler(_messages.GuiUpdateMessage, gated)
+    return True
