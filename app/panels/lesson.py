@@ -25,7 +25,8 @@ import traceback
 
 import numpy as np
 
-from uotcs_core.lessons import METRICS, LessonError, evaluate_outcomes, list_lessons, load_lesson, run_lesson
+from uotcs_core.lessons import (LESSON_DIR, METRICS, LessonError, evaluate_outcomes, list_lessons, load_lesson,
+                                run_lesson)
 
 from ..history import History, RECORD_PERIOD
 from ..limits import CONTROL_LABELS, ControlLocked, RefusedChange
@@ -171,10 +172,13 @@ class LessonPanel:
         For the geometry (``params_changed``) and the ghost (``show_ghost``).
     overrides : callable, optional
         Returns the instructor's class-wide ``{control: "locked" | "unlocked"}``.
+    directory : path, optional
+        Where the picker's lessons live (default ``lessons/``).
     """
 
-    def __init__(self, gui, session: Session, view, *, overrides=None):
+    def __init__(self, gui, session: Session, view, *, overrides=None, directory=LESSON_DIR):
         self.session, self.view, self.client = session, view, session.client
+        self.directory = directory
         self.overrides = overrides or dict
         self.ui_lock = threading.RLock()
         self.handles: dict | None = None
@@ -184,7 +188,7 @@ class LessonPanel:
         self._final = None  # (run, lesson id) whose outcomes are all final: nothing left to measure
         self._paths: dict[str, object] = {}  # lessons loaded from a path outside lessons/
         lesson = session.lesson
-        names = [FREE_LAB] + list_lessons()
+        names = [FREE_LAB] + list_lessons(directory)
         if lesson is not None and lesson.name not in names:
             names.append(lesson.name)
             self._paths[lesson.name] = lesson.path
@@ -221,7 +225,7 @@ class LessonPanel:
         if name == FREE_LAB:
             return self.install(None)
         try:
-            lesson = load_lesson(self._paths.get(name, name))
+            lesson = load_lesson(self._paths.get(name, name), self.directory)
         except LessonError as exc:
             self.show_error(name, exc)
             return False

@@ -1,0 +1,349 @@
+"""Lessons in the lab, without a browser: the loop plays the schedule on the session's
+clock, the panel ticks the outcomes off as the headless run does, locked and hidden
+controls are refused whatever a page sends, widgets follow changes made by code, and a
+broken lesson shows its card while the server goes on serving every tab."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from app.history import History
+from app.limits import CONTROL_LABELS, CONTROL_NAMES, ControlLocked, RefusedChange
+from app.loop import LabLoop
+from app.main import Lab, parse_args
+from app.panels.lesson import FREE_LAB, error_card, outcomes_markdown, schedule_markdown
+from app.panels.lesson_controls import USER_GRACE_S, Follower, control_states
+from app.session import Session
+from uotcs_core.lessons import LessonError, evaluate_outcomes, load_lesson, parse_lesson, run_lesson
+
+from test_app_session import run
+
+# A short lesson: rests at -30 deg, steps to -20 deg at 0.5 s and to -25 deg at 1.5 s.
+SHORT = '''
+title = "Short steps"
+balance_at_deg = -30
+duration_s = 4
+[initial]
+elevation_deg = -30
+[controls]
+locked = ["elevation_setpoint", "frames"]
+shown = ["elevation_setpoint", "pitch_setpoint", "travel_setpoint", "controller", "gains", "run", "frames",
+         "compare", "saturation", "counterweight", "model", "friction", "disturbance", "export", "thrust"]
+[[schedule]]
+t_s = 0.5
+elevation_deg = -20
+[[schedule]]
+t_s = 1.5
+elevation_deg = -25
+[[outcomes]]
+axis = "elevation"
+metric = "max_abs_error"
+op = "<="
+value = 0.5
+after_step = 0
+[[outcomes]]
+axis = "elevation"
+metric = "final_value"
+op = "between"
+value = [-28, -23]
+[[outcomes]]
+axis = "elevation"
+metric = "settling_time_s"
+op = "<="
+value = 0.05
+after_step = 2
+label = "settles within 50 ms (it cannot: this one fails)"
+'''
+
+
+def short_lesson(tmp_path=None):
+    if tmp_path is None:
+        return parse_lesson(SHORT, name="short")
+    path = tmp_path / "short.toml"
+    path.write_text(SHORT, encoding="utf-8")
+    return load_lesson(path)
+
+
+def _wait(predicate, timeout=10.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+# --------------------------------------------------------------------------- the loop plays it
+def test_the_loop_plays_the_schedule_at_the_scheduled_controller_sample():
+    lesson = short_lesson()
+    loop = LabLoop()
+    s = Session(loop.dt, seed=1)
+    s.apply_lesson(lesson)
+    loop.add(s)
+    run(loop, 2.0)
+    rows = s.history.last()
+    t, ref = rows[:, 0], np.degrees(rows[:, History.COLUMNS.index("elevation_ref")])
+    assert t[np.argmax(ref > -29.0)] == pytest.approx(0.5, abs=1e-9)  # first sample with the new setpoint
+    assert t[np.argmax(np.isclose(ref, -25.0))] == pytest.approx(1.5, abs=1e-9)
+    assert ref[0] == pytest.approx(-30.0) and s.lesson_step == 2
+    assert math.degrees(s.ref[1]) == pytest.approx(-25.0)  # what the sliders follow
+    assert s.steps["elevation"].t == pytest.approx(1.5)  # the step metrics start there too
+
+
+def test_speed_changes_the_wall_time_not_the_lesson_time():
+    lesson = short_lesson()
+    loop = LabLoop()
+    s = Session(loop.dt, seed=1)
+    s.apply_lesson(lesson)
+    s.set_speed(4.0)
+    loop.add(s)
+    run(loop, 0.5)  # 2 s of lesson time
+    rows = s.history.last()
+    ref = np.degrees(rows[:, History.COLUMNS.index("elevation_ref")])
+    assert rows[np.argmax(ref > -29.0), 0] == pytest.approx(0.5, abs=1e-9)
+
+
+def test_reset_restarts_the_lesson_clock_and_its_setpoints():
+    loop = LabLoop()
+    s = Session(loop.dt, seed=1)
+    s.apply_lesson(short_lesson())
+    loop.add(s)
+    t = run(loop, 2.0)
+    s.request_reset()
+    t = run(loop, 0.2, t0=t)
+    assert s.t < 0.3 and s.lesson_step == 0 and math.degrees(s.ref[1]) == pytest.approx(-30.0)
+    run(loop, 0.5, t0=t)
+    assert s.lesson_step == 1 and math.degrees(s.ref[1]) == pytest.approx(-20.0)
+
+
+def test_a_session_without_a_lesson_keeps_its_setpoints():
+    loop = LabLoop()
+    s = Session(loop.dt, seed=1)
+    loop.add(s)
+    s.set_setpoint("elevation", 10.0)
+    run(loop, 1.0)
+    assert s.clock_lesson is None and math.degrees(s.ref[1]) == pytest.approx(10.0)
+
+
+def test_the_live_record_gives_the_headless_outcomes():
+    """The panel measures on the 50 Hz history what ``run_lesson`` measures headless."""
+    lesson = short_lesson()
+    loop = LabLoop()
+    s = Session(loop.dt, seed=1)
+    s.apply_lesson(lesson)
+    loop.add(s)
+    run(loop, lesson.duration_s + 0.2)
+    rows = s.history.head(int(lesson.duration_s / 0.02) + 2)
+    rows = rows[rows[:, 0] <= lesson.duration_s + 1e-9]
+    cols = [History.COLUMNS.index(c) for c in ("travel", "elevation", "pitch")]
+    live = evaluate_outcomes(lesson, rows[:, 0], rows[:, cols], rows[:, [10, 11]], t_now=s.t)
+    headless = run_lesson(lesson).results
+    assert [r.passed for r in live] == [r.passed for r in headless] == [True, True, False]
+    for a, b in zip(live, headless):
+        assert a.state == b.state == "done"
+        assert a.value == pytest.approx(b.value, rel=0.02, abs=0.02)
+
+
+# --------------------------------------------------------------------------- text
+def test_outcome_lines_show_state_and_value():
+    lesson = short_lesson()
+    assert "⏳" in outcomes_markdown(evaluate_outcomes(lesson, [], np.empty((0, 3))))
+    t = np.arange(0.0, 4.01, 0.02)
+    x = np.zeros((len(t), 3))
+    x[:, 1] = np.radians(np.where(t <= 0.5, -30.0, -25.0))
+    text = outcomes_markdown(evaluate_outcomes(lesson, t[:60], x[:60], t_now=t[59]))
+    assert "✅" in text and "📏" in text and "measuring" in text and "⏳" in text
+    final = outcomes_markdown(evaluate_outcomes(lesson, t, x, t_now=4.0))
+    assert "2 of 3 passed" in final and "❌" in final and "✅" in final
+    assert "Step 1 of 2" in schedule_markdown(lesson, 1, 1.0) and "Finished" in schedule_markdown(lesson, 2, 4.0)
+
+
+def test_error_card_holds_the_whole_message():
+    exc = LessonError("lessons/x.toml", "schedule[0].elevation_deg", 80, "out of range", "-45 <= x <= 45 deg")
+    card = error_card("x", exc)
+    assert "schedule[0].elevation_deg = 80" in card and "could not be loaded" in card and "docs/lessons.md" in card
+
+
+def test_every_control_has_a_label_and_states_combine_lesson_and_instructor():
+    assert set(CONTROL_LABELS) == set(CONTROL_NAMES)
+    lesson = short_lesson()
+    states = control_states(lesson, {"run": "locked", "noise": "unlocked"})
+    assert states["elevation_setpoint"] == (True, True) and states["pitch_setpoint"] == (True, False)
+    assert states["run"] == (True, True)
+    assert states["noise"] == (True, False)  # hidden by the lesson, brought back by the instructor
+    assert control_states(lesson, {})["noise"] == (False, False)
+    assert all(v == (True, False) for v in control_states(None, {}).values())
+
+
+# --------------------------------------------------------------------------- locks, headless
+def test_locked_controls_are_refused_by_the_session_itself():
+    s = Session(0.002, seed=1)
+    s.apply_lesson(short_lesson())
+    assert {"elevation_setpoint", "frames", "noise"} <= s.locked  # hidden counts as locked
+    version = s.version
+    with pytest.raises(ControlLocked, match=r"elevation setpoint is locked: elevation setpoint = 5.0 deg"):
+        s.set_setpoint("elevation", 5.0)
+    with pytest.raises(ControlLocked, match="sensor noise"):
+        s.set_noise(1.0)
+    assert s.version == version and s.noise_rad == 0.0
+    s.set_setpoint("pitch", 3.0)  # shown and free
+    s.set_locks({"gains"})
+    cfg = s.config
+    import dataclasses
+
+    s.set_controller(dataclasses.replace(cfg, anti_windup=not cfg.anti_windup))  # an option: "controller"
+    with pytest.raises(ControlLocked, match="gains"):
+        s.set_controller(dataclasses.replace(s.config, gains={"elevation": {"ko": 12.0}}))
+    with pytest.raises(RefusedChange, match="unknown control 'nope'"):
+        s.set_locks({"nope"})
+
+
+def test_the_loop_may_still_pause_and_reset_a_locked_session():
+    s = Session(0.002, seed=1)
+    s.set_locks({"run"})
+    with pytest.raises(ControlLocked):
+        s.set_playing(False)
+    s.set_playing(False, override=True)
+    s.request_reset(override=True)
+    assert not s.playing
+
+
+def test_free_lab_clears_the_lesson_and_its_locks():
+    s = Session(0.002, seed=1)
+    s.apply_lesson(load_lesson("fig11"))
+    s.clear_lesson()
+    assert s.lesson is None and not s.locked and not s.compare_on and s.params.Lw == pytest.approx(0.2235)
+
+
+# --------------------------------------------------------------------------- in a served tab
+@pytest.fixture(scope="module")
+def lesson_lab(tmp_path_factory):
+    lesson = short_lesson(tmp_path_factory.mktemp("lessons"))
+    lab = Lab("127.0.0.1", 0, max_sessions=3, lesson=lesson)
+    assert lab.ready.wait(30)
+    yield lab
+    lab.stop()
+
+
+@pytest.fixture
+def lesson_tab(lesson_lab, raw_tab):
+    before = set(lesson_lab.sessions)
+    t = raw_tab(lesson_lab.port)
+    t.widget_uuid("elevation setpoint (deg)")
+    assert _wait(lambda: any(c not in before and s is not None and getattr(s.view, "lesson", None)
+                             for c, s in lesson_lab.sessions.items()))
+    cid = next(c for c in lesson_lab.sessions if c not in before)
+    return t, lesson_lab.sessions[cid]
+
+
+def _markdowns(tab, text):
+    """Every markdown text (new or updated) sent to the tab that contains ``text``."""
+    out = []
+    for m in list(tab.messages):
+        md = m.get("props", {}).get("_markdown") if m.get("type") == "GuiMarkdownMessage" else \
+            m.get("updates", {}).get("_markdown") if m.get("type") == "GuiUpdateMessage" else None
+        if md and text in md:
+            out.append(md)
+    return out
+
+
+def test_a_lesson_tab_shows_the_panel_and_ticks_the_outcomes(lesson_tab):
+    t, s = lesson_tab
+    assert _wait(lambda: _markdowns(t, "Short steps"))
+    assert _wait(lambda: _markdowns(t, "⏳") or _markdowns(t, "📏"))
+    s.set_speed(4.0)
+    assert _wait(lambda: [m for m in _markdowns(t, "2 of 3 passed") if "❌" in m], 15), _markdowns(t, "outcomes")[-1:]
+    final = [m for m in _markdowns(t, "2 of 3 passed") if "❌" in m][-1]
+    assert final.count("✅") == 2 and final.count("❌") == 1 and "never" in final
+    assert _wait(lambda: _markdowns(t, "Finished"), 5)
+
+
+def test_locked_and_hidden_widgets_are_greyed_hidden_and_refused(lesson_tab):
+    t, s = lesson_tab
+    uuid = t.widget_uuid("elevation setpoint (deg)")
+    t.wait_for(lambda m: m.get("uuid") == uuid and (m.get("updates", {}).get("disabled") is True
+                                                   or m.get("props", {}).get("disabled") is True))
+    assert not s.view.handles["setpoints"]["elevation_steps"].visible  # a button group cannot be greyed
+    assert not s.view.handles["rig"]["noise"].visible
+    before = s.ref.copy()
+    t.set_widget(t.widget_uuid("elevation setpoint (deg)"), 10.0)  # a hand-made message
+    note = t.wait_for(lambda m: m.get("type") == "NotificationShowMessage" and "locked" in m["props"]["body"])
+    assert "10.0" in note["props"]["body"] and "greyed out" in note["props"]["body"]
+    t.click(t.widget_uuid("step elevation to (deg)"), "20")
+    t.set_widget(t.widget_uuid("sensor noise σ (deg)"), 2.0)
+    t.set_widget(t.widget_uuid("show DH frames O0–O7"), True)  # no session state: only the gate stops it
+    time.sleep(0.4)
+    assert s.noise_rad == 0.0 and not s.view._frames and not s.view.handles["display"]["frames"].value
+    assert abs(math.degrees(s.ref[1]) - 10.0) > 1.0 and abs(math.degrees(s.ref[1]) - 20.0) > 1.0
+    assert s.ref[1] in (before[1], *np.radians([-30.0, -20.0, -25.0]))  # only the schedule moved it
+    t.set_widget(t.widget_uuid("pitch setpoint (deg)"), 4.0)  # not locked
+    assert _wait(lambda: math.isclose(math.degrees(s.ref[2]), 4.0))
+
+
+def test_sliders_follow_the_schedule_without_counting_as_input(lesson_tab):
+    t, s = lesson_tab
+    slider = s.view.handles["setpoints"]["elevation"]
+    uuid = slider._impl.uuid
+    assert _wait(lambda: slider.value == -20.0 or slider.value == -25.0, 5)
+    assert _wait(lambda: any(m.get("type") == "GuiUpdateMessage" and m["uuid"] == uuid
+                             and m["updates"].get("value") in (-20.0, -25.0) for m in list(t.messages)), 5)
+    time.sleep(0.3)
+    assert not [m for m in list(t.messages) if m.get("type") == "NotificationShowMessage"
+                and "locked" in m["props"]["body"]]  # the follower never posed as the student
+
+
+def test_the_follower_leaves_a_widget_the_student_just_moved(lesson_tab):
+    t, s = lesson_tab
+    slider = s.view.handles["setpoints"]["pitch"]
+    with s.view.lesson.ui_lock:  # the loop's own follower waits meanwhile
+        follower = Follower(s, s.view.handles)
+        # What viser does when the student's message arrives, before the callback runs:
+        slider._impl.value = 7.0
+        slider._impl.update_timestamp = time.time()
+        follower.follow()
+        assert slider.value == 7.0  # the session may still be about to take it
+        slider._impl.update_timestamp = time.time() - USER_GRACE_S - 0.1
+        follower.follow()
+        assert slider.value == round(math.degrees(s.ref[2]) * 2) / 2
+
+
+def test_picker_loads_a_lesson_and_a_broken_file_only_shows_its_card(lesson_tab, lesson_lab, raw_tab, tmp_path):
+    t, s = lesson_tab
+    panel = s.view.lesson
+    (tmp_path / "mine.toml").write_text(SHORT.replace("Short steps", "My lesson"), encoding="utf-8")
+    panel.directory = tmp_path
+    panel.picker.options = (FREE_LAB, "mine")
+    t.set_widget(panel.picker._impl.uuid, "mine")
+    t.click(panel.load._impl.uuid)
+    assert _wait(lambda: s.lesson is not None and s.lesson.title == "My lesson")
+    good = s.lesson
+    # The file is edited into a broken one after the lab started: a card, nothing else.
+    (tmp_path / "mine.toml").write_text(SHORT.replace("elevation_deg = -20", "elevation_deg = 80"), encoding="utf-8")
+    t.click(panel.load._impl.uuid)
+    assert _wait(lambda: panel.error.visible)
+    assert "schedule[0].elevation_deg = 80" in panel.error.content and s.lesson is good
+    t.wait_for(lambda m: m.get("type") == "NotificationShowMessage" and "elevation_deg" in m["props"]["body"])
+    # The server goes on serving: this tab's free controls and a new tab.
+    t.set_widget(t.widget_uuid("pitch setpoint (deg)"), -3.0)
+    assert _wait(lambda: math.isclose(math.degrees(s.ref[2]), -3.0))
+    other = raw_tab(lesson_lab.port)
+    other.widget_uuid("elevation setpoint (deg)")
+    # And the free lab is one load away.
+    t.set_widget(panel.picker._impl.uuid, FREE_LAB)
+    t.click(panel.load._impl.uuid)
+    assert _wait(lambda: s.lesson is None and not s.locked and not panel.error.visible)
+    assert _wait(lambda: not s.view.handles["setpoints"]["elevation"].disabled)
+
+
+def test_a_broken_lesson_at_start_exits_with_status_2(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(SHORT.replace('op = "between"', 'op = "about"'), encoding="utf-8")
+    with pytest.raises(SystemExit) as info:
+        parse_args(["--lesson", str(bad)])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert "outcomes[1].op" in err and "about" in err
