@@ -332,13 +332,20 @@ def _play_schedule(s: Session, inp: Inputs) -> Inputs:
     """At a controller sample: apply the lesson's schedule entry that took effect now."""
     lesson = s.clock_lesson
     k = lesson.progress(s.t)
-    if k == s.lesson_step:
+    prev = s.lesson_step
+    if k == prev:
         return inp
     s.lesson_step = k
     # Within the lab's setpoint range (fig. 6's linear-model steps of 1 rad exceed it).
     target = np.clip(lesson.reference(s.t), _REF_LO, _REF_HI)
+    move = np.isfinite(target)
+    if 0 <= prev < k:
+        # Only the axes the new entries name: "the others keep their values", also a
+        # value the student set on an unlocked slider in between.
+        named = [any(getattr(e, f"{a}_deg") is not None for e in lesson.schedule[prev:k]) for a in AXES]
+        move &= np.array(named)
     with s.lock:
-        ref = np.where(np.isfinite(target), target, s.ref)
+        ref = np.where(move, target, s.ref)
         s.ref = ref
         s.version += 1
     if not np.array_equal(ref, s.applied_ref):

@@ -94,6 +94,17 @@ def test_the_loop_plays_the_schedule_at_the_scheduled_controller_sample():
     assert s.steps["elevation"].t == pytest.approx(1.5)  # the step metrics start there too
 
 
+def test_a_step_moves_only_the_axes_it_names():
+    loop = LabLoop()
+    s = Session(loop.dt, seed=1)
+    s.apply_lesson(short_lesson())
+    loop.add(s)
+    t = run(loop, 1.0)
+    s.set_setpoint("pitch", 4.0)  # free in this lesson; the next step names elevation only
+    run(loop, 1.0, t0=t)
+    assert math.degrees(s.ref[1]) == pytest.approx(-25.0) and math.degrees(s.ref[2]) == pytest.approx(4.0)
+
+
 def test_speed_changes_the_wall_time_not_the_lesson_time():
     lesson = short_lesson()
     loop = LabLoop()

@@ -39,6 +39,7 @@ __all__ = ["LessonPanel", "FREE_LAB", "outcomes_markdown", "schedule_markdown", 
 FREE_LAB = "(no lesson: free lab)"
 NO_LESSON = "*No lesson loaded: the lab is free. Pick a lesson and press **load lesson**.*"
 NO_LESSON_TEXT = "*No lesson loaded. Pick one in the **Lesson** folder above and press **load lesson**.*"
+_OUTCOMES_EVERY = 2  # pushes per progress/outcome update: 1 Hz at the loop's 2 Hz lesson rate
 _COLS = {name: i for i, name in enumerate(History.COLUMNS)}
 _X = [_COLS[a] for a in AXES]
 _U = [_COLS["Ff"], _COLS["Fb"]]
@@ -90,12 +91,13 @@ def outcomes_markdown(statuses, note: str = "") -> str:
     lines = [head + (f" {note}" if note else "")]
     for s in statuses:
         what = s.outcome.describe()
+        # The words say it too: a browser without an emoji font still reads right.
         if s.state == "waiting":
-            lines.append(f"- ⏳ {what} — waiting (from t = {s.t_start:g} s)")
+            lines.append(f"- ⏳ *waiting* · {what} (from t = {s.t_start:g} s)")
         elif s.state == "measuring":
-            lines.append(f"- 📏 {what} — measuring: {_value(s)} so far")
+            lines.append(f"- 📏 *measuring* · {what}: {_value(s)} so far")
         else:
-            lines.append(f"- {'✅' if s.passed else '❌'} {what} — **{_value(s)}**")
+            lines.append(f"- {'✅ **passed**' if s.passed else '❌ **failed**'} · {what}: **{_value(s)}**")
     return "\n".join(lines)
 
 
@@ -118,7 +120,7 @@ def _title(lesson, states: dict) -> str:
         lines.append(f"*Ghost:* {lesson.compare.label}")
     locked = [n for n, (shown, lock) in states.items() if shown and lock]
     if locked:
-        lines.append("🔒 *Locked:* " + ", ".join(CONTROL_LABELS[n].lower() for n in locked))
+        lines.append("*Locked:* " + ", ".join(CONTROL_LABELS[n].lower() for n in locked))
     if lesson.linear:
         lines.append("*This figure runs on the linearised model: the live rig is nonlinear and its "
                      "setpoints stop at ±45°; the outcomes below are those of the headless run.*")
@@ -186,6 +188,8 @@ class LessonPanel:
         self.text = None
         self._uuids: dict[str, str] = {}
         self._final = None  # (run, lesson id) whose outcomes are all final: nothing left to measure
+        self._applied = None  # what apply_controls last applied (see there)
+        self._pushes = 0
         self._paths: dict[str, object] = {}  # lessons loaded from a path outside lessons/
         lesson = session.lesson
         names = [FREE_LAB] + list_lessons(directory)
@@ -290,14 +294,24 @@ class LessonPanel:
             _headless(lesson)
 
     # ------------------------------------------------------------------ locks
-    def apply_controls(self) -> None:
-        """Lesson locks with the instructor's overrides on top, onto widgets and session."""
+    def apply_controls(self, *, if_changed: bool = False) -> None:
+        """Lesson locks with the instructor's overrides on top, onto widgets and session.
+
+        ``if_changed``: skip when nothing they depend on changed since the last time
+        (the loop's 2 Hz check: the lesson, the overrides, the gain fields, manual mode).
+        """
         with self.ui_lock:
-            lesson = self.session.lesson
-            states = control_states(lesson, self.overrides())
-            self._uuids = apply_controls(self.session, self.handles, states)
-            if lesson is not None:
-                self.title.content = _title(lesson, states)
+            s, cp = self.session, self.handles["controller"]
+            overrides = self.overrides()
+            key = (id(s.lesson), tuple(sorted(overrides.items())), s.locked, s.config,
+                   tuple(id(h) for h in cp.gain_handles))
+            if if_changed and key == self._applied:
+                return
+            states = control_states(s.lesson, overrides)
+            self._uuids = apply_controls(s, self.handles, states)
+            if s.lesson is not None:
+                self.title.content = _title(s.lesson, states)
+            self._applied = (id(s.lesson), key[1], s.locked, s.config, key[4])
 
     def refusal(self, uuid: str, value=None) -> str | None:
         """The gate's question: may a message setting widget ``uuid`` to ``value`` pass?
@@ -314,8 +328,10 @@ class LessonPanel:
             return  # an install is running: it brings everything up to date itself
         try:
             self.follower.follow()
-            self.apply_controls()  # the controller tab may have rebuilt its gain fields
-            self._tick()
+            self.apply_controls(if_changed=True)  # e.g. the controller tab rebuilt its gain fields
+            self._pushes += 1
+            if self._pushes % _OUTCOMES_EVERY == 0:
+                self._tick()
         finally:
             self.ui_lock.release()
 
