@@ -47,11 +47,11 @@ def _unlock(page, session, token: str) -> None:
 
 
 def test_instructor_pushes_a_lesson_that_the_other_tab_shows(browser, lab):
+    # The instructor's tab alone first (software WebGL: every open page costs cores).
     page_a, sa = open_tab(browser, lab)
-    page_b, sb = open_tab(browser, lab, reuse_first=False)
+    page_b = None
     try:
-        for page in (page_a, page_b):  # not hidden: absent
-            assert page.get_by_text(PUSH_LABEL).count() == 0
+        assert page_a.get_by_text(PUSH_LABEL).count() == 0  # not hidden: absent
         page_a.get_by_text("Instructor", exact=True).first.click()
         field = _text_input(page_a, _uuid(sa, TOKEN_FIELD))
         field.wait_for(timeout=10_000)
@@ -68,14 +68,20 @@ def test_instructor_pushes_a_lesson_that_the_other_tab_shows(browser, lab):
         _unlock(page_a, sa, TOKEN)
         push = page_a.get_by_role("button", name=PUSH_LABEL)
         push.wait_for(timeout=10_000)
-        assert sa.instructor and not sb.instructor
-        page_a.get_by_text("2 session(s) connected").wait_for(timeout=10_000)
+        assert sa.instructor
 
+        # A student's tab: no tools in its page, whatever the instructor's tab has.
+        page_b, sb = open_tab(browser, lab, reuse_first=False)
+        assert page_b.get_by_text(PUSH_LABEL).count() == 0 and not sb.instructor
+        page_a.get_by_text("2 session(s) connected").wait_for(timeout=10_000)
         page_a.locator(f'[id="{_uuid(sa, "lesson to push")}"]').click()
         page_a.get_by_role("option", name="fig11", exact=True).click()
         wait_until(lambda: lab.desk._tools[id(sa)][1].lesson.value == "fig11", 5, page_a, "the choice")
         push.click()
         wait_until(lambda: sb.lesson is not None and sb.lesson.name == "fig11", 15, page_b, "the push")
+        page_a.close()
+        page_a = None
+
         page_b.get_by_text(FIG11_TITLE).first.wait_for(timeout=15_000)
         page_b.get_by_text("Expected outcomes").first.wait_for(timeout=10_000)
         assert page_b.get_by_text(PUSH_LABEL).count() == 0  # the student's tab still has no tools
@@ -84,4 +90,6 @@ def test_instructor_pushes_a_lesson_that_the_other_tab_shows(browser, lab):
                    is not None or page_b.locator(f'[id="{slider}"]').get_attribute("data-disabled") is not None,
                    10, page_b, "the locked setpoint slider to grey out")
     finally:
-        page_b.close()
+        for page in (page_a, page_b):
+            if page is not None and not page.is_closed():
+                page.close()
