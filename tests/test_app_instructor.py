@@ -134,6 +134,22 @@ def test_broadcast_length_and_names_are_checked():
         desk.push_lesson(s, "no_such_lesson")
 
 
+def test_broadcast_reaches_every_client_also_those_turned_away():
+    class Client:
+        def __init__(self):
+            self.notes = []
+
+        def add_notification(self, title, body, **_):
+            self.notes.append((title, body))
+
+    s = Session(0.002)
+    s.instructor = True
+    clients = {1: Client(), 2: Client(), 3: Client()}  # 3: a tab that found the lab full (no session)
+    desk = desk_with([s], clients)
+    assert desk.broadcast(s, "  Pause   now\n please ") == 3
+    assert all(c.notes == [("Message from your instructor", "Pause now please")] for c in clients.values())
+
+
 # --------------------------------------------------------------------------- in served tabs
 @pytest.fixture(scope="module")
 def lab():
@@ -202,6 +218,10 @@ def test_the_instructor_pushes_locks_and_broadcasts_to_every_tab(lab, raw_tab):
     _note(b, "Your instructor started")
     assert _wait(lambda: "Fig. 11" in sb.view.lesson.title.content)
     assert _wait(lambda: sb.view.handles["setpoints"]["elevation"].disabled)
+    # The other tab's widgets follow what the push installed: the ghost, its checkbox, Lw.
+    cp = sb.view.handles["controller"]
+    assert cp.compare.value is True and sb.view.ghost_scene is not None  # at once, not a beat later
+    assert sb.view.handles["rig"]["lw"].value == pytest.approx(round(sb.base_params.Lw, 4))
     # Lock "run" for everybody, then hand it back to the lesson.
     a.set_widget(a.widget_uuid("control"), "run")
     time.sleep(0.1)

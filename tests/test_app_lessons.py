@@ -159,6 +159,21 @@ def test_the_live_record_gives_the_headless_outcomes():
         assert a.value == pytest.approx(b.value, rel=0.02, abs=0.02)
 
 
+def test_a_linear_lesson_plays_within_the_lab_range_and_shows_its_headless_outcomes():
+    from app.panels.lesson import _headless
+
+    lesson = load_lesson("fig6")
+    loop = LabLoop()
+    s = Session(loop.dt, seed=1)
+    s.apply_lesson(lesson)
+    loop.add(s)
+    run(loop, 0.2)
+    assert s.lesson_step >= 1 and np.all(np.abs(np.degrees(s.ref[1:])) <= 45.0 + 1e-9)
+    _headless(lesson)
+    assert _wait(lambda: _headless(lesson) is not None, 30)
+    assert [r.passed for r in _headless(lesson)] == [r.passed for r in run_lesson(lesson).results]
+
+
 # --------------------------------------------------------------------------- text
 def test_outcome_lines_show_state_and_value():
     lesson = short_lesson()

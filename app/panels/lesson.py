@@ -138,6 +138,7 @@ def error_card(name: str, exc: Exception) -> str:
 # --------------------------------------------------------------------------- headless runs
 _HEADLESS: dict[int, tuple] = {}  # id(lesson) -> (lesson, statuses or None while running)
 _HEADLESS_LOCK = threading.Lock()
+_HEADLESS_KEEP = 8
 
 
 def _headless(lesson):
@@ -146,6 +147,8 @@ def _headless(lesson):
         entry = _HEADLESS.get(id(lesson))
         if entry is not None and entry[0] is lesson:
             return entry[1]
+        while len(_HEADLESS) >= _HEADLESS_KEEP:  # every load is a new Lesson: keep the newest few
+            _HEADLESS.pop(next(iter(_HEADLESS)))
         _HEADLESS[id(lesson)] = (lesson, None)
 
     def work() -> None:

@@ -149,7 +149,9 @@ class Follower:
 
     def __init__(self, session: Session, handles: dict, clock=time.time):
         self.session, self.handles, self.clock = session, handles, clock
-        self._set_at: dict[str, float] = {}  # uuid -> when the follower last assigned it
+        # uuid -> when the follower last assigned it. viser stamps a widget when it is
+        # created, too: that is no touch of the student's.
+        self._set_at: dict[str, float] = {h._impl.uuid: h._impl.update_timestamp for h, _ in self.targets()}
 
     def targets(self) -> list:
         """(handle, value the session says it should show) for every followed widget."""
