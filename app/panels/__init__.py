@@ -45,6 +45,10 @@ def build_session_ui(client, session: Session, desk=None) -> SessionView:
     with tabs.add_tab("View"):
         handles["display"] = build_display_panel(gui, view)
         handles["export"] = build_export_panel(gui, session)
+    with tabs.add_tab("Inside"):
+        from .inside import InsidePanel  # rule table, membership, surface u(e, ė), equations
+
+        handles["inside"] = InsidePanel(gui, session, view)
     # The charts get their own panel on the left, so that they stay in sight while the
     # controls on the right scroll; the 3D view sits between them.
     plots = gui.add_panel()

@@ -1,0 +1,303 @@
+"""The equations behind the picture, as MathML (viser's markdown has no LaTeX; Chromium
+renders MathML natively through ``gui.add_html``).
+
+Two blocks:
+
+* a static one, written once: the equations of motion (paper eq. 3) and the
+  counterweight balance (eq. 8) in symbols;
+* a live one: D(q) and g(q) at the session's current state, and the linearised
+  elevation and pitch channels K / (T s² + 1) (Table 2's form) at the current operating
+  point -- the current elevation at rest, zero travel and pitch, both motors at the trim
+  thrust that holds that elevation with the current counterweight Lw.
+
+The builders are pure functions of ``(params, x)``; :class:`EquationsPanel` reads the
+session and rewrites the live block when a printed number changes. Numbers are printed
+with :data:`SIGNIFICANT` significant digits by :func:`format_number`, which the tests
+use to check the page against the core. :data:`REFRESHER` is the one thread that
+refreshes such live blocks in every tab (the Inside tab registers its panel with it).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+import weakref
+from dataclasses import dataclass
+
+import numpy as np
+
+from uotcs_core.dynamics import gravity, mass_matrix
+from uotcs_core.equilibrium import counterweight_length, trim_thrust
+from uotcs_core.linearization import SecondOrder, channels, linearize, operating_point
+
+__all__ = ["EquationsPanel", "Equations", "compute", "live_mathml", "STATIC_MATHML", "format_number",
+           "SIGNIFICANT", "Refresher", "REFRESHER", "REFRESH_S"]
+
+SIGNIFICANT = 4
+REFRESH_S = 0.5  # s between two refreshes of the live blocks
+_ZERO = 1e-12  # |value| below this prints as 0: D and g carry round-off of ~1e-16 there
+_STYLE = "font-size:0.86em;line-height:1.5;padding:0 0.4em"
+
+
+# ------------------------------------------------------------------ MathML helpers
+def _mi(name: str) -> str:
+    return f"<mi>{name}</mi>"
+
+
+def _mo(op: str) -> str:
+    return f"<mo>{op}</mo>"
+
+
+def _row(*parts: str) -> str:
+    return "<mrow>" + "".join(parts) + "</mrow>"
+
+
+def _sub(base: str, index: str) -> str:
+    return f"<msub>{base}{index}</msub>"
+
+
+def _frac(num: str, den: str) -> str:
+    return f"<mfrac>{num}{den}</mfrac>"
+
+
+def _dot(x: str, n: int = 1) -> str:
+    return f"<mover accent=\"true\">{x}<mo>{'˙' if n == 1 else '¨'}</mo></mover>"
+
+
+# Brackets drawn with CSS: a stretched <mo>[</mo> needs an OpenType MATH font, which
+# many machines lack (Debian's Chromium without fonts-stix draws a small "[" there).
+_BRACKETS = ("border-left:1.5px solid #222;border-right:1.5px solid #222;padding:0 4px;background:"
+             + ",".join(f"linear-gradient(#222,#222) {side} {end}/4px 1.5px no-repeat"
+                        for side in ("left", "right") for end in ("top", "bottom")))
+
+
+def _bracketed(rows, cls: str = "") -> str:
+    """A bracketed matrix (a column vector for one-element rows) of MathML cells."""
+    attr = f' class="{cls}"' if cls else ""
+    body = "".join("<mtr>" + "".join(f"<mtd>{c}</mtd>" for c in r) + "</mtr>" for r in rows)
+    return f'<mtable{attr} style="{_BRACKETS}">{body}</mtable>'
+
+
+def _fn(name: str) -> str:
+    """An upright function name with the thin space a math font would give it."""
+    return f'<mi>{name}</mi><mspace width="0.17em"></mspace>'
+
+
+def _math(*parts: str) -> str:
+    return '<math display="block">' + "".join(parts) + "</math>"
+
+
+def format_number(value: float, digits: int = SIGNIFICANT) -> str:
+    """``value`` with ``digits`` significant digits as plain text: a true minus sign
+    (U+2212), ``×10^n`` for magnitudes below 1e-4 or from 1e6, and 0 for round-off."""
+    v = float(value)
+    if not math.isfinite(v):
+        return "∞" if math.isinf(v) else "?"
+    if abs(v) < _ZERO:
+        return "0"
+    text = f"{v:.{digits}g}"
+    if "e" in text:
+        mantissa, exponent = text.split("e")
+        text = f"{mantissa}×10^{int(exponent)}"
+    return text.replace("-", "−")
+
+
+def _mn(value: float) -> str:
+    text = format_number(value)
+    if "×10^" not in text:
+        return f"<mn>{text}</mn>"
+    mantissa, exponent = text.split("×10^")
+    return _row(f"<mn>{mantissa}</mn>", _mo("×"), f"<msup><mn>10</mn><mn>{exponent}</mn></msup>")
+
+
+_Q = _mi("q")
+_FF, _FB = _sub(_mi("F"), _mi("f")), _sub(_mi("F"), _mi("b"))
+
+
+def _static() -> str:
+    of_q = _row(_mo("("), _Q, _mo(")"))
+    motion = _math(_mi("D"), of_q, _dot(_Q, 2), _mo("+"), _mi("C"),
+                   _row(_mo("("), _Q, _mo(","), _dot(_Q), _mo(")")), _dot(_Q), _mo("+"), _mi("g"), of_q,
+                   _mo("="), _mi("τ"), _mo("="), _mi("B"), of_q, _bracketed([[_FF], [_FB]]))
+    m_rotor = _row(_mo("("), "<mn>2</mn>", _sub(_mi("m"), _mi("p")), _mo("+"), _sub(_mi("m"), _mi("h")), _mo(")"))
+    eps = _mi("ε")
+    laf = _sub(_mi("L"), _mi("af"))
+    # Two aligned lines: on one, the fraction is wider than the control panel.
+    line1 = _row(_mi("h"), m_rotor, _fn("tan"), eps, _mo("+"), m_rotor, laf)
+    line2 = _row(_mo("+"), _sub(_mi("m"), _mi("a")), _sub(_mi("L"), _mi("c")), _mo("−"),
+                 _frac(_row(laf, _row(_mo("("), _FF, _mo("+"), _FB, _mo(")"))), _row(_mi("g"), _fn("cos"), eps)))
+    lhs = _row(_sub(_mi("m"), _mi("c")), _sub(_mi("L"), _mi("w")), _mo("="))
+    balance = _math('<mtable columnalign="right left">', f"<mtr><mtd>{lhs}</mtd><mtd>{line1}</mtd></mtr>",
+                    f"<mtr><mtd></mtd><mtd>{line2}</mtd></mtr></mtable>")
+    return (f"<div style='{_STYLE}'><b>Equations of motion</b> (eq. 3), q = (λ, ε, θ) = "
+            f"(travel, elevation, pitch):{motion}"
+            f"<b>Counterweight balance</b> (eq. 8), at rest with zero pitch:{balance}</div>")
+
+
+STATIC_MATHML = _static()
+
+
+# ------------------------------------------------------------------ live numbers
+@dataclass(frozen=True)
+class Equations:
+    """The numbers the live block prints (core units: rad, N, m, kg m², N m)."""
+
+    q: np.ndarray
+    D: np.ndarray
+    g: np.ndarray
+    elevation: float  # rad, the operating point's elevation
+    thrust: float  # N per motor, trim at that elevation with the current Lw
+    Lw: float
+    channels: dict[str, SecondOrder] | None  # None when no trim exists there
+    Lw_balance: float | None  # eq. 8 with no thrust; None when no positive Lw exists
+    note: str = ""
+
+
+def compute(params, x) -> Equations:
+    """D(q), g(q) at the state ``x`` (6 values) and the channels at its operating point."""
+    x = np.asarray(x, dtype=float)
+    q = x[:3].copy()
+    D = mass_matrix(params, q)
+    g = gravity(params, q)
+    elevation = float(q[1])
+    note = ""
+    try:
+        thrust = trim_thrust(params, elevation)
+        op = operating_point(params, elevation, thrust, balance=False)
+        chans = channels(*linearize(*op))
+        if thrust < 0:
+            note = ("The trim thrust is negative: the counterweight is too heavy to hold this "
+                    "elevation with upward thrust; the channels are those of that (virtual) point.")
+    except ValueError as exc:  # e.g. an elevation beyond ±89°: no trim, no channels
+        thrust, chans, note = math.nan, None, f"No operating point here: {exc}"
+    try:
+        lw_balance = counterweight_length(params, elevation)
+    except ValueError:
+        lw_balance = None
+    return Equations(q, D, g, elevation, float(thrust), float(params.Lw), chans, lw_balance, note)
+
+
+def _channel(name: str, symbol: str, motor: str, ch: SecondOrder) -> str:
+    s = _mi("s")
+    lhs = _row(_sub(_mi("G"), _mi(symbol)), _row(_mo("("), s, _mo(")")), _mo("="),
+               _frac(_row(_mi(symbol), _row(_mo("("), s, _mo(")"))), _row(_sub(_mi("F"), _mi(motor)),
+                                                                          _row(_mo("("), s, _mo(")")))))
+    rhs = _frac(f'<mn class="K">{format_number(ch.K)}</mn>',
+                _row(f'<mn class="T">{format_number(ch.T)}</mn>', _mo("⁢"), f"<msup>{s}<mn>2</mn></msup>",
+                     _mo("+"), "<mn>1</mn>"))
+    omega = (f"ω = 1/√T = {format_number(ch.natural_frequency)} rad/s (undamped: poles at ±jω)"
+             if ch.T > 0 else "T ≤ 0: not an oscillator here")
+    return (f'<div class="G-{name}">{_math(lhs, _mo("="), rhs)}'
+            f"<div style='font-size:0.9em;color:#555'>{name}: K in rad/N, T in s²; {omega}</div></div>")
+
+
+def live_mathml(eq: Equations) -> str:
+    """The live block for ``eq``: D(q), g(q), the operating point and its two channels."""
+    deg = [format_number(math.degrees(v)) for v in eq.q]
+    D = _bracketed([[_mn(v) for v in row] for row in eq.D], "D")
+    g = _bracketed([[_mn(v)] for v in eq.g], "g")
+    parts = [f"<div style='{_STYLE}'><b>At the current state</b> q = (λ, ε, θ) = "
+             f"(<span class='q'>{deg[0]}°, {deg[1]}°, {deg[2]}°</span>):",
+             _math(_mi("D"), _row(_mo("("), _Q, _mo(")")), _mo("="), D),
+             "<div style='font-size:0.9em;color:#555'>kg m², symmetric; no entry depends on λ, and "
+             "D<sub>λε</sub>, D<sub>εθ</sub> vanish at zero pitch</div>",
+             _math(_mi("g"), _row(_mo("("), _Q, _mo(")")), _mo("="), g),
+             "<div style='font-size:0.9em;color:#555'>N m, g = ∂V/∂q</div>",
+             f"<b>Linearised at the operating point</b> ε₀ = {deg[1]}°, λ = θ = 0, at rest, "
+             f"F<sub>f</sub> = F<sub>b</sub> = <span class='F0'>{format_number(eq.thrust)}</span> N "
+             f"(trim), L<sub>w</sub> = <span class='Lw'>{format_number(eq.Lw)}</span> m:"]
+    if eq.channels is not None:
+        parts.append(_channel("elevation", "ε", "f", eq.channels["elevation"]))
+        parts.append(_channel("pitch", "θ", "b", eq.channels["pitch"]))
+    if eq.note:
+        parts.append(f"<div style='color:#a33;font-size:0.9em'>{eq.note}</div>")
+    if eq.Lw_balance is not None:
+        parts.append(f"<div style='font-size:0.9em'>Eq. (8): L<sub>w</sub> = "
+                     f"<span class='Lw8'>{format_number(eq.Lw_balance)}</span> m balances ε₀ with the "
+                     f"motors off.</div>")
+    else:
+        parts.append("<div style='font-size:0.9em'>Eq. (8): no positive L<sub>w</sub> balances ε₀ with "
+                     "the motors off.</div>")
+    return "".join(parts) + "</div>"
+
+
+class EquationsPanel:
+    """Static and live equations of one session (its state, parameters, operating point).
+
+    :meth:`refresh` only *reads* the session: ``session.params`` is an immutable
+    ``Params`` replaced whole by the GUI setters, and ``session.main.x`` is replaced whole
+    by the loop after every batch step (a "push" adds to the rates in place, which the
+    printed numbers do not use), so a copy of each is a consistent value. It may be
+    called from any thread; an internal lock keeps two refreshes from interleaving.
+    """
+
+    def __init__(self, gui, session):
+        self.session = session
+        self._lock = threading.Lock()
+        self._key = None
+        self._eq: Equations | None = None
+        gui.add_html(STATIC_MATHML)
+        self.live = gui.add_html("<div style='padding:0 0.4em'><i>computing…</i></div>")
+        self.button = gui.add_button("refresh the equations", hint="They also refresh themselves twice a second")
+        self.button.on_click(lambda _event: self.refresh(force=True))
+        self.refresh(force=True)
+
+    @property
+    def equations(self) -> Equations | None:
+        """The numbers on the page now (``None`` before the first refresh)."""
+        return self._eq
+
+    def refresh(self, force: bool = False) -> bool:
+        """Recompute from the session's current state; returns whether the page changed.
+
+        Skipped while the state and parameters are what was printed (a paused or resting
+        rig costs nothing); a motion below 0.001° changes no printed digit either.
+        """
+        with self._lock:
+            params = self.session.params
+            x = np.array(self.session.main.x, dtype=float)
+            key = (params, tuple(np.round(np.degrees(x[:3]), 3)))
+            if not force and key == self._key:
+                return False
+            self._key = key
+            self._eq = compute(params, x)
+            html = live_mathml(self._eq)
+            if html == self.live.content:
+                return False
+            self.live.content = html
+            return True
+
+
+class Refresher:
+    """One daemon thread that ticks every tab's live panel, ``REFRESH_S`` apart.
+
+    A panel is anything with ``tick() -> bool`` (False: drop me, my tab has gone). One
+    thread, not one per tab: 30 threads each waking twice a second would compete with
+    the lab's loop thread for the GIL. Panels are held weakly, so a dropped session's
+    panel goes too.
+    """
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self.panels: weakref.WeakSet = weakref.WeakSet()
+        self.thread: threading.Thread | None = None
+
+    def add(self, panel) -> None:
+        with self._lock:
+            self.panels.add(panel)
+            if self.thread is None or not self.thread.is_alive():
+                self.thread = threading.Thread(target=self._run, name="uotcs-live-refresh", daemon=True)
+                self.thread.start()
+
+    def _run(self) -> None:
+        while True:
+            time.sleep(REFRESH_S)
+            with self._lock:
+                panels = list(self.panels)
+            gone = [panel for panel in panels if not panel.tick()]  # each tick catches its own errors
+            with self._lock:
+                self.panels.difference_update(gone)
+
+
+REFRESHER = Refresher()
