@@ -568,3 +568,15 @@ def test_huge_negative_gains_are_refused_before_running():
         PID(kp=-1e3)
     with pytest.raises(ValueError, match="out of range"):
         FuzzyAxis(rule_base("elevation"), 0.5, 0.64, -1e3)
+
+
+def test_config_accepts_a_custom_rule_table_and_refuses_a_bad_one():
+    from uotcs_core.fuzzy import MACVICAR_WHELAN
+
+    table = tuple(tuple(int(v) for v in row) for row in MACVICAR_WHELAN)
+    cfg = ControllerConfig(rule_table=table)
+    assert cfg == ControllerConfig(rule_table=table)
+    with pytest.raises(ValueError, match="unknown rule table 'mw'"):
+        ControllerConfig(rule_table="mw")
+    with pytest.raises(ValueError, match="7x7 integers in -1..6"):
+        ControllerConfig(rule_table=((0,) * 7,) * 6)

@@ -22,6 +22,7 @@ KIND_LABELS = {"flc": "FLC (fuzzy)", "pid": "PID", "pd": "PD", "lqr": "LQR (both
 TRAVEL_LABELS = {"off": "off (travel free)", "flc": "FLC cascade", "pid": "PID cascade", "lqr": "LQR"}
 SHARES = {"½ (each motor gets half)": 0.5, "1 (each motor gets all)": 1.0}
 TABLES = {"MacVicar-Whelan": "mvw", "paper (Table 3)": "paper"}
+CUSTOM_TABLE = "custom (edited in the Inside tab)"
 # The ghost of compare mode: (elevation, pitch) kinds, with their default gains.
 COMPARE_PRESETS = {"PID / PID (fig. 11 b)": ("pid", "pid"), "FLC / FLC": ("flc", "flc"),
                    "FLC / PD (fig. 14)": ("flc", "pd"), "PD / PD": ("pd", "pd"), "LQR": ("lqr", "lqr")}
@@ -29,6 +30,17 @@ COMPARE_PRESETS = {"PID / PID (fig. 11 b)": ("pid", "pid"), "FLC / FLC": ("flc",
 
 def _key(mapping: dict, value) -> str:
     return next(k for k, v in mapping.items() if v == value)
+
+
+def _table_label(rule_table) -> str:
+    """Dropdown label of a config's rule table; an edited 7×7 table shows as custom."""
+    return _key(TABLES, rule_table) if isinstance(rule_table, str) else CUSTOM_TABLE
+
+
+def _apply_table_choice(panel, label: str) -> None:
+    # "custom" is shown, not chosen: the table itself is edited in the Inside tab.
+    if label in TABLES:
+        panel._apply(rule_table=TABLES[label])
 
 
 def ghost_config(main: ControllerConfig, preset: str) -> ControllerConfig:
@@ -78,10 +90,10 @@ class ControllerPanel:
                                           hint="The paper's 'gain ½' and 'gain 1' curves")
             bind(self.client, self.share, lambda v: self._apply(share=SHARES[v]),
                  lambda: _key(SHARES, self._cfg().share))
-            self.table = gui.add_dropdown("fuzzy rule table", tuple(TABLES),
-                                          initial_value=_key(TABLES, cfg.rule_table))
-            bind(self.client, self.table, lambda v: self._apply(rule_table=TABLES[v]),
-                 lambda: _key(TABLES, self._cfg().rule_table))
+            self.table = gui.add_dropdown("fuzzy rule table", tuple(TABLES) + (CUSTOM_TABLE,),
+                                          initial_value=_table_label(cfg.rule_table))
+            bind(self.client, self.table, lambda v: _apply_table_choice(self, v),
+                 lambda: _table_label(self._cfg().rule_table))
             self.ff = gui.add_checkbox("trim feedforward (eq. 8)", cfg.feedforward,
                                        hint="Adds the thrust that holds the elevation setpoint")
             bind(self.client, self.ff, lambda v: self._apply(feedforward=bool(v)), lambda: self._cfg().feedforward)

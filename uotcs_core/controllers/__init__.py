@@ -96,7 +96,8 @@ class ControllerConfig:
     to its gain overrides; missing gains take their defaults.
 
     ``share``: the paper's "gain ½ / gain 1" (Mixer); ``feedforward``: add the eq. (8)
-    trim thrust at the elevation setpoint; ``rule_table``: "mvw" or "paper" for the FLCs;
+    trim thrust at the elevation setpoint; ``rule_table``: "mvw", "paper" or a 7×7 table
+    of output-set indices (as nested tuples, so that configs compare equal) for the FLCs;
     ``anti_windup``: FLC conditional integration and PID back-calculation (the paper's
     fig. 3b has neither; the scenarios that reproduce it turn it off).
     """
@@ -120,6 +121,15 @@ class ControllerConfig:
             raise ValueError("LQR is a multivariable controller: choose it for both elevation and pitch")
         if self.travel == "lqr" and self.elevation != "lqr":
             raise ValueError("travel 'lqr' needs elevation and pitch 'lqr' (one state-feedback law)")
+        if isinstance(self.rule_table, str):
+            if self.rule_table not in ("mvw", "paper"):
+                raise ValueError(f"unknown rule table {self.rule_table!r}; valid: 'mvw', 'paper' or a 7x7 table")
+        else:
+            table = np.asarray(self.rule_table)
+            if table.shape != (7, 7) or not np.issubdtype(table.dtype, np.integer) \
+                    or table.min() < -1 or table.max() > 6:
+                raise ValueError("a custom rule table must be 7x7 integers in -1..6 (-1 = no rule), "
+                                 f"got {np.asarray(self.rule_table).tolist()!r}")
         unknown = sorted(set(self.gains) - {"elevation", "pitch", "travel", "lqr"})
         if unknown:
             raise ValueError(f"unknown gain group(s) {unknown}; valid: elevation, pitch, travel, lqr")
