@@ -182,6 +182,9 @@ class InstructorDesk:
         """
         self._require(session, "pushing a lesson")
         tools = self._tools.get(id(session), (None, None))[1]
+        offered = list_lessons()
+        if name not in offered:  # a name, never a path: the server reads only lessons/
+            raise RefusedChange(f"lesson {name!r} is not in lessons/; allowed: {', '.join(offered)}")
         try:
             lesson = load_lesson(name)
         except Exception as exc:  # LessonError, or a loader bug: a card either way, never a dead tab

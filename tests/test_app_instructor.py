@@ -130,8 +130,21 @@ def test_broadcast_length_and_names_are_checked():
         desk.broadcast(s, "   \n ")
     with pytest.raises(RefusedChange, match="unknown control 'everything'"):
         desk.set_control(s, "everything", "locked")
-    with pytest.raises(RefusedChange, match="not pushed, no session changed"):
-        desk.push_lesson(s, "no_such_lesson")
+    with pytest.raises(RefusedChange, match=r"'/etc/hostname' is not in lessons/; allowed: .*fig11"):
+        desk.push_lesson(s, "/etc/hostname")  # a name, never a path
+
+
+def test_a_broken_lesson_is_pushed_to_nobody(monkeypatch, tmp_path):
+    from uotcs_core.lessons import load_lesson
+
+    (tmp_path / "broken.toml").write_text('title = "x"\nduration_s = -1\n', encoding="utf-8")
+    monkeypatch.setattr(instructor, "list_lessons", lambda: ["broken"])
+    monkeypatch.setattr(instructor, "load_lesson", lambda name: load_lesson(name, tmp_path))
+    s = Session(0.002)
+    s.instructor = True
+    with pytest.raises(RefusedChange, match=r"not pushed, no session changed: .*duration_s = -1"):
+        desk_with([s]).push_lesson(s, "broken")
+    assert s.lesson is None
 
 
 def test_broadcast_reaches_every_client_also_those_turned_away():

@@ -358,6 +358,11 @@ def test_picker_loads_a_lesson_and_a_broken_file_only_shows_its_card(lesson_tab,
     assert _wait(lambda: math.isclose(math.degrees(s.ref[2]), -3.0))
     other = raw_tab(lesson_lab.port)
     other.widget_uuid("elevation setpoint (deg)")
+    # A hand-made picker value naming a file is refused before anything is read.
+    t.set_widget(panel.picker._impl.uuid, "/etc/hostname")
+    t.click(panel.load._impl.uuid)
+    note = t.wait_for(lambda m: m.get("type") == "NotificationShowMessage" and "not offered" in m["props"]["body"])
+    assert "allowed: mine" in note["props"]["body"] and s.lesson is good
     # And the free lab is one load away.
     t.set_widget(panel.picker._impl.uuid, FREE_LAB)
     t.click(panel.load._impl.uuid)

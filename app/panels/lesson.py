@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 import threading
 import traceback
+from pathlib import Path
 
 import numpy as np
 
@@ -95,7 +96,8 @@ def outcomes_markdown(statuses, note: str = "") -> str:
         if s.state == "waiting":
             lines.append(f"- ⏳ *waiting* · {what} (from t = {s.t_start:g} s)")
         elif s.state == "measuring":
-            lines.append(f"- 📏 *measuring* · {what}: {_value(s)} so far")
+            now = "not yet" if math.isinf(s.value) else f"{_value(s)} so far"  # e.g. not settled yet
+            lines.append(f"- 📏 *measuring* · {what}: {now}")
         else:
             lines.append(f"- {'✅ **passed**' if s.passed else '❌ **failed**'} · {what}: **{_value(s)}**")
     return "\n".join(lines)
@@ -228,11 +230,16 @@ class LessonPanel:
 
     # ------------------------------------------------------------------ loading
     def load_named(self, name: str) -> bool:
-        """Load lesson ``name`` from disk (freshly: edits are picked up) and install it."""
+        """Load lesson ``name`` (one of the picker's) from disk, freshly so that edits are
+        picked up, and install it. Any other name is refused: a page must not make the
+        server read a file of its choosing (an error card quotes the file's lines)."""
         if name == FREE_LAB:
             return self.install(None)
+        if not isinstance(name, str) or name not in self.picker.options:
+            raise RefusedChange(f"lesson {name!r} is not offered here; allowed: "
+                                + ", ".join(o for o in self.picker.options if o != FREE_LAB))
         try:
-            lesson = load_lesson(self._paths.get(name, name), self.directory)
+            lesson = load_lesson(self._paths.get(name, Path(self.directory) / f"{name}.toml"), self.directory)
         except LessonError as exc:
             self.show_error(name, exc)
             return False
