@@ -34,7 +34,7 @@ from viser import GuiButtonGroupHandle
 from ..drivers import is_manual
 from ..limits import CONTROL_NAMES, LIMITS
 from ..session import AXES, Session
-from .controller import KIND_LABELS, SHARES, TABLES, TRAVEL_LABELS
+from .controller import CUSTOM_TABLE, KIND_LABELS, SHARES, TABLES, TRAVEL_LABELS
 from .rig import MODELS
 
 __all__ = ["widgets_of", "control_states", "apply_controls", "Follower", "install_gate", "USER_GRACE_S"]
@@ -172,7 +172,8 @@ class Follower:
         if cfg is not None:
             out += [(cp.kinds[a], KIND_LABELS.get(getattr(cfg, a))) for a in ("elevation", "pitch")]
             out += [(cp.travel, TRAVEL_LABELS.get(cfg.travel)), (cp.share, _label(SHARES, cfg.share)),
-                    (cp.table, _label(TABLES, cfg.rule_table)), (cp.ff, cfg.feedforward),
+                    (cp.table, _label(TABLES, cfg.rule_table) if isinstance(cfg.rule_table, str) else CUSTOM_TABLE),
+                    (cp.ff, cfg.feedforward),
                     (cp.aw, cfg.anti_windup)]
         return out
 
