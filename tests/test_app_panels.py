@@ -65,6 +65,9 @@ def test_choosing_lqr_on_one_axis_moves_the_other(tab):
     t, s = tab
     t.set_widget(t.widget_uuid("elevation controller"), "LQR (both axes)")
     assert _wait(lambda: s.config.elevation == "lqr" and s.config.pitch == "lqr")
+    # the panel moves the pitch dropdown after the config: wait for it before the next choice
+    pitch_dd = s.view.handles["controller"].kinds["pitch"]
+    assert _wait(lambda: pitch_dd.value == "LQR (both axes)")
     t.set_widget(t.widget_uuid("pitch controller"), "PID")
     assert _wait(lambda: s.config.elevation == "pid" and s.config.pitch == "pid")
 
