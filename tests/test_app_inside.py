@@ -21,6 +21,7 @@ from uotcs_core.equilibrium import trim_thrust
 from uotcs_core.fuzzy import ELEVATION_CENTERS, MACVICAR_WHELAN, PAPER_TABLE, PITCH_CENTERS, RuleBase
 from uotcs_core.linearization import channels, linearize, operating_point
 from uotcs_core.params import Params
+from _labtools import wait_until as _wait
 
 
 @pytest.fixture(scope="module")
@@ -29,15 +30,6 @@ def lab():
     assert lab.ready.wait(30)
     yield lab
     lab.stop()
-
-
-def _wait(predicate, timeout=10.0):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.05)
-    return False
 
 
 @pytest.fixture

@@ -19,18 +19,10 @@ from app.instructor import (ATTEMPT_WINDOW_S, BROADCAST_LABEL, LOCK_LABEL, MAX_A
 from app.limits import RefusedChange
 from app.main import Lab, parse_args
 from app.session import Session
+from _labtools import wait_until as _wait
 
 ROOT = Path(__file__).resolve().parents[1]
 TOKEN = "class-token-for-tests-0123"
-
-
-def _wait(predicate, timeout=10.0):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.05)
-    return False
 
 
 class Clock:

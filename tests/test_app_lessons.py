@@ -21,6 +21,7 @@ from app.session import Session
 from uotcs_core.lessons import LessonError, evaluate_outcomes, load_lesson, parse_lesson, run_lesson
 
 from test_app_session import run
+from _labtools import wait_until as _wait
 
 # A short lesson: rests at -30 deg, steps to -20 deg at 0.5 s and to -25 deg at 1.5 s.
 SHORT = '''
@@ -66,15 +67,6 @@ def short_lesson(tmp_path=None):
     path = tmp_path / "short.toml"
     path.write_text(SHORT, encoding="utf-8")
     return load_lesson(path)
-
-
-def _wait(predicate, timeout=10.0):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.05)
-    return False
 
 
 # --------------------------------------------------------------------------- the loop plays it

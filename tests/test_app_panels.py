@@ -12,6 +12,7 @@ import pytest
 from app.main import Lab
 from uotcs_core.controllers import gain_specs
 from uotcs_core.equilibrium import counterweight_length
+from _labtools import wait_until as _wait
 
 
 @pytest.fixture(scope="module")
@@ -20,15 +21,6 @@ def lab():
     assert lab.ready.wait(30)
     yield lab
     lab.stop()
-
-
-def _wait(predicate, timeout=10.0):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.05)
-    return False
 
 
 @pytest.fixture

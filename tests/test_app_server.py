@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from app.main import FULL_MESSAGE, Lab, is_loopback, parse_args, speed_up_viser
+from _labtools import wait_until as _wait
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -24,15 +25,6 @@ def lab():
     assert lab.ready.wait(30)
     yield lab
     lab.stop()
-
-
-def _wait(predicate, timeout=10.0):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.05)
-    return False
 
 
 @pytest.fixture(autouse=True)
