@@ -205,18 +205,17 @@ def simulate(params: Params, x0, t_final: float, *, controller=None, inputs=(0.0
     ref_of = _as_function(reference, 3, "reference")
     n_total = int(round(t_final / dt))
     if controller is not None:
-        period = float(getattr(controller, "period", dt))
+        n_hold = _steps_per(float(getattr(controller, "period", dt)), dt, "controller period")
         saturation = Saturation() if saturation is None else saturation
         controller.reset()
         command = controller.update
     else:
-        period = dt if input_period is None else float(input_period)
         u_of = _as_function(inputs, 2, "inputs")
         command = lambda t, x, r: u_of(t)  # noqa: E731
-        if not callable(inputs):
-            period = n_total * dt  # constant input: one kernel call for the whole run
+        # a constant input needs one kernel call for the whole run
+        n_hold = _steps_per(input_period or dt, dt, "input_period") if callable(inputs) else n_total
+    period = n_hold * dt
     sat = saturation if saturation is not None else Saturation(enabled=False)
-    n_hold = _steps_per(period, dt, "controller period") if controller is not None or callable(inputs) else n_total
 
     t = np.arange(n_total + 1) * dt
     X = np.empty((n_total + 1, 6))
