@@ -14,7 +14,9 @@ Each tick (40 Hz by default):
    Sessions on the bench rig (``InputValues.plant``) are stepped apart, one ``dt`` at a
    time (one small ``step_batch`` per step for all of them), so that their rotors' thrust
    follows its lag between samples, and their controllers read the encoders
-   (``uotcs_core.simulation.simulate``'s wiring, step for step);
+   (``uotcs_core.simulation.simulate``'s wiring, step for step). A rig flying a studio
+   test with ramps, torque pulses or faults (``app.flight_hooks``) is stepped on its own,
+   its hooks asked as ``simulate`` asks them;
 4. every periodic update of every tab goes out from here, through the session's
    ``View``: scene poses at ``scene_hz``, plots at ``plot_hz``, the lesson panel (its
    progress, outcomes, and widgets following changes made by code) at ``lesson_hz`` and
@@ -46,7 +48,7 @@ import numpy as np
 
 from uotcs_core.model.limits import LAB_STOPS
 from uotcs_core.signals import AXES, DEFAULT_DT, LIMITS
-from uotcs_core.simulation import step_batch
+from uotcs_core.simulation import SimulationDiverged, step_batch, step_with_torque
 
 from .guards import RealTimeMeter, runaway_bounds, runaway_problem
 from .logs import LOG
@@ -191,7 +193,8 @@ class LabLoop:
             for cmd in commands:
                 extra += self._apply(run, cmd)
         v = run.values
-        run.apply_ref(v.ref)
+        if not run.ramping:  # a flown test's ramp sets them at every sample (``_control``)
+            run.apply_ref(v.ref)
         if v.playing:
             run.owed += v.speed * wall_dt / (run.n_ctrl * self.dt)
         else:
@@ -223,8 +226,9 @@ class LabLoop:
         """Step every session in ``work`` ([session, steps owed]) to completion."""
         while work:
             n = min(self._sample(s, remaining) for s, remaining in work)
-            rows = [(s, rig) for s, _ in work if not s.run.bench for rig in s.run.rigs()]
-            bench = [(s, rig) for s, _ in work if s.run.bench for rig in s.run.rigs()]
+            rows = [(s, rig) for s, _ in work if not s.run.bench for rig in s.run.rigs() if rig.hooks is None]
+            bench = [(s, rig) for s, _ in work if s.run.bench for rig in s.run.rigs() if rig.hooks is None]
+            hooked = [(s, rig) for s, _ in work for rig in s.run.rigs() if rig.hooks is not None]
             bad = set()
             if rows:
                 P = np.stack([s.run.values.p_row for s, _ in rows])
@@ -237,6 +241,8 @@ class LabLoop:
                 self._store(rows, X, bad)
             if bench:
                 self._store(bench, self._step_bench(bench, n), bad)
+            if hooked:
+                self._store(hooked, self._step_hooked(hooked, n), bad)
             for item in work:
                 item[0].run.k += n
                 item[1] -= n
@@ -268,6 +274,31 @@ class LabLoop:
         self.stats["rows_stepped"] += len(rows) * n
         return X
 
+    def _step_hooked(self, rows: list, n: int) -> np.ndarray:
+        """``n`` steps of each rig flying a studio test with torque pulses, faults or ramps,
+        on its own, with the kernel and the hooks ``simulate`` uses (``app.flight_hooks``):
+        held thrust on the ideal rig, one ``dt`` at a time through the rotors' lag on the bench."""
+        out = []
+        for s, rig in rows:
+            run, h = s.run, rig.hooks
+            x = rig.x.copy()
+            fr = h.friction_now if h.friction_now is not None else h.friction(run.t, _base_friction(run))
+            tau = h.torques(run.k, n, self.dt)
+            try:
+                if rig.rotors is None:
+                    step_with_torque(run.values.p_row, x, rig.u, fr, self.dt, LAB_STOPS, tau)
+                else:
+                    for j in range(n):
+                        u = rig.applied(self.dt, (run.k + j) * self.dt)
+                        step_with_torque(run.values.p_row, x, u, fr, self.dt, LAB_STOPS, tau[j:j + 1])
+                        rig.stepped()
+            except SimulationDiverged:
+                x[:] = np.nan
+            out.append(x)
+        self.stats["batch_calls"] += len(rows)
+        self.stats["rows_stepped"] += len(rows) * n
+        return np.array(out)
+
     def _sample(self, s: Session, remaining: int) -> int:
         """Controller and record samples due now; returns the steps to the next one."""
         run = s.run
@@ -282,13 +313,18 @@ class LabLoop:
     def _control(self, s: Session) -> None:
         run = s.run
         v = run.values
+        ref = v.ref
+        if run.ramping:  # a flown test's setpoints, sample by sample, as simulate asks them
+            ref = run.main.hooks.reference(run.t, v.ref)
+            run.apply_ref(ref, note_steps=False)
         for rig in run.rigs():
-            x_meas = rig.measured(run.n_ctrl * self.dt)  # the bench's encoders, or the state itself
+            # the bench's encoders (after a flown test's encoder fault), or the state itself
+            x_meas = rig.measured(run.n_ctrl * self.dt, run.t)
             if v.noise_rad > 0.0:
                 x_meas[:3] += run.rng.normal(0.0, v.noise_rad, 3)
             try:
                 rig.controller.manual = v.manual_u
-                u_cmd = np.asarray(rig.controller.update(run.t, x_meas, v.ref), dtype=float)
+                u_cmd = np.asarray(rig.controller.update(run.t, x_meas, ref), dtype=float)
             except Exception as exc:  # a controller bug must not stop the other tabs
                 s.log.exception("the %s rig's controller failed; the session is paused", rig.name)
                 u_cmd = np.zeros(2)
@@ -298,6 +334,10 @@ class LabLoop:
                 u_cmd = np.zeros(2)
             rig.u_cmd = u_cmd
             rig.u = np.asarray(v.saturation.apply(u_cmd), dtype=float)
+            if rig.hooks is not None:  # a flown test's faults, asked as simulate asks them
+                rig.hooks.friction(run.t, _base_friction(run))
+                if rig.rotors is None:  # on the bench, after the rotors' lag (Rig.applied)
+                    rig.u = rig.hooks.thrust(run.t, rig.u)
 
     def _ran_away(self, s: Session) -> bool:
         """Pause ``s`` (and say why) if one of its rigs moves faster than a rig can (``app.guards``)."""
@@ -339,6 +379,12 @@ class LabLoop:
                     view.push_inside()
             except Exception:  # e.g. the tab closed mid-push; the disconnect removes it
                 s.log.exception("a push to the tab failed")
+
+
+def _base_friction(run: RunState) -> np.ndarray:
+    """The joint friction of the session's rigs before a fault (the bench's own added, as
+    ``StudioTest.total_friction``)."""
+    return np.add(run.values.friction, run.plant.friction)
 
 
 def _play_schedule(s: Session) -> None:

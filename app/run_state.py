@@ -21,6 +21,7 @@ from uotcs_core.model.bench import PLANTS, Plant
 from uotcs_core.signals import AXES
 
 from .drivers import build_driver
+from .flight_hooks import FlightHooks
 from .history import HISTORY_SECONDS, RECORD_PERIOD, History
 from .inputs import InputValues, rest_state
 from .step_events import StepEvent, input_changes
@@ -41,6 +42,7 @@ class Rig:
     u_cmd: np.ndarray = field(default_factory=lambda: np.zeros(2))  # before saturation
     rotors: object = None  # the bench's ActuatorState, None on the ideal rig
     sensors: object = None  # the bench's SensorState, None on the ideal rig
+    hooks: FlightHooks | None = None  # a studio test's ramps, pulses and faults, while flying one
     _next: np.ndarray | None = None  # the rotors' mean thrust over the coming step, once asked
 
     def reset(self, x0: np.ndarray, plant: Plant | None = None, thrust: float = 0.0) -> None:
@@ -58,17 +60,21 @@ class Rig:
         self.sensors = None if plant.sensors.ideal else plant.sensors.start()
         self._next = None
 
-    def measured(self, period: float) -> np.ndarray:
-        """What the controller reads at a sample ``period`` s after the last (a copy)."""
-        return self.x.copy() if self.sensors is None else np.array(self.sensors.measure(self.x, period))
+    def measured(self, period: float, t: float = 0.0) -> np.ndarray:
+        """What the controller reads at the sample at ``t``, ``period`` s after the last (a
+        copy): the state, through a flown test's faulty encoder, then the bench's encoders."""
+        seen = self.x.copy() if self.hooks is None else self.hooks.measure(t, self.x.copy())
+        return seen if self.sensors is None else np.array(self.sensors.measure(seen, period))
 
-    def applied(self, dt: float) -> np.ndarray:
-        """The thrust the plant gets over the coming ``dt`` step: the held command, or on
-        the bench the rotors' mean thrust (asked once per step; ``stepped`` moves on)."""
+    def applied(self, dt: float, t: float = 0.0) -> np.ndarray:
+        """The thrust the plant gets over the coming ``dt`` step (from ``t``): the held
+        command, or on the bench the rotors' mean thrust, after a flown test's thrust loss
+        (asked once per step; ``stepped`` moves on)."""
         if self.rotors is None:
             return self.u
         if self._next is None:
-            self._next = self.rotors.step(self.u, dt)
+            thrust = self.rotors.step(self.u, dt)
+            self._next = thrust if self.hooks is None else self.hooks.thrust(t, thrust)
         return self._next
 
     def stepped(self) -> None:
@@ -163,6 +169,7 @@ class RunState:
         thrust = lesson.initial_thrust() if lesson is not None else 0.0
         for rig in self.rigs():
             rig.reset(x0, self.plant, thrust)
+            rig.hooks = FlightHooks.of(lesson)
         self.k = 0
         self.owed = 0.0
         self.history.clear()
@@ -182,6 +189,7 @@ class RunState:
         self.ghost = None if driver is None else Rig("ghost", m.x.copy(), driver, m.u.copy(), m.u_cmd.copy())
         if self.ghost is not None:
             self.ghost.fly(self.plant, m.thrust.copy())
+            self.ghost.hooks = FlightHooks.of(self.clock_lesson)
 
     def kick(self, d_elevation_rate: float, d_pitch_rate: float, d_travel_rate: float = 0.0) -> None:
         """A push: sudden changes of the rates (rad/s) of both rigs; it freezes the steps."""
@@ -197,9 +205,19 @@ class RunState:
         for axis, ev in self.steps.items():
             self.steps[axis] = ev.freeze(rigs, self.t, reason)
 
-    def apply_ref(self, ref: np.ndarray) -> None:
-        """Take ``ref`` as the setpoints from now on; a change is a step to measure."""
+    @property
+    def ramping(self) -> bool:
+        """Whether the setpoints follow a flown test's ramps (sample by sample) rather than
+        the inputs."""
+        return self.main.hooks is not None and self.main.hooks.ramps
+
+    def apply_ref(self, ref: np.ndarray, note_steps: bool = True) -> None:
+        """Take ``ref`` as the setpoints from now on; a change is a step to measure (unless
+        ``note_steps`` is False: a ramp's sample, which the studio measures itself)."""
         if np.array_equal(ref, self.applied_ref):
+            return
+        if not note_steps:
+            self.applied_ref = ref
             return
         for i, axis in enumerate(AXES):
             if ref[i] == self.applied_ref[i]:
@@ -215,9 +233,9 @@ class RunState:
     def record(self) -> None:
         """One history row (before the coming step): the thrust applied over that step."""
         m, g = self.main, self.ghost
-        u = m.applied(self.dt)
+        u = m.applied(self.dt, self.t)
         if g is not None:
-            gu = g.applied(self.dt)
+            gu = g.applied(self.dt, self.t)
             ghost = (g.x[0], g.x[1], g.x[2], gu[0], gu[1])
         else:
             ghost = (np.nan,) * 5

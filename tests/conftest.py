@@ -132,6 +132,10 @@ def pytest_collection_modifyitems(config, items):
     # With `-n 2` (README's test command) the browser tests share one worker: each page
     # renders in software on ~1.5 cores, so two at once would starve each other. Tests that
     # assert on rates or latencies (`timing`) go there too, never beside a page.
+    # The wheel's tests share one worker too: two `python -m build` runs of the one source
+    # tree at once race on its build/ and egg-info folders (and one build serves them all).
     for item in items:
         if item.get_closest_marker("browser") is not None or item.get_closest_marker("timing") is not None:
             item.add_marker(pytest.mark.xdist_group("browser"))
+        elif item.module.__name__.endswith("test_packaging"):
+            item.add_marker(pytest.mark.xdist_group("packaging"))

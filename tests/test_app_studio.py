@@ -159,24 +159,35 @@ def test_fly_it_gives_the_instant_runs_numbers(lab, no_tabs_left, tab):
     assert [r.passed for r in check.flight.results] == [r.passed for r in check.instant.results]
     assert "identical" in p.flown[k] and "identical" in p.flight_html.content
     assert s.inputs.snapshot().lesson.name == "studio-flight"
+    # a test with a fault flies too (the loop plays simulate's hooks), here 7 s of it
+    pulses = dataclasses.replace(studio.get_test("fault_rotor_loss"), duration_s=7.0)
+    with p._lock:
+        k2 = p.runs.add(studio.run_test(pulses, PID))
+        p.designs[k2] = PID
+    check = p.fly(k2).result(60)
+    assert check.identical and check.samples == 350 and "identical" in p.flown[k2]
     # a test the live lab cannot fly exactly is refused with the reason
-    p.test.value = next(o for o in p.test.options if o.startswith("disturbance"))
-    p.use_test_specs()
-    k2 = p.start_run().result(30)
-    with pytest.raises(RefusedChange, match="torque pulses"):
-        p.fly(k2)
+    with p._lock:
+        k3 = p.runs.add(studio.run_test(dataclasses.replace(short, stops=None), PID))
+        p.designs[k3] = PID
+    with pytest.raises(RefusedChange, match="mechanical stops"):
+        p.fly(k3)
 
 
 def test_flight_lessons_fly_headless_as_the_instant_run():
     """The conversion itself, without the loop: run_lesson = run_test, bit for bit."""
-    for name, cfg, plant in (("travel90", ControllerConfig("pid", "pid"), "paper"),
-                             ("fig8", ControllerConfig("flc", "pd"), "bench")):
-        test = dataclasses.replace(studio.get_test(name), plant=PLANTS[plant], duration_s=8.0)
+    for name, cfg, plant, T in (("travel90", ControllerConfig("pid", "pid"), "paper", 8.0),
+                                ("fig8", ControllerConfig("flc", "pd"), "bench", 8.0),
+                                ("ramp", ControllerConfig("flc", "pd"), "paper", 24.0),
+                                ("fault_encoder_stuck", ControllerConfig("pid", "pid"), "bench", 10.0)):
+        test = dataclasses.replace(studio.get_test(name), plant=PLANTS[plant], duration_s=T)
         a = studio.run_test(test, cfg).trajectory
         b = run_lesson(flight_lesson(test, cfg)).trajectory
         assert np.array_equal(a.x, b.x) and np.array_equal(a.u, b.u)
-    assert "ramps" in flight_problem(studio.get_test("ramp"), ControllerConfig())
-    assert "faults" in flight_problem(studio.get_test("fault_rotor_loss"), ControllerConfig())
+    for name in studio.STANDARD_TESTS:  # ramps, pulses and faults included
+        assert flight_problem(studio.get_test(name), ControllerConfig()) is None, name
+    no_stops = dataclasses.replace(studio.get_test("fig11"), stops=None)
+    assert "mechanical stops" in flight_problem(no_stops, ControllerConfig())
     assert "travel loop" in flight_problem(studio.get_test("fig11"), ControllerConfig(travel="pid"))
 
 

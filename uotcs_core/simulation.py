@@ -30,7 +30,8 @@ from .model.params import Params
 from .signals import CSV_COLUMNS, DEFAULT_DT, INPUT_NAMES, STATE_NAMES
 
 __all__ = ["STATE_NAMES", "INPUT_NAMES", "CSV_COLUMNS", "Saturation", "Stops", "Trajectory",
-           "SimulationDiverged", "simulate", "simulate_linear", "step_batch", "csv_text"]
+           "SimulationDiverged", "simulate", "simulate_linear", "step_batch", "step_with_torque",
+           "disturbance_torques", "csv_text"]
 
 # A state this large is not a helicopter any more (rad, rad/s): stop instead of printing nonsense.
 _RUNAWAY = 1e6
@@ -262,8 +263,9 @@ def _simulate_bench(params, x, t_final, dt, n_hold, command, ref_of, sat, fr, st
                             "actuators": rotors.a, "sensors": sensors.s})
 
 
-def _torques(disturbance, t) -> np.ndarray:
-    """(len(t), 3) disturbance torques [N m] at the step start times ``t``."""
+def disturbance_torques(disturbance, t) -> np.ndarray:
+    """(len(t), 3) disturbance torques [N m] at the step start times ``t`` (``simulate``'s
+    ``disturbance`` hook asked as ``simulate`` asks it; zeros for None)."""
     if disturbance is None:
         return np.zeros((len(t), 3))
     if hasattr(disturbance, "samples"):
@@ -286,7 +288,7 @@ def _simulate_hooked(params, x, t_final, dt, n_hold, command, ref_of, sat, fr, s
     lo, hi = stops
     n_total = int(round(t_final / dt))
     t = np.arange(n_total + 1) * dt
-    TAU = _torques(disturbance, t[:-1])
+    TAU = disturbance_torques(disturbance, t[:-1])
     X, U, UC, R = np.empty((n_total + 1, 6)), np.empty((n_total + 1, 2)), np.empty((n_total + 1, 2)), \
         np.empty((n_total + 1, 3))
     X[0] = x
@@ -338,6 +340,21 @@ def _simulate_hooked(params, x, t_final, dt, n_hold, command, ref_of, sat, fr, s
     if not ideal or not sensors.s.ideal:
         meta.update(actuators=rotors.a, sensors=sensors.s)
     return Trajectory(t=t, x=X, u=U, u_cmd=UC, ref=R, meta=meta)
+
+
+def step_with_torque(p_row, x, u, friction, dt: float, stops: Stops | None, torque) -> np.ndarray:
+    """One helicopter ``len(torque)`` RK4 steps with held thrust ``u`` [N] and the joint
+    torques ``torque`` (n, 3) [N m], row i held over step i: the kernel ``simulate`` runs
+    a disturbed or faulted run with, for the lab's live flight of such a test. ``x`` (6,)
+    is advanced in place; returns the states after each step (n, 6). SimulationDiverged
+    on a non-finite state."""
+    tau = np.ascontiguousarray(torque, dtype=float).reshape(-1, 3)
+    out = np.empty((len(tau), 6))
+    lo, hi = stops.arrays() if stops is not None else _NO_STOPS
+    bad = _kernels.rk4_record_tau(_rows(p_row), x, _rows(u), _rows(friction), float(dt), lo, hi, out, tau)
+    if bad >= 0:
+        raise _diverged(float("nan"), x)
+    return out
 
 
 def simulate_linear(A, B, x_op, u_op, x0, t_final: float, *, controller, reference,

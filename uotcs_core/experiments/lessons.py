@@ -81,6 +81,8 @@ class Lesson:
     the ``model``; angles in degrees, as in the file. ``linear``: the curve runs on the
     linearised model at the start (fig. 6), which the lab cannot show live. ``plant``:
     the rig flown, "paper" (ideal) or "bench" (``uotcs_core.model.bench.PLANTS``).
+    ``flight``: the design studio's test this lesson flies (``studio_lessons.flight_lesson``),
+    whose ramps, torque pulses and faults the run plays too; None for a lesson from a file.
     """
 
     name: str
@@ -107,6 +109,7 @@ class Lesson:
     outcomes: tuple[Outcome, ...]
     linear: bool = False
     plant: str = "paper"
+    flight: object = None
 
     def x0(self) -> np.ndarray:
         """Start state (travel, elevation, pitch, rates) in rad, rad/s."""
@@ -479,9 +482,13 @@ def _simulate(lesson: Lesson, config: ControllerConfig, duration: float) -> Traj
     else:
         rig = bench_plant(lesson.plant)  # the bench's friction adds to the lesson's (the lab's too)
         f0 = lesson.initial_thrust()
-        traj = simulate(params, x0, duration, controller=controller, reference=lesson.reference,
+        test = lesson.flight  # a studio test's ramps, pulses and faults, as run_test plays them
+        traj = simulate(params, x0, duration, controller=controller,
+                        reference=lesson.reference if test is None else test.reference,
                         saturation=lesson.saturation, friction=np.add(lesson.friction, rig.friction), stops=STOPS,
-                        actuators=rig.actuators, sensors=rig.sensors, rotor_start=(f0, f0))
+                        actuators=rig.actuators, sensors=rig.sensors, rotor_start=(f0, f0),
+                        disturbance=None if test is None else test.disturbance(),
+                        fault=None if test is None else test.fault_hook())
     traj.meta.update(lesson=lesson.name)
     return traj
 

@@ -7,9 +7,11 @@ test as a lesson the browser lab can fly live ("fly it").
 * ``flight_lesson(test, design)``: a :class:`Lesson` that flies ``test`` with ``design``
   on the lab's loop. The loop plays a lesson's setpoint schedule at the controller samples,
   on the lesson's rig, saturation, friction and start (``run_lesson`` is the same run
-  headless), so a test made of setpoint steps flies live exactly as ``run_test`` flies it
-  headless. Ramps, torque pulses, faults, a rig without its stops or with changed
-  actuators have no live counterpart in the lab: such a test is refused, with the reason.
+  headless). The lesson carries the test (``Lesson.flight``): its ramps, torque pulses
+  and faults play live through the same hooks ``simulate`` takes (``app.flight_hooks``),
+  so every test flies live exactly as ``run_test`` flies it headless. A rig without its
+  stops or with changed actuators has no live counterpart in the lab: such a test is
+  refused, with the reason.
 """
 
 from __future__ import annotations
@@ -75,13 +77,6 @@ def _lesson_specs(lesson: Lesson, test: StudioTest) -> tuple[Spec, ...]:
 # ---------------------------------------------------------------------------- test -> lesson
 def flight_problem(test: StudioTest, design: ControllerConfig) -> str | None:
     """Why the lab cannot fly ``test`` live exactly as ``run_test`` flies it (None: it can)."""
-    kinds = [c.kind for c in test.changes if c.ramp_s > 0]
-    if kinds:
-        return "it ramps a setpoint (the live lab plays setpoint steps)"
-    if test.pulses:
-        return "it pushes the rig with torque pulses (the live lab has only the impulsive push button)"
-    if test.faults:
-        return "it has faults (" + ", ".join(sorted({f.kind for f in test.faults})) + ") that the live lab does not play"
     if test.stops is not LAB_STOPS and test.stops != LAB_STOPS:
         return "it runs without the rig's mechanical stops (the live lab always has them)"
     if PLANTS.get(test.plant.name) != test.plant:
@@ -120,4 +115,4 @@ def flight_lesson(test: StudioTest, design: ControllerConfig, *, title: str | No
                   params=rig, initial=InitialState(travel, elevation, pitch, test.held), controller=design,
                   compare=None, saturation=test.saturation, friction=tuple(test.friction), schedule=schedule,
                   duration_s=test.duration_s, controls=Controls(), outcomes=(),
-                  plant=test.plant.name)
+                  plant=test.plant.name, flight=test)
