@@ -130,17 +130,41 @@ def test_reload_export_and_remove(lab, no_tabs_left, tab):
     assert s.inputs.snapshot().config == PID
     assert any("kp" in getattr(h, "label", "") for h in s.view.handles["controller"].gain_handles)
     p.download("CSV")
-    start = t.wait_for(lambda m: m.get("type") == "FileTransferStartDownload" and m["filename"] == "uotcs_runs.csv")
-    parts = [m for m in list(t.messages) if m.get("type") == "FileTransferPart"
-             and m["transfer_uuid"] == start["transfer_uuid"]]
-    assert wait_until(lambda: len([m for m in list(t.messages) if m.get("type") == "FileTransferPart"
-                                   and m["transfer_uuid"] == start["transfer_uuid"]]) == start["part_count"], 5)
-    parts = sorted((m for m in list(t.messages) if m.get("type") == "FileTransferPart"
-                    and m["transfer_uuid"] == start["transfer_uuid"]), key=lambda m: m["part_index"])
-    assert b"".join(m["content"] for m in parts).decode() == p.runs.to_csv()
+    assert _downloaded(t, "uotcs_runs.csv") == p.runs.to_csv()
     assert studio.RunList.designs_from_json(p.runs.to_json()) == {k: PID}
     p._run_action("remove")
     assert k not in p.runs.ids() and k not in p.boxes and "No runs yet" in p.table.content
+
+
+def test_the_specification_sheet_downloads_as_csv_and_markdown(lab, no_tabs_left, tab):
+    t, s = tab
+    p = _panel(s)
+    p.use_test_specs()
+    p.add_spec("peak_thrust_N (N)", "motors", 0.45, 0)
+    specs = list(p.specs)
+    p.download_specs("CSV")
+    assert _downloaded(t, "uotcs_specs.csv") == studio.spec_sheet_csv(specs)
+    p.download_specs("markdown")
+    sheet = _downloaded(t, "uotcs_specs.md")
+    assert sheet == studio.spec_sheet_markdown(specs) and "≤ 0.45 N" in sheet
+    with pytest.raises(RefusedChange, match="allowed: CSV, markdown"):
+        p.download_specs("xlsx")
+    with p._lock:
+        p.specs.clear()
+    with pytest.raises(RefusedChange, match="no specifications"):
+        p.download_specs("CSV")
+
+
+def _downloaded(t, filename: str) -> str:
+    """The text of the file download ``filename`` the tab received (all its parts)."""
+    start = t.wait_for(lambda m: m.get("type") == "FileTransferStartDownload" and m["filename"] == filename)
+
+    def parts():
+        return sorted((m for m in list(t.messages) if m.get("type") == "FileTransferPart"
+                       and m["transfer_uuid"] == start["transfer_uuid"]), key=lambda m: m["part_index"])
+
+    assert wait_until(lambda: len(parts()) == start["part_count"], 5)
+    return b"".join(m["content"] for m in parts()).decode()
 
 
 # --------------------------------------------------------------------------- fly it

@@ -35,6 +35,8 @@ __all__ = ["StudioPanel", "RUN_TIMEOUT_S", "LESSON_TEST", "test_label"]
 RUN_TIMEOUT_S = 30.0  # s of wall time for one instant run (an LQR ramp takes tens of seconds)
 LESSON_TEST = "the loaded lesson's test"
 NO_RUN = "(no run yet)"
+# the specification sheet's downloads: button -> (file name, writer)
+SHEETS = {"CSV": ("uotcs_specs.csv", studio.spec_sheet_csv), "markdown": ("uotcs_specs.md", studio.spec_sheet_markdown)}
 MAX_OVERLAID = 4  # new runs are overlaid while fewer than this are
 INTRO = ("Test the design of the **Controller** tab: choose a test and its specifications, press "
          "**simulate** (the whole test runs headless in a moment) and compare runs. The test fixes the rig's "
@@ -101,6 +103,7 @@ class StudioPanel:
                                     step=0.1)
         self.event = gui.add_number("new spec: at event (0 = every event)", 0, min=0, max=1000, step=1)
         self.spec_buttons = gui.add_button_group("specifications", ("add spec", "remove last", "the test's specs"))
+        self.spec_export = gui.add_button_group("export the specification sheet", tuple(SHEETS))
         use_specs = guarded(self.client, self.use_test_specs)
 
         @self.test.on_update
@@ -109,6 +112,7 @@ class StudioPanel:
                 use_specs(event)
 
         self.spec_buttons.on_click(guarded(self.client, lambda: self._spec_action(self.spec_buttons.value)))
+        self.spec_export.on_click(guarded(self.client, lambda: self.download_specs(self.spec_export.value)))
         self.use_test_specs()
 
     def _build_runlist(self, gui) -> None:
@@ -381,7 +385,19 @@ class StudioPanel:
             else:
                 raise RefusedChange(f"export {what!r} is not offered; allowed: CSV, JSON")
         if self.client is not None:
-            self.client.send_file_download(name, text.encode("utf-8"))
+            self.client.send_file_download(name, text.encode("utf-8"), save_immediately=True)
+
+    def download_specs(self, what: str) -> None:
+        """The specifications set now as a sheet (``studio.spec_sheet_csv`` / ``_markdown``)."""
+        if what not in SHEETS:
+            raise RefusedChange(f"sheet {what!r} is not offered; allowed: {', '.join(SHEETS)}")
+        with self._lock:
+            specs = list(self.specs)
+        if not specs:
+            raise RefusedChange("no specifications are set: add a spec or take the test's")
+        name, write = SHEETS[what]
+        if self.client is not None:
+            self.client.send_file_download(name, write(specs).encode("utf-8"), save_immediately=True)
 
     # ------------------------------------------------------------------ linear analysis
     def start_analysis(self):

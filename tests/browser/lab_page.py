@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import re
 import time
 
 import numpy as np
@@ -39,6 +40,21 @@ def slider_thumb(page, label: str):
     """The Mantine slider thumb that belongs to ``label`` (aria-label is empty)."""
     target = page.locator("label", has_text=label).first.get_attribute("for")
     return page.locator(f'[id="{target}"] [role=slider]')
+
+
+def control(page, label: str):
+    """The input whose label is exactly ``label`` (Mantine ties them by ``for``/``id``)."""
+    exact = page.locator("label").filter(has_text=re.compile(rf"^{re.escape(label)}$")).first
+    return page.locator(f'[id="{exact.get_attribute("for")}"]')
+
+
+def choose(page, label: str, option: str) -> None:
+    """Pick ``option`` (its text, from the start) in the dropdown labelled ``label``, as a
+    student does: open the list, click the entry."""
+    box = control(page, label)
+    box.scroll_into_view_if_needed()
+    box.click()
+    page.get_by_role("option").filter(has_text=re.compile(rf"^{re.escape(option)}")).first.click()
 
 
 def view_picture(page) -> np.ndarray:

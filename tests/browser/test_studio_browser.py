@@ -1,6 +1,9 @@
 """The Studio tab in a real browser, at 1280x720 and 1600x1000: simulate a run and see its
 PASS/FAIL row, overlay two runs, the linear analysis' tables and plots; and axe-core over
-the lab's panels (no serious or critical violation in what the project writes).
+the lab's panels (no serious or critical violation in what the project writes). Then as a
+student at 1280x720: the operator's own controller class chosen in the Controller tab, a
+fault test chosen, a spec of one's own added and the sheet downloaded, the run simulated
+and flown live on the rig with the instant run's numbers.
 
 Screenshots go to /tmp/studio/ (looked at by hand when the layout changes).
 """
@@ -12,17 +15,31 @@ from pathlib import Path
 
 import pytest
 
-from lab_page import close_toasts, open_tab, wait_until
+from lab_page import choose, close_toasts, open_tab, text_input, view_picture, wait_until, widget_uuid
 from uotcs_core.control import ControllerConfig
+from uotcs_core.experiments import studio
+from uotcs_lab.own_controller import OwnConfig
 
 pytestmark = pytest.mark.browser
 
 SHOTS = Path("/tmp/studio")
 SHOTS.mkdir(parents=True, exist_ok=True)
 AXE = Path(__file__).resolve().parent / "vendor" / "axe.min.js"
+OWN = Path(__file__).resolve().parents[2] / "examples" / "policy_controller.py"
 # What the project writes: our HTML blocks (classes "lab-…"); the rest of the page is viser's.
 OURS_JS = """(targets) => targets.map(t => { const el = document.querySelector(t);
   return !!(el && el.closest('[class*="lab-"]')); })"""
+
+
+@pytest.fixture(scope="module")
+def lab(chromium_ready):
+    """The lab with the operator's own controller class (``uotcs-lab --controller``)."""
+    from uotcs_lab.main import Lab
+
+    lab = Lab("127.0.0.1", 0, max_sessions=4, controller=f"{OWN}:TrainedPolicy")
+    assert lab.ready.wait(30), "the lab's loop did not start"
+    yield lab
+    lab.stop()
 
 
 def _scroll_to(page, locator) -> None:
@@ -96,5 +113,50 @@ def test_studio_runs_overlay_and_analysis(browser, lab):
         (SHOTS / "axe_studio.json").write_text(json.dumps(bad, indent=2))
         ours = [v for v in bad if v["ours"]]
         assert ours == [], f"serious/critical accessibility violations in the lab's own content: {ours}"
+    finally:
+        page.close()
+
+
+def test_a_fault_test_with_ones_own_spec_and_controller_flies_live(browser, lab):
+    page, s = open_tab(browser, lab, reuse_first=False)
+    try:
+        page.set_viewport_size({"width": 1280, "height": 720})
+        close_toasts(page)
+        panel = s.view.handles["studio"]
+        page.get_by_role("tab", name="Controller").click()
+        choose(page, "elevation controller", "own: TrainedPolicy")
+        wait_until(lambda: isinstance(s.inputs.snapshot().config, OwnConfig), 10, page, "the own class chosen")
+        _studio(page)
+        choose(page, "test", "fault_rotor_loss")
+        wait_until(lambda: panel.chosen_test().name == "fault_rotor_loss", 10, page, "the fault test chosen")
+        page.get_by_text("front rotor loses 30 %").first.wait_for(timeout=10_000)
+        n_specs = len(panel.specs)
+        choose(page, "new spec: metric (unit)", "peak_thrust_N")
+        choose(page, "new spec: axis", "motors")
+        limit = text_input(page, widget_uuid(s, "new spec: limit, at most (the metric's unit)"))
+        limit.fill("0.4")
+        wait_until(lambda: panel.limit.value == 0.4, 10, page, "the typed limit")
+        page.get_by_role("button", name="add spec").click()
+        wait_until(lambda: len(panel.specs) == n_specs + 1, 10, page, "the new spec")
+        assert (panel.specs[-1].metric, panel.specs[-1].axis, panel.specs[-1].max) == ("peak_thrust_N", "motors", 0.4)
+        with page.expect_download() as sheet:
+            page.get_by_role("button", name="markdown").click()
+        assert Path(sheet.value.path()).read_text(encoding="utf-8") == studio.spec_sheet_markdown(panel.specs)
+        page.get_by_role("button", name="simulate").click()
+        wait_until(lambda: len(panel.runs) == 1 and not panel.job.busy, 30, page, "the instant run")
+        table = page.locator("table.lab-studio", has_text="Run list")
+        table.get_by_text("own: TrainedPolicy").first.wait_for(timeout=10_000)
+        assert table.get_by_text("PASS").count() + table.get_by_text("FAIL").count() >= len(panel.specs)
+        s.inputs.set_speed(4.0)  # 25 s of the test in about 6 s
+        before = view_picture(page)
+        page.get_by_role("button", name="fly it").click()
+        wait_until(lambda: s.inputs.snapshot().lesson is not None and s.run.t > 6.0, 20, page, "the flight under way")
+        assert abs(view_picture(page) - before).mean() > 0.1  # the rig is drawn where the flight has it
+        page.wait_for_timeout(300)
+        close_toasts(page)
+        page.screenshot(path=str(SHOTS / "studio_flight_1280x720.png"))
+        wait_until(lambda: 1 in panel.flown, 40, page, "the flight's check")
+        assert "identical" in panel.flown[1], panel.flown[1]
+        page.locator(".lab-studio", has_text="identical").first.wait_for(timeout=10_000)
     finally:
         page.close()
