@@ -157,22 +157,25 @@ class SensorState:
         self.s = sensors
         counts = np.array(sensors.counts_per_rev if counts is None else counts, dtype=float)
         self._step = np.where(counts > 0, 2 * np.pi / np.where(counts > 0, counts, 1.0), 0.0)
+        # asked at every controller sample: worked out once
+        self._quantised, self._divisor = self._step > 0, np.where(self._step > 0, self._step, 1.0)
+        self._ideal, self._counting = sensors.ideal, any(sensors.counts_per_rev)
         self._last = self._rate = None
 
     def _quantise(self, q: np.ndarray) -> np.ndarray:
-        return np.where(self._step > 0, np.round(q / np.where(self._step > 0, self._step, 1.0)) * self._step, q)
+        return np.where(self._quantised, np.round(q / self._divisor) * self._step, q)
 
     def measure(self, x, dt: float) -> np.ndarray:
         """The state as the controller sees it: quantised angles, estimated rates."""
         x = np.asarray(x, dtype=float)
-        if self.s.ideal:
+        if self._ideal:
             return x
         q = self._quantise(x[..., :3])
         if self._last is None:  # the first sample: nothing to difference yet, the rig is taken at rest
-            raw = np.zeros_like(q) if any(self.s.counts_per_rev) else x[..., 3:]
+            raw = np.zeros_like(q) if self._counting else x[..., 3:]
             self._rate = raw
         else:
-            raw = (q - self._last) / dt if any(self.s.counts_per_rev) else x[..., 3:]
+            raw = (q - self._last) / dt if self._counting else x[..., 3:]
             tau = self.s.rate_filter_s
             self._rate = raw if tau == 0.0 else self._rate + dt / (tau + dt) * (raw - self._rate)
         self._last = q
