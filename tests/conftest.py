@@ -8,8 +8,16 @@ tests use it to drive the real lab quickly, without Chromium.
 
 from __future__ import annotations
 
+import os
 import threading
 import time
+
+# numba's parallel kernels run on GNU OpenMP, whose idle threads spin for a while after
+# every parallel region. Alone on a machine that costs nothing; beside the other test
+# worker and Chromium on 2 cores the spinning threads took the CPU from the processes doing
+# the work (the Gymnasium tests ran 104 s instead of 13). Passive waiting, set before the
+# first parallel kernel loads libgomp, lets each worker sleep when it has nothing to do.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import msgspec
 import pytest
@@ -130,12 +138,15 @@ def tab(lab, raw_tab):
 
 def pytest_collection_modifyitems(config, items):
     # With `-n 2` (README's test command) the browser tests share one worker: each page
-    # renders in software on ~1.5 cores, so two at once would starve each other. Tests that
-    # assert on rates or latencies (`timing`) go there too, never beside a page.
-    # The wheel's tests share one worker too: two `python -m build` runs of the one source
-    # tree at once race on its build/ and egg-info folders (and one build serves them all).
+    # renders in software (SwiftShader keeps Chromium's GPU process at ~1.5 cores even on an
+    # idle page), so two pages at once starve each other: with two browser groups the
+    # replay test failed in 2 of 3 runs, and the whole suite was no faster (4:50 against
+    # 4:28 with one). Tests that assert on rates or latencies (`timing`) go there too,
+    # never beside a page. The wheel's tests share one worker too: two `python -m build`
+    # runs of the one source tree at once race on its build/ and egg-info folders.
     for item in items:
+        module = item.module.__name__.rsplit(".", 1)[-1]
         if item.get_closest_marker("browser") is not None or item.get_closest_marker("timing") is not None:
             item.add_marker(pytest.mark.xdist_group("browser"))
-        elif item.module.__name__.endswith("test_packaging"):
+        elif module == "test_packaging":
             item.add_marker(pytest.mark.xdist_group("packaging"))

@@ -20,6 +20,8 @@ from _labtools import wait_until as _wait
 
 ROOT = Path(__file__).resolve().parents[1]
 ASSET_NAME = re.compile(r"^[\w.-]+\.(css|html|svg|png|ico|md)$")
+# Files the lab sends a tab to save (e.g. the studio's uotcs_specs.md) are named so; no asset is.
+DOWNLOAD_PREFIX = "uotcs_"
 # Shipped but not used by the lab's page, with the reason (docs/design.md says more).
 UNUSED = {"favicon.svg": "viser 1.1.1 serves its own index.html and icon; it has no favicon option"}
 
@@ -29,7 +31,8 @@ def _referenced() -> dict[str, str]:
     out = {}
     for path in sorted((ROOT / "app").rglob("*.py")):
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-            if isinstance(node, ast.Constant) and isinstance(node.value, str) and ASSET_NAME.match(node.value):
+            if isinstance(node, ast.Constant) and isinstance(node.value, str) and ASSET_NAME.match(node.value) \
+                    and not node.value.startswith(DOWNLOAD_PREFIX):
                 out.setdefault(node.value, str(path.relative_to(ROOT)))
     return out
 
@@ -64,6 +67,7 @@ def test_every_shipped_asset_is_used_or_says_why_not():
 
 
 def test_asset_names_are_plain_file_names():
+    assert not [p.name for p in (ROOT / "assets").iterdir() if p.name.startswith(DOWNLOAD_PREFIX)]
     for bad in ("../pyproject.toml", "sub/lab.css", "", ".hidden"):
         with pytest.raises(ValueError, match="allowed a plain file name"):
             read_asset(bad)
