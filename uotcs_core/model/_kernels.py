@@ -13,6 +13,8 @@ here works on float64 arrays in fixed layouts so that numba compiles each functi
 
 from __future__ import annotations
 
+import types
+
 import numba
 import numpy as np
 
@@ -29,6 +31,19 @@ _jit = numba.njit(cache=True, error_model="numpy", fastmath=_FASTMATH)
 _pjit = numba.njit(cache=True, error_model="numpy", fastmath=_FASTMATH, parallel=True)
 
 _all_terms = _jit(gen.all_terms)
+
+
+def _serial_twin(func):
+    """``func`` under a name of its own, for its serial dispatcher. numba keys a function's
+    on-disk cache on its module, name and line, not on the compile flags: a serial and a
+    parallel dispatcher of one function shared one cache entry, so whichever was compiled
+    first served both (the "serial" batch kernel woke threads; the parallel one ran at the
+    serial one's speed)."""
+    twin = types.FunctionType(func.__code__, func.__globals__, func.__name__ + "_serial", func.__defaults__,
+                              func.__closure__)
+    twin.__qualname__ = func.__qualname__ + "_serial"
+    twin.__doc__ = func.__doc__
+    return twin
 
 
 @_jit
@@ -61,21 +76,40 @@ def _accel_rows(P, Q, QD, U, FR, out):
 
 
 # Thread start-up costs ~10 µs: small batches run serially.
-accel_rows_serial = _jit(_accel_rows)
+accel_rows_serial = _jit(_serial_twin(_accel_rows))
 accel_rows_parallel = _pjit(_accel_rows)
 PARALLEL_MIN = 256
 PARALLEL_CHUNK = 16  # rows per work item of the parallel batches (simulation.step_batch)
 
 
+# The RK4 steps keep the state and the four slopes in registers (tuples of floats), not
+# in scratch arrays: with arrays, which LLVM must assume may overlap, a step cost ~0.9 µs
+# (the same code inside a parallel gufunc, whose arguments do not alias, ~0.5 µs). The
+# arithmetic is the same, operation for operation, so the results are bit for bit.
 @_jit
-def _deriv(p, x, u, fr, k):
-    a = accel(p, x[0], x[1], x[2], x[3], x[4], x[5], u[0], u[1], fr)
-    k[0] = x[3]
-    k[1] = x[4]
-    k[2] = x[5]
-    k[3] = a[0]
-    k[4] = a[1]
-    k[5] = a[2]
+def _slope(p, s, u0, u1, fr):
+    """(q̇, q̈) at the state ``s`` (a 6-tuple)."""
+    a = accel(p, s[0], s[1], s[2], s[3], s[4], s[5], u0, u1, fr)
+    return (s[3], s[4], s[5], a[0], a[1], a[2])
+
+
+@_jit
+def _shifted(s, h, k):
+    """``s + h·k`` for 6-tuples (an RK4 stage's state)."""
+    return (s[0] + h * k[0], s[1] + h * k[1], s[2] + h * k[2], s[3] + h * k[3], s[4] + h * k[4], s[5] + h * k[5])
+
+
+@_jit
+def _rk4_store(x, s, dt, k1, k2, k3, k4, lo, hi):
+    """x = s + dt/6·(k1 + 2 k2 + 2 k3 + k4), then the stops."""
+    w = dt / 6.0
+    x[0] = s[0] + w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
+    x[1] = s[1] + w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
+    x[2] = s[2] + w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
+    x[3] = s[3] + w * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
+    x[4] = s[4] + w * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4])
+    x[5] = s[5] + w * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5])
+    _stops(x, lo, hi)
 
 
 @_jit
@@ -94,22 +128,16 @@ def _stops(x, lo, hi):
 
 
 @_jit
-def _rk4_step(p, x, u, fr, dt, lo, hi, k1, k2, k3, k4, tmp):
+def _rk4_step(p, x, u, fr, dt, lo, hi):
     """One RK4 step in place, then the stops (an inelastic contact: angle clamped,
     the velocity into the stop removed)."""
-    _deriv(p, x, u, fr, k1)
-    for i in range(6):
-        tmp[i] = x[i] + 0.5 * dt * k1[i]
-    _deriv(p, tmp, u, fr, k2)
-    for i in range(6):
-        tmp[i] = x[i] + 0.5 * dt * k2[i]
-    _deriv(p, tmp, u, fr, k3)
-    for i in range(6):
-        tmp[i] = x[i] + dt * k3[i]
-    _deriv(p, tmp, u, fr, k4)
-    for i in range(6):
-        x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-    _stops(x, lo, hi)
+    s = (x[0], x[1], x[2], x[3], x[4], x[5])
+    u0, u1, h = u[0], u[1], 0.5 * dt
+    k1 = _slope(p, s, u0, u1, fr)
+    k2 = _slope(p, _shifted(s, h, k1), u0, u1, fr)
+    k3 = _slope(p, _shifted(s, h, k2), u0, u1, fr)
+    k4 = _slope(p, _shifted(s, dt, k3), u0, u1, fr)
+    _rk4_store(x, s, dt, k1, k2, k3, k4, lo, hi)
 
 
 @_jit
@@ -117,13 +145,8 @@ def rk4_record(p, x, u, fr, dt, lo, hi, out):
     """``out.shape[0]`` RK4 steps of one helicopter with constant ``u``; row i of ``out``
     is the state after step i+1. ``x`` is updated in place. Returns the index of the first
     non-finite row, or -1."""
-    k1 = np.empty(6)
-    k2 = np.empty(6)
-    k3 = np.empty(6)
-    k4 = np.empty(6)
-    tmp = np.empty(6)
     for n in range(out.shape[0]):
-        _rk4_step(p, x, u, fr, dt, lo, hi, k1, k2, k3, k4, tmp)
+        _rk4_step(p, x, u, fr, dt, lo, hi)
         finite = True
         for i in range(6):
             out[n, i] = x[i]
@@ -158,30 +181,22 @@ def accel_tau(p, x, u, fr, tau):
 
 
 @_jit
-def _deriv_tau(p, x, u, fr, tau, k):
-    a = accel_tau(p, x, u, fr, tau)
-    for i in range(3):
-        k[i] = x[i + 3]
-        k[i + 3] = a[i]
+def _slope_tau(p, s, u, fr, tau):
+    a = accel_tau(p, s, u, fr, tau)
+    return (s[3], s[4], s[5], a[0], a[1], a[2])
 
 
 @_jit
-def _rk4_tau_step(p, x, u, fr, dt, lo, hi, d, row, k1, k2, k3, k4, tmp):
+def _rk4_tau_step(p, x, u, fr, dt, lo, hi, d, row):
     """One RK4 step under the torque ``d``, then the stops; the state goes to ``row``.
     Returns True if it is not finite."""
-    _deriv_tau(p, x, u, fr, d, k1)
-    for i in range(6):
-        tmp[i] = x[i] + 0.5 * dt * k1[i]
-    _deriv_tau(p, tmp, u, fr, d, k2)
-    for i in range(6):
-        tmp[i] = x[i] + 0.5 * dt * k2[i]
-    _deriv_tau(p, tmp, u, fr, d, k3)
-    for i in range(6):
-        tmp[i] = x[i] + dt * k3[i]
-    _deriv_tau(p, tmp, u, fr, d, k4)
-    for i in range(6):
-        x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-    _stops(x, lo, hi)
+    s = (x[0], x[1], x[2], x[3], x[4], x[5])
+    h = 0.5 * dt
+    k1 = _slope_tau(p, s, u, fr, d)
+    k2 = _slope_tau(p, _shifted(s, h, k1), u, fr, d)
+    k3 = _slope_tau(p, _shifted(s, h, k2), u, fr, d)
+    k4 = _slope_tau(p, _shifted(s, dt, k3), u, fr, d)
+    _rk4_store(x, s, dt, k1, k2, k3, k4, lo, hi)
     finite = True
     for i in range(6):
         row[i] = x[i]
@@ -194,13 +209,8 @@ def _rk4_tau_step(p, x, u, fr, dt, lo, hi, d, row, k1, k2, k3, k4, tmp):
 def rk4_record_tau(p, x, u, fr, dt, lo, hi, out, tau):
     """``rk4_record`` with a disturbance torque held over each step: row i of ``tau``
     (n, 3) [N m] acts during step i. Returns the first non-finite row, or -1."""
-    k1 = np.empty(6)
-    k2 = np.empty(6)
-    k3 = np.empty(6)
-    k4 = np.empty(6)
-    tmp = np.empty(6)
     for n in range(out.shape[0]):
-        if _rk4_tau_step(p, x, u, fr, dt, lo, hi, tau[n], out[n], k1, k2, k3, k4, tmp):
+        if _rk4_tau_step(p, x, u, fr, dt, lo, hi, tau[n], out[n]):
             return n
     return -1
 
@@ -212,11 +222,6 @@ def rk4_record_lag(p, x, target, thrust, c_decay, c_ratio, c_rest, fr, dt, lo, h
     the step holds the mean target + (thrust − target)·(τ/dt)·(1 − decay) (``c_ratio`` =
     τ/dt, ``c_rest`` = 1 − decay; ``c_ratio`` < 0: no lag). Row i of ``U`` gets step i's
     thrust. Returns the first non-finite row, or -1."""
-    k1 = np.empty(6)
-    k2 = np.empty(6)
-    k3 = np.empty(6)
-    k4 = np.empty(6)
-    tmp = np.empty(6)
     for n in range(out.shape[0]):
         for j in range(2):
             if c_ratio < 0.0:
@@ -226,22 +231,20 @@ def rk4_record_lag(p, x, target, thrust, c_decay, c_ratio, c_rest, fr, dt, lo, h
                 start = thrust[j]
                 thrust[j] = target[j] + (start - target[j]) * c_decay
                 U[n, j] = target[j] + (start - target[j]) * c_ratio * c_rest
-        if _rk4_tau_step(p, x, U[n], fr, dt, lo, hi, tau[n], out[n], k1, k2, k3, k4, tmp):
+        if _rk4_tau_step(p, x, U[n], fr, dt, lo, hi, tau[n], out[n]):
             return n
     return -1
 
 
 def _rk4_rows(P, X, U, FR, dt, n_steps, LO, HI):
     """``n_steps`` RK4 steps of each of n helicopters, in place on X (n, 6)."""
-    scratch = np.empty((X.shape[0], 5, 6))
     for k in numba.prange(X.shape[0]):
-        s = scratch[k]
         x = X[k]
         for _ in range(n_steps):
-            _rk4_step(P[k], x, U[k], FR[k], dt, LO[k], HI[k], s[0], s[1], s[2], s[3], s[4])
+            _rk4_step(P[k], x, U[k], FR[k], dt, LO[k], HI[k])
 
 
-rk4_batch_serial = _jit(_rk4_rows)
+rk4_batch_serial = _jit(_serial_twin(_rk4_rows))
 rk4_batch = _pjit(_rk4_rows)
 
 # Before the first call loads any of them from disk (see _numba_cache for why).
