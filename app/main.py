@@ -1,6 +1,6 @@
 """``uotcs-lab``: serve the browser lab, one isolated simulation per tab.
 
-    uotcs-lab [--host 127.0.0.1] [--port 8080] [--max-sessions 40] [--lessons DIR]
+    uotcs-lab [--host 127.0.0.1] [--port 8080] [--max-sessions 30] [--lessons DIR]
               [--lesson NAME] [--instructor-token TOKEN] [--controller FILE.py:ClassName]
               [--allow-origin ORIGIN ...]
 
@@ -35,6 +35,11 @@ __all__ = ["Lab", "main", "parse_args", "warm_up", "announce", "FULL_MESSAGE", "
 
 _T_START = time.perf_counter()
 PREPARING_AFTER_S = 0.5  # a warm-up longer than this is announced in the terminal
+# What the 2-core development machine sustains at the 30 Hz scene target, in real time
+# (`python benchmarks/bench_lab.py --sessions N`, load average 0.6-1.3, 2026-12-16): 30 tabs
+# 30.4-36.0 Hz each over three runs, 35 tabs 20 Hz, 40 tabs 6 Hz. A tab beyond it waits in
+# the queue; an instructor with a faster machine (or fewer demands) raises it.
+DEFAULT_MAX_SESSIONS = 30
 
 FULL_MESSAGE = ("## The lab is full\n\nAll {n} simulation places are taken. This page is number "
                 "**{k}** in the queue and starts its session by itself as soon as a place frees (a "
@@ -59,8 +64,9 @@ def parse_args(argv=None) -> argparse.Namespace:
                    help="address to bind (default 127.0.0.1; 0.0.0.0 opens the lab to the network)")
     p.add_argument("--port", type=int, default=8080,
                    help="port (default 8080; if taken, the next free one is used and printed)")
-    p.add_argument("--max-sessions", type=int, default=40, metavar="N",
-                   help="concurrent tabs with a simulation (default 40); later tabs see 'lab is full'")
+    p.add_argument("--max-sessions", type=int, default=DEFAULT_MAX_SESSIONS, metavar="N",
+                   help=f"concurrent tabs with a simulation (default {DEFAULT_MAX_SESSIONS}, what a 2-core "
+                        "laptop serves at 30 Hz); later tabs wait in a queue and start by themselves")
     p.add_argument("--lessons", metavar="DIR", type=Path,
                    help="a folder of your own lesson files (NAME.toml): the picker offers them and "
                         "--lesson NAME looks there (default: the lessons shipped with the lab)")
@@ -178,7 +184,8 @@ class Lab:
     host, port : str, int
         Where to listen (port 0 = any free port).
     max_sessions : int
-        Tabs beyond this many get a "lab is full" page and no simulation.
+        Tabs beyond this many wait in a queue ("lab is full", their number) and start
+        when a place frees (default :data:`DEFAULT_MAX_SESSIONS`, measured).
     lesson : optional
         A loaded lesson whose settings start every session (``uotcs_core.experiments.lessons``).
     instructor_token : str, optional
@@ -194,7 +201,7 @@ class Lab:
         tabs that connect meanwhile see :data:`PREPARING_MESSAGE` until then.
     """
 
-    def __init__(self, host: str = "127.0.0.1", port: int = 8080, *, max_sessions: int = 40,
+    def __init__(self, host: str = "127.0.0.1", port: int = 8080, *, max_sessions: int = DEFAULT_MAX_SESSIONS,
                  lesson=None, instructor_token: str | None = None, lesson_dir=None, warm: bool = True,
                  verbose: bool = False, controller: str | None = None,
                  allow_origins=()):
