@@ -83,16 +83,26 @@ def test_scrubbing_replays_the_rig_and_the_plots_and_exports_the_span(tab):
     wait_until(lambda: s.run.t > 8.0, 30, page, "8 s of run")
     view = s.view
     thumb = slider_thumb(page, TIMELINE_LABEL)
-    thumb.scroll_into_view_if_needed()
-    thumb.focus()
-    thumb.press("Home")  # the start of the record: the rig at rest, far from where it is now
-    for _ in range(20):
-        thumb.press("ArrowRight")  # 0.1 s each
-    wait_until(lambda: not s.inputs.snapshot().playing, 10, page, "the run to pause")
     replay = view.replay.replay
-    # Keys merge into fewer updates on a loaded machine: the replay is where the timeline says.
-    wait_until(lambda: replay.shown is not None and replay.shown > 0.5
-               and abs(replay.shown - view.replay.timeline.value) < 0.05, 20, page, "the replay near 2 s")
+
+    def near_two_seconds() -> bool:
+        # Keys merge into fewer updates on a loaded machine: the replay is where the timeline says.
+        return (replay.shown is not None and 0.5 < replay.shown < 3.5
+                and abs(replay.shown - view.replay.timeline.value) < 0.05)
+
+    for attempt in range(3):  # a key lost while the page was busy: press again, as a student would
+        thumb.scroll_into_view_if_needed()
+        thumb.focus()
+        thumb.press("Home")  # the start of the record: the rig at rest, far from where it is now
+        for _ in range(20):
+            thumb.press("ArrowRight")  # 0.1 s each
+        try:
+            wait_until(near_two_seconds, 10, page, "the replay near 2 s")
+            break
+        except AssertionError:
+            if attempt == 2:
+                raise
+    wait_until(lambda: not s.inputs.snapshot().playing, 10, page, "the run to pause")
     page.wait_for_timeout(600)
     t_r = replay.shown
     row = s.run.history.state_at(t_r)
