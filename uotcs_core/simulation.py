@@ -306,7 +306,8 @@ def _simulate_hooked(params, x, t_final, dt, n_hold, command, ref_of, sat, fr, s
     while i < n_total:
         r = ref_of(t[i])
         seen = x if fault is None else np.asarray(fault.measure(t[i], x.copy()), dtype=float)
-        u_cmd = np.asarray(command(t[i], sensors.measure(seen, period).copy(), r), dtype=float).reshape(2)
+        read = sensors.measure(seen, period)  # the bench's encoders make a new array; exact ones pass x
+        u_cmd = np.asarray(command(t[i], read.copy() if read is x else read, r), dtype=float).reshape(2)
         if not (math.isfinite(u_cmd[0]) and math.isfinite(u_cmd[1])):  # np.all(np.isfinite()), faster
             raise _diverged(t[i], x)
         u = sat.apply(u_cmd)

@@ -131,7 +131,7 @@ class HelicopterController:
     def update(self, t: float, x, ref) -> np.ndarray:
         dt = self.period
         x = np.asarray(x, dtype=float)
-        ref_travel, ref_elev, ref_pitch = (float(v) for v in ref)
+        ref_travel, ref_elev, ref_pitch = float(ref[0]), float(ref[1]), float(ref[2])
         if not math.isfinite(ref_elev):
             raise ValueError(f"elevation setpoint must be finite, got {ref_elev!r}")
         if self.travel is not None and math.isfinite(ref_travel):
@@ -147,7 +147,7 @@ class HelicopterController:
         u_p = self.pitch.update(ref_pitch, x[..., 2], x[..., 5], dt)
         Ff, Fb = self.mixer.mix(u_e, u_p)
         Ff, Fb = Ff + ff, Fb + ff  # the same shape: one value, or one per row
-        command = np.empty(np.shape(Ff) + (2,))
+        command = np.empty(getattr(Ff, "shape", ()) + (2,))  # (np.shape's wrapper costs a µs a sample)
         command[..., 0], command[..., 1] = Ff, Fb
         Fs = self.saturation.apply(command)
         ue_a, up_a = self.mixer.unmix(Fs[..., 0] - ff, Fs[..., 1] - ff)

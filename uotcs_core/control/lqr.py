@@ -66,6 +66,11 @@ def lqr_gain(params: Params, elevation: float, gains: dict, *, travel: bool) -> 
     return np.linalg.solve(R, Ba.T @ P), F0
 
 
+# State columns the design uses, and the errors integrated (index arrays, made once)
+_NO_TRAVEL = np.array([1, 2, 4, 5])
+_ERRORS_TRAVEL, _ERRORS_PITCH = np.array([1, 0]), np.array([1, 2])
+
+
 class LQRController:
     """MIMO state feedback on (λ, ε, θ, rates) with error integrals; sampled every ``period``.
 
@@ -101,7 +106,7 @@ class LQRController:
         return self._cache[key]
 
     def update(self, t: float, x, ref) -> np.ndarray:
-        ref_travel, ref_elev, ref_pitch = (float(v) for v in ref)
+        ref_travel, ref_elev, ref_pitch = float(ref[0]), float(ref[1]), float(ref[2])
         if not math.isfinite(ref_elev):
             raise ValueError(f"elevation setpoint must be finite, got {ref_elev!r}")
         # with travel control the pitch is the travel loop's means: its setpoint is level
@@ -111,15 +116,20 @@ class LQRController:
                                                       ref_elev, ref_pitch, 0.0, 0.0, 0.0])
         if not math.isfinite(ref_travel):
             dx[..., 0] = 0.0  # no travel setpoint: no travel error
-        state = dx if self.travel else dx[..., [1, 2, 4, 5]]
-        s = np.concatenate([state, np.broadcast_to(self.z, state.shape[:-1] + (2,))], axis=-1)
+        state = dx if self.travel else dx[..., _NO_TRAVEL]
+        z_shape = state.shape[:-1] + (2,)
+        z = self.z if self.z.shape == z_shape else np.broadcast_to(self.z, z_shape)
+        s = np.concatenate([state, z], axis=-1)
         # Elementwise products summed over the last axis: the same arithmetic for one
         # row or many (a matrix product may sum in a different order per batch size).
-        u = np.asarray(F0)[..., None] - np.sum(K * s[..., None, :], axis=-1)
-        errors = dx[..., [1, 0]] if self.travel else dx[..., [1, 2]]
+        # (Methods and minimum/maximum rather than np.sum/np.all/np.clip: the same ufuncs
+        # without their wrappers' cost, at every controller sample.)
+        u = np.asarray(F0)[..., None] - (K * s[..., None, :]).sum(axis=-1)
+        errors = dx[..., _ERRORS_TRAVEL] if self.travel else dx[..., _ERRORS_PITCH]
         # Conditional integration: not while a motor is saturated, and a large error is
         # integrated at most at the band's rate, so a 30° transient cannot wind the
         # integral up while a lasting offset of any size is still removed.
-        free = np.all(self.saturation.apply(u) == u, axis=-1)[..., None]
-        self.z = np.where(free, self.z + self.period * np.clip(errors, -INTEGRAL_BAND, INTEGRAL_BAND), self.z)
+        free = (self.saturation.apply(u) == u).all(axis=-1)[..., None]
+        step = np.minimum(np.maximum(errors, -INTEGRAL_BAND), INTEGRAL_BAND)
+        self.z = np.where(free, self.z + self.period * step, self.z)
         return u

@@ -159,11 +159,14 @@ class SensorState:
         self._step = np.where(counts > 0, 2 * np.pi / np.where(counts > 0, counts, 1.0), 0.0)
         # asked at every controller sample: worked out once
         self._quantised, self._divisor = self._step > 0, np.where(self._step > 0, self._step, 1.0)
+        self._every_axis = bool(np.all(self._quantised))
         self._ideal, self._counting = sensors.ideal, any(sensors.counts_per_rev)
         self._last = self._rate = None
 
     def _quantise(self, q: np.ndarray) -> np.ndarray:
-        return np.where(self._quantised, np.round(q / self._divisor) * self._step, q)
+        # rint is what np.round does with no decimals (half to even), without its wrappers
+        counted = np.rint(q / self._divisor) * self._step
+        return counted if self._every_axis else np.where(self._quantised, counted, q)
 
     def measure(self, x, dt: float) -> np.ndarray:
         """The state as the controller sees it: quantised angles, estimated rates."""
