@@ -15,6 +15,7 @@ from __future__ import annotations
 import io
 import math
 import os
+import time
 from pathlib import Path
 
 import imageio.v3 as iio
@@ -188,6 +189,12 @@ def test_a_pinned_motor_is_shown_on_the_rig_and_explained(tab, shots):
     # The scene's labels are drawn in WebGL (no DOM text): compare the picture where the
     # two motors' "0 N" labels stand with the same place once the limit is gone.
     assert s.view.limits.motors == ("low", "low")
+    # The spots are worked out from the state: let the beam come to rest first (with both
+    # motors at 0 N it sinks onto its stop), and the labels be drawn (software WebGL on a
+    # loaded machine draws a frame in tens of ms or more).
+    wait_until(lambda: np.abs(s.run.main.x[3:]).max() < 0.01, 15, page, "the beam to rest")
+    page.wait_for_timeout(500)
+    assert s.view.limits.motors == ("low", "low")  # still pinned: it rests below its setpoint's reach
     F = frames(s.inputs.snapshot().params, np.array(s.run.main.x[:3]))
     spots = _pixels(np.array([(F[o] @ np.array([*off, 1.0]))[:3] for o, off in
                               (("O5", (0.12, 0, PROP_Z)), ("O6", (-0.12, 0, PROP_Z)))]), s.client.camera, _canvas(page))
@@ -195,14 +202,21 @@ def test_a_pinned_motor_is_shown_on_the_rig_and_explained(tab, shots):
     at_limit = _patches(page, spots, shots / "limits_motors_at_zero.png")
     s.inputs.set_setpoint("elevation", 0.0)  # balanced there: no thrust wanted, none refused
     wait_until(lambda: not s.view.limits.any, 10, page, "the limit to clear")
-    page.wait_for_timeout(300)
-    freed = _patches(page, spots)
+
+    def changed(freed) -> list[float]:
+        # The label's dark glyphs on its pale box: a few percent of the spot, none without it.
+        return [float(np.mean(np.abs(a - b).max(axis=-1) > 60)) for a, b in zip(at_limit, freed)]
+
+    deadline = time.monotonic() + 10.0  # until the next frames without the labels are drawn
+    while True:
+        page.wait_for_timeout(300)
+        freed = _patches(page, spots)
+        if min(changed(freed)) > 0.03 or time.monotonic() > deadline:
+            break
     iio.imwrite(str(shots / "limits_label_spots.png"),
                 np.vstack([np.hstack(at_limit), np.hstack(freed)]).clip(0, 255).astype(np.uint8))
-    for a, b, who in zip(at_limit, freed, ("front", "back")):
-        # The label's dark glyphs on its pale box: a few percent of the spot, none without it.
-        changed = np.mean(np.abs(a - b).max(axis=-1) > 60)
-        assert changed > 0.03, f"the {who} motor's '0 N' label: only {changed:.1%} of its spot changed"
+    for share, who in zip(changed(freed), ("front", "back")):
+        assert share > 0.03, f"the {who} motor's '0 N' label: only {share:.1%} of its spot changed"
     wait_until(lambda: "At a limit" not in s.view.status.content, 5, page, "the status line to clear")
 
 
