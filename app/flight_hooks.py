@@ -47,9 +47,8 @@ class FlightHooks:
     def of(cls, lesson) -> "FlightHooks | None":
         """Hooks for a rig flying ``lesson``; None unless it flies a test that needs them."""
         test = getattr(lesson, "flight", None)
-        if test is None or not (test.pulses or test.faults or any(c.ramp_s > 0 for c in test.changes)):
-            return None
-        return cls(test)
+        hooks = None if test is None else cls(test)
+        return hooks if hooks is not None and (hooks.disturbance or hooks.fault or hooks.ramps) else None
 
     def reference(self, t: float, held: np.ndarray) -> np.ndarray:
         """The test's setpoints at ``t``; where it has none, the lab's own (which no

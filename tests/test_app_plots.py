@@ -267,6 +267,7 @@ def lab_options():
     return {"max_sessions": 2}
 
 
+@pytest.mark.timing  # bytes per wall-clock second: never beside a software-rendered page
 def test_a_tab_costs_at_most_half_a_megabit_and_nothing_while_paused(lab, raw_tab, no_tabs_left):
     from _labtools import open_session
 

@@ -384,8 +384,7 @@ class StudioPanel:
                 name, text = "uotcs_runs.json", self.runs.to_json()
             else:
                 raise RefusedChange(f"export {what!r} is not offered; allowed: CSV, JSON")
-        if self.client is not None:
-            self.client.send_file_download(name, text.encode("utf-8"), save_immediately=True)
+        self._send(name, text)
 
     def download_specs(self, what: str) -> None:
         """The specifications set now as a sheet (``studio.spec_sheet_csv`` / ``_markdown``)."""
@@ -396,8 +395,12 @@ class StudioPanel:
         if not specs:
             raise RefusedChange("no specifications are set: add a spec or take the test's")
         name, write = SHEETS[what]
+        self._send(name, write(specs))
+
+    def _send(self, name: str, text: str) -> None:
+        """``text`` to this tab as a file it saves at once (as the lab's other downloads)."""
         if self.client is not None:
-            self.client.send_file_download(name, write(specs).encode("utf-8"), save_immediately=True)
+            self.client.send_file_download(name, text.encode("utf-8"), save_immediately=True)
 
     # ------------------------------------------------------------------ linear analysis
     def start_analysis(self):
