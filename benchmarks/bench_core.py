@@ -58,6 +58,15 @@ def main() -> None:
     print(f"step_batch RK4, batch of {n:,} x {steps} steps: {4 * n * steps / t / 1e6:8.2f} million "
           f"helicopter-accelerations/s ({n * steps / t / 1e6:.2f} million RK4 steps/s)")
 
+    # The lane kernel (blocks of LANES rigs side by side) on one core and on both; per rig and
+    # 5 RK4 steps, what one Gymnasium env step at the default 10 ms period costs.
+    n_gym = 1024
+    Pg, Xg, Ug = P[:n_gym].copy(), X[:n_gym].copy(), U[:n_gym].copy()
+    FRg, LO, HI = np.zeros((n_gym, 3)), np.full((n_gym, 3), -np.inf), np.full((n_gym, 3), np.inf)
+    for name, kernel in (("one core", _kernels.rk4_batch_serial), ("both cores", _kernels.rk4_batch)):
+        t = _median_time(lambda: kernel(Pg, Xg, Ug, FRg, 0.002, 5, LO, HI), 21)
+        print(f"batch RK4 kernel, {n_gym} rigs x 5 steps, {name}: {t / n_gym * 1e6:6.3f} us per rig")
+
     x0 = [0.0, -0.5, 0.2, 0.0, 0.0, 0.0]
     t = _median_time(lambda: simulate(params, x0, 20.0, inputs=(0.05, 0.06)))
     print(f"20 s open-loop run, constant thrust:        {t * 1e3:8.2f} ms (real-time factor {20.0 / t:,.0f}x)")

@@ -355,3 +355,52 @@ def test_sensor_restart_of_some_rows_equals_a_new_bench_for_them():
     after = both.measure(x3, 0.01)
     assert np.array_equal(after[rows], fresh.measure(x3[rows], 0.01))  # restarted rows: as a new bench
     assert np.array_equal(after[~rows], alone.measure(x3[~rows], 0.01))  # the others: their own history
+
+
+def test_the_compiled_bookkeeping_is_the_numpy_arithmetic_it_replaced():
+    """``Rigs.step``'s reward, flags, lost-row rule and observation run in one compiled loop;
+    row by row they must be the numpy formulas (kept here as the oracle) to the last bit:
+    rows at each stop, a non-finite row, travel wrapped across ±π, the last step."""
+    from uotcs_core.envs import rigs
+
+    rng = np.random.default_rng(3)
+    n, period, max_steps = 257, 0.01, 40
+    w = {"elevation": 1.3, "pitch": 0.7, "effort": 0.1, "stop": 2.0}
+    lo, hi = rigs._LO, rigs._HI
+    x_before = rng.normal(0.0, 0.3, (n, 6))
+    x = rng.normal(0.0, 0.3, (n, 6))
+    x[:, 0] = rng.uniform(-20.0, 20.0, n)
+    x[0, 1], x[1, 2], x[2, 1] = lo[1], hi[2], hi[1] + 0.01
+    x[3, 4], x[4, 0] = np.nan, np.inf
+    u = rng.uniform(0.0, 0.5, (n, 2))
+    sp = rng.uniform(-0.5, 0.5, (n, 2))
+    steps = rng.integers(0, max_steps, n)
+    steps[5] = max_steps - 1
+
+    # the numpy it replaced
+    finite = np.isfinite(x).all(axis=1)
+    xw = x.copy()
+    xw[~finite] = x_before[~finite]
+    steps_w = steps + 1
+    e = sp - xw[:, 1:3]
+    cost = w["elevation"] * e[:, 0] ** 2 + w["pitch"] * e[:, 1] ** 2 + w["effort"] * (u[:, 0] ** 2 + u[:, 1] ** 2)
+    terminated_w = ((xw[:, :3] <= lo) | (xw[:, :3] >= hi)).any(axis=1) | ~finite
+    truncated_w = steps_w >= max_steps
+    remaining = np.maximum(max_steps - steps_w, 0) * period
+    reward_w = np.where(finite, -period * cost, 0.0) - np.where(terminated_w, w["stop"] * remaining, 0.0)
+    obs_w = np.empty((n, 8))
+    obs_w[:, 0] = np.remainder(xw[:, 0] + math.pi, 2 * math.pi) - math.pi
+    obs_w[:, 1:6] = xw[:, 1:6]
+    obs_w[:, 6:8] = sp - xw[:, 1:3]
+
+    reward, terminated, truncated = np.empty(n), np.empty(n, dtype=bool), np.empty(n, dtype=bool)
+    rigs._score(x, x_before, u, sp, steps, max_steps, period, w["elevation"], w["pitch"], w["effort"], w["stop"],
+                lo, hi, reward, terminated, truncated)
+    np.testing.assert_array_equal(x, xw)
+    np.testing.assert_array_equal(steps, steps_w)
+    np.testing.assert_array_equal(reward, reward_w)
+    np.testing.assert_array_equal(terminated, terminated_w)
+    np.testing.assert_array_equal(truncated, truncated_w)
+    assert terminated[:5].all() and truncated[5] and not terminated[6:].all()
+    np.testing.assert_array_equal(rigs.observation(xw, sp), obs_w)
+    np.testing.assert_array_equal(rigs.observation(xw[7], sp[7]), obs_w[7])  # one row: shape (8,)

@@ -125,6 +125,35 @@ def test_step_batch_equals_simulate():
     assert not np.allclose(X[1], traj.x[-1])
 
 
+@pytest.mark.parametrize("n", [1, 5, 63, 64, 65, 130])
+def test_the_lane_kernel_is_the_scalar_kernel_bit_for_bit(n):
+    """The batch kernel steps blocks of LANES helicopters side by side (vector instructions);
+    each row must be what the one-helicopter kernel gives, to the last bit: rows of their own
+    rigs, friction and thrust, both stops hit, a -0.0 angle, a short last block."""
+    from uotcs_core.model import _kernels
+
+    rng = np.random.default_rng(n)
+    p = np.asarray(Params().as_array(), float)
+    Pn = p * rng.uniform(0.8, 1.2, (n, p.size))
+    X = np.column_stack([rng.uniform(-3, 3, n), rng.uniform(-0.6, 0.4, n), rng.uniform(-0.5, 0.5, n),
+                         rng.normal(0.0, 0.6, (n, 3))])
+    X[0, 2] = -0.0
+    U = rng.uniform(0.0, 0.8, (n, 2))
+    X[0, 1], X[0, 4], U[0] = -0.49, -2.0, 0.0  # falls onto the lower elevation stop and stays
+    X[-1, 2], X[-1, 5], U[-1] = 0.69, 3.0, (0.8, 0.0)  # pitched up onto the upper pitch stop
+    FR = rng.uniform(0.0, 0.02, (n, 3))
+    LO, HI = np.tile([-np.inf, -0.5, -0.7], (n, 1)), np.tile([np.inf, 0.5, 0.7], (n, 1))
+    want, paths = X.copy(), np.empty((n, 40, 6))
+    for r in range(n):
+        _kernels.rk4_record(Pn[r], want[r], U[r], FR[r], 0.002, LO[r], HI[r], paths[r])
+    assert np.any(paths[0, :, 1] == -0.5) and (n == 1 or np.any(paths[-1, :, 2] == 0.7))  # the stops hit
+    for kernel in (_kernels.rk4_batch_serial, _kernels.rk4_batch):
+        got = X.copy()
+        kernel(Pn, got, U, FR, 0.002, 40, LO, HI)
+        assert np.array_equal(np.signbit(got), np.signbit(want))
+        np.testing.assert_array_equal(got, want)
+
+
 @pytest.mark.parametrize("kwargs, match", [
     ({"dt": 0.0}, "dt must be in"),
     ({"dt": 0.1}, "dt must be in"),

@@ -429,11 +429,12 @@ def step_batch(p_rows, x, u, dt: float = DEFAULT_DT, n_steps: int = 1, friction=
         raise ValueError(f"need dt > 0 and n_steps >= 0, got dt={dt!r}, n_steps={n_steps!r}")
     # Waking numba's worker threads costs milliseconds on a busy machine: the lab's small,
     # frequent batches (one row per student) run serially, big studies on every core.
-    if n * int(n_steps) >= 4 * _kernels.PARALLEL_MIN:
-        # Small chunks, not numba's default of one half per core: on a busy machine one core
-        # may be taken, and the other then works through the rest instead of waiting (rows
-        # are independent, so the result is the same bit for bit).
-        with numba.parallel_chunksize(_kernels.PARALLEL_CHUNK):
+    # The kernel works on blocks of LANES rows: one block is one work item.
+    if n > _kernels.LANES and n * int(n_steps) >= 4 * _kernels.PARALLEL_MIN:
+        # One block per work item, not numba's default of one half per core: on a busy
+        # machine one core may be taken, and the other then works through the rest instead
+        # of waiting (rows are independent, so the result is the same bit for bit).
+        with numba.parallel_chunksize(1):
             _kernels.rk4_batch(P, X, U, FR, float(dt), int(n_steps), LO, HI)
     else:
         _kernels.rk4_batch_serial(P, X, U, FR, float(dt), int(n_steps), LO, HI)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from ..experiments.scenarios import get_scenario, rig
@@ -58,11 +59,53 @@ def observation(measured, setpoint) -> np.ndarray:
     freely), the other angles and the rates as read, then setpoint − angle."""
     measured = np.asarray(measured, dtype=float)
     setpoint = np.asarray(setpoint, dtype=float)
-    out = np.empty(measured.shape[:-1] + (8,))
-    out[..., 0] = np.remainder(measured[..., 0] + math.pi, 2 * math.pi) - math.pi
-    out[..., 1:6] = measured[..., 1:6]
-    out[..., 6:8] = setpoint - measured[..., 1:3]
-    return out
+    lead = np.broadcast_shapes(measured.shape[:-1], setpoint.shape[:-1])
+    m = np.ascontiguousarray(np.broadcast_to(measured, lead + (6,))).reshape(-1, 6)
+    sp = np.ascontiguousarray(np.broadcast_to(setpoint, lead + (2,))).reshape(-1, 2)
+    out = np.empty((m.shape[0], 8))
+    _observe(m, sp, out)
+    return out.reshape(lead + (8,))
+
+
+# The per-row arithmetic after the physics, one compiled loop instead of ~30 numpy calls
+# (they cost as much as the physics at N = 1024: benchmarks/bench_gym.py). Row by row the
+# same operations as the numpy they replaced, so the numbers did not change.
+@numba.njit(cache=True, error_model="numpy")
+def _observe(m, sp, out):
+    for r in range(m.shape[0]):
+        out[r, 0] = np.remainder(m[r, 0] + math.pi, 2 * math.pi) - math.pi
+        for i in range(1, 6):
+            out[r, i] = m[r, i]
+        out[r, 6] = sp[r, 0] - m[r, 1]
+        out[r, 7] = sp[r, 1] - m[r, 2]
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _score(x, x_before, u, sp, steps, max_steps, period, w_e, w_p, w_u, w_stop, lo, hi,
+           reward, terminated, truncated):
+    """One controller step's bookkeeping of every row, in place: a row whose state is not
+    finite keeps its last finite state; steps + 1; the reward (tracking and effort cost over
+    the period, minus the stop's cost of the time the episode loses); the two flags."""
+    for r in range(x.shape[0]):
+        finite = True
+        for i in range(6):
+            if not np.isfinite(x[r, i]):
+                finite = False
+        if not finite:
+            for i in range(6):
+                x[r, i] = x_before[r, i]
+        steps[r] += 1
+        e0 = sp[r, 0] - x[r, 1]
+        e1 = sp[r, 1] - x[r, 2]
+        cost = w_e * (e0 * e0) + w_p * (e1 * e1) + w_u * (u[r, 0] * u[r, 0] + u[r, 1] * u[r, 1])
+        at_stop = False
+        for i in range(3):
+            if x[r, i] <= lo[i] or x[r, i] >= hi[i]:
+                at_stop = True
+        terminated[r] = at_stop or not finite
+        truncated[r] = steps[r] >= max_steps
+        remaining = float(max(max_steps - steps[r], 0)) * period
+        reward[r] = (-period * cost if finite else 0.0) - (w_stop * remaining if terminated[r] else 0.0)
 
 
 def _positive(name: str, value) -> float:
@@ -191,23 +234,16 @@ class Rigs:
             for _ in range(cfg.n_hold):
                 x = step_batch(self._P, x, self._rotors.step(u, DEFAULT_DT), DEFAULT_DT, 1,
                                friction=self._friction, stops=LAB_STOPS)
-        finite = np.isfinite(x).all(axis=1)
-        if not finite.all():  # a lost row keeps its last finite state: the observation stays finite
-            x[~finite] = x_before[~finite]
+        w = cfg.weights
+        reward, terminated, truncated = np.empty(self.n), np.empty(self.n, dtype=bool), np.empty(self.n, dtype=bool)
+        _score(x, x_before, u, sp, self.steps, cfg.max_steps, cfg.period, w["elevation"], w["pitch"], w["effort"],
+               w["stop"], _LO, _HI, reward, terminated, truncated)
         self.x = x
-        self.steps = self.steps + 1
         if self.setpoints.shape[1] > 1:  # fig11 has one setpoint an episode: nothing to look up
             self._look_up_setpoints()
-        w = cfg.weights
-        e = sp - x[:, 1:3]
-        cost = w["elevation"] * e[:, 0] ** 2 + w["pitch"] * e[:, 1] ** 2 + w["effort"] * (u[:, 0] ** 2 + u[:, 1] ** 2)
-        at_stop = ((x[:, :3] <= _LO) | (x[:, :3] >= _HI)).any(axis=1)
-        terminated = at_stop | ~finite
-        truncated = self.steps >= cfg.max_steps
-        remaining = np.maximum(cfg.max_steps - self.steps, 0) * cfg.period
-        reward = np.where(finite, -cfg.period * cost, 0.0) - np.where(terminated, w["stop"] * remaining, 0.0)
         measured = self._sensors.measure(x, cfg.period) if self._sensors is not None else x
-        self.obs = observation(measured, self._sp)
+        self.obs = np.empty((self.n, 8))
+        _observe(np.ascontiguousarray(measured, dtype=float), self._sp, self.obs)
         return reward, terminated, truncated
 
     def info(self) -> dict[str, np.ndarray]:

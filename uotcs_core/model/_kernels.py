@@ -236,12 +236,131 @@ def rk4_record_lag(p, x, target, thrust, c_decay, c_ratio, c_rest, fr, dt, lo, h
     return -1
 
 
+# --- many helicopters: blocks of LANES side by side ---------------------------------------
+# One helicopter's RK4 step is one long chain of scalar operations. A block of LANES of them,
+# one row of LANES floats per quantity, lets LLVM compute 4-8 lanes per vector instruction
+# (measured 0.65 against 2.7 µs per helicopter and 5 steps on one core; benchmarks/
+# bench_gym.py). Element-wise IEEE operations give the same bits in a vector lane as in a
+# scalar register (no fast-math, no fused multiply-add), so the result is the scalar
+# kernel's bit for bit (tests/test_simulation.py). Rows of a block:
+LANES = gen.LANES
+_TRIG = gen.TRIG_ROW  # sin/cos of elevation and pitch of the stage state (4 rows)
+_STAGE = _TRIG + 4  # the stage state (6 rows)
+_U = _STAGE + 6  # the thrusts (2 rows)
+_FR = _U + 2  # the joint friction (3 rows)
+_ROWS = _FR + 3
+_all_terms_lane = numba.njit(cache=True, error_model="numpy", fastmath=_FASTMATH, inline="always")(
+    gen.all_terms_lane)
+_ijit = numba.njit(cache=True, error_model="numpy", fastmath=_FASTMATH, inline="always")
+
+
+@_ijit
+def _lanes_slope(a, k, off):
+    """The slope of every lane at the stage state into ``k[off:off + 6*LANES]``. Two loops:
+    sin and cos are library calls, which would keep the second loop from vectorising."""
+    for j in range(LANES):
+        a[_TRIG * LANES + j] = np.sin(a[(_STAGE + 1) * LANES + j])
+        a[(_TRIG + 1) * LANES + j] = np.cos(a[(_STAGE + 1) * LANES + j])
+        a[(_TRIG + 2) * LANES + j] = np.sin(a[(_STAGE + 2) * LANES + j])
+        a[(_TRIG + 3) * LANES + j] = np.cos(a[(_STAGE + 2) * LANES + j])
+    for j in range(LANES):
+        x3 = a[(_STAGE + 3) * LANES + j]
+        x4 = a[(_STAGE + 4) * LANES + j]
+        x5 = a[(_STAGE + 5) * LANES + j]
+        t = _all_terms_lane(a, j, x3, x4, x5)
+        u0 = a[_U * LANES + j]
+        u1 = a[(_U + 1) * LANES + j]
+        # accel's arithmetic, operation for operation
+        d00, d01, d02, d11, d12, d22 = t[0], t[1], t[2], t[3], t[4], t[5]
+        r0 = t[12] * u0 + t[13] * u1 - t[6] - t[9] - a[_FR * LANES + j] * x3
+        r1 = t[14] * u0 + t[15] * u1 - t[7] - t[10] - a[(_FR + 1) * LANES + j] * x4
+        r2 = t[16] * u0 + t[17] * u1 - t[8] - t[11] - a[(_FR + 2) * LANES + j] * x5
+        c00 = d11 * d22 - d12 * d12
+        c01 = d02 * d12 - d01 * d22
+        c02 = d01 * d12 - d02 * d11
+        c11 = d00 * d22 - d02 * d02
+        c12 = d01 * d02 - d00 * d12
+        c22 = d00 * d11 - d01 * d01
+        inv_det = 1.0 / (d00 * c00 + d01 * c01 + d02 * c02)
+        k[off + j] = x3
+        k[off + LANES + j] = x4
+        k[off + 2 * LANES + j] = x5
+        k[off + 3 * LANES + j] = (c00 * r0 + c01 * r1 + c02 * r2) * inv_det
+        k[off + 4 * LANES + j] = (c01 * r0 + c11 * r1 + c12 * r2) * inv_det
+        k[off + 5 * LANES + j] = (c02 * r0 + c12 * r1 + c22 * r2) * inv_det
+
+
+@_ijit
+def _lanes_stage_state(a, x, k, off, h):
+    """The stage state ``x + h·k`` (``_shifted``) into the block's stage rows."""
+    for i in range(6):
+        for j in range(LANES):
+            a[(_STAGE + i) * LANES + j] = x[i * LANES + j] + h * k[off + i * LANES + j]
+
+
+@_ijit
+def _lanes_step(a, x, k, dt, lo, hi):
+    """One RK4 step of every lane (``_rk4_step``), then the stops (``_stops``)."""
+    h = 0.5 * dt
+    for i in range(6):  # stage 1 at x itself (not x + 0·k: that would turn -0.0 into 0.0)
+        for j in range(LANES):
+            a[(_STAGE + i) * LANES + j] = x[i * LANES + j]
+    _lanes_slope(a, k, 0)
+    _lanes_stage_state(a, x, k, 0, h)
+    _lanes_slope(a, k, 6 * LANES)
+    _lanes_stage_state(a, x, k, 6 * LANES, h)
+    _lanes_slope(a, k, 12 * LANES)
+    _lanes_stage_state(a, x, k, 12 * LANES, dt)
+    _lanes_slope(a, k, 18 * LANES)
+    w = dt / 6.0
+    for i in range(6):
+        for j in range(LANES):
+            x[i * LANES + j] = x[i * LANES + j] + w * (
+                k[i * LANES + j] + 2.0 * k[(6 + i) * LANES + j] + 2.0 * k[(12 + i) * LANES + j]
+                + k[(18 + i) * LANES + j])
+    for i in range(3):
+        for j in range(LANES):
+            if x[i * LANES + j] < lo[i * LANES + j]:
+                x[i * LANES + j] = lo[i * LANES + j]
+                if x[(i + 3) * LANES + j] < 0.0:
+                    x[(i + 3) * LANES + j] = 0.0
+            elif x[i * LANES + j] > hi[i * LANES + j]:
+                x[i * LANES + j] = hi[i * LANES + j]
+                if x[(i + 3) * LANES + j] > 0.0:
+                    x[(i + 3) * LANES + j] = 0.0
+
+
 def _rk4_rows(P, X, U, FR, dt, n_steps, LO, HI):
-    """``n_steps`` RK4 steps of each of n helicopters, in place on X (n, 6)."""
-    for k in numba.prange(X.shape[0]):
-        x = X[k]
+    """``n_steps`` RK4 steps of each of n helicopters, in place on X (n, 6): each block of
+    LANES rows copied into its lanes, stepped, copied back (a short last block is padded
+    with copies of its first row, stepped and dropped)."""
+    n = X.shape[0]
+    n_par = P.shape[1]
+    for b in numba.prange((n + LANES - 1) // LANES):
+        first = b * LANES
+        m = min(LANES, n - first)
+        a = np.zeros(_ROWS * LANES)
+        x = np.empty(6 * LANES)
+        k = np.empty(24 * LANES)
+        lo = np.empty(3 * LANES)
+        hi = np.empty(3 * LANES)
+        for j in range(LANES):
+            r = first + (j if j < m else 0)
+            for i in range(n_par):
+                a[i * LANES + j] = P[r, i]
+            a[_U * LANES + j] = U[r, 0]
+            a[(_U + 1) * LANES + j] = U[r, 1]
+            for i in range(3):
+                a[(_FR + i) * LANES + j] = FR[r, i]
+                lo[i * LANES + j] = LO[r, i]
+                hi[i * LANES + j] = HI[r, i]
+            for i in range(6):
+                x[i * LANES + j] = X[r, i]
         for _ in range(n_steps):
-            _rk4_step(P[k], x, U[k], FR[k], dt, LO[k], HI[k])
+            _lanes_step(a, x, k, dt, lo, hi)
+        for j in range(m):
+            for i in range(6):
+                X[first + j, i] = x[i * LANES + j]
 
 
 rk4_batch_serial = _jit(_serial_twin(_rk4_rows))

@@ -19,6 +19,7 @@ inertia of each body, ``THRUSTS`` the frames the two rotor forces act in.
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from pathlib import Path
 from types import SimpleNamespace
@@ -111,6 +112,8 @@ that numba can compile them unchanged.
 from numpy import cos, sin
 
 PARAM_ORDER = {param_order!r}
+LANES = {lanes}  # helicopters per block of the lane kernel (all_terms_lane)
+TRIG_ROW = {trig_row}  # the block's row of sin(elevation); cos(elevation), sin(pitch), cos(pitch) follow
 '''
 
 
@@ -129,6 +132,35 @@ def _function(sp, name, doc, args, outputs, par):
     return "\n".join(lines)
 
 
+# The lane kernel's layout (``_kernels.rk4_batch``): a block of LANES helicopters side by
+# side, one row of LANES floats per quantity, so that the compiler computes LANES of them
+# with vector instructions (the scalar kernel cannot: every helicopter is one long chain).
+LANES = 64
+_TRIG = (("sin(elevation)", 0), ("cos(elevation)", 1), ("sin(pitch)", 2), ("cos(pitch)", 3))
+
+
+def _lane_function(scalar_source: str) -> str:
+    """``all_terms`` rewritten for one lane ``j`` of a block ``a`` (rows of LANES floats):
+    the parameters in rows 0.., sin/cos of elevation and pitch in the rows after them
+    (computed once per stage by the kernel: a call to sin or cos stops vectorisation).
+    A textual rewrite of the printed function, so the arithmetic stays the same operation
+    for operation (``x**2`` is the product numba computes for it anyway)."""
+    head = "def all_terms(p, travel, elevation, pitch, travel_rate, elevation_rate, pitch_rate):"
+    assert scalar_source.startswith(head), "all_terms' signature changed: update _lane_function"
+    body = scalar_source[len(head):]
+    body = re.sub(r"\bp\[(\d+)\]", r"a[\1 * LANES + j]", body)
+    for call, k in _TRIG:
+        body = body.replace(call, f"a[{len(PARAM_NAMES) + k} * LANES + j]")
+    body = re.sub(r"\b([A-Za-z_]\w*)\*\*2\b", r"(\1*\1)", body)
+    left = re.search(r"\b(sin|cos)\(|\*\*|\btravel\b|\belevation\b|\bpitch\b", body)
+    if left:
+        raise ValueError(f"all_terms uses {left.group(0)!r}, which the lane rewrite does not handle")
+    body = body.replace('"""D upper (6), C q̇ (3), g (3), B (6) in one pass, for the kernels."""',
+                        '"""``all_terms`` for lane j of a block (rows of LANES floats: the '
+                        'parameters, then sin/cos of elevation and pitch)."""', 1)
+    return "def all_terms_lane(a, j, travel_rate, elevation_rate, pitch_rate):" + body
+
+
 def generate_source() -> str:
     """The full text of ``_generated_dynamics.py``."""
     sp = _sympy()
@@ -140,7 +172,7 @@ def generate_source() -> str:
     b_flat = [B[r, c] for r in range(3) for c in range(B.shape[1])]
     par = model["params"]
     parts = [
-        _HEADER.format(version=sp.__version__, param_order=PARAM_NAMES),
+        _HEADER.format(version=sp.__version__, param_order=PARAM_NAMES, lanes=LANES, trig_row=len(PARAM_NAMES)),
         _function(sp, "mass_matrix_upper", "Upper triangle of D(q): D00, D01, D02, D11, D12, D22 [kg m^2].",
                   q, d_upper, par),
         _function(sp, "coriolis_vector", "C(q, q̇) q̇ [N m], from the Christoffel symbols of D.",
@@ -150,9 +182,10 @@ def generate_source() -> str:
                   q, b_flat, par),
         _function(sp, "potential_energy", "V(q) = Σ m g z [J] (zero at the elevation pivot height).",
                   q, [model["V"]], par),
-        _function(sp, "all_terms", "D upper (6), C q̇ (3), g (3), B (6) in one pass, for the kernels.",
-                  q + qd, d_upper + list(model["coriolis"]) + list(model["gravity"]) + b_flat, par),
     ]
+    terms = _function(sp, "all_terms", "D upper (6), C q̇ (3), g (3), B (6) in one pass, for the kernels.",
+                      q + qd, d_upper + list(model["coriolis"]) + list(model["gravity"]) + b_flat, par)
+    parts += [terms, _lane_function(terms)]
     return "\n\n\n".join(parts) + "\n"
 
 
