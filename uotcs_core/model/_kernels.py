@@ -251,12 +251,16 @@ _FR = _U + 2  # the joint friction (3 rows)
 _ROWS = _FR + 3
 _all_terms_lane = numba.njit(cache=True, error_model="numpy", fastmath=_FASTMATH, inline="always")(
     gen.all_terms_lane)
-_ijit = numba.njit(cache=True, error_model="numpy", fastmath=_FASTMATH, inline="always")
 
 
-@_ijit
-def _lanes_slope(a, k, off):
-    """The slope of every lane at the stage state into ``k[off:off + 6*LANES]``. Two loops:
+# Compiled as functions of their own, called four times a step: inlined into each caller
+# (numba's inline="always") the lane terms appeared four times over, and a first run took
+# 9 s (serial) and 22 s (parallel) to compile them; as functions, about 3 s each. Each
+# stage writes a slope array of its own: an index with a run-time offset (k[off + ...])
+# may be negative for all numba knows, and its wrap-around check stopped vectorisation.
+@_jit
+def _lanes_slope(a, k):
+    """The slope of every lane at the stage state into ``k`` (6 rows). Two loops:
     sin and cos are library calls, which would keep the second loop from vectorising."""
     for j in range(LANES):
         a[_TRIG * LANES + j] = np.sin(a[(_STAGE + 1) * LANES + j])
@@ -282,42 +286,41 @@ def _lanes_slope(a, k, off):
         c12 = d01 * d02 - d00 * d12
         c22 = d00 * d11 - d01 * d01
         inv_det = 1.0 / (d00 * c00 + d01 * c01 + d02 * c02)
-        k[off + j] = x3
-        k[off + LANES + j] = x4
-        k[off + 2 * LANES + j] = x5
-        k[off + 3 * LANES + j] = (c00 * r0 + c01 * r1 + c02 * r2) * inv_det
-        k[off + 4 * LANES + j] = (c01 * r0 + c11 * r1 + c12 * r2) * inv_det
-        k[off + 5 * LANES + j] = (c02 * r0 + c12 * r1 + c22 * r2) * inv_det
+        k[j] = x3
+        k[LANES + j] = x4
+        k[2 * LANES + j] = x5
+        k[3 * LANES + j] = (c00 * r0 + c01 * r1 + c02 * r2) * inv_det
+        k[4 * LANES + j] = (c01 * r0 + c11 * r1 + c12 * r2) * inv_det
+        k[5 * LANES + j] = (c02 * r0 + c12 * r1 + c22 * r2) * inv_det
 
 
-@_ijit
-def _lanes_stage_state(a, x, k, off, h):
+@_jit
+def _lanes_stage_state(a, x, k, h):
     """The stage state ``x + h·k`` (``_shifted``) into the block's stage rows."""
     for i in range(6):
         for j in range(LANES):
-            a[(_STAGE + i) * LANES + j] = x[i * LANES + j] + h * k[off + i * LANES + j]
+            a[(_STAGE + i) * LANES + j] = x[i * LANES + j] + h * k[i * LANES + j]
 
 
-@_ijit
-def _lanes_step(a, x, k, dt, lo, hi):
+@_jit
+def _lanes_step(a, x, k1, k2, k3, k4, dt, lo, hi):
     """One RK4 step of every lane (``_rk4_step``), then the stops (``_stops``)."""
     h = 0.5 * dt
     for i in range(6):  # stage 1 at x itself (not x + 0·k: that would turn -0.0 into 0.0)
         for j in range(LANES):
             a[(_STAGE + i) * LANES + j] = x[i * LANES + j]
-    _lanes_slope(a, k, 0)
-    _lanes_stage_state(a, x, k, 0, h)
-    _lanes_slope(a, k, 6 * LANES)
-    _lanes_stage_state(a, x, k, 6 * LANES, h)
-    _lanes_slope(a, k, 12 * LANES)
-    _lanes_stage_state(a, x, k, 12 * LANES, dt)
-    _lanes_slope(a, k, 18 * LANES)
+    _lanes_slope(a, k1)
+    _lanes_stage_state(a, x, k1, h)
+    _lanes_slope(a, k2)
+    _lanes_stage_state(a, x, k2, h)
+    _lanes_slope(a, k3)
+    _lanes_stage_state(a, x, k3, dt)
+    _lanes_slope(a, k4)
     w = dt / 6.0
     for i in range(6):
         for j in range(LANES):
             x[i * LANES + j] = x[i * LANES + j] + w * (
-                k[i * LANES + j] + 2.0 * k[(6 + i) * LANES + j] + 2.0 * k[(12 + i) * LANES + j]
-                + k[(18 + i) * LANES + j])
+                k1[i * LANES + j] + 2.0 * k2[i * LANES + j] + 2.0 * k3[i * LANES + j] + k4[i * LANES + j])
     for i in range(3):
         for j in range(LANES):
             if x[i * LANES + j] < lo[i * LANES + j]:
@@ -341,7 +344,7 @@ def _rk4_rows(P, X, U, FR, dt, n_steps, LO, HI):
         m = min(LANES, n - first)
         a = np.zeros(_ROWS * LANES)
         x = np.empty(6 * LANES)
-        k = np.empty(24 * LANES)
+        k1, k2, k3, k4 = np.empty(6 * LANES), np.empty(6 * LANES), np.empty(6 * LANES), np.empty(6 * LANES)
         lo = np.empty(3 * LANES)
         hi = np.empty(3 * LANES)
         for j in range(LANES):
@@ -357,7 +360,7 @@ def _rk4_rows(P, X, U, FR, dt, n_steps, LO, HI):
             for i in range(6):
                 x[i * LANES + j] = X[r, i]
         for _ in range(n_steps):
-            _lanes_step(a, x, k, dt, lo, hi)
+            _lanes_step(a, x, k1, k2, k3, k4, dt, lo, hi)
         for j in range(m):
             for i in range(6):
                 X[first + j, i] = x[i * LANES + j]
