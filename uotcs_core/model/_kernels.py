@@ -46,14 +46,11 @@ def _serial_twin(func):
     return twin
 
 
-@_jit
-def accel(p, x0, x1, x2, x3, x4, x5, u0, u1, fr):
-    """q̈ from D q̈ = B u − C q̇ − g − b q̇ (3x3 symmetric solve by cofactors)."""
-    t = _all_terms(p, x0, x1, x2, x3, x4, x5)
+@numba.njit(cache=True, error_model="numpy", fastmath=_FASTMATH, inline="always")
+def _solve(t, r0, r1, r2):
+    """q̈ from D q̈ = r, D symmetric with its upper triangle in ``t[0:6]``: by cofactors
+    (shared by every kernel, so all of them do the same operations)."""
     d00, d01, d02, d11, d12, d22 = t[0], t[1], t[2], t[3], t[4], t[5]
-    r0 = t[12] * u0 + t[13] * u1 - t[6] - t[9] - fr[0] * x3
-    r1 = t[14] * u0 + t[15] * u1 - t[7] - t[10] - fr[1] * x4
-    r2 = t[16] * u0 + t[17] * u1 - t[8] - t[11] - fr[2] * x5
     c00 = d11 * d22 - d12 * d12
     c01 = d02 * d12 - d01 * d22
     c02 = d01 * d12 - d02 * d11
@@ -64,6 +61,16 @@ def accel(p, x0, x1, x2, x3, x4, x5, u0, u1, fr):
     return ((c00 * r0 + c01 * r1 + c02 * r2) * inv_det,
             (c01 * r0 + c11 * r1 + c12 * r2) * inv_det,
             (c02 * r0 + c12 * r1 + c22 * r2) * inv_det)
+
+
+@_jit
+def accel(p, x0, x1, x2, x3, x4, x5, u0, u1, fr):
+    """q̈ from D q̈ = B u − C q̇ − g − b q̇ (3x3 symmetric solve by cofactors)."""
+    t = _all_terms(p, x0, x1, x2, x3, x4, x5)
+    r0 = t[12] * u0 + t[13] * u1 - t[6] - t[9] - fr[0] * x3
+    r1 = t[14] * u0 + t[15] * u1 - t[7] - t[10] - fr[1] * x4
+    r2 = t[16] * u0 + t[17] * u1 - t[8] - t[11] - fr[2] * x5
+    return _solve(t, r0, r1, r2)
 
 
 def _accel_rows(P, Q, QD, U, FR, out):
@@ -164,20 +171,10 @@ def accel_tau(p, x, u, fr, tau):
     """``accel`` with an external generalised torque ``tau`` (3,) [N m] on the joints:
     D q̈ = B u − C q̇ − g − b q̇ + τ."""
     t = _all_terms(p, x[0], x[1], x[2], x[3], x[4], x[5])
-    d00, d01, d02, d11, d12, d22 = t[0], t[1], t[2], t[3], t[4], t[5]
     r0 = t[12] * u[0] + t[13] * u[1] - t[6] - t[9] - fr[0] * x[3] + tau[0]
     r1 = t[14] * u[0] + t[15] * u[1] - t[7] - t[10] - fr[1] * x[4] + tau[1]
     r2 = t[16] * u[0] + t[17] * u[1] - t[8] - t[11] - fr[2] * x[5] + tau[2]
-    c00 = d11 * d22 - d12 * d12
-    c01 = d02 * d12 - d01 * d22
-    c02 = d01 * d12 - d02 * d11
-    c11 = d00 * d22 - d02 * d02
-    c12 = d01 * d02 - d00 * d12
-    c22 = d00 * d11 - d01 * d01
-    inv_det = 1.0 / (d00 * c00 + d01 * c01 + d02 * c02)
-    return ((c00 * r0 + c01 * r1 + c02 * r2) * inv_det,
-            (c01 * r0 + c11 * r1 + c12 * r2) * inv_det,
-            (c02 * r0 + c12 * r1 + c22 * r2) * inv_det)
+    return _solve(t, r0, r1, r2)
 
 
 @_jit
@@ -275,23 +272,16 @@ def _lanes_slope(a, k):
         u0 = a[_U * LANES + j]
         u1 = a[(_U + 1) * LANES + j]
         # accel's arithmetic, operation for operation
-        d00, d01, d02, d11, d12, d22 = t[0], t[1], t[2], t[3], t[4], t[5]
         r0 = t[12] * u0 + t[13] * u1 - t[6] - t[9] - a[_FR * LANES + j] * x3
         r1 = t[14] * u0 + t[15] * u1 - t[7] - t[10] - a[(_FR + 1) * LANES + j] * x4
         r2 = t[16] * u0 + t[17] * u1 - t[8] - t[11] - a[(_FR + 2) * LANES + j] * x5
-        c00 = d11 * d22 - d12 * d12
-        c01 = d02 * d12 - d01 * d22
-        c02 = d01 * d12 - d02 * d11
-        c11 = d00 * d22 - d02 * d02
-        c12 = d01 * d02 - d00 * d12
-        c22 = d00 * d11 - d01 * d01
-        inv_det = 1.0 / (d00 * c00 + d01 * c01 + d02 * c02)
+        acc = _solve(t, r0, r1, r2)
         k[j] = x3
         k[LANES + j] = x4
         k[2 * LANES + j] = x5
-        k[3 * LANES + j] = (c00 * r0 + c01 * r1 + c02 * r2) * inv_det
-        k[4 * LANES + j] = (c01 * r0 + c11 * r1 + c12 * r2) * inv_det
-        k[5 * LANES + j] = (c02 * r0 + c12 * r1 + c22 * r2) * inv_det
+        k[3 * LANES + j] = acc[0]
+        k[4 * LANES + j] = acc[1]
+        k[5 * LANES + j] = acc[2]
 
 
 @_jit
