@@ -125,11 +125,12 @@ def test_step_batch_equals_simulate():
     assert not np.allclose(X[1], traj.x[-1])
 
 
-@pytest.mark.parametrize("n", [1, 5, 63, 64, 65, 130])
+@pytest.mark.parametrize("n", [1, 5, 20, 63, 64, 65, 130])
 def test_the_lane_kernel_is_the_scalar_kernel_bit_for_bit(n):
     """The batch kernel steps blocks of LANES helicopters side by side (vector instructions);
     each row must be what the one-helicopter kernel gives, to the last bit: rows of their own
-    rigs, friction and thrust, both stops hit, a -0.0 angle, a short last block."""
+    rigs, friction and thrust, both stops hit, a -0.0 angle, padded blocks (20, 63) and
+    blocks short enough to go row by row (1, 5, and the tails of 65 and 130)."""
     from uotcs_core.model import _kernels
 
     rng = np.random.default_rng(n)

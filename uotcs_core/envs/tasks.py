@@ -14,6 +14,7 @@ random      a new setpoint every 5 s for 20 s: elevation uniform in −30…30°
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -51,11 +52,22 @@ class Task:
 
         A task without a range draws nothing, so its episodes do not depend on the seed.
         """
+        lo, span = self._range
+        if self._fixed:
+            return np.broadcast_to(lo, (self.n_setpoints, 2)).copy()
+        return lo + span * rng.random((self.n_setpoints, 2))
+
+    # Worked out once: an autoreset of the vector env draws row by row (each row has its own
+    # generator, as a single env has), and these small numpy calls were most of the cost.
+    @functools.cached_property
+    def _range(self) -> tuple[np.ndarray, np.ndarray]:
         lo = np.radians([self.elevation_deg[0], self.pitch_deg[0]])
         hi = np.radians([self.elevation_deg[1], self.pitch_deg[1]])
-        if np.all(lo == hi):
-            return np.broadcast_to(lo, (self.n_setpoints, 2)).copy()
-        return lo + (hi - lo) * rng.random((self.n_setpoints, 2))
+        return lo, hi - lo
+
+    @functools.cached_property
+    def _fixed(self) -> bool:
+        return bool(np.all(self._range[1] == 0.0))
 
 
 TASKS: dict[str, Task] = {

@@ -323,15 +323,27 @@ def _lanes_step(a, x, k1, k2, k3, k4, dt, lo, hi):
                     x[(i + 3) * LANES + j] = 0.0
 
 
+# Below this many rows a block is stepped row by row: all LANES lanes cost about as much as
+# 13 helicopters on the scalar kernel (0.11 against 0.55 µs per rig and step), so padding a
+# lone tab of the lab or a single Gymnasium env to a full block would make it slower.
+_LANES_FROM = 13
+
+
 def _rk4_rows(P, X, U, FR, dt, n_steps, LO, HI):
     """``n_steps`` RK4 steps of each of n helicopters, in place on X (n, 6): each block of
     LANES rows copied into its lanes, stepped, copied back (a short last block is padded
-    with copies of its first row, stepped and dropped)."""
+    with copies of its first row, stepped and dropped; one of fewer than _LANES_FROM rows
+    goes row by row through the scalar kernel, which gives the same bits)."""
     n = X.shape[0]
     n_par = P.shape[1]
     for b in numba.prange((n + LANES - 1) // LANES):
         first = b * LANES
         m = min(LANES, n - first)
+        if m < _LANES_FROM:
+            for r in range(first, first + m):
+                for _ in range(n_steps):
+                    _rk4_step(P[r], X[r], U[r], FR[r], dt, LO[r], HI[r])
+            continue
         a = np.zeros(_ROWS * LANES)
         x = np.empty(6 * LANES)
         k1, k2, k3, k4 = np.empty(6 * LANES), np.empty(6 * LANES), np.empty(6 * LANES), np.empty(6 * LANES)
