@@ -15,7 +15,7 @@ import pytest
 CHROMIUM = os.environ.get("UOTCS_CHROMIUM", "/usr/bin/chromium")
 FLAGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
          "--disable-background-networking", "--disable-component-update", "--disable-sync",
-         "--no-first-run", "--disable-quic"] + os.environ.get("UOTCS_CHROMIUM_EXTRA", "").split()
+         "--no-first-run", "--disable-quic"]
 VIEWPORT = {"width": 1100, "height": 760}
 
 
