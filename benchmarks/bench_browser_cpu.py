@@ -1,0 +1,94 @@
+"""What one software-rendered lab page costs Chromium: CPU of its GPU, renderer and other
+processes, in cores, while the page shows a running lab (the bound on the test suite's time).
+
+    python benchmarks/bench_browser_cpu.py                       # 1280x720, the lab as it is
+    python benchmarks/bench_browser_cpu.py --scene-every 4       # scene at 10 Hz instead of 40
+    python benchmarks/bench_browser_cpu.py --quiet               # no scene, plot or panel pushes
+    python benchmarks/bench_browser_cpu.py --size 800x500 --fps 10
+
+Needs Debian's chromium and playwright (the test extra). Prints the load average too.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import sys
+import time
+from pathlib import Path
+
+
+def _chromium_cpu() -> dict[str, float]:
+    """CPU seconds so far of every Chromium process, summed by its --type (gpu, renderer...)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    out: dict[str, float] = {}
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            stat = Path(f"/proc/{pid}/stat").read_text()
+            cmd = Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace")
+        except OSError:
+            continue
+        if "chromium" not in stat:
+            continue
+        # Chromium rewrites its children's argv into one space-separated title
+        found = re.search(r"--type=(\S+)", cmd.replace("\0", " "))
+        kind = found.group(1) if found else "browser"
+        fields = stat[stat.rindex(")") + 2:].split()
+        out[kind] = out.get(kind, 0.0) + (int(fields[11]) + int(fields[12])) / tick
+    return out
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--size", default="1280x720", help="viewport WIDTHxHEIGHT in px (default 1280x720)")
+    ap.add_argument("--seconds", type=float, default=10.0, help="measuring window [s] (default 10)")
+    ap.add_argument("--scene-every", type=int, default=None, help="push the scene every N loop ticks (40 Hz ticks)")
+    ap.add_argument("--quiet", action="store_true", help="no scene, plot, lesson or Inside pushes at all")
+    ap.add_argument("--fps", type=float, default=0.0, help="throttle the page's requestAnimationFrame to this rate")
+    args = ap.parse_args(argv)
+    width, height = (int(v) for v in args.size.lower().split("x"))
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "browser"))
+    from conftest import CHROMIUM, FLAGS  # the browser tests' own launch
+    from playwright.sync_api import sync_playwright
+
+    from uotcs_lab.main import Lab
+
+    lab = Lab("127.0.0.1", 0, max_sessions=2)
+    assert lab.ready.wait(60), "the lab did not start"
+    try:
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=FLAGS)
+            page = browser.new_page(viewport={"width": width, "height": height})
+            if args.fps:
+                page.add_init_script(f"""(() => {{ const raf = window.requestAnimationFrame.bind(window);
+                  let last = 0; const gap = 1000 / {args.fps};
+                  window.requestAnimationFrame = (cb) => raf(function tick(t) {{
+                    if (t - last >= gap - 1) {{ last = t; cb(t); }} else {{ raf(tick); }} }}); }})();""")
+            page.goto(f"http://127.0.0.1:{lab.port}/")
+            page.get_by_text("elevation setpoint (deg)").first.wait_for(timeout=60_000)
+            time.sleep(3.0)
+            never = 10 ** 9
+            if args.quiet:
+                lab.loop.scene_every = lab.loop.plot_every = lab.loop.lesson_every = lab.loop.inside_every = never
+            elif args.scene_every:
+                lab.loop.scene_every = args.scene_every
+            time.sleep(2.0)
+            before, t0 = _chromium_cpu(), time.monotonic()
+            time.sleep(args.seconds)
+            after, wall = _chromium_cpu(), time.monotonic() - t0
+            browser.close()
+    finally:
+        lab.stop()
+    cores = {k: (after[k] - before.get(k, 0.0)) / wall for k in after}
+    print(f"load average: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
+    print(f"viewport {width}x{height}, scene every {args.scene_every or 1} tick(s), quiet={args.quiet}, "
+          f"rAF {args.fps or 'free'} fps")
+    for kind, c in sorted(cores.items(), key=lambda kv: -kv[1]):
+        print(f"  {kind:>10}: {c:5.2f} cores")
+    print(f"  {'all':>10}: {sum(cores.values()):5.2f} cores")
+
+
+if __name__ == "__main__":
+    main()
