@@ -192,3 +192,14 @@ def test_step_batch_hands_the_kernels_writable_arrays_only():
     for kernel in (_kernels.rk4_batch, _kernels.rk4_batch_serial):
         for sig in kernel.signatures:
             assert all(a.mutable for a in sig if isinstance(a, Array)), sig
+
+
+def test_step_batch_takes_stops_built_with_lists_too():
+    # step_batch keeps each (stops, n)'s arrays between calls (a hashable Stops); one built
+    # with lists is not hashable and is worked out afresh, with the same result
+    x = np.tile([0.0, -0.45, 0.0, 0.0, -2.0, 0.0], (3, 1))
+    want = step_batch(P, x, [0.0, 0.0], n_steps=20, stops=Stops(elevation=(-0.5, 0.5)))
+    got = step_batch(P, x, [0.0, 0.0], n_steps=20, stops=Stops(elevation=[-0.5, 0.5]))
+    np.testing.assert_array_equal(got, want)
+    free = step_batch(P, x, [0.0, 0.0], n_steps=20)
+    assert free[:, 1].min() < -0.5 <= want[:, 1].min()  # the stop acted

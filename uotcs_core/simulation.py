@@ -14,6 +14,7 @@ Runs are deterministic: the same inputs give bit-identical trajectories.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -396,13 +397,25 @@ def simulate_linear(A, B, x_op, u_op, x0, t_final: float, *, controller, referen
     return Trajectory(t=t, x=X, u=U, u_cmd=UC, ref=R, meta={"dt": dt, "linear": True})
 
 
-def _rows(a) -> np.ndarray:
-    """``a`` as a C-contiguous, *writable* float64 array. A read-only one (``broadcast_to``
-    of an array already of the right shape returns a read-only view) makes numba compile
-    the batch kernel a second time for read-only arrays, and that version ran 3.6x slower
-    (5.0 against 1.4 ms for 1024 rigs x 5 steps): a copy of a few kB is far cheaper."""
-    a = np.ascontiguousarray(a, dtype=float)
+def _rows(a, shape: tuple[int, ...] | None = None) -> np.ndarray:
+    """``a`` broadcast to ``shape`` as a C-contiguous, *writable* float64 array, without a
+    copy when it already is one. A read-only one (``broadcast_to`` returns read-only views,
+    even of an array already of the right shape) makes numba compile the batch kernel a
+    second time for read-only arrays, and that version ran 3.6x slower (5.0 against 1.4 ms
+    for 1024 rigs x 5 steps): a copy of a few kB is far cheaper, none cheaper still."""
+    a = np.asarray(a, dtype=float)
+    if shape is not None and a.shape != shape:
+        a = np.broadcast_to(a, shape)
+    a = np.ascontiguousarray(a)
     return a if a.flags.writeable else a.copy()
+
+
+@functools.lru_cache(maxsize=32)
+def _stop_rows(stops: Stops | None, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(LO, HI), each (n, 3), of ``stops`` (None: no stops). Kept between calls: a Gymnasium
+    step or a lab tick asks for the same ones every time, and the kernels only read them."""
+    lo, hi = stops.arrays() if stops is not None else _NO_STOPS
+    return _rows(lo, (n, 3)), _rows(hi, (n, 3))
 
 
 def step_batch(p_rows, x, u, dt: float = DEFAULT_DT, n_steps: int = 1, friction=None,
@@ -417,14 +430,14 @@ def step_batch(p_rows, x, u, dt: float = DEFAULT_DT, n_steps: int = 1, friction=
     if X.ndim != 2 or X.shape[1] != 6:
         raise ValueError(f"x must have shape (n, 6), got {X.shape}")
     n = X.shape[0]
-    P = _rows(param_rows(p_rows, (n,)))
-    if P.shape != (n, N_PARAMS):
-        raise ValueError(f"p_rows must broadcast to ({n}, {N_PARAMS}), got {np.shape(p_rows)}")
-    U = _rows(np.broadcast_to(np.asarray(u, dtype=float), (n, 2)))
-    FR = _rows(np.broadcast_to(np.zeros(3) if friction is None else np.asarray(friction, float), (n, 3)))
-    lo, hi = stops.arrays() if stops is not None else _NO_STOPS
-    LO = _rows(np.broadcast_to(lo, (n, 3)))
-    HI = _rows(np.broadcast_to(hi, (n, 3)))
+    rows = p_rows if isinstance(p_rows, np.ndarray) and p_rows.shape == (n, N_PARAMS) else param_rows(p_rows, (n,))
+    P = _rows(rows, (n, N_PARAMS))
+    U = _rows(u, (n, 2))
+    FR = _rows(np.zeros(3) if friction is None else friction, (n, 3))
+    try:
+        LO, HI = _stop_rows(stops, n)
+    except TypeError:  # a Stops built with lists is not hashable: worked out afresh
+        LO, HI = _stop_rows.__wrapped__(stops, n)
     if not (math.isfinite(dt) and dt > 0) or int(n_steps) < 0:
         raise ValueError(f"need dt > 0 and n_steps >= 0, got dt={dt!r}, n_steps={n_steps!r}")
     # Waking numba's worker threads costs milliseconds on a busy machine: the lab's small,

@@ -178,7 +178,8 @@ class Rigs:
             raise ValueError(f"the number of rigs must be a whole number >= 1, got {n!r}")
         self.n, self.config = int(n), config
         self._P = np.ascontiguousarray(np.broadcast_to(config.params.as_array(), (self.n, N_PARAMS)))
-        self._friction = np.asarray(config.plant.friction, dtype=float)
+        # Rows already of step_batch's shape: it passes them to the kernel without a copy.
+        self._friction = np.tile(np.asarray(config.plant.friction, dtype=float), (self.n, 1))
         self._saturation = Saturation(f_max=config.f_max)
         self.x = np.tile(config.task.start(), (self.n, 1))
         self.steps = np.zeros(self.n, dtype=np.int64)
