@@ -36,10 +36,11 @@ __all__ = ["Lab", "main", "parse_args", "warm_up", "announce", "FULL_MESSAGE", "
 _T_START = time.perf_counter()
 PREPARING_AFTER_S = 0.5  # a warm-up longer than this is announced in the terminal
 # What the 2-core development machine sustains at the 30 Hz scene target, in real time
-# (`python benchmarks/bench_lab.py --sessions N`, load average 0.6-1.3, 2026-12-16): 30 tabs
-# 30.4-36.0 Hz each over three runs, 35 tabs 20 Hz, 40 tabs 6 Hz. A tab beyond it waits in
-# the queue; an instructor with a faster machine (or fewer demands) raises it.
-DEFAULT_MAX_SESSIONS = 30
+# (`python benchmarks/bench_lab.py --sessions N`, 2026-12-16): 30 tabs got 30.4-36.0 Hz over
+# three runs at load 0.6-1.3 but 18.8-22.2 Hz over five later the same day (load 1.3-2.6),
+# where 25 tabs still got 31.4-32.5 Hz; 35 tabs 20 Hz, 40 tabs 6 Hz. So 25, what held in both
+# states. A tab beyond it waits in the queue; an instructor with a faster machine raises it.
+DEFAULT_MAX_SESSIONS = 25
 
 FULL_MESSAGE = ("## The lab is full\n\nAll {n} simulation places are taken. This page is number "
                 "**{k}** in the queue and starts its session by itself as soon as a place frees (a "

@@ -100,7 +100,7 @@ def test_full_message_is_friendly():
 
 def test_command_line_defaults_to_loopback():
     args = parse_args([])
-    assert (args.host, args.port, args.max_sessions, args.lesson) == ("127.0.0.1", 8080, 30, None)
+    assert (args.host, args.port, args.max_sessions, args.lesson) == ("127.0.0.1", 8080, 25, None)
     assert is_loopback("127.0.0.1") and is_loopback("localhost") and is_loopback("::1")
     assert not is_loopback("0.0.0.0") and not is_loopback("192.168.1.5")
 
