@@ -287,9 +287,18 @@ def sessions_now(lab: LabProcess) -> int:
         field, unlock = tab.uuid("instructor token"), tab.uuid("unlock instructor tools")
         tab.set(field, TOKEN)
         tab.set(unlock, True)
-        found = tab.wait_for(lambda m: "session(s) connected" in str(m.get("props", {}).get("_markdown", "")), 10)
-        assert found is not None, tab.notices()
-        return int(re.search(r"(\d+) session\(s\) connected", found[1]["props"]["_markdown"]).group(1)) - 1
+        def counts() -> list[int]:
+            texts = (str((m.get("props") or m.get("updates") or {}).get("_markdown", ""))
+                     for _, m in tab.find(lambda m: True))
+            return [int(c.group(1)) for t in texts if (c := re.search(r"(\d+) session\(s\) connected", t))]
+
+        # The asking tab is a session itself: a first count of 0 was drawn before the desk
+        # knew it (seen once in CI), and the overview is redrawn live; wait for one with it.
+        deadline = time.monotonic() + 10
+        while not (seen := counts()) or seen[-1] < 1:
+            assert time.monotonic() < deadline, (seen, tab.notices())
+            time.sleep(0.05)
+        return seen[-1] - 1
     finally:
         tab.close()
 
