@@ -94,9 +94,12 @@ def test_scrubbing_replays_the_rig_and_the_plots_and_exports_the_span(tab):
         thumb.scroll_into_view_if_needed()
         thumb.focus()
         thumb.press("Home")  # the start of the record: the rig at rest, far from where it is now
-        for _ in range(20):
-            thumb.press("ArrowRight")  # 0.1 s each
         try:
+            # Shown before stepping on, as a student sees it: merged with the first arrow
+            # key, 0 s was never shown and the span began at 0.1 s (failed once in CI).
+            wait_until(lambda: replay.shown == 0.0, 10, page, "the replay at the record's start")
+            for _ in range(20):
+                thumb.press("ArrowRight")  # 0.1 s each
             wait_until(near_two_seconds, 10, page, "the replay near 2 s")
             break
         except AssertionError:
