@@ -47,6 +47,15 @@ def _serial_twin(func):
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=_FASTMATH, inline="always")
+def _rhs(t, u0, u1, f0, f1, f2, x3, x4, x5):
+    """B u − C q̇ − g − b q̇ from the terms ``t`` (``all_terms``), the thrusts, the joint
+    friction and the rates (shared by every kernel, so all of them do the same operations)."""
+    return (t[12] * u0 + t[13] * u1 - t[6] - t[9] - f0 * x3,
+            t[14] * u0 + t[15] * u1 - t[7] - t[10] - f1 * x4,
+            t[16] * u0 + t[17] * u1 - t[8] - t[11] - f2 * x5)
+
+
+@numba.njit(cache=True, error_model="numpy", fastmath=_FASTMATH, inline="always")
 def _solve(t, r0, r1, r2):
     """q̈ from D q̈ = r, D symmetric with its upper triangle in ``t[0:6]``: by cofactors
     (shared by every kernel, so all of them do the same operations)."""
@@ -67,9 +76,7 @@ def _solve(t, r0, r1, r2):
 def accel(p, x0, x1, x2, x3, x4, x5, u0, u1, fr):
     """q̈ from D q̈ = B u − C q̇ − g − b q̇ (3x3 symmetric solve by cofactors)."""
     t = _all_terms(p, x0, x1, x2, x3, x4, x5)
-    r0 = t[12] * u0 + t[13] * u1 - t[6] - t[9] - fr[0] * x3
-    r1 = t[14] * u0 + t[15] * u1 - t[7] - t[10] - fr[1] * x4
-    r2 = t[16] * u0 + t[17] * u1 - t[8] - t[11] - fr[2] * x5
+    r0, r1, r2 = _rhs(t, u0, u1, fr[0], fr[1], fr[2], x3, x4, x5)
     return _solve(t, r0, r1, r2)
 
 
@@ -171,10 +178,8 @@ def accel_tau(p, x, u, fr, tau):
     """``accel`` with an external generalised torque ``tau`` (3,) [N m] on the joints:
     D q̈ = B u − C q̇ − g − b q̇ + τ."""
     t = _all_terms(p, x[0], x[1], x[2], x[3], x[4], x[5])
-    r0 = t[12] * u[0] + t[13] * u[1] - t[6] - t[9] - fr[0] * x[3] + tau[0]
-    r1 = t[14] * u[0] + t[15] * u[1] - t[7] - t[10] - fr[1] * x[4] + tau[1]
-    r2 = t[16] * u[0] + t[17] * u[1] - t[8] - t[11] - fr[2] * x[5] + tau[2]
-    return _solve(t, r0, r1, r2)
+    r0, r1, r2 = _rhs(t, u[0], u[1], fr[0], fr[1], fr[2], x[3], x[4], x[5])
+    return _solve(t, r0 + tau[0], r1 + tau[1], r2 + tau[2])
 
 
 @_jit
@@ -236,8 +241,8 @@ def rk4_record_lag(p, x, target, thrust, c_decay, c_ratio, c_rest, fr, dt, lo, h
 # --- many helicopters: blocks of LANES side by side ---------------------------------------
 # One helicopter's RK4 step is one long chain of scalar operations. A block of LANES of them,
 # one row of LANES floats per quantity, lets LLVM compute 4-8 lanes per vector instruction
-# (measured 0.65 against 2.7 µs per helicopter and 5 steps on one core; benchmarks/
-# bench_gym.py). Element-wise IEEE operations give the same bits in a vector lane as in a
+# (measured 0.65 against 2.9 µs per helicopter and 5 steps on one core; benchmarks/
+# bench_core.py). Element-wise IEEE operations give the same bits in a vector lane as in a
 # scalar register (no fast-math, no fused multiply-add), so the result is the scalar
 # kernel's bit for bit (tests/test_simulation.py). Rows of a block:
 LANES = gen.LANES
@@ -269,12 +274,8 @@ def _lanes_slope(a, k):
         x4 = a[(_STAGE + 4) * LANES + j]
         x5 = a[(_STAGE + 5) * LANES + j]
         t = _all_terms_lane(a, j, x3, x4, x5)
-        u0 = a[_U * LANES + j]
-        u1 = a[(_U + 1) * LANES + j]
-        # accel's arithmetic, operation for operation
-        r0 = t[12] * u0 + t[13] * u1 - t[6] - t[9] - a[_FR * LANES + j] * x3
-        r1 = t[14] * u0 + t[15] * u1 - t[7] - t[10] - a[(_FR + 1) * LANES + j] * x4
-        r2 = t[16] * u0 + t[17] * u1 - t[8] - t[11] - a[(_FR + 2) * LANES + j] * x5
+        r0, r1, r2 = _rhs(t, a[_U * LANES + j], a[(_U + 1) * LANES + j], a[_FR * LANES + j],
+                          a[(_FR + 1) * LANES + j], a[(_FR + 2) * LANES + j], x3, x4, x5)
         acc = _solve(t, r0, r1, r2)
         k[j] = x3
         k[LANES + j] = x4

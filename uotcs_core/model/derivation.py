@@ -146,7 +146,8 @@ def _lane_function(scalar_source: str) -> str:
     A textual rewrite of the printed function, so the arithmetic stays the same operation
     for operation (``x**2`` is the product numba computes for it anyway)."""
     head = "def all_terms(p, travel, elevation, pitch, travel_rate, elevation_rate, pitch_rate):"
-    assert scalar_source.startswith(head), "all_terms' signature changed: update _lane_function"
+    if not scalar_source.startswith(head):
+        raise ValueError("all_terms' signature changed: update derivation._lane_function")
     body = scalar_source[len(head):]
     body = re.sub(r"\bp\[(\d+)\]", r"a[\1 * LANES + j]", body)
     for call, k in _TRIG:
