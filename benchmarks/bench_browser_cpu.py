@@ -5,6 +5,7 @@ processes, in cores, while the page shows a running lab (the bound on the test s
     python benchmarks/bench_browser_cpu.py --scene-every 4       # scene at 10 Hz instead of 40
     python benchmarks/bench_browser_cpu.py --quiet               # no scene, plot or panel pushes
     python benchmarks/bench_browser_cpu.py --size 800x500 --fps 10
+    python benchmarks/bench_browser_cpu.py --as-tests --size 1100x760  # the browser tests' pages
 
 Needs Debian's chromium and playwright (the test extra). Prints the load average too.
 """
@@ -46,11 +47,13 @@ def main(argv=None) -> None:
     ap.add_argument("--scene-every", type=int, default=None, help="push the scene every N loop ticks (40 Hz ticks)")
     ap.add_argument("--quiet", action="store_true", help="no scene, plot, lesson or Inside pushes at all")
     ap.add_argument("--fps", type=float, default=0.0, help="throttle the page's requestAnimationFrame to this rate")
+    ap.add_argument("--as-tests", action="store_true",
+                    help="the 3D view as the browser tests draw it (tests/browser/conftest.py: spare_the_software_gpu)")
     args = ap.parse_args(argv)
     width, height = (int(v) for v in args.size.lower().split("x"))
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "browser"))
-    from conftest import CHROMIUM, FLAGS  # the browser tests' own launch
+    from conftest import CHROMIUM, FLAGS, SCENE_DPR, SCENE_FPS, spare_the_software_gpu  # the tests' own launch
     from playwright.sync_api import sync_playwright
 
     from uotcs_lab.main import Lab
@@ -60,7 +63,10 @@ def main(argv=None) -> None:
     try:
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=FLAGS)
-            page = browser.new_page(viewport={"width": width, "height": height})
+            context = browser.new_context(viewport={"width": width, "height": height})
+            if args.as_tests:
+                spare_the_software_gpu(context)
+            page = context.new_page()
             if args.fps:
                 page.add_init_script(f"""(() => {{ const raf = window.requestAnimationFrame.bind(window);
                   let last = 0; const gap = 1000 / {args.fps};
@@ -78,13 +84,18 @@ def main(argv=None) -> None:
             before, t0 = _chromium_cpu(), time.monotonic()
             time.sleep(args.seconds)
             after, wall = _chromium_cpu(), time.monotonic() - t0
+            # How many of three.js's frames the throttle held (0: it did not find the loop)
+            throttled = page.evaluate("window.__sceneFramesThrottled ?? null")
             browser.close()
     finally:
         lab.stop()
     cores = {k: (after[k] - before.get(k, 0.0)) / wall for k in after}
     print(f"load average: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
     print(f"viewport {width}x{height}, scene every {args.scene_every or 1} tick(s), quiet={args.quiet}, "
-          f"rAF {args.fps or 'free'} fps")
+          f"rAF {args.fps or 'free'} fps" + (f", 3D view at {SCENE_FPS:g} fps and dpr {SCENE_DPR:g} as in the tests"
+                                              if args.as_tests else ""))
+    if args.as_tests:
+        print(f"  3D frames through the tests' throttle: {throttled}")
     for kind, c in sorted(cores.items(), key=lambda kv: -kv[1]):
         print(f"  {kind:>10}: {c:5.2f} cores")
     print(f"  {'all':>10}: {sum(cores.values()):5.2f} cores")

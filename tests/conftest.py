@@ -138,8 +138,8 @@ def tab(lab, raw_tab):
 
 def pytest_collection_modifyitems(config, items):
     # With `-n 2` (README's test command) the browser tests share one worker: each page
-    # renders in software (SwiftShader keeps Chromium's GPU process at ~1.5 cores even on an
-    # idle page), so two pages at once starve each other: with two browser groups the
+    # renders in software (SwiftShader: Chromium's GPU process at ~0.6 cores with the 3D view
+    # throttled as tests/browser/conftest.py does, ~1.6 without), so pages at once starve each other: with two browser groups the
     # replay test failed in 2 of 3 runs, and the whole suite was no faster (4:50 against
     # 4:28 with one). Tests that assert on rates or latencies (`timing`) go there too,
     # never beside a page. The wheel's tests share one worker too: two `python -m build`

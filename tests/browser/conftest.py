@@ -17,6 +17,41 @@ FLAGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader
          "--disable-background-networking", "--disable-component-update", "--disable-sync",
          "--no-first-run", "--disable-quic"]
 VIEWPORT = {"width": 1100, "height": 760}
+# The 3D view's frame rate and resolution in the tests' pages (0: as the lab draws it).
+# See spare_the_software_gpu.
+SCENE_FPS = float(os.environ.get("UOTCS_TEST_FPS", "5"))
+SCENE_DPR = float(os.environ.get("UOTCS_TEST_DPR", "0.5"))
+
+
+def spare_the_software_gpu(ctx) -> None:
+    """Draw the 3D view at SCENE_FPS frames a second and SCENE_DPR pixels per CSS pixel.
+
+    Here WebGL runs in software (SwiftShader). viser renders on demand, each scene update
+    opening 250 ms of continuous frames, so with the rig moving a page drew as fast as
+    the GPU process could: 1.5-1.6 cores at 1100x760 whatever the scene rate, starving
+    the other test worker (`python benchmarks/bench_browser_cpu.py`; with these
+    settings it prints the GPU process at ~0.6). Only three.js's render loop is slowed
+    (react-three-fiber's loop is the requestAnimationFrame callback that reads
+    `frameloop`); the page's other frames -- the panel, Playwright's stability checks --
+    run as usual. The lab's own `?fixedDpr=` (a viser dev setting) lowers the resolution.
+    Pictures still change within a frame or two of the state, which is what the tests
+    look at; the screenshots for the docs (make_screenshots.py) are drawn in full.
+    """
+    if SCENE_FPS > 0:
+        ctx.add_init_script(f"""(() => {{
+          const raf = window.requestAnimationFrame.bind(window);
+          const gap = 1000 / {SCENE_FPS}; let last = 0;
+          window.__sceneFramesThrottled = 0;
+          window.requestAnimationFrame = (cb) => {{
+            if (!String(cb).includes("frameloop")) return raf(cb);
+            window.__sceneFramesThrottled++;
+            return raf(function tick(t) {{ if (t - last >= gap - 1) {{ last = t; cb(t); }} else {{ raf(tick); }} }});
+          }}; }})();""")
+    if SCENE_DPR > 0:
+        ctx.add_init_script(f"""(() => {{
+          const u = new URL(location.href);
+          if (u.protocol.startsWith("http") && !u.searchParams.has("fixedDpr")) {{
+            u.searchParams.set("fixedDpr", "{SCENE_DPR}"); history.replaceState(history.state, "", u); }} }})();""")
 
 
 def _missing() -> str | None:
@@ -59,6 +94,7 @@ def browser(chromium_ready):
         ctx = p.chromium.launch_persistent_context(
             profile, executable_path=chromium_ready, headless=True, args=FLAGS,
             viewport=VIEWPORT, accept_downloads=True)
+        spare_the_software_gpu(ctx)
         yield ctx
         ctx.close()
     shutil.rmtree(profile, ignore_errors=True)

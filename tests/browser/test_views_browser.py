@@ -175,9 +175,12 @@ def test_a_pinned_motor_is_shown_on_the_rig_and_explained(tab, shots):
     s.inputs.set_setpoint("elevation", 0.0)
     s.inputs.balance_at_setpoint()
     s.view.params_changed()
+    runs = s.run.runs
     s.inputs.request_reset()
     s.inputs.set_playing(True)
-    wait_until(lambda: s.run.t > 0.3, 20, page, "the balanced rig to run")
+    # The loop takes the reset at its next tick: until then the run before it (maybe past
+    # 0.3 s, maybe at a limit) is still the one on show.
+    wait_until(lambda: s.run.runs > runs and s.run.t > 0.3, 20, page, "the balanced rig to run")
     assert not s.view.limits.any
     s.inputs.set_setpoint("elevation", -30.0)  # the controller asks for negative thrust
     wait_until(lambda: s.view.limits.motors == ("low", "low"), 10, page, "both motors pinned at 0 N")
