@@ -49,8 +49,14 @@ def _channels(p):
     return channels(*linearize(*operating_point(p, math.radians(-15.0))))
 
 
-def test_a_known_rig_is_recovered_within_the_stated_bounds(logged):
-    result = identify(read_run(logged))
+@pytest.fixture(scope="module")
+def identified(logged):
+    """The fit, once for the module (the least squares is most of these tests' time)."""
+    return read_run(logged), identify(read_run(logged))
+
+
+def test_a_known_rig_is_recovered_within_the_stated_bounds(identified):
+    _, result = identified
     p = result.params
     assert p.Lw == pytest.approx(TRUE.Lw, rel=0.01)
     assert p.h == pytest.approx(TRUE.h, rel=0.05)
@@ -64,10 +70,29 @@ def test_a_known_rig_is_recovered_within_the_stated_bounds(logged):
     assert result.rms_deg["pitch"] < result.start_rms_deg["pitch"] / 3
 
 
-def test_the_command_writes_a_parameter_file_that_runs(logged, tmp_path):
+def test_the_command_writes_a_parameter_file_that_runs(logged, identified, tmp_path, monkeypatch):
+    import uotcs_core.experiments.identify as module
+
+    run, result = identified
+    asked = []
+
+    def same_fit(got, base=None, progress=None, f_max=module.DEFAULT_FMAX):
+        # The command must ask the fit the module's fixture made (the same samples, the
+        # default rig and motor range): then its answer is that fit's, computed once.
+        asked.append(True)
+        assert np.array_equal(got.t, run.t) and np.array_equal(got.q, run.q) and np.array_equal(got.u, run.u)
+        assert got.has_commands == run.has_commands
+        assert (base or Params()) == Params() and f_max == module.DEFAULT_FMAX
+        if progress is not None:
+            progress("identify: (the module's fit)")
+        return result
+
+    monkeypatch.setattr(module, "identify", same_fit)
     out = tmp_path / "rig.toml"
     res = run_uotcs("identify", str(logged), "--out", str(out))
     assert res.returncode == 0, res.stderr
+    assert asked, "the command did not fit"
+    assert load_params(out) == result.params  # what the fit found, all of it, in the file
     assert load_params(out).Lw == pytest.approx(TRUE.Lw, rel=0.01)
     bench = load_bench(out)
     assert bench.actuators.rotor_tau_s == pytest.approx(TAU, rel=0.3)

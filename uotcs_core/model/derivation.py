@@ -73,7 +73,16 @@ def derive_model():
         inertia = sp.diag(*(par[n] for n in body.inertia))
         D += m * Jv.T * Jv + Jw.T * R * inertia * R.T * Jw
         V += m * par["g"] * p[2]
-    D = D.applyfunc(lambda e: sp.trigsimp(sp.expand(e)))
+    # D is symmetric term by term (a sum of J^T M J), so its expanded entries D_ij and D_ji
+    # are the same expression: simplify the six of the upper triangle (trigsimp is ~90% of
+    # the derivation's time) and mirror them.
+    expanded = D.applyfunc(sp.expand)
+    for i in range(3):
+        for j in range(i + 1, 3):
+            if expanded[i, j] != expanded[j, i]:
+                raise ValueError(f"D(q) is not symmetric in its expanded entries ({i}, {j})")
+    upper = {(i, j): sp.trigsimp(expanded[i, j]) for i in range(3) for j in range(i, 3)}
+    D = sp.Matrix(3, 3, lambda i, j: upper[min(i, j), max(i, j)])
 
     # C(q, q̇) q̇ with c_ijk = ½ (∂D_kj/∂q_i + ∂D_ki/∂q_j − ∂D_ij/∂q_k)
     coriolis = []
