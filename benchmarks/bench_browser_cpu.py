@@ -6,6 +6,7 @@ processes, in cores, while the page shows a running lab (the bound on the test s
     python benchmarks/bench_browser_cpu.py --quiet               # no scene, plot or panel pushes
     python benchmarks/bench_browser_cpu.py --size 800x500 --fps 10
     python benchmarks/bench_browser_cpu.py --as-tests --size 1100x760  # the browser tests' pages
+    python benchmarks/bench_browser_cpu.py --scene-fps 5 --dpr 0.25 --no-shadows --no-environment
 
 Needs Debian's chromium and playwright (the test extra). Prints the load average too.
 """
@@ -49,6 +50,10 @@ def main(argv=None) -> None:
     ap.add_argument("--fps", type=float, default=0.0, help="throttle the page's requestAnimationFrame to this rate")
     ap.add_argument("--as-tests", action="store_true",
                     help="the 3D view as the browser tests draw it (tests/browser/conftest.py: spare_the_software_gpu)")
+    ap.add_argument("--scene-fps", type=float, default=None, help="draw only the 3D view at this rate (as the tests do)")
+    ap.add_argument("--dpr", type=float, default=None, help="the 3D view's pixels per CSS pixel (viser's ?fixedDpr=)")
+    ap.add_argument("--no-shadows", action="store_true", help="viser's default lights without shadow maps")
+    ap.add_argument("--no-environment", action="store_true", help="no environment map (viser's default HDRI)")
     args = ap.parse_args(argv)
     width, height = (int(v) for v in args.size.lower().split("x"))
 
@@ -64,8 +69,9 @@ def main(argv=None) -> None:
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=FLAGS)
             context = browser.new_context(viewport={"width": width, "height": height})
-            if args.as_tests:
-                spare_the_software_gpu(context)
+            fps = args.scene_fps if args.scene_fps is not None else (SCENE_FPS if args.as_tests else 0.0)
+            dpr = args.dpr if args.dpr is not None else (SCENE_DPR if args.as_tests else 0.0)
+            spare_the_software_gpu(context, fps=fps, dpr=dpr)
             page = context.new_page()
             if args.fps:
                 page.add_init_script(f"""(() => {{ const raf = window.requestAnimationFrame.bind(window);
@@ -75,6 +81,11 @@ def main(argv=None) -> None:
             page.goto(f"http://127.0.0.1:{lab.port}/")
             page.get_by_text("elevation setpoint (deg)").first.wait_for(timeout=60_000)
             time.sleep(3.0)
+            for api in [lab.server.scene] + [c.scene for c in lab.server.get_clients().values()]:
+                if args.no_shadows:
+                    api.configure_default_lights(True, cast_shadow=False)
+                if args.no_environment:
+                    api.configure_environment_map(None)
             never = 10 ** 9
             if args.quiet:
                 lab.loop.scene_every = lab.loop.plot_every = lab.loop.lesson_every = lab.loop.inside_every = never
@@ -92,10 +103,10 @@ def main(argv=None) -> None:
     cores = {k: (after[k] - before.get(k, 0.0)) / wall for k in after}
     print(f"load average: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
     print(f"viewport {width}x{height}, scene every {args.scene_every or 1} tick(s), quiet={args.quiet}, "
-          f"rAF {args.fps or 'free'} fps" + (f", 3D view at {SCENE_FPS:g} fps and dpr {SCENE_DPR:g} as in the tests"
-                                              if args.as_tests else ""))
-    if args.as_tests:
-        print(f"  3D frames through the tests' throttle: {throttled}")
+          f"rAF {args.fps or 'free'} fps, 3D view at {fps or 'free'} fps and dpr {dpr or 'as the page'}"
+          f"{', no shadows' if args.no_shadows else ''}{', no environment map' if args.no_environment else ''}")
+    if fps:
+        print(f"  3D frames through the throttle: {throttled}")
     for kind, c in sorted(cores.items(), key=lambda kv: -kv[1]):
         print(f"  {kind:>10}: {c:5.2f} cores")
     print(f"  {'all':>10}: {sum(cores.values()):5.2f} cores")

@@ -23,8 +23,8 @@ SCENE_FPS = float(os.environ.get("UOTCS_TEST_FPS", "5"))
 SCENE_DPR = float(os.environ.get("UOTCS_TEST_DPR", "0.5"))
 
 
-def spare_the_software_gpu(ctx) -> None:
-    """Draw the 3D view at SCENE_FPS frames a second and SCENE_DPR pixels per CSS pixel.
+def spare_the_software_gpu(ctx, fps: float = SCENE_FPS, dpr: float = SCENE_DPR) -> None:
+    """Draw the 3D view at ``fps`` frames a second and ``dpr`` pixels per CSS pixel (0: as is).
 
     Here WebGL runs in software (SwiftShader). viser renders on demand, each scene update
     opening 250 ms of continuous frames, so with the rig moving a page drew as fast as
@@ -37,21 +37,21 @@ def spare_the_software_gpu(ctx) -> None:
     Pictures still change within a frame or two of the state, which is what the tests
     look at; the screenshots for the docs (make_screenshots.py) are drawn in full.
     """
-    if SCENE_FPS > 0:
+    if fps > 0:
         ctx.add_init_script(f"""(() => {{
           const raf = window.requestAnimationFrame.bind(window);
-          const gap = 1000 / {SCENE_FPS}; let last = 0;
+          const gap = 1000 / {fps}; let last = 0;
           window.__sceneFramesThrottled = 0;
           window.requestAnimationFrame = (cb) => {{
             if (!String(cb).includes("frameloop")) return raf(cb);
             window.__sceneFramesThrottled++;
             return raf(function tick(t) {{ if (t - last >= gap - 1) {{ last = t; cb(t); }} else {{ raf(tick); }} }});
           }}; }})();""")
-    if SCENE_DPR > 0:
+    if dpr > 0:
         ctx.add_init_script(f"""(() => {{
           const u = new URL(location.href);
           if (u.protocol.startsWith("http") && !u.searchParams.has("fixedDpr")) {{
-            u.searchParams.set("fixedDpr", "{SCENE_DPR}"); history.replaceState(history.state, "", u); }} }})();""")
+            u.searchParams.set("fixedDpr", "{dpr}"); history.replaceState(history.state, "", u); }} }})();""")
 
 
 def _missing() -> str | None:
