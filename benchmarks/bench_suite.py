@@ -86,7 +86,7 @@ def main(argv=None) -> int:
     for i in range(args.runs):
         r = one_run(args.pytest_args)
         walls.append(r["wall_s"])
-        print(f"run {i + 1}: {r['wall_s']:.1f} s wall ({r['wall_s'] / 60:.0f}:{r['wall_s'] % 60:04.1f}), "
+        print(f"run {i + 1}: {r['wall_s']:.1f} s wall ({int(r['wall_s'] // 60)}:{r['wall_s'] % 60:04.1f}), "
               f"machine busy {r['busy_core_s']:.0f} core-s = {r['busy_core_s'] / r['wall_s']:.2f} cores on average, "
               f"Chromium {r['chromium_core_s']:.0f} core-s; load average "
               f"{r['load_before'][0]:.2f} before, {r['load_after'][0]:.2f} after; pytest: {r['summary']}", flush=True)
