@@ -278,10 +278,10 @@ class HelicopterScene:
                 continue
             self._phase[i] = (self._phase[i] + sense * omega * dt) % (2.0 * math.pi)
             spinning.append(i)
-        if spinning:  # both propellers turn about their z axes: one call for the two
-            wxyz = vtf.SO3.from_z_radians(np.array([self._phase[i] for i in spinning])).wxyz.tolist()
-            for i, q in zip(spinning, wxyz):
-                self._set_pose(("front_propeller", "back_propeller")[i], wxyz=tuple(q))
+        for i in spinning:  # about the propeller's z axis: Rz(φ) is (cos φ/2, 0, 0, sin φ/2)
+            half = 0.5 * self._phase[i]
+            self._set_pose(("front_propeller", "back_propeller")[i],
+                           wxyz=(math.cos(half), 0.0, 0.0, math.sin(half)))
 
     def _draw_arrows(self) -> None:
         # One ArrowsHandle for both motors, in the pitch frame: a thrust change is then a

@@ -9,6 +9,7 @@ from __future__ import annotations
 import types
 
 import numpy as np
+import viser.transforms as vtf
 import pytest
 import viser
 
@@ -207,6 +208,16 @@ def test_propellers_turn_faster_with_more_thrust(heli):
     np.testing.assert_allclose(_phase_step(heli, (0.0, 0.0)), 0.0)
     front_only = _phase_step(heli, (0.5, 0.0))
     assert front_only[0] > 0 and front_only[1] == 0
+
+
+def test_a_propeller_is_drawn_turned_by_its_phase_about_its_axis(heli):
+    heli.set_state(np.zeros(3), (0.6, 0.3), f_max=1.0, now=100.0)
+    heli.set_state(np.zeros(3), (0.6, 0.3), f_max=1.0, now=100.07)
+    for name, phase in zip(("front_propeller", "back_propeller"), heli.propeller_phase):
+        node = heli._links[name]
+        expected = vtf.SO3.from_z_radians(phase).as_matrix()
+        np.testing.assert_allclose(_matrix(node)[:3, :3], expected, atol=1e-12)
+        assert 0.0 < phase < 2 * np.pi
 
 
 def test_arrows_scale_with_force_and_hide_at_zero(heli):
