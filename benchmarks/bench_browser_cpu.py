@@ -21,10 +21,10 @@ import time
 from pathlib import Path
 
 
-def _chromium_cpu() -> dict[str, float]:
-    """CPU seconds so far of every Chromium process, summed by its --type (gpu, renderer...)."""
+def chromium_processes() -> dict[int, tuple[str, float]]:
+    """Every Chromium process now: pid -> (its --type: gpu-process, renderer..., CPU seconds so far)."""
     tick = os.sysconf("SC_CLK_TCK")
-    out: dict[str, float] = {}
+    out: dict[int, tuple[str, float]] = {}
     for pid in filter(str.isdigit, os.listdir("/proc")):
         try:
             stat = Path(f"/proc/{pid}/stat").read_text()
@@ -35,9 +35,16 @@ def _chromium_cpu() -> dict[str, float]:
             continue
         # Chromium rewrites its children's argv into one space-separated title
         found = re.search(r"--type=(\S+)", cmd.replace("\0", " "))
-        kind = found.group(1) if found else "browser"
         fields = stat[stat.rindex(")") + 2:].split()
-        out[kind] = out.get(kind, 0.0) + (int(fields[11]) + int(fields[12])) / tick
+        out[int(pid)] = (found.group(1) if found else "browser", (int(fields[11]) + int(fields[12])) / tick)
+    return out
+
+
+def _chromium_cpu() -> dict[str, float]:
+    """CPU seconds so far of every Chromium process, summed by its --type."""
+    out: dict[str, float] = {}
+    for kind, cpu in chromium_processes().values():
+        out[kind] = out.get(kind, 0.0) + cpu
     return out
 
 

@@ -19,8 +19,11 @@ import os
 import re
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
+
+from bench_browser_cpu import chromium_processes  # the same reading of /proc
 
 ROOT = Path(__file__).resolve().parents[1]
 README_PYTEST = [sys.executable, "-m", "pytest", "-q", "-n", "2", "--dist", "loadgroup"]
@@ -34,17 +37,7 @@ def busy_ticks() -> int:
 
 
 def _chromium_seconds() -> dict[int, float]:
-    tick = os.sysconf("SC_CLK_TCK")
-    out = {}
-    for pid in filter(str.isdigit, os.listdir("/proc")):
-        try:
-            stat = Path(f"/proc/{pid}/stat").read_text()
-        except OSError:
-            continue
-        if "(chromium" in stat or "(chrome" in stat:
-            fields = stat[stat.rindex(")") + 2:].split()
-            out[int(pid)] = (int(fields[11]) + int(fields[12])) / tick
-    return out
+    return {pid: cpu for pid, (_, cpu) in chromium_processes().items()}
 
 
 def one_run(extra: list[str]) -> dict:
@@ -60,8 +53,6 @@ def one_run(extra: list[str]) -> dict:
     def sample() -> None:
         for pid, cpu in _chromium_seconds().items():
             seen[pid] = cpu - before.get(pid, 0.0)
-
-    import threading
 
     reader = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)
     reader.start()

@@ -138,12 +138,13 @@ def tab(lab, raw_tab):
 
 def pytest_collection_modifyitems(config, items):
     # With `-n 2` (README's test command) the browser tests share one worker: each page
-    # renders in software (SwiftShader: Chromium's GPU process at ~0.6 cores with the 3D view
-    # throttled as tests/browser/conftest.py does, ~1.6 without), so pages at once starve each other: with two browser groups the
-    # replay test failed in 2 of 3 runs, and the whole suite was no faster (4:50 against
-    # 4:28 with one). Tests that assert on rates or latencies (`timing`) go there too,
-    # never beside a page. The wheel's tests share one worker too: two `python -m build`
-    # runs of the one source tree at once race on its build/ and egg-info folders.
+    # renders in software (SwiftShader: Chromium's GPU process at ~0.6 cores with the 3D
+    # view throttled as tests/browser/conftest.py does, ~1.6 without), so pages at once
+    # starve each other: with two browser groups the replay test failed in 2 of 3 runs,
+    # and the whole suite was no faster (4:50 against 4:28 with one). Tests that assert on
+    # rates or latencies (`timing`) go there too, never beside a page. The wheel's tests
+    # share one worker too: two `python -m build` runs of the one source tree at once race
+    # on its build/ and egg-info folders.
     for item in items:
         module = item.module.__name__.rsplit(".", 1)[-1]
         if item.get_closest_marker("browser") is not None or item.get_closest_marker("timing") is not None:

@@ -52,7 +52,8 @@ def _channels(p):
 @pytest.fixture(scope="module")
 def identified(logged):
     """The fit, once for the module (the least squares is most of these tests' time)."""
-    return read_run(logged), identify(read_run(logged))
+    run = read_run(logged)
+    return run, identify(run)
 
 
 def test_a_known_rig_is_recovered_within_the_stated_bounds(identified):
