@@ -57,6 +57,9 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
+LIGHTINGS = ("full", "plain")  # uotcs-lab --lighting
+
+
 def parse_args(argv=None) -> argparse.Namespace:
     """The command line, checked: a bad value exits with status 2 and one line on stderr
     naming the option, the value and what is allowed."""
@@ -82,6 +85,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN",
                    help="also accept websockets from pages at ORIGIN (scheme://host[:port]; repeatable); by "
                         "default only the lab's own page may open a session")
+    p.add_argument("--lighting", choices=LIGHTINGS, default="full",
+                   help="full (default): viser's image-based lighting (an HDRI environment map) and shadows; "
+                        "plain: shadows and lights without the environment map, for machines with no graphics "
+                        "card, where it costs each page seconds of CPU on opening and a fifth of its drawing")
     args = p.parse_args(argv)
     from .origins import normal_origin
 
@@ -197,6 +204,9 @@ class Lab:
         shipped lessons).
     allow_origins : sequence of str
         Origins besides the lab's own page whose websockets are accepted (``app.origins``).
+    lighting : {"full", "plain"}
+        ``"plain"`` drops viser's environment map (``uotcs-lab --lighting plain``): the
+        browser tests' pages, and classrooms of laptops without a graphics card.
     warm : bool
         Compile (or load) the numba kernels in a background thread before the loop runs;
         tabs that connect meanwhile see :data:`PREPARING_MESSAGE` until then.
@@ -205,7 +215,9 @@ class Lab:
     def __init__(self, host: str = "127.0.0.1", port: int = 8080, *, max_sessions: int = DEFAULT_MAX_SESSIONS,
                  lesson=None, instructor_token: str | None = None, lesson_dir=None, warm: bool = True,
                  verbose: bool = False, controller: str | None = None,
-                 allow_origins=()):
+                 allow_origins=(), lighting: str = "full"):
+        if lighting not in LIGHTINGS:
+            raise ValueError(f"lighting {lighting!r} is not one of {', '.join(LIGHTINGS)}")
         import viser
 
         from . import viser_compat
@@ -228,6 +240,12 @@ class Lab:
 
         viser_compat.guard_messages(self.server, GuardPolicy(allowed_origins=tuple(allow_origins)))
         self.server.scene.set_up_direction("+z")
+        if lighting == "plain":
+            # Sent once to the server's scene, so every tab that opens gets it too. Software
+            # WebGL filters the HDRI into its mip chain (PMREM) on every page load: ~4 of the
+            # ~9 core-seconds an opening costs (benchmarks/bench_browser_cpu.py).
+            self.server.scene.configure_environment_map(None)
+        self.lighting = lighting
         self.server.initial_camera.position = (0.72, -1.02, 0.36)
         self.server.initial_camera.look_at = (0.12, 0.0, -0.06)
         self.server.initial_camera.up = (0.0, 0.0, 1.0)
@@ -467,7 +485,7 @@ def main(argv=None) -> int:
     try:
         lab = Lab(args.host, args.port, max_sessions=args.max_sessions, lesson=args.lesson,
                   instructor_token=args.instructor_token, lesson_dir=args.lesson_dir, controller=args.controller,
-                  allow_origins=args.allow_origin)
+                  allow_origins=args.allow_origin, lighting=args.lighting)
         if not announce(lab, args):
             return 1
         _serve_until_interrupted()

@@ -61,6 +61,8 @@ def main(argv=None) -> None:
     ap.add_argument("--dpr", type=float, default=None, help="the 3D view's pixels per CSS pixel (viser's ?fixedDpr=)")
     ap.add_argument("--no-shadows", action="store_true", help="viser's default lights without shadow maps")
     ap.add_argument("--no-environment", action="store_true", help="no environment map (viser's default HDRI)")
+    ap.add_argument("--flag", action="append", default=[],
+                    help="one more Chromium switch beside the tests' own (repeatable), e.g. --flag=--disable-gpu-compositing")
     args = ap.parse_args(argv)
     width, height = (int(v) for v in args.size.lower().split("x"))
 
@@ -74,7 +76,7 @@ def main(argv=None) -> None:
     assert lab.ready.wait(60), "the lab did not start"
     try:
         with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=FLAGS)
+            browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=FLAGS + args.flag)
             context = browser.new_context(viewport={"width": width, "height": height})
             fps = args.scene_fps if args.scene_fps is not None else (SCENE_FPS if args.as_tests else 0.0)
             dpr = args.dpr if args.dpr is not None else (SCENE_DPR if args.as_tests else 0.0)
@@ -85,9 +87,16 @@ def main(argv=None) -> None:
                   let last = 0; const gap = 1000 / {args.fps};
                   window.requestAnimationFrame = (cb) => raf(function tick(t) {{
                     if (t - last >= gap - 1) {{ last = t; cb(t); }} else {{ raf(tick); }} }}); }})();""")
+            if os.environ.get("BENCH_PLAIN_FROM_START"):
+                if args.no_shadows:
+                    lab.server.scene.configure_default_lights(True, cast_shadow=False)
+                if args.no_environment:
+                    lab.server.scene.configure_environment_map(None)
+            launched, t_load = _chromium_cpu(), time.monotonic()
             page.goto(f"http://127.0.0.1:{lab.port}/")
             page.get_by_text("elevation setpoint (deg)").first.wait_for(timeout=60_000)
             time.sleep(3.0)
+            loaded, load_wall = _chromium_cpu(), time.monotonic() - t_load
             for api in [lab.server.scene] + [c.scene for c in lab.server.get_clients().values()]:
                 if args.no_shadows:
                     api.configure_default_lights(True, cast_shadow=False)
@@ -108,12 +117,16 @@ def main(argv=None) -> None:
     finally:
         lab.stop()
     cores = {k: (after[k] - before.get(k, 0.0)) / wall for k in after}
+    load_cost = sum(loaded.values()) - sum(launched.values())
     print(f"load average: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
     print(f"viewport {width}x{height}, scene every {args.scene_every or 1} tick(s), quiet={args.quiet}, "
           f"rAF {args.fps or 'free'} fps, 3D view at {fps or 'free'} fps and dpr {dpr or 'as the page'}"
-          f"{', no shadows' if args.no_shadows else ''}{', no environment map' if args.no_environment else ''}")
+          f"{', no shadows' if args.no_shadows else ''}{', no environment map' if args.no_environment else ''}"
+          f"{''.join(', ' + f for f in args.flag)}")
     if fps:
         print(f"  3D frames through the throttle: {throttled}")
+    print(f"  opening the page and 3 s of it: {load_cost:.1f} core-s in {load_wall:.1f} s ("
+          + ", ".join(f"{k} {loaded[k] - launched.get(k, 0.0):.1f}" for k in sorted(loaded)) + ")")
     for kind, c in sorted(cores.items(), key=lambda kv: -kv[1]):
         print(f"  {kind:>10}: {c:5.2f} cores")
     print(f"  {'all':>10}: {sum(cores.values()):5.2f} cores")

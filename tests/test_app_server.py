@@ -126,7 +126,26 @@ def test_a_lesson_sets_every_new_session(raw_tab):
         lab.stop()
 
 
+def _environment_maps(tab) -> list[dict]:
+    tab.widget_uuid("show a ghost helicopter")  # the session is built: the scene's settings came first
+    return [m for m in list(tab.messages) if m.get("type") == "EnvironmentMapMessage"]
+
+
+def test_plain_lighting_drops_the_environment_map_for_every_tab(lab, raw_tab):
+    assert parse_args([]).lighting == "full" and parse_args(["--lighting", "plain"]).lighting == "plain"
+    assert _environment_maps(raw_tab(lab.port)) == []  # full: viser's default map, nothing sent
+    plain = Lab("127.0.0.1", 0, max_sessions=1, lighting="plain", warm=False)
+    try:
+        (sent,) = _environment_maps(raw_tab(plain.port))
+        assert sent["hdri_data"] is None
+    finally:
+        plain.stop()
+    with pytest.raises(ValueError, match="lighting 'dark' is not one of full, plain"):
+        Lab("127.0.0.1", 0, lighting="dark", warm=False)
+
+
 @pytest.mark.parametrize("argv, message", [(["--max-sessions", "0"], "out of range"),
+                                           (["--lighting", "dark"], "invalid choice: 'dark'"),
                                            (["--port", "70000"], "out of range"),
                                            (["--lesson", "no-such-lesson"], "unknown lesson")])
 def test_command_line_errors_name_the_problem(argv, message, capsys):

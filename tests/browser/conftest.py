@@ -15,7 +15,11 @@ import pytest
 CHROMIUM = os.environ.get("UOTCS_CHROMIUM", "/usr/bin/chromium")
 FLAGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
          "--disable-background-networking", "--disable-component-update", "--disable-sync",
-         "--no-first-run", "--disable-quic"]
+         "--no-first-run", "--disable-quic",
+         # WebGL stays on SwiftShader; only the page's compositing moves to Skia on the CPU.
+         # Compositing every panel and plot change through emulated GL cost the GPU process
+         # ~0.3 cores a page (benchmarks/bench_browser_cpu.py --as-tests: 0.86 -> 0.58 cores).
+         "--disable-gpu-compositing"]
 VIEWPORT = {"width": 1100, "height": 760}
 # The 3D view's frame rate and resolution in the tests' pages (0: as the lab draws it).
 # See spare_the_software_gpu.
@@ -79,7 +83,9 @@ def chromium_ready():
 def lab(chromium_ready):
     from uotcs_lab.main import Lab
 
-    lab = Lab("127.0.0.1", 0, max_sessions=4)
+    from lab_page import TEST_LIGHTING
+
+    lab = Lab("127.0.0.1", 0, max_sessions=4, lighting=TEST_LIGHTING)
     assert lab.ready.wait(30), "the lab's loop did not start"
     yield lab
     lab.stop()

@@ -4,10 +4,18 @@ from __future__ import annotations
 
 import contextlib
 import io
+import os
 import re
 import time
 
 import numpy as np
+
+
+# The tests' labs light the rig without viser's environment map (uotcs-lab --lighting plain):
+# filtering the HDRI in software WebGL took ~4 core-seconds of every page opening. The
+# map is viser's own default, drawn by none of our code; the lab serves it by default and
+# the docs' screenshots show it. UOTCS_TEST_LIGHTING=full brings it back.
+TEST_LIGHTING = os.environ.get("UOTCS_TEST_LIGHTING", "plain")
 
 
 def open_tab(browser, lab, *, reuse_first: bool = True, timeout: float = 45.0):
@@ -83,7 +91,7 @@ def lab_with_token(token: str):
     a random one), stopped afterwards."""
     from uotcs_lab.main import Lab
 
-    lab = Lab("127.0.0.1", 0, max_sessions=4, instructor_token=token)
+    lab = Lab("127.0.0.1", 0, max_sessions=4, instructor_token=token, lighting=TEST_LIGHTING)
     try:
         assert lab.ready.wait(30), "the lab's loop did not start"
         yield lab

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from lab_page import choose, close_toasts, open_tab, text_input, view_picture, wait_until, widget_uuid
+from lab_page import TEST_LIGHTING, choose, close_toasts, open_tab, text_input, view_picture, wait_until, widget_uuid
 from uotcs_core.control import ControllerConfig
 from uotcs_core.experiments import studio
 from uotcs_lab.own_controller import OwnConfig
@@ -36,7 +36,8 @@ def lab(chromium_ready):
     """The lab with the operator's own controller class (``uotcs-lab --controller``)."""
     from uotcs_lab.main import Lab
 
-    lab = Lab("127.0.0.1", 0, max_sessions=4, controller=f"{OWN}:TrainedPolicy")
+    lab = Lab("127.0.0.1", 0, max_sessions=4, controller=f"{OWN}:TrainedPolicy",
+              lighting=TEST_LIGHTING)
     assert lab.ready.wait(30), "the lab's loop did not start"
     yield lab
     lab.stop()
