@@ -268,6 +268,24 @@ def test_a_preset_frames_the_tabs_canvas_and_follows_its_shape_until_the_student
     assert s.view.camera_pose is narrow  # the student's camera is left alone
 
 
+def test_a_late_callback_does_not_take_the_views_own_pose_for_the_pages(tab):
+    # viser sets the camera it sends locally at once. A callback of a report that came
+    # before the pose went out reads that echo; it must not count as the page having
+    # reached the pose, or the page's next (older) report reads as the student orbiting.
+    t, s, panel = tab
+    old = s.client.camera.position.copy(), s.client.camera.look_at.copy()
+    t.click(t.widget_uuid("viewpoint"), "side")
+    assert _wait(lambda: s.view._framed is not None and s.view._framed[0] == "side")
+    s.view.camera_changed()  # the late callback: client.camera is our own pose now
+    assert s.view._framed[3] is False
+    t.send(_camera(*old))  # the page, not yet at the pose, reports where it stands
+    time.sleep(0.3)
+    assert s.view._framed is not None and s.view._framed[0] == "side"
+    pose = s.view.camera_pose
+    t.send(_camera(pose.position, pose.look_at))  # ... then reaches it
+    assert _wait(lambda: s.view._framed is not None and s.view._framed[3])
+
+
 def test_a_doctored_camera_gets_a_refusal_not_a_traceback(tab):
     t, s, panel = tab
     t.send(_camera((1.0, -1.5, 0.5), (0.0, 0.0, 0.0), fov=4.0))  # more than 180°

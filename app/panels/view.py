@@ -84,6 +84,7 @@ class SessionView:
         self._framed = None  # (preset, aspect, pose, reported) of the last preset this view applied
         self.camera_pose: framing.CameraPose | None = None  # the last pose this view sent
         self._camera_lock = threading.Lock()
+        self._sent_at = 0.0  # time.time() when this view last sent the camera a pose
 
     # ------------------------------------------------------------------ GUI threads
     def params_changed(self) -> None:
@@ -149,7 +150,8 @@ class SessionView:
         with self._camera_lock:
             self._framed = (name, aspect, pose, False)  # False: the page has not reported it yet
             self.camera_pose = pose
-        apply_camera(self.client, pose)
+            apply_camera(self.client, pose)
+            self._sent_at = time.time()  # viser's clock for camera states (update_timestamp)
         return pose
 
     def frame_surface(self) -> framing.CameraPose:
@@ -172,7 +174,8 @@ class SessionView:
         with self._camera_lock:
             self._framed = None
             self.camera_pose = pose
-        apply_camera(self.client, pose)
+            apply_camera(self.client, pose)
+            self._sent_at = time.time()
 
     def camera_changed(self) -> None:
         """The tab's camera message: when the canvas changed shape (window resized, a panel
@@ -182,6 +185,11 @@ class SessionView:
         lens = _lens(self.client)
         with self._camera_lock:
             if self._framed is None or lens is None:
+                return
+            if cam.update_timestamp <= self._sent_at:
+                # viser sets the camera it sends locally at once: a callback of a report that
+                # came before the pose went out would read our own pose here and take it for
+                # the page's (seen as a spurious "the student took over" in the suite).
                 return
             name, aspect, pose, reached = self._framed
             there = (np.linalg.norm(np.subtract(cam.position, pose.position)) <= _MOVED_M
