@@ -7,6 +7,11 @@ processes, in cores, while the page shows a running lab (the bound on the test s
     python benchmarks/bench_browser_cpu.py --size 800x500 --fps 10
     python benchmarks/bench_browser_cpu.py --as-tests --size 1100x760  # the browser tests' pages
     python benchmarks/bench_browser_cpu.py --scene-fps 5 --dpr 0.25 --no-shadows --no-environment
+    python benchmarks/bench_browser_cpu.py --no-environment      # uotcs-lab --lighting plain
+    python benchmarks/bench_browser_cpu.py --flag=--disable-gpu-compositing  # any Chromium switch
+
+It prints, per kind of Chromium process, the cores over the measuring window, and the
+core-seconds it took to open the page (and 3 s of it running).
 
 Needs Debian's chromium and playwright (the test extra). Prints the load average too.
 """
@@ -56,11 +61,12 @@ def main(argv=None) -> None:
     ap.add_argument("--quiet", action="store_true", help="no scene, plot, lesson or Inside pushes at all")
     ap.add_argument("--fps", type=float, default=0.0, help="throttle the page's requestAnimationFrame to this rate")
     ap.add_argument("--as-tests", action="store_true",
-                    help="the 3D view as the browser tests draw it (tests/browser/conftest.py: spare_the_software_gpu)")
+                    help="the page as the browser tests draw it: their frame rate and resolution of the 3D view "
+                         "(tests/browser/conftest.py: spare_the_software_gpu) and their lighting (lab_page.TEST_LIGHTING)")
     ap.add_argument("--scene-fps", type=float, default=None, help="draw only the 3D view at this rate (as the tests do)")
     ap.add_argument("--dpr", type=float, default=None, help="the 3D view's pixels per CSS pixel (viser's ?fixedDpr=)")
     ap.add_argument("--no-shadows", action="store_true", help="viser's default lights without shadow maps")
-    ap.add_argument("--no-environment", action="store_true", help="no environment map (viser's default HDRI)")
+    ap.add_argument("--no-environment", action="store_true", help="no environment map (viser's default HDRI): uotcs-lab --lighting plain")
     ap.add_argument("--flag", action="append", default=[],
                     help="one more Chromium switch beside the tests' own (repeatable), e.g. --flag=--disable-gpu-compositing")
     args = ap.parse_args(argv)
@@ -68,11 +74,14 @@ def main(argv=None) -> None:
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "browser"))
     from conftest import CHROMIUM, FLAGS, SCENE_DPR, SCENE_FPS, spare_the_software_gpu  # the tests' own launch
+    from lab_page import TEST_LIGHTING
     from playwright.sync_api import sync_playwright
 
     from uotcs_lab.main import Lab
 
-    lab = Lab("127.0.0.1", 0, max_sessions=2)
+    if args.as_tests and TEST_LIGHTING == "plain":
+        args.no_environment = True
+    lab = Lab("127.0.0.1", 0, max_sessions=2, lighting="plain" if args.no_environment else "full")
     assert lab.ready.wait(60), "the lab did not start"
     try:
         with sync_playwright() as p:
@@ -87,21 +96,13 @@ def main(argv=None) -> None:
                   let last = 0; const gap = 1000 / {args.fps};
                   window.requestAnimationFrame = (cb) => raf(function tick(t) {{
                     if (t - last >= gap - 1) {{ last = t; cb(t); }} else {{ raf(tick); }} }}); }})();""")
-            if os.environ.get("BENCH_PLAIN_FROM_START"):
-                if args.no_shadows:
-                    lab.server.scene.configure_default_lights(True, cast_shadow=False)
-                if args.no_environment:
-                    lab.server.scene.configure_environment_map(None)
+            if args.no_shadows:  # before the page opens, as --lighting does
+                lab.server.scene.configure_default_lights(True, cast_shadow=False)
             launched, t_load = _chromium_cpu(), time.monotonic()
             page.goto(f"http://127.0.0.1:{lab.port}/")
             page.get_by_text("elevation setpoint (deg)").first.wait_for(timeout=60_000)
             time.sleep(3.0)
             loaded, load_wall = _chromium_cpu(), time.monotonic() - t_load
-            for api in [lab.server.scene] + [c.scene for c in lab.server.get_clients().values()]:
-                if args.no_shadows:
-                    api.configure_default_lights(True, cast_shadow=False)
-                if args.no_environment:
-                    api.configure_environment_map(None)
             never = 10 ** 9
             if args.quiet:
                 lab.loop.scene_every = lab.loop.plot_every = lab.loop.lesson_every = lab.loop.inside_every = never
