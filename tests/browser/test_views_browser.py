@@ -75,9 +75,13 @@ def _settled(page, s, name=None) -> None:
         framed = s.view._framed
         x, y, w, h = _canvas(page)
         cam = s.client.camera
+        # The page's own report (viser sets the camera it sends locally at once), showing
+        # the whole pose: where the camera stands and what it looks at.
         return (framed is not None and (name is None or framed[0] == name)
+                and cam.update_timestamp > s.view._sent_at
                 and abs(cam.aspect / (w / h) - 1) < 0.01 and abs(framed[1] / (w / h) - 1) < 0.02
-                and np.linalg.norm(np.subtract(cam.position, framed[2].position)) < 2e-3)
+                and np.linalg.norm(np.subtract(cam.position, framed[2].position)) < 2e-3
+                and np.linalg.norm(np.subtract(cam.look_at, framed[2].look_at)) < 2e-3)
     try:
         wait_until(ok, 15, page, f"the camera of preset {name or '(any)'} for this canvas")
     except AssertionError:
