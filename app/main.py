@@ -25,6 +25,7 @@ import contextlib
 import io
 import ipaddress
 import logging
+import os
 import sys
 import threading
 import time
@@ -58,6 +59,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 LIGHTINGS = ("full", "plain")  # uotcs-lab --lighting
+LIGHTING_ENV = "UOTCS_LAB_LIGHTING"  # the default of --lighting when set
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -85,10 +87,16 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN",
                    help="also accept websockets from pages at ORIGIN (scheme://host[:port]; repeatable); by "
                         "default only the lab's own page may open a session")
-    p.add_argument("--lighting", choices=LIGHTINGS, default="full",
-                   help="full (default): viser's image-based lighting (an HDRI environment map) and shadows; "
-                        "plain: shadows and lights without the environment map, for machines with no graphics "
-                        "card, where it costs each page seconds of CPU on opening and a fifth of its drawing")
+    # A hub's administrator sets it for every student's lab (jupyter-server-proxy starts
+    # uotcs-lab with a fixed command line; see docs/jupyterhub.md).
+    env_lighting = os.environ.get(LIGHTING_ENV)
+    if env_lighting is not None and env_lighting not in LIGHTINGS:
+        p.error(f"{LIGHTING_ENV}={env_lighting!r} is not allowed; allowed: {' or '.join(LIGHTINGS)}")
+    p.add_argument("--lighting", choices=LIGHTINGS, default=env_lighting or "full",
+                   help="full (default, or $UOTCS_LAB_LIGHTING): viser's image-based lighting (an HDRI "
+                        "environment map) and shadows; plain: shadows and lights without the environment "
+                        "map, for machines with no graphics card, where it costs each page seconds of CPU "
+                        "on opening and a fifth of its drawing")
     args = p.parse_args(argv)
     from .origins import normal_origin
 

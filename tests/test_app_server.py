@@ -144,6 +144,18 @@ def test_plain_lighting_drops_the_environment_map_for_every_tab(lab, raw_tab):
         Lab("127.0.0.1", 0, lighting="dark", warm=False)
 
 
+def test_the_environment_sets_the_default_lighting(monkeypatch, capsys):
+    monkeypatch.setenv("UOTCS_LAB_LIGHTING", "plain")  # what a hub's administrator sets
+    assert parse_args([]).lighting == "plain"
+    assert parse_args(["--lighting", "full"]).lighting == "full"  # the flag wins
+    monkeypatch.setenv("UOTCS_LAB_LIGHTING", "dim")
+    with pytest.raises(SystemExit) as stop:
+        parse_args([])
+    assert stop.value.code == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
+        "uotcs-lab: error: UOTCS_LAB_LIGHTING='dim' is not allowed; allowed: full or plain"]
+
+
 @pytest.mark.parametrize("argv, message", [(["--max-sessions", "0"], "out of range"),
                                            (["--lighting", "dark"], "invalid choice: 'dark'"),
                                            (["--port", "70000"], "out of range"),

@@ -22,7 +22,7 @@ import urllib.request
 import numpy as np
 import pytest
 
-from lab_page import close_toasts, slider_thumb, view_picture
+from lab_page import TEST_LIGHTING, close_toasts, slider_thumb, view_picture
 
 pytestmark = pytest.mark.browser
 
@@ -38,7 +38,8 @@ def jupyter(chromium_ready, tmp_path_factory):
     pytest.importorskip("jupyter_server_proxy")
     home = tmp_path_factory.mktemp("jupyter")
     port, token = _free_port(), secrets.token_hex(16)
-    env = {**os.environ, "JUPYTER_CONFIG_DIR": str(home / "config"), "JUPYTER_DATA_DIR": str(home / "data"),
+    # The tests' lighting, set as a hub's administrator would (uotcs-lab reads it as --lighting's default)
+    env = {**os.environ, "UOTCS_LAB_LIGHTING": TEST_LIGHTING, "JUPYTER_CONFIG_DIR": str(home / "config"), "JUPYTER_DATA_DIR": str(home / "data"),
            "JUPYTER_RUNTIME_DIR": str(home / "runtime"), "HOME": str(home)}
     proc = subprocess.Popen([sys.executable, "-m", "jupyter_server", "--no-browser", "--ServerApp.ip=127.0.0.1",
                              f"--ServerApp.port={port}", f"--IdentityProvider.token={token}", "--allow-root",
