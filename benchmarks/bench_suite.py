@@ -62,8 +62,9 @@ def one_run(extra: list[str]) -> dict:
     reader.join()
     wall, busy = time.monotonic() - t0, (busy_ticks() - b0) / tick
     summary = next((ln.strip() for ln in reversed(lines) if re.search(r"\d+ (passed|failed)", ln)), "(no summary)")
+    failed = [ln.rstrip() for ln in lines if ln.startswith(("FAILED ", "ERROR "))]
     return {"wall_s": wall, "busy_core_s": busy, "chromium_core_s": sum(seen.values()), "load_before": load0,
-            "load_after": os.getloadavg(), "summary": summary, "code": proc.returncode}
+            "load_after": os.getloadavg(), "summary": summary, "code": proc.returncode, "failed": failed}
 
 
 def main(argv=None) -> int:
@@ -82,7 +83,7 @@ def main(argv=None) -> int:
               f"Chromium {r['chromium_core_s']:.0f} core-s; load average "
               f"{r['load_before'][0]:.2f} before, {r['load_after'][0]:.2f} after; pytest: {r['summary']}", flush=True)
         if r["code"] != 0:
-            print(f"pytest exited with {r['code']}", file=sys.stderr)
+            print(f"pytest exited with {r['code']}", *r["failed"], sep="\n", file=sys.stderr)
             return 1
     if args.runs > 1:
         print(f"wall over {args.runs} runs: {min(walls):.1f}-{max(walls):.1f} s (median {sorted(walls)[len(walls) // 2]:.1f})")
