@@ -62,15 +62,26 @@ LIGHTINGS = ("full", "plain")  # uotcs-lab --lighting
 LIGHTING_ENV = "UOTCS_LAB_LIGHTING"  # the default of --lighting when set
 
 
+def _whole(allowed: str):
+    """An argparse type: a whole number, else one line naming the value and ``allowed``
+    (the range itself is checked after parsing, with the same words)."""
+    def parse(text: str) -> int:
+        try:
+            return int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number; allowed {allowed}") from None
+    return parse
+
+
 def parse_args(argv=None) -> argparse.Namespace:
     """The command line, checked: a bad value exits with status 2 and one line on stderr
     naming the option, the value and what is allowed."""
     p = _Parser(prog="uotcs-lab", description="Browser lab for the UOTCS 3-DOF helicopter.")
     p.add_argument("--host", default="127.0.0.1",
                    help="address to bind (default 127.0.0.1; 0.0.0.0 opens the lab to the network)")
-    p.add_argument("--port", type=int, default=8080,
+    p.add_argument("--port", type=_whole("0 to 65535 (0 = any free port)"), default=8080,
                    help="port (default 8080; if taken, the next free one is used and printed)")
-    p.add_argument("--max-sessions", type=int, default=DEFAULT_MAX_SESSIONS, metavar="N",
+    p.add_argument("--max-sessions", type=_whole("1 to 500"), default=DEFAULT_MAX_SESSIONS, metavar="N",
                    help=f"concurrent tabs with a simulation (default {DEFAULT_MAX_SESSIONS}, what a 2-core "
                         "laptop serves at 30 Hz); later tabs wait in a queue and start by themselves")
     p.add_argument("--lessons", metavar="DIR", type=Path,

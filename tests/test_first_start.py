@@ -157,6 +157,12 @@ def test_other_command_line_errors_are_one_line_too(capsys):
             parse_args(argv)
         assert info.value.code == 2
         assert len(capsys.readouterr().err.strip().splitlines()) == 1, argv
+    for argv, line in ((["--port", "abc"], "argument --port: 'abc' is not a whole number; allowed 0 to 65535"),
+                       (["--max-sessions", "2.5"], "argument --max-sessions: '2.5' is not a whole number; "
+                                                   "allowed 1 to 500")):
+        with pytest.raises(SystemExit):
+            parse_args(argv)
+        assert line in capsys.readouterr().err, argv
 
 
 def test_lessons_folder_feeds_lesson_and_picker(tmp_path, raw_tab, capsys):
