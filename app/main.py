@@ -62,26 +62,17 @@ LIGHTINGS = ("full", "plain")  # uotcs-lab --lighting
 LIGHTING_ENV = "UOTCS_LAB_LIGHTING"  # the default of --lighting when set
 
 
-def _whole(allowed: str):
-    """An argparse type: a whole number, else one line naming the value and ``allowed``
-    (the range itself is checked after parsing, with the same words)."""
-    def parse(text: str) -> int:
-        try:
-            return int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number; allowed {allowed}") from None
-    return parse
-
-
 def parse_args(argv=None) -> argparse.Namespace:
     """The command line, checked: a bad value exits with status 2 and one line on stderr
     naming the option, the value and what is allowed."""
+    from uotcs_core.cli_checks import number  # the uotcs command's own checks (no numpy: cheap)
+
     p = _Parser(prog="uotcs-lab", description="Browser lab for the UOTCS 3-DOF helicopter.")
     p.add_argument("--host", default="127.0.0.1",
                    help="address to bind (default 127.0.0.1; 0.0.0.0 opens the lab to the network)")
-    p.add_argument("--port", type=_whole("0 to 65535 (0 = any free port)"), default=8080,
+    p.add_argument("--port", type=number(0, 65535, "(0 = any free port)", integer=True), default=8080,
                    help="port (default 8080; if taken, the next free one is used and printed)")
-    p.add_argument("--max-sessions", type=_whole("1 to 500"), default=DEFAULT_MAX_SESSIONS, metavar="N",
+    p.add_argument("--max-sessions", type=number(1, 500, "", integer=True), default=DEFAULT_MAX_SESSIONS, metavar="N",
                    help=f"concurrent tabs with a simulation (default {DEFAULT_MAX_SESSIONS}, what a 2-core "
                         "laptop serves at 30 Hz); later tabs wait in a queue and start by themselves")
     p.add_argument("--lessons", metavar="DIR", type=Path,
@@ -120,10 +111,6 @@ def parse_args(argv=None) -> argparse.Namespace:
 
         if (problem := controller_flag_problem(args.controller)) is not None:
             p.error(problem)
-    if not 1 <= args.max_sessions <= 500:
-        p.error(f"--max-sessions {args.max_sessions} is out of range; allowed 1 to 500")
-    if not 0 <= args.port <= 65535:
-        p.error(f"--port {args.port} is out of range; allowed 0 to 65535 (0 = any free port)")
     if args.instructor_token is not None:
         from .instructor import check_token_format
 
@@ -264,7 +251,6 @@ class Lab:
             # WebGL filters the HDRI into its mip chain (PMREM) on every page load: ~4 of the
             # ~9 core-seconds an opening costs (benchmarks/bench_browser_cpu.py).
             self.server.scene.configure_environment_map(None)
-        self.lighting = lighting
         self.server.initial_camera.position = (0.72, -1.02, 0.36)
         self.server.initial_camera.look_at = (0.12, 0.0, -0.06)
         self.server.initial_camera.up = (0.0, 0.0, 1.0)
