@@ -18,7 +18,8 @@ FLAGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader
          "--no-first-run", "--disable-quic",
          # WebGL stays on SwiftShader; only the page's compositing moves to Skia on the CPU.
          # Compositing every panel and plot change through emulated GL cost the GPU process
-         # ~0.3 cores a page (benchmarks/bench_browser_cpu.py --as-tests: 0.86 -> 0.58 cores).
+         # ~0.3 cores a page (benchmarks/bench_browser_cpu.py --as-tests, before this flag was
+         # here: 0.86 cores, and 0.55-0.61 with --flag=--disable-gpu-compositing).
          "--disable-gpu-compositing"]
 VIEWPORT = {"width": 1100, "height": 760}
 # The 3D view's frame rate and resolution in the tests' pages (0: as the lab draws it).
