@@ -170,14 +170,21 @@ class InstructorDesk:
     """
 
     def __init__(self, token: str | None = None, *, sessions, clients, turned_away=lambda: 0,
-                 clock=time.monotonic, lesson_dir=LESSON_DIR):
+                 clock=time.monotonic, lesson_dir=LESSON_DIR, hub=None, worker: int = 0):
         self._token = check_token_format(token) if token is not None else new_token()
         self.lesson_dir = lesson_dir
         self.sessions, self.clients, self.turned_away, self.clock = sessions, clients, turned_away, clock
         self._lock = threading.Lock()
         self._overrides: dict[str, str] = {}
-        # hardening: wrong tokens per client address, kept for the lab's life (not the tab's)
-        self.attempts = AttemptLimiter(MAX_ATTEMPTS, ATTEMPT_WINDOW_S, GLOBAL_ATTEMPTS, clock=clock)
+        # hardening: wrong tokens per client address, kept for the lab's life (not the tab's);
+        # with worker processes the parent's hub keeps it, one record for them all
+        self.attempts = AttemptLimiter(MAX_ATTEMPTS, ATTEMPT_WINDOW_S, GLOBAL_ATTEMPTS, clock=clock) \
+            if hub is None else hub
+        # app.class_hub: the other worker processes of the lab (None: this process is the lab)
+        self.hub, self.worker = hub, worker
+        self._others: tuple[list, int] = ([], 0)  # their rows and tab count, as of the last beat
+        self._status: dict | None = None  # the hub's counts, as of the last beat
+        self._seq = 0  # the last action of another worker carried out here
         self._tools: dict[int, tuple] = {}  # id(session) -> (session, _Tools)
         self.own_dir = None if same_folder(lesson_dir, LESSON_DIR) else lesson_dir
 
@@ -236,6 +243,17 @@ class InstructorDesk:
                 tools.result.content = error_card(name, exc)
                 tools.result.visible = True
             raise RefusedChange(f"lesson {name!r} not pushed, no session changed: {for_students(exc)}") from None
+        done, failed = self._install_here(lesson)
+        self._share(("push", name))
+        if tools is not None:
+            others = f" here, and sent to the lab's other {self._others[1]} tab(s)" if self._others[1] else ""
+            tools.result.content = (f"Pushed **{lesson.name}** to {done} session(s){others}"
+                                    + (f"; {failed} refused it (their tabs show why)." if failed else "."))
+            tools.result.visible = True
+        return done
+
+    def _install_here(self, lesson) -> tuple[int, int]:
+        """Install ``lesson`` in this process's sessions: (how many took it, how many refused)."""
         done, failed = 0, 0
         for s in self.sessions():
             panel = getattr(s.view, "lesson", None) if s.view is not None else None
@@ -246,11 +264,7 @@ class InstructorDesk:
                 notify(s.client, "New lesson", f"Your instructor started “{lesson.title}”.", color=None)
             else:
                 failed += 1
-        if tools is not None:
-            tools.result.content = (f"Pushed **{lesson.name}** to {done} session(s)"
-                                    + (f"; {failed} refused it (their tabs show why)." if failed else "."))
-            tools.result.visible = True
-        return done
+        return done, failed
 
     def set_control(self, session, name: str, state) -> None:
         """Lock (``"locked"``), unlock (``"unlocked"``) or release (None) control ``name``
@@ -260,6 +274,10 @@ class InstructorDesk:
             raise RefusedChange(f"unknown control {name!r}; allowed: {', '.join(CONTROL_NAMES)}")
         if state not in ("locked", "unlocked", None):
             raise RefusedChange(f"unknown lock state {state!r}; allowed: lock, unlock, as the lesson says")
+        self._set_control_here(name, state)
+        self._share(("control", name, state))
+
+    def _set_control_here(self, name: str, state) -> None:
         with self._lock:
             if state is None:
                 self._overrides.pop(name, None)
@@ -283,6 +301,11 @@ class InstructorDesk:
             raise RefusedChange(f"the message is empty; allowed: 1 to {MAX_MESSAGE} characters")
         if len(message) > MAX_MESSAGE:
             raise RefusedChange(f"the message has {len(message)} characters; allowed: at most {MAX_MESSAGE}")
+        n = self._broadcast_here(message)
+        self._share(("broadcast", message))
+        return n + self._others[1]
+
+    def _broadcast_here(self, message: str) -> int:
         clients = list(self.clients().values())
         for client in clients:
             notify(client, "Message from your instructor", message, color="blue", seconds=20.0)
@@ -317,12 +340,18 @@ class InstructorDesk:
         return None if lesson is None else lesson.name
 
     def class_rows(self, viewer=None) -> list[Row]:
-        """One overview row per connected tab, in the order they connected."""
+        """One overview row per connected tab, in the order they connected (this process's
+        first, then those of the lab's other worker processes as of the last beat)."""
+        return self._rows_here(viewer) + list(self._others[0])
+
+    def _rows_here(self, viewer=None) -> list[Row]:
         rows = []
         for s in self.sessions():
             panel = getattr(s.view, "lesson", None) if s.view is not None else None
             client_id = getattr(s.client, "client_id", None)
             tab = f"tab {client_id}" if client_id is not None else f"session {id(s) % 10000}"
+            if self.hub is not None:  # tab numbers start at 0 in every worker process
+                tab = f"tab {self.worker}.{client_id}" if client_id is not None else tab
             rows.append(Row(tab, getattr(panel, "report", None), s is viewer))
         return rows
 
@@ -358,7 +387,7 @@ class InstructorDesk:
             return dict(self._overrides)
 
     def count_text(self) -> str:
-        n, away = len(self.sessions()), self.turned_away()
+        n, away = len(self.sessions()) + len(self._others[0]), self.turned_away()
         full = f" · {away} tab(s) found the lab full" if away else ""
         return f"**{n} session(s) connected**{full}"
 
@@ -386,6 +415,43 @@ class InstructorDesk:
                 t.overrides.content = overrides
             except RuntimeError:  # the tab closed meanwhile; its disconnect forgets it
                 pass
+
+    # ------------------------------------------------------------------ worker processes
+    def _share(self, action: tuple) -> None:
+        """Hand an action done here to the lab's other worker processes (``app.class_hub``)."""
+        if self.hub is not None:
+            self.hub.post(self.worker, action)
+
+    def beat(self) -> None:
+        """Once a beat of a worker process (``Lab``'s class beat, off the loop thread):
+        publish this process's rows, read the others', and carry out the actions their
+        instructors' tabs did since the last beat."""
+        if self.hub is None:
+            return
+        rows = self._rows_here()
+        self.hub.publish(self.worker, rows, len(self.clients()))
+        others = self.hub.others(self.worker)
+        seq, actions = self.hub.actions(self.worker, self._seq)
+        changed = others[1] != self._others[1] or len(others[0]) != len(self._others[0])
+        self._others, self._seq = (list(others[0]), int(others[1])), seq
+        for action in actions:
+            try:
+                self._carry_out(action)
+            except Exception:  # one bad action must not stop the others (or the beat)
+                LOG.exception("carrying out the instructor's action %r from another worker failed", action[:1])
+        if changed:
+            self._refresh_tools()
+
+    def _carry_out(self, action: tuple) -> None:
+        kind = action[0]
+        if kind == "push":
+            entry = next((e for e in catalog(self.own_dir) if e.name == action[1]), None)
+            if entry is not None:  # the worker that posted it loaded it: the same folders here
+                self._install_here(load_lesson(entry.path, self.lesson_dir))
+        elif kind == "control" and action[1] in CONTROL_NAMES and action[2] in ("locked", "unlocked", None):
+            self._set_control_here(action[1], action[2])
+        elif kind == "broadcast":
+            self._broadcast_here(" ".join(str(action[1]).split())[:MAX_MESSAGE])
 
     # ------------------------------------------------------------------ per tab
     def build_folder(self, gui, session) -> None:

@@ -75,6 +75,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--max-sessions", type=number(1, 500, "", integer=True), default=DEFAULT_MAX_SESSIONS, metavar="N",
                    help=f"concurrent tabs with a simulation (default {DEFAULT_MAX_SESSIONS}, what a 2-core "
                         "laptop serves at 30 Hz); later tabs wait in a queue and start by themselves")
+    p.add_argument("--workers", type=number(1, 16, "", integer=True), default=1, metavar="N",
+                   help="lab processes behind the one port (default 1). One process uses about one core: "
+                        "for a classroom give one per core, e.g. --workers 2 on a 2-core laptop (app.workers)")
     p.add_argument("--lessons", metavar="DIR", type=Path,
                    help="a folder of your own lesson files (NAME.toml): the picker offers them and "
                         "--lesson NAME looks there (default: the lessons shipped with the lab)")
@@ -216,12 +219,17 @@ class Lab:
     warm : bool
         Compile (or load) the numba kernels in a background thread before the loop runs;
         tabs that connect meanwhile see :data:`PREPARING_MESSAGE` until then.
+    hub, worker : optional
+        A worker process of ``uotcs-lab --workers N`` (``app.workers``): the parent's
+        ``app.class_hub.ClassHub`` (a proxy) and this worker's number. The places, the
+        queue and the instructor's class then span every worker. Default: this process is
+        the whole lab (its own hub, ``max_sessions`` places).
     """
 
     def __init__(self, host: str = "127.0.0.1", port: int = 8080, *, max_sessions: int = DEFAULT_MAX_SESSIONS,
                  lesson=None, instructor_token: str | None = None, lesson_dir=None, warm: bool = True,
                  verbose: bool = False, controller: str | None = None,
-                 allow_origins=(), lighting: str = "full"):
+                 allow_origins=(), lighting: str = "full", hub=None, worker: int = 0):
         if lighting not in LIGHTINGS:
             raise ValueError(f"lighting {lighting!r} is not one of {', '.join(LIGHTINGS)}")
         import viser
@@ -255,18 +263,23 @@ class Lab:
         self.server.initial_camera.look_at = (0.12, 0.0, -0.06)
         self.server.initial_camera.up = (0.0, 0.0, 1.0)
         self.loop = LabLoop()
-        self.sessions: dict[int, object] = {}
-        self.turned_away = 0
+        self.sessions: dict[int, object] = {}  # client_id -> Session (None while built): the places taken here
+        from .class_hub import ClassHub
+
+        self.shared = hub is not None  # one of several worker processes (app.workers)
+        self.hub = hub if hub is not None else ClassHub(self.max_sessions)
+        self.worker = int(worker)
         self._lock = threading.Lock()
         self._started = False  # under _lock: from here on tabs get their session at once
         self._stopped = False
-        # Tabs turned away, in order of arrival: client_id -> (client, notice); the first
-        # takes the next place that frees (_disconnect), the others see their number.
+        # Tabs turned away, in order of arrival: client_id -> (client, notice, ticket); the
+        # hub serves the tickets first come first served (across the worker processes).
         self._queue: dict[int, tuple] = {}
         self._waiting: dict[int, tuple] = {}  # client_id -> (client, notice) of tabs opened before
         self.ready = threading.Event()  # set once the kernels are warm and the loop runs
         self.desk = InstructorDesk(instructor_token, sessions=self.live_sessions, clients=self.server.get_clients,
-                                   turned_away=lambda: self.turned_away, lesson_dir=self.lesson_dir)
+                                   turned_away=lambda: self.turned_away, lesson_dir=self.lesson_dir,
+                                   hub=hub, worker=self.worker)
         from .own_controller import OwnController
 
         # uotcs-lab --controller: the operator's class; a file that does not load is logged
@@ -275,6 +288,10 @@ class Lab:
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
         self.warm_thread = None
+        self._beat_thread = None
+        if self.shared:  # the other workers' tabs, actions and freed places, twice a second
+            self._beat_thread = threading.Thread(target=self._class_beat, name="uotcs-lab-class", daemon=True)
+            self._beat_thread.start()
         if warm:
             self.warm_thread = threading.Thread(target=self._warm_and_start, name="uotcs-lab-warmup", daemon=True)
             self.warm_thread.start()
@@ -284,6 +301,26 @@ class Lab:
     @property
     def port(self) -> int:
         return self.server.get_port()
+
+    @property
+    def turned_away(self) -> int:
+        """How many tabs found the lab full so far (in every worker process)."""
+        return self.hub.status()["turned_away"]
+
+    CLASS_BEAT_S = 0.5
+
+    def _class_beat(self) -> None:
+        while not self._stopped:
+            try:
+                self.desk.beat()
+                if self._queue:
+                    self._admit_queued()  # a place another worker freed
+                    self._show_queue()
+            except (EOFError, ConnectionError, BrokenPipeError):
+                return  # the parent is gone: app.workers stops this process
+            except Exception:
+                logging.getLogger("uotcs_lab").exception("the class beat of worker %d failed", self.worker)
+            time.sleep(self.CLASS_BEAT_S)
 
     def _tell_tabs(self, title: str, body: str) -> None:
         from .notify import notify
@@ -325,15 +362,14 @@ class Lab:
 
         viser_compat.isolate_callbacks(client, session_log(client))  # hardening: one tab, one pool thread
         with self._lock:
-            full = len(self.sessions) >= self.max_sessions
-            if full:
-                self.turned_away += 1
-            else:
+            full = not self.hub.claim(self.worker)
+            if not full:
                 self.sessions[client.client_id] = None  # claim the place before building
         if full:
+            ticket = self.hub.enqueue(self.worker)
             notice = client.gui.add_markdown(FULL_MESSAGE.format(n=self.max_sessions, k="…"))
             with self._lock:
-                self._queue[client.client_id] = (client, notice)
+                self._queue[client.client_id] = (client, notice, ticket)
             self._show_queue()
             self._admit_queued()  # a place may have freed while the notice was being added
             self.desk.sessions_changed()
@@ -372,7 +408,10 @@ class Lab:
                 session.view.lesson.show_error(self.lesson.name, refused)
         except Exception:
             with self._lock:
+                placed = client.client_id in self.sessions
                 self.sessions.pop(client.client_id, None)
+            if placed:
+                self.hub.release(self.worker)
             session_log(client).exception("could not build the session of a new tab")
             notify(client, "Could not start your session", "See the server log.", seconds=None)
             return
@@ -385,13 +424,19 @@ class Lab:
 
     def _disconnect(self, client) -> None:
         with self._lock:
+            placed = client.client_id in self.sessions
             session = self.sessions.pop(client.client_id, None)
             self._waiting.pop(client.client_id, None)
-            queued = self._queue.pop(client.client_id, None) is not None
+            entry = self._queue.pop(client.client_id, None)
+            queued = entry is not None
+        if placed:
+            self.hub.release(self.worker)
+        if queued:
+            self.hub.leave(entry[2])
         if session is not None:
             session.view = None  # the loop stops drawing (and refreshing) the closed tab at once
             self.loop.remove(session)
-        if session is not None or queued:
+        if placed or queued:
             self._admit_queued()
             self._show_queue()
         self.desk.sessions_changed()
@@ -400,10 +445,13 @@ class Lab:
         """Give free places to the queued tabs, first come first served."""
         while True:
             with self._lock:
-                if not self._queue or len(self.sessions) >= self.max_sessions or self._stopped:
+                if not self._queue or self._stopped:
                     return
                 client_id = next(iter(self._queue))
-                client, notice = self._queue.pop(client_id)
+                client, notice, ticket = self._queue[client_id]
+                if not self.hub.admit(ticket):  # no free place, or an earlier tab (maybe of another worker) first
+                    return
+                del self._queue[client_id]
                 self.sessions[client_id] = None  # claim the place before building
             try:
                 notice.remove()
@@ -422,7 +470,12 @@ class Lab:
         """Each queued tab's notice shows its place in the queue."""
         with self._lock:
             queued = list(self._queue.values())
-        for k, (_client, notice) in enumerate(queued, start=1):
+        if not queued:
+            return
+        numbers = self.hub.positions([ticket for _, _, ticket in queued])
+        for k, (_client, notice, _ticket) in zip(numbers, queued):
+            if k == 0:  # admitted meanwhile
+                continue
             try:
                 notice.content = FULL_MESSAGE.format(n=self.max_sessions, k=k)
             except Exception:  # closed meanwhile
@@ -435,7 +488,7 @@ class Lab:
         self.server.stop()
 
 
-def announce(lab: Lab, args, out=None) -> bool:
+def announce(lab: Lab, args, out=None, workers: int = 1) -> bool:
     """Print what the lab is doing until it is ready, then the address and the token.
 
     "Ready" needs the kernels warm, the loop running and the page served (fetched here
@@ -448,6 +501,9 @@ def announce(lab: Lab, args, out=None) -> bool:
         print("uotcs-lab: preparing the simulator (compiling its kernels, first run only) …", file=out, flush=True)
         while not lab.ready.wait(0.5):
             pass
+    if getattr(lab, "error", None):
+        print(f"uotcs-lab: error: {lab.error}; start it with --workers 1", file=sys.stderr, flush=True)
+        return False
     if not page_served(page_url(args.host, lab.port)):
         print(f"uotcs-lab: error: the lab does not answer at {page_url(args.host, lab.port)}; "
               "see the messages above", file=sys.stderr, flush=True)
@@ -455,8 +511,9 @@ def announce(lab: Lab, args, out=None) -> bool:
     if args.port not in (0, lab.port):
         print(f"uotcs-lab: port {args.port} is taken; using {lab.port}", file=out, flush=True)
     lesson = f"lesson {_lesson_name(args.lesson)}; " if args.lesson is not None else ""
+    processes = f" in {workers} worker processes" if workers > 1 else ""
     print(f"UOTCS Lab ready in {time.perf_counter() - _T_START:.1f} s: open {shown_url(args.host, lab.port)} "
-          f"({lesson}up to {args.max_sessions} sessions; Ctrl+C stops)", file=out, flush=True)
+          f"({lesson}up to {args.max_sessions} sessions{processes}; Ctrl+C stops)", file=out, flush=True)
     if lab.own is not None:
         state = f"error: {lab.own.error}" if lab.own.error else f"loaded from {lab.own.path}"
         print(f"Controller kind '{lab.own.label}' ({state}; loaded again when the file changes)", file=out, flush=True)
@@ -474,6 +531,51 @@ def _serve_until_interrupted() -> None:
         time.sleep(3600)
 
 
+class _PoolFace:
+    """What :func:`announce` reads of a lab, for the parent of worker processes."""
+
+    def __init__(self, pool, token: str, own):
+        self.port, self.own = pool.port, own
+        self.desk = type("Desk", (), {"token": token})()
+        self.ready = threading.Event()
+        self.error: str | None = None
+
+        def wait() -> None:
+            try:
+                pool.wait_ready()
+            except RuntimeError as exc:
+                self.error = str(exc)
+            pool.start()
+            self.ready.set()
+
+        threading.Thread(target=wait, name="uotcs-lab-workers-ready", daemon=True).start()
+
+
+def _main_with_workers(args, argv) -> int:
+    """``uotcs-lab --workers N`` (N > 1): the parent of N lab processes (``app.workers``)."""
+    from .instructor import new_token
+    from .workers import WorkerPool
+
+    token = args.instructor_token or new_token()
+    own = None
+    if args.controller:  # loaded in every worker; here only to say whether it loads
+        from .own_controller import OwnController
+
+        own = OwnController(args.controller)
+    pool = WorkerPool(list(sys.argv[1:] if argv is None else argv), args.host, args.port, workers=args.workers,
+                      max_sessions=args.max_sessions, token=token)
+    face = _PoolFace(pool, token, own)
+    try:
+        if not announce(face, args, workers=args.workers):
+            return 1
+        _serve_until_interrupted()
+    except KeyboardInterrupt:
+        print("\nuotcs-lab: stopping")
+    finally:
+        pool.stop()
+    return 0
+
+
 def main(argv=None) -> int:
     args = parse_args(argv)
     if not is_loopback(args.host):
@@ -486,6 +588,11 @@ def main(argv=None) -> int:
     handler.setFormatter(logging.Formatter("uotcs-lab: %(message)s"))
     logger = logging.getLogger("uotcs_lab")
     logger.addHandler(handler)
+    if args.workers > 1:
+        try:
+            return _main_with_workers(args, argv)
+        finally:
+            logger.removeHandler(handler)
     lab = None
     try:
         lab = Lab(args.host, args.port, max_sessions=args.max_sessions, lesson=args.lesson,

@@ -26,6 +26,8 @@ The fallback is logged once (logger ``"uotcs_lab"``), never printed.
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
 import dataclasses
 import functools
 import importlib
@@ -43,7 +45,8 @@ from .origins import origin_refusal
 
 __all__ = ["TESTED_VERSIONS", "internals_usable", "widget_uuid", "is_removed", "client_is_connected",
            "client_address", "refuse_share_requests", "speed_up", "speed_ups_active", "install_gate",
-           "guard_messages", "isolate_callbacks", "sent_value", "SentEvent"]
+           "guard_messages", "isolate_callbacks", "sent_value", "SentEvent", "recording_servers",
+           "connection_adopter"]
 
 TESTED_VERSIONS = ("1.1.1",)
 
@@ -453,3 +456,71 @@ def set_page_title(client, title: str) -> bool:
 
     queue(make(source=f"document.title = {json.dumps(str(title))};"))  # JSON: a string literal, whatever it holds
     return True
+
+
+# ------------------------------------------------------------------ worker processes
+@contextlib.contextmanager
+def recording_servers():
+    """While inside, record every websockets ``serve`` viser starts (in a list yielded):
+    :func:`connection_adopter` needs the one of a server made meanwhile. Outside
+    :func:`internals_usable` it records nothing."""
+    made: list = []
+    if not internals_usable():
+        yield made
+        return
+    import websockets.asyncio.server as wss
+
+    original = wss.serve
+
+    class _Recorded(original):  # viser calls websockets.asyncio.server.serve(...) by attribute
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            made.append(self)
+
+    wss.serve = _Recorded
+    try:
+        yield made
+    finally:
+        wss.serve = original
+
+
+def connection_adopter(server, recorded: list):
+    """A function ``adopt(sock, on_close)`` that serves an accepted TCP connection on
+    ``server`` as if its own listener had accepted it (``app.workers`` hands a worker
+    the connections its parent accepts), calling ``on_close()`` once it closes; or None
+    where viser's internals are not the tested ones (the lab then runs in one process)."""
+    if not internals_usable() or len(recorded) != 1:
+        return None
+    ws = getattr(server, "_websock_server", None)
+    loop = getattr(ws, "_background_event_loop", None)
+    listener = getattr(getattr(recorded[0], "server", None), "server", None)  # the asyncio.Server
+    factory = getattr(listener, "_protocol_factory", None)
+    if loop is None or factory is None:
+        _fallback(f"viser {viser.__version__}: no event loop or protocol factory to hand connections to")
+        return None
+
+    def adopt(sock, on_close) -> None:
+        def make():
+            protocol = factory()
+            lost = protocol.connection_lost
+
+            def connection_lost(exc) -> None:
+                try:
+                    lost(exc)
+                finally:
+                    on_close()
+
+            protocol.connection_lost = connection_lost
+            return protocol
+
+        sock.setblocking(False)
+        future = asyncio.run_coroutine_threadsafe(loop.connect_accepted_socket(make, sock), loop)
+
+        def check(done) -> None:
+            if done.cancelled() or done.exception() is not None:  # never became a connection
+                sock.close()
+                on_close()
+
+        future.add_done_callback(check)
+
+    return adopt

@@ -152,9 +152,28 @@ def start_lab(max_sessions: int, extra_args=()) -> tuple[subprocess.Popen, int, 
 
 
 def cpu_seconds(pid: int) -> float:
-    """utime + stime of a process from /proc, in s."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    """utime + stime of a process and of its child processes (``--workers``) from /proc, in s."""
+    total = 0.0
+    for p in [pid, *child_pids(pid)]:
+        try:
+            fields = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()
+        except FileNotFoundError:
+            continue
+        total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return total
+
+
+def child_pids(pid: int) -> list[int]:
+    """The processes whose parent is ``pid``."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                if int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                    found.append(int(entry.name))
+            except (FileNotFoundError, ProcessLookupError, IndexError):
+                pass
+    return found
 
 
 async def measure(port: int, pid: int, n: int, seconds: float, warmup: float) -> dict:
@@ -190,22 +209,29 @@ def main(argv=None) -> int:
     ap.add_argument("--sessions", type=int, default=30)
     ap.add_argument("--seconds", type=float, default=20.0, help="measurement window, s")
     ap.add_argument("--warmup", type=float, default=8.0, help="time for all tabs to connect, s")
+    ap.add_argument("--workers", type=int, default=1, help="uotcs-lab --workers (lab processes behind the port)")
+    ap.add_argument("--max-sessions", type=int, default=None,
+                    help="uotcs-lab --max-sessions (default: --sessions, so that every tab gets a place)")
     args = ap.parse_args(argv)
     if not 1 <= args.sessions <= 200:
         ap.error(f"--sessions {args.sessions} is out of range; allowed 1 to 200")
-    proc, port, t_ready = start_lab(max_sessions=args.sessions)
+    max_sessions = args.sessions if args.max_sessions is None else args.max_sessions
+    proc, port, t_ready = start_lab(max_sessions=max_sessions, extra_args=("--workers", str(args.workers)))
+    load_before = " ".join(Path("/proc/loadavg").read_text().split()[:3])
     try:
         result = asyncio.run(measure(port, proc.pid, args.sessions, args.seconds, args.warmup))
     finally:
         proc.terminate()
         proc.wait(10)
     print(f"lab ready after            {t_ready:.2f} s (process start to printed URL)")
-    print(f"sessions                   {result['sessions']} (errors: {len(result['errors'])})")
+    print(f"sessions                   {result['sessions']} (errors: {len(result['errors'])}; "
+          f"{args.workers} worker process(es); load average before {load_before})")
     for e in result["errors"][:3]:
         print(f"  client error: {e}")
     print(f"scene updates per client   min {result['update_hz_min']:.1f} Hz, mean {result['update_hz_mean']:.1f} Hz")
     print(f"real-time factor           min {result['rtf_min']:.3f}, mean {result['rtf_mean']:.3f}")
-    print(f"server CPU                 {result['server_cpu_cores']:.2f} cores (of {os.cpu_count()})")
+    print(f"server CPU                 {result['server_cpu_cores']:.2f} cores (of {os.cpu_count()}; all its processes)")
+    print(f"load average after         {' '.join(Path('/proc/loadavg').read_text().split()[:3])}")
     print(f"traffic per client         mean {result['mbit_s_per_client']:.3f} Mbit/s, "
           f"max {result['mbit_s_max']:.3f} Mbit/s (wire bytes of every frame)")
     ok = (not result["errors"] and result["update_hz_min"] >= 30.0 and result["rtf_min"] >= 0.95
