@@ -161,26 +161,31 @@ class ClassHub:
         return self._attempts.left(key)
 
 
-class _HubManager(BaseManager):
+class _HubServer(BaseManager):
     pass
 
 
-def serve_hub(hub: ClassHub, address: str) -> tuple[BaseManager, bytes, threading.Thread]:
+class _HubClient(BaseManager):  # its own class: registering here must not touch the server's registry
+    pass
+
+
+def serve_hub(hub: ClassHub, address: str):
     """Serve ``hub`` to the workers on the Unix socket ``address``, from a thread of this
-    process; returns (manager, authkey, thread). The authkey is random: only the
-    processes it is given to can connect."""
+    process; returns (server, authkey, thread) (``server.listener.close()`` stops taking
+    connections and removes the socket). The authkey is random: only the processes it
+    is given to can connect."""
     authkey = secrets.token_bytes(32)
-    _HubManager.register("hub", callable=lambda: hub)
-    manager = _HubManager(address=address, authkey=authkey)
+    _HubServer.register("hub", callable=lambda: hub)
+    manager = _HubServer(address=address, authkey=authkey)
     server = manager.get_server()
     thread = threading.Thread(target=server.serve_forever, name="uotcs-lab-hub", daemon=True)
     thread.start()
-    return manager, authkey, thread
+    return server, authkey, thread
 
 
 def connect_hub(address: str, authkey: bytes):
     """A proxy of the parent's hub (its methods, called over the socket)."""
-    _HubManager.register("hub")
-    manager = _HubManager(address=address, authkey=authkey)
+    _HubClient.register("hub")
+    manager = _HubClient(address=address, authkey=authkey)
     manager.connect()
     return manager.hub()

@@ -11,8 +11,10 @@ machine it serves ~30 tabs at 30 Hz and no more. With workers the lab is
   the fewest open connections. It does no simulation and moves no bytes of a tab.
 * **N workers** (``python -m uotcs_lab.workers``): each a whole ``Lab`` (viser server,
   real-time loop, sessions) whose viser serves the connections it is handed exactly as
-  the ones its own listener accepts (``viser_compat.connection_adopter``); its own
-  listener is on a loopback port nobody is told. A worker tells its parent "ready" once
+  the ones its own listener accepts (``viser_compat.connection_adopter``). That
+  listener stays open (websockets refuses handshakes once its server stops serving) on
+  a loopback port nobody is told; a tab that found it anyway gets every check a tab
+  gets, and a place only from the hub. A worker tells its parent "ready" once
   its kernels are warm, and "closed" for every connection that closes, so the parent
   always knows each worker's open connections (a tab is one websocket; page loads
   are short HTTP connections).
@@ -98,7 +100,7 @@ class WorkerPool:
         self.hub = ClassHub(max_sessions)
         self._dir = tempfile.TemporaryDirectory(prefix="uotcs-lab-")
         address = os.path.join(self._dir.name, "hub")
-        self._manager, authkey, _ = serve_hub(self.hub, address)
+        self._hub_server, authkey, _ = serve_hub(self.hub, address)
         self.listener = bind_listener(host, port)
         self.port = self.listener.getsockname()[1]
         self._log = log
@@ -110,7 +112,7 @@ class WorkerPool:
             parent_end, child_end = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
             proc = subprocess.Popen(
                 [sys.executable, "-m", "uotcs_lab.workers", str(child_end.fileno())], stdin=subprocess.PIPE,
-                pass_fds=(child_end.fileno(),), text=True)
+                stdout=subprocess.DEVNULL, pass_fds=(child_end.fileno(),), text=True)  # viser's own lines: not ours to print
             child_end.close()
             # On stdin, not the command line or the environment: other users' `ps` shows neither.
             proc.stdin.write(json.dumps({"argv": list(argv), "worker": number, "hub": address,
@@ -223,7 +225,11 @@ class WorkerPool:
                 w.proc.kill()
                 w.proc.wait()
             w.channel.close()
-        self._dir.cleanup()  # the hub's server thread is a daemon: it ends with this process
+        try:
+            self._hub_server.listener.close()  # removes its socket (the serving thread is a daemon)
+        except OSError:
+            pass
+        self._dir.cleanup()
 
 
 # ---------------------------------------------------------------------- a worker
