@@ -265,7 +265,7 @@ def _worker_main(fd: int) -> int:
                   allow_origins=args.allow_origin, lighting=args.lighting, hub=hub, worker=number)
     adopt = viser_compat.connection_adopter(lab.server, recorded)
     if adopt is None:
-        say(f"Xviser {viser_compat.viser.__version__} gives no way to hand it connections\n".encode())
+        say(f"Xthis viser gives no way to hand it connections (tested: viser {', '.join(viser_compat.TESTED_VERSIONS)})\n".encode())
         lab.stop()
         return 1
     lab.ready.wait()
