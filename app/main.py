@@ -41,6 +41,8 @@ PREPARING_AFTER_S = 0.5  # a warm-up longer than this is announced in the termin
 # three runs at load 0.6-1.3 but 18.8-22.2 Hz over five later the same day (load 1.3-2.6),
 # where 25 tabs still got 31.4-32.5 Hz; 35 tabs 20 Hz, 40 tabs 6 Hz. So 25, what held in both
 # states. A tab beyond it waits in the queue; an instructor with a faster machine raises it.
+# Per worker process: `--workers 2` defaults to 50 (60 tabs got 31.9-36.0 Hz in two workers,
+# `bench_lab.py --sessions 60 --workers 2`; 50 keeps the slower state's margin).
 DEFAULT_MAX_SESSIONS = 25
 
 FULL_MESSAGE = ("## The lab is full\n\nAll {n} simulation places are taken. This page is number "
@@ -72,9 +74,9 @@ def parse_args(argv=None) -> argparse.Namespace:
                    help="address to bind (default 127.0.0.1; 0.0.0.0 opens the lab to the network)")
     p.add_argument("--port", type=number(0, 65535, "(0 = any free port)", integer=True), default=8080,
                    help="port (default 8080; if taken, the next free one is used and printed)")
-    p.add_argument("--max-sessions", type=number(1, 500, "", integer=True), default=DEFAULT_MAX_SESSIONS, metavar="N",
-                   help=f"concurrent tabs with a simulation (default {DEFAULT_MAX_SESSIONS}, what a 2-core "
-                        "laptop serves at 30 Hz); later tabs wait in a queue and start by themselves")
+    p.add_argument("--max-sessions", type=number(1, 500, "", integer=True), default=None, metavar="N",
+                   help=f"concurrent tabs with a simulation (default {DEFAULT_MAX_SESSIONS} per worker process, "
+                        "what one core serves at 30 Hz); later tabs wait in a queue and start by themselves")
     p.add_argument("--workers", type=number(1, 16, "", integer=True), default=1, metavar="N",
                    help="lab processes behind the one port (default 1). One process uses about one core: "
                         "for a classroom give one per core, e.g. --workers 2 on a 2-core laptop (app.workers)")
@@ -103,6 +105,8 @@ def parse_args(argv=None) -> argparse.Namespace:
                         "map, for machines with no graphics card, where it costs each page seconds of CPU "
                         "on opening and a fifth of its drawing")
     args = p.parse_args(argv)
+    if args.max_sessions is None:
+        args.max_sessions = DEFAULT_MAX_SESSIONS * args.workers
     from .origins import normal_origin
 
     for origin in args.allow_origin:

@@ -16,7 +16,7 @@ import pytest
 
 from uotcs_lab.class_hub import ClassHub, connect_hub, serve_hub
 from uotcs_lab.class_overview import Row
-from uotcs_lab.main import Lab, parse_args
+from uotcs_lab.main import DEFAULT_MAX_SESSIONS, Lab, parse_args
 from _labtools import markdowns, notified, open_session, wait_until
 
 TOKEN = "a-token-for-the-worker-tests"
@@ -138,8 +138,10 @@ def test_worker_processes_share_one_port_evenly_and_stop_with_their_parent(raw_t
 
 
 def test_workers_is_checked_on_the_command_line(capsys):
-    assert parse_args([]).workers == 1
-    assert parse_args(["--workers", "2"]).workers == 2
+    assert (parse_args([]).workers, parse_args([]).max_sessions) == (1, DEFAULT_MAX_SESSIONS)
+    two = parse_args(["--workers", "2"])
+    assert (two.workers, two.max_sessions) == (2, 2 * DEFAULT_MAX_SESSIONS)  # places per worker
+    assert parse_args(["--workers", "2", "--max-sessions", "60"]).max_sessions == 60
     for bad, why in (("0", "0 is out of range; allowed 1 to 16"), ("two", "'two' is not a whole number")):
         with pytest.raises(SystemExit) as info:
             parse_args(["--workers", bad])
