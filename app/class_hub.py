@@ -161,10 +161,6 @@ class ClassHub:
         return self._attempts.left(key)
 
 
-class _HubServer(BaseManager):
-    pass
-
-
 class _HubClient(BaseManager):  # its own class: registering here must not touch the server's registry
     pass
 
@@ -175,6 +171,9 @@ def serve_hub(hub: ClassHub, address: str):
     connections and removes the socket). The authkey is random: only the processes it
     is given to can connect."""
     authkey = secrets.token_bytes(32)
+    class _HubServer(BaseManager):  # a class per hub: register() writes into the class's registry
+        pass
+
     _HubServer.register("hub", callable=lambda: hub)
     manager = _HubServer(address=address, authkey=authkey)
     server = manager.get_server()

@@ -1,6 +1,6 @@
 """Capacity of the browser lab: N concurrent sessions driven by raw websocket clients.
 
-    python benchmarks/bench_lab.py [--sessions 30] [--seconds 20] [--speed 1]
+    python benchmarks/bench_lab.py [--sessions 30] [--seconds 20] [--workers 1] [--max-sessions N]
 
 Starts ``uotcs-lab`` as a subprocess on a free loopback port (timing how long it takes
 until it serves), connects N websocket clients that speak viser's protocol just enough
@@ -12,13 +12,16 @@ message), and measures for each client over the window:
   helicopter's joint nodes (``/heli/travel...``), per second;
 * simulated time advanced per wall-clock second (real-time factor), read from the
   session's status line ("t = 12.3 s") that the lab sends to the tab;
-* server CPU (utime + stime of the server process from /proc), in cores;
+* server CPU (utime + stime of the server process and its worker processes from /proc),
+  in cores;
 * wire traffic per client: the bytes of every websocket frame the server sent it
   (compressed messages and raw binary arrays alike), mean and max over the clients,
   Mbit/s (target, issue 13: <= 0.5 Mbit/s a tab).
 
 The clients run in this process (asyncio), the server in its own, so the CPU figures
-are the server's alone. Target (issue 4): 30 sessions real time with >= 30 Hz updates.
+are the server's alone (the clients' CPU is not counted, but it is taken from the same
+two cores). Targets: 30 sessions real time with >= 30 Hz updates (issue 4), 60 with
+``--workers 2`` (issue 13). The load average before and after is printed with the figures.
 """
 
 from __future__ import annotations
