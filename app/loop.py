@@ -21,7 +21,9 @@ Each tick (40 Hz by default):
    ``View``: scene poses at ``scene_hz``, plots at ``plot_hz``, the lesson panel (its
    progress, outcomes, and widgets following changes made by code) at ``lesson_hz`` and
    the Inside tab's equations at ``inside_hz``, staggered across the sessions so that
-   no tick carries all of them. There is no other scheduler thread.
+   no tick carries all of them. There is no other scheduler thread (a worker of
+   ``uotcs-lab --workers`` adds its class beat, ``Lab._class_beat``: calls to the parent's
+   hub, which must never hold up a tick).
 
 A session started from a lesson plays the lesson's schedule on its own clock, the
 simulated time since its last reset: at every controller sample the loop asks

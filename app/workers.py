@@ -9,7 +9,7 @@ machine it serves ~30 tabs at 30 Hz and no more. With workers the lab is
   (``multiprocessing.managers``, random authkey), accepts every TCP connection and hands
   it, as a file descriptor over a Unix socket pair (``SCM_RIGHTS``), to the worker with
   the fewest open connections. It does no simulation and moves no bytes of a tab.
-* **N workers** (``python -m uotcs_lab.workers``): each a whole ``Lab`` (viser server,
+* **N workers** (``python -m uotcs_lab.worker_process``): each a whole ``Lab`` (viser server,
   real-time loop, sessions) whose viser serves the connections it is handed exactly as
   the ones its own listener accepts (``viser_compat.connection_adopter``). That
   listener stays open (websockets refuses handshakes once its server stops serving) on
@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import socket
 import subprocess
 import sys
@@ -111,7 +110,7 @@ class WorkerPool:
         for number in range(workers):
             parent_end, child_end = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
             proc = subprocess.Popen(
-                [sys.executable, "-m", "uotcs_lab.workers", str(child_end.fileno())], stdin=subprocess.PIPE,
+                [sys.executable, "-m", "uotcs_lab.worker_process", str(child_end.fileno())], stdin=subprocess.PIPE,
                 stdout=subprocess.DEVNULL, pass_fds=(child_end.fileno(),), text=True)  # viser's own lines: not ours to print
             child_end.close()
             # On stdin, not the command line or the environment: other users' `ps` shows neither.
@@ -230,60 +229,3 @@ class WorkerPool:
         except OSError:
             pass
         self._dir.cleanup()
-
-
-# ---------------------------------------------------------------------- a worker
-def _worker_main(fd: int) -> int:
-    """One worker: a whole ``Lab`` that serves the connections its parent hands it."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl+C is the parent's to handle
-    config = json.loads(sys.stdin.read())
-    channel = socket.socket(fileno=fd)
-    number = int(config["worker"])
-    import logging
-
-    handler = logging.StreamHandler(sys.stderr)
-    handler.setFormatter(logging.Formatter(f"uotcs-lab worker {number}: %(message)s"))
-    logging.getLogger("uotcs_lab").addHandler(handler)
-    from . import viser_compat
-    from .class_hub import connect_hub
-    from .main import Lab, parse_args
-
-    args = parse_args(config["argv"])
-    hub = connect_hub(config["hub"], bytes.fromhex(config["authkey"]))
-    send_lock = threading.Lock()
-
-    def say(data: bytes) -> None:
-        with send_lock:
-            try:
-                channel.sendall(data)
-            except OSError:
-                pass
-
-    with viser_compat.recording_servers() as recorded:
-        lab = Lab("127.0.0.1", 0, max_sessions=args.max_sessions, lesson=args.lesson,
-                  instructor_token=config["token"], lesson_dir=args.lesson_dir, controller=args.controller,
-                  allow_origins=args.allow_origin, lighting=args.lighting, hub=hub, worker=number)
-    adopt = viser_compat.connection_adopter(lab.server, recorded)
-    if adopt is None:
-        say(f"Xthis viser gives no way to hand it connections (tested: viser {', '.join(viser_compat.TESTED_VERSIONS)})\n".encode())
-        lab.stop()
-        return 1
-    lab.ready.wait()
-    say(b"R")
-    try:
-        while True:
-            try:
-                data, fds, _flags, _addr = socket.recv_fds(channel, 64, 16)
-            except OSError:
-                break
-            if not data and not fds:
-                break  # the parent is gone
-            for fd_ in fds:
-                adopt(socket.socket(fileno=fd_), lambda: say(b"c"))
-    finally:
-        lab.stop()
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(_worker_main(int(sys.argv[1])))

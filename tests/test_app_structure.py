@@ -114,8 +114,12 @@ def test_one_scheduler_the_loop():
     starts = {p.relative_to(APP).as_posix(): p.read_text(encoding="utf-8").count("threading.Thread(")
               for p in SOURCES}
     assert {k: v for k, v in starts.items() if v} == {
-        "loop.py": 1, "main.py": 1,  # the loop; the one-off warm-up
-        "startup.py": 1}  # one name look-up with a timeout (long work: isolation's pool)
+        "loop.py": 1,  # the loop
+        # the one-off warm-up; with --workers, a worker's class beat (its hub calls are IPC, kept
+        # off the loop thread) and the parent's one-off wait for its workers' "ready"
+        "main.py": 3,
+        "startup.py": 1,  # one name look-up with a timeout (long work: isolation's pool)
+        "workers.py": 2, "class_hub.py": 1}  # the parent's acceptor and its reader per worker; the hub's server
     assert "REFRESHER" not in "\n".join(p.read_text(encoding="utf-8") for p in SOURCES)
 
 
