@@ -107,6 +107,24 @@ def widget_uuid(session, label: str) -> str:
     raise AssertionError(f"no widget {label!r} in this tab")
 
 
+def elevation_series(page) -> np.ndarray:
+    """The simulated elevation (deg) of the page's run so far, from the lab's own CSV
+    download (the View tab's "download run as CSV"): what a page shows, with no server access."""
+    import csv
+
+    page.get_by_role("tab", name="View").click()
+    with page.expect_download(timeout=30_000) as info:
+        page.get_by_role("button", name="download run as CSV").click()
+    rows = list(csv.reader(io.StringIO(open(info.value.path(), encoding="utf-8").read())))
+    col = rows[0].index("elevation_deg")
+    return np.array([float(r[col]) for r in rows[1:]])
+
+
+def field_by_label(page, label: str):
+    """The <input> of viser's text field labelled ``label``, found in the page alone."""
+    return text_input(page, page.locator("label", has_text=label).first.get_attribute("for"))
+
+
 def text_input(page, uuid: str):
     """The <input> of viser's text field ``uuid``: it has no id, its row holds <label for=uuid>."""
     return page.locator(f'div:has(> div > p > label[for="{uuid}"]) input')

@@ -9,8 +9,6 @@ and the picture.
 
 from __future__ import annotations
 
-import csv
-import io
 import os
 import secrets
 import socket
@@ -22,7 +20,7 @@ import urllib.request
 import numpy as np
 import pytest
 
-from lab_page import TEST_LIGHTING, close_toasts, slider_thumb, view_picture
+from lab_page import TEST_LIGHTING, close_toasts, elevation_series, slider_thumb, view_picture
 
 pytestmark = pytest.mark.browser
 
@@ -65,15 +63,6 @@ def jupyter(chromium_ready, tmp_path_factory):
             proc.kill()
 
 
-def _elevation_series(page) -> np.ndarray:
-    page.get_by_role("tab", name="View").click()
-    with page.expect_download(timeout=30_000) as info:
-        page.get_by_role("button", name="download run as CSV").click()
-    rows = list(csv.reader(io.StringIO(open(info.value.path(), encoding="utf-8").read())))
-    col = rows[0].index("elevation_deg")
-    return np.array([float(r[col]) for r in rows[1:]])
-
-
 def test_the_lab_runs_behind_jupyter_server_proxy(jupyter, browser):
     base, token = jupyter
     page = browser.new_page()
@@ -83,7 +72,7 @@ def test_the_lab_runs_behind_jupyter_server_proxy(jupyter, browser):
         assert "/uotcs-lab/" in page.url
         close_toasts(page)
         page.wait_for_timeout(2000)
-        start = _elevation_series(page)[-1]
+        start = elevation_series(page)[-1]
         page.get_by_role("tab", name="Setpoints").click()
         before = view_picture(page)
         thumb = slider_thumb(page, "elevation setpoint (deg)")
@@ -92,7 +81,7 @@ def test_the_lab_runs_behind_jupyter_server_proxy(jupyter, browser):
             thumb.press("ArrowRight")
         page.wait_for_timeout(6000)
         after = view_picture(page)
-        climbed = _elevation_series(page)[-1]
+        climbed = elevation_series(page)[-1]
         assert climbed > start + 8.0, f"the simulated elevation went from {start:.1f}° to {climbed:.1f}°"
         changed = np.mean(np.abs(after - before) > 30.0)
         assert changed > 0.002, f"only {changed:.2%} of the view's pixels changed"
