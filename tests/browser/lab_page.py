@@ -115,7 +115,8 @@ def elevation_series(page) -> np.ndarray:
     page.get_by_role("tab", name="View").click()
     with page.expect_download(timeout=30_000) as info:
         page.get_by_role("button", name="download run as CSV").click()
-    rows = list(csv.reader(io.StringIO(open(info.value.path(), encoding="utf-8").read())))
+    with open(info.value.path(), encoding="utf-8") as f:
+        rows = list(csv.reader(f))
     col = rows[0].index("elevation_deg")
     return np.array([float(r[col]) for r in rows[1:]])
 
