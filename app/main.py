@@ -26,6 +26,7 @@ import io
 import ipaddress
 import logging
 import os
+import signal
 import sys
 import threading
 import time
@@ -501,10 +502,13 @@ def announce(lab: Lab, args, out=None, workers: int = 1) -> bool:
     from .startup import page_served, page_url, shown_url
 
     out = out or sys.stdout
-    if not lab.ready.wait(PREPARING_AFTER_S):
+    if workers > 1:  # starting Python processes takes seconds by itself: say that, not "compiling"
+        print(f"uotcs-lab: starting {workers} worker processes (on a first run they also compile the "
+              "simulator's kernels) …", file=out, flush=True)
+    elif not lab.ready.wait(PREPARING_AFTER_S):
         print("uotcs-lab: preparing the simulator (compiling its kernels, first run only) …", file=out, flush=True)
-        while not lab.ready.wait(0.5):
-            pass
+    while not lab.ready.wait(0.5):
+        pass
     if getattr(lab, "error", None):
         print(f"uotcs-lab: error: {lab.error}; start it with --workers 1", file=sys.stderr, flush=True)
         return False
@@ -569,6 +573,12 @@ def _main_with_workers(args, argv) -> int:
     pool = WorkerPool(list(sys.argv[1:] if argv is None else argv), args.host, args.port, workers=args.workers,
                       max_sessions=args.max_sessions, token=token)
     face = _PoolFace(pool, token, own)
+
+    def _terminate(_signum, _frame):  # `kill`, a service manager, a test's terminate(): stop as Ctrl+C does
+        raise KeyboardInterrupt
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _terminate)
     try:
         if not announce(face, args, workers=args.workers):
             return 1

@@ -7,6 +7,7 @@ both); and the real thing, a ``WorkerPool`` with two worker processes on one por
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import time
@@ -149,6 +150,7 @@ def test_workers_is_checked_on_the_command_line(capsys):
 
 
 def test_uotcs_lab_with_workers_prints_ready_and_serves(tmp_path):
+    workers: list[int] = []
     proc = subprocess.Popen([sys.executable, "-u", "-m", "uotcs_lab.main", "--port", "0", "--workers", "2",
                              "--instructor-token", TOKEN, "--lighting", "plain"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -160,10 +162,27 @@ def test_uotcs_lab_with_workers_prints_ready_and_serves(tmp_path):
             assert line, f"uotcs-lab exited: {proc.stderr.read()}"
             lines.append(line)
         ready = next(line for line in lines if line.startswith("UOTCS Lab ready"))
-        assert "in 2 worker processes" in ready and f"Instructor token: {TOKEN}" in lines[-1]
+        assert "starting 2 worker processes" in lines[1] and "in 2 worker processes" in ready and f"Instructor token: {TOKEN}" in lines[-1]
         url = ready.split("open ", 1)[1].split()[0]
         with urllib.request.urlopen(url, timeout=10) as page:
             assert page.status == 200
+        workers = _children(proc.pid)
+        assert len(workers) == 2
     finally:
-        proc.terminate()
-        proc.communicate(timeout=20)
+        proc.terminate()  # SIGTERM: stopped as Ctrl+C stops it, the workers with it
+        out, err = proc.communicate(timeout=20)
+    assert proc.returncode == 0 and "uotcs-lab: stopping" in out, err
+    assert wait_until(lambda: not any(os.path.exists(f"/proc/{pid}") for pid in workers), 10)
+
+
+def _children(pid: int) -> list[int]:
+    found = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as f:
+                    if int(f.read().rsplit(")", 1)[1].split()[1]) == pid:
+                        found.append(int(entry))
+            except (OSError, IndexError, ValueError):
+                pass
+    return found
