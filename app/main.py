@@ -1,6 +1,6 @@
 """``uotcs-lab``: serve the browser lab, one isolated simulation per tab.
 
-    uotcs-lab [--host 127.0.0.1] [--port 8080] [--max-sessions 30] [--lessons DIR]
+    uotcs-lab [--host 127.0.0.1] [--port 8080] [--workers 1] [--max-sessions 25] [--lessons DIR]
               [--lesson NAME] [--instructor-token TOKEN] [--controller FILE.py:ClassName]
               [--allow-origin ORIGIN ...]
 
@@ -16,6 +16,9 @@ notice and gets its session by itself when the lab is ready.
 
 The instructor token (printed at start, or given with ``--instructor-token``) unlocks
 the instructor tools in a tab that enters it (``uotcs_lab.instructor``).
+
+``--workers N`` (N > 1) makes this process the parent of N lab processes behind the one
+port (``uotcs_lab.workers``): a classroom then uses every core.
 """
 
 from __future__ import annotations
