@@ -42,9 +42,9 @@ def expect(condition: bool, what: str) -> None:
         raise SystemExit(f"clean room: FAILED: {what}")
 
 
-def serve_and_fetch(exe: Path, cwd: Path) -> None:
-    """Start ``uotcs-lab --lesson fig11 --port 0``, wait for its URL, fetch the page, stop it."""
-    proc = subprocess.Popen([str(exe), "--lesson", "fig11", "--port", "0"], cwd=cwd, stdout=subprocess.PIPE,
+def serve_and_fetch(exe: Path, cwd: Path, *extra: str) -> None:
+    """Start ``uotcs-lab --lesson fig11 --port 0 [extra]``, wait for its URL, fetch the page, stop it."""
+    proc = subprocess.Popen([str(exe), "--lesson", "fig11", "--port", "0", *extra], cwd=cwd, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     lines: list[str] = []
     try:
@@ -120,6 +120,7 @@ def main() -> int:
         step("uotcs report --section table2 --out report: ok")
 
         serve_and_fetch(bin_dir / "uotcs-lab", work)
+        serve_and_fetch(bin_dir / "uotcs-lab", work, "--workers", "2")  # a classroom: the worker module is in the wheel
         step("passed")
         return 0
     finally:
