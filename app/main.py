@@ -374,10 +374,14 @@ class Lab:
             if not full:
                 self.sessions[client.client_id] = None  # claim the place before building
         if full:
-            ticket = self.hub.enqueue(self.worker)
             notice = client.gui.add_markdown(FULL_MESSAGE.format(n=self.max_sessions, k="…"))
             with self._lock:
-                self._queue[client.client_id] = (client, notice, ticket)
+                self._queue[client.client_id] = (client, notice, self.hub.enqueue(self.worker))
+            if viser_compat.client_is_connected(client) is False and self._drop_queued(client.client_id):
+                # It closed before it was queued (its disconnect found nothing to take back): a
+                # ticket nobody holds would stand first in the queue for ever.
+                self._admit_queued()
+                return
             self._show_queue()
             self._admit_queued()  # a place may have freed while the notice was being added
             self.desk.sessions_changed()
@@ -435,12 +439,9 @@ class Lab:
             placed = client.client_id in self.sessions
             session = self.sessions.pop(client.client_id, None)
             self._waiting.pop(client.client_id, None)
-            entry = self._queue.pop(client.client_id, None)
-            queued = entry is not None
+        queued = self._drop_queued(client.client_id)
         if placed:
             self.hub.release(self.worker)
-        if queued:
-            self.hub.leave(entry[2])
         if session is not None:
             session.view = None  # the loop stops drawing (and refreshing) the closed tab at once
             self.loop.remove(session)
@@ -448,6 +449,14 @@ class Lab:
             self._admit_queued()
             self._show_queue()
         self.desk.sessions_changed()
+
+    def _drop_queued(self, client_id: int) -> bool:
+        """Take a queued tab out of the queue (here and in the hub); False if it was not queued."""
+        with self._lock:
+            entry = self._queue.pop(client_id, None)
+        if entry is not None:
+            self.hub.leave(entry[2])
+        return entry is not None
 
     def _admit_queued(self) -> None:
         """Give free places to the queued tabs, first come first served."""

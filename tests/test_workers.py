@@ -186,3 +186,22 @@ def _children(pid: int) -> list[int]:
             except (OSError, IndexError, ValueError):
                 pass
     return found
+
+
+def test_a_tab_that_closed_before_it_was_queued_leaves_no_ticket_behind(raw_tab, monkeypatch):
+    from uotcs_lab import viser_compat
+
+    lab = Lab("127.0.0.1", 0, warm=False, max_sessions=1)
+    try:
+        first, _ = open_session(lab, raw_tab)
+        real = viser_compat.client_is_connected
+        monkeypatch.setattr(viser_compat, "client_is_connected", lambda client: False)  # gone meanwhile
+        raw_tab(lab.port)
+        assert wait_until(lambda: lab.turned_away == 1)
+        monkeypatch.setattr(viser_compat, "client_is_connected", real)
+        assert lab.hub.status()["queued"] == 0  # no ticket that nobody holds
+        first.close()
+        assert wait_until(lambda: not lab.sessions)
+        open_session(lab, raw_tab)  # the next tab gets the place (a ghost ticket would stand first for ever)
+    finally:
+        lab.stop()
