@@ -386,6 +386,9 @@ class Lab:
             self._admit_queued()  # a place may have freed while the notice was being added
             self.desk.sessions_changed()
             return
+        if viser_compat.client_is_connected(client) is False:  # closed before its place was taken
+            self._disconnect(client)
+            return
         if not self.ready.is_set():
             notice = client.gui.add_markdown(PREPARING_MESSAGE)
             with self._lock:

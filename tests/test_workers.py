@@ -205,3 +205,20 @@ def test_a_tab_that_closed_before_it_was_queued_leaves_no_ticket_behind(raw_tab,
         open_session(lab, raw_tab)  # the next tab gets the place (a ghost ticket would stand first for ever)
     finally:
         lab.stop()
+
+
+def test_a_tab_that_closed_before_its_place_was_taken_gives_the_place_back(raw_tab, monkeypatch):
+    from uotcs_lab import viser_compat
+
+    lab = Lab("127.0.0.1", 0, warm=False, max_sessions=1)
+    try:
+        real = viser_compat.client_is_connected
+        monkeypatch.setattr(viser_compat, "client_is_connected", lambda client: False)  # gone meanwhile
+        raw_tab(lab.port)
+        assert wait_until(lambda: len(lab.server.get_clients()) == 1)
+        time.sleep(0.3)
+        monkeypatch.setattr(viser_compat, "client_is_connected", real)
+        assert lab.hub.status()["sessions"] == 0 and not lab.sessions and not lab.loop.sessions()
+        open_session(lab, raw_tab)  # the one place is free for the next tab
+    finally:
+        lab.stop()
