@@ -1,6 +1,6 @@
 """Hostile tabs against a real ``uotcs-lab``: the figures of issue 12, and a longer soak.
 
-    python benchmarks/soak_reliability.py [--flood-seconds 10] [--rate 2000] [--churn 400]
+    python benchmarks/soak_reliability.py [--flood-seconds 10] [--rate 2000] [--churn 400] [--workers 1]
 
 Starts ``uotcs-lab`` as a subprocess on a free loopback port and attacks it with raw
 websocket clients that speak viser's protocol (``tests/test_reliability.py`` runs the
@@ -90,8 +90,14 @@ class LabProcess:
         return os.path.getsize(self.err.name)
 
     def rss_mb(self) -> float:
-        with open(f"/proc/{self.proc.pid}/status") as f:
-            kb = next(int(line.split()[1]) for line in f if line.startswith("VmRSS:"))
+        """Resident memory of the lab and of its worker processes (``--workers``), MB."""
+        kb = 0
+        for pid in [self.proc.pid, *_children(self.proc.pid)]:
+            try:
+                with open(f"/proc/{pid}/status") as f:
+                    kb += next(int(line.split()[1]) for line in f if line.startswith("VmRSS:"))
+            except (OSError, StopIteration):
+                pass
         return kb / 1024.0
 
     def stop(self) -> None:
@@ -101,6 +107,19 @@ class LabProcess:
         except subprocess.TimeoutExpired:
             self.proc.kill()
         os.unlink(self.err.name)
+
+
+def _children(pid: int) -> list[int]:
+    found = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as f:
+                    if int(f.read().rsplit(")", 1)[1].split()[1]) == pid:
+                        found.append(int(entry))
+            except (OSError, IndexError, ValueError):
+                pass
+    return found
 
 
 # --------------------------------------------------------------------------- a tab
@@ -348,8 +367,10 @@ def main(argv=None) -> int:
     p.add_argument("--flood-seconds", type=float, default=10.0)
     p.add_argument("--rate", type=float, default=2000.0)
     p.add_argument("--churn", type=int, default=400)
+    p.add_argument("--workers", type=int, default=1, help="uotcs-lab --workers (lab processes behind the port)")
     args = p.parse_args(argv)
-    lab = LabProcess(max_sessions=12)
+    lab = LabProcess(max_sessions=12, extra=("--workers", str(args.workers)))
+    print(f"uotcs-lab --workers {args.workers}; load average {' '.join(open('/proc/loadavg').read().split()[:3])}")
     try:
         time.sleep(1.0)
         tab = Tab(lab.port)
