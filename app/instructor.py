@@ -183,7 +183,6 @@ class InstructorDesk:
         # app.class_hub: the other worker processes of the lab (None: this process is the lab)
         self.hub, self.worker = hub, worker
         self._others: tuple[list, int] = ([], 0)  # their rows and tab count, as of the last beat
-        self._status: dict | None = None  # the hub's counts, as of the last beat
         self._seq = 0  # the last action of another worker carried out here
         self._tools: dict[int, tuple] = {}  # id(session) -> (session, _Tools)
         self.own_dir = None if same_folder(lesson_dir, LESSON_DIR) else lesson_dir

@@ -23,12 +23,10 @@ port (``uotcs_lab.workers``): a classroom then uses every core.
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import io
 import ipaddress
 import logging
-import os
 import signal
 import sys
 import threading
@@ -36,18 +34,13 @@ import time
 import warnings
 from pathlib import Path
 
-__all__ = ["Lab", "main", "parse_args", "warm_up", "announce", "FULL_MESSAGE", "PREPARING_MESSAGE"]
+from .command_line import DEFAULT_MAX_SESSIONS, LIGHTINGS, parse_args
+
+__all__ = ["Lab", "main", "parse_args", "warm_up", "announce", "FULL_MESSAGE", "PREPARING_MESSAGE",
+           "DEFAULT_MAX_SESSIONS"]
 
 _T_START = time.perf_counter()
 PREPARING_AFTER_S = 0.5  # a warm-up longer than this is announced in the terminal
-# What the 2-core development machine sustains at the 30 Hz scene target, in real time
-# (`python benchmarks/bench_lab.py --sessions N`, 2026-12-16): 30 tabs got 30.4-36.0 Hz over
-# three runs at load 0.6-1.3 but 18.8-22.2 Hz over five later the same day (load 1.3-2.6),
-# where 25 tabs still got 31.4-32.5 Hz; 35 tabs 20 Hz, 40 tabs 6 Hz. So 25, what held in both
-# states. A tab beyond it waits in the queue; an instructor with a faster machine raises it.
-# Per worker process: `--workers 2` defaults to 50 (60 tabs got 31.9-36.0 Hz in two workers,
-# `bench_lab.py --sessions 60 --workers 2`; 50 keeps the slower state's margin).
-DEFAULT_MAX_SESSIONS = 25
 
 FULL_MESSAGE = ("## The lab is full\n\nAll {n} simulation places are taken. This page is number "
                 "**{k}** in the queue and starts its session by itself as soon as a place frees (a "
@@ -57,106 +50,11 @@ PREPARING_MESSAGE = ("**Preparing the simulator, first run only — this page st
                      "seconds.**\n\nIts numerical kernels are being compiled; later starts skip this.")
 
 
-class _Parser(argparse.ArgumentParser):
-    """Errors in one line (no usage block), exit status 2."""
-
-    def error(self, message: str):
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
-LIGHTINGS = ("full", "plain")  # uotcs-lab --lighting
-LIGHTING_ENV = "UOTCS_LAB_LIGHTING"  # the default of --lighting when set
-
-
-def parse_args(argv=None) -> argparse.Namespace:
-    """The command line, checked: a bad value exits with status 2 and one line on stderr
-    naming the option, the value and what is allowed."""
-    from uotcs_core.cli_checks import number  # the uotcs command's own checks (no numpy: cheap)
-
-    p = _Parser(prog="uotcs-lab", description="Browser lab for the UOTCS 3-DOF helicopter.")
-    p.add_argument("--host", default="127.0.0.1",
-                   help="address to bind (default 127.0.0.1; 0.0.0.0 opens the lab to the network)")
-    p.add_argument("--port", type=number(0, 65535, "(0 = any free port)", integer=True), default=8080,
-                   help="port (default 8080; if taken, the next free one is used and printed)")
-    p.add_argument("--max-sessions", type=number(1, 500, "", integer=True), default=None, metavar="N",
-                   help=f"concurrent tabs with a simulation (default {DEFAULT_MAX_SESSIONS} per worker process, "
-                        "what one core serves at 30 Hz); later tabs wait in a queue and start by themselves")
-    p.add_argument("--workers", type=number(1, 16, "", integer=True), default=1, metavar="N",
-                   help="lab processes behind the one port (default 1). One process uses about one core: "
-                        "for a classroom give one per core, e.g. --workers 2 on a 2-core laptop (app.workers)")
-    p.add_argument("--lessons", metavar="DIR", type=Path,
-                   help="a folder of your own lesson files (NAME.toml): the picker offers them and "
-                        "--lesson NAME looks there (default: the lessons shipped with the lab)")
-    p.add_argument("--lesson", metavar="NAME",
-                   help="start every session from this lesson (NAME in the lesson folder, or a path to a .toml file)")
-    p.add_argument("--instructor-token", metavar="TOKEN",
-                   help="the token that unlocks the instructor tools (default: a fresh random one, printed)")
-    p.add_argument("--controller", metavar="FILE.py:ClassName",
-                   help="your own controller class, offered as the kind 'own: ClassName' (loaded again when the "
-                        "file changes). The operator's flag only: a lab never runs code sent from a browser")
-    # hardening: pages of other origins may open sessions only when named here
-    p.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN",
-                   help="also accept websockets from pages at ORIGIN (scheme://host[:port]; repeatable); by "
-                        "default only the lab's own page may open a session")
-    # A hub's administrator sets it for every student's lab (jupyter-server-proxy starts
-    # uotcs-lab with a fixed command line; see docs/jupyterhub.md).
-    env_lighting = os.environ.get(LIGHTING_ENV)
-    if env_lighting is not None and env_lighting not in LIGHTINGS:
-        p.error(f"{LIGHTING_ENV}={env_lighting!r} is not allowed; allowed: {' or '.join(LIGHTINGS)}")
-    p.add_argument("--lighting", choices=LIGHTINGS, default=env_lighting or "full",
-                   help="full (default, or $UOTCS_LAB_LIGHTING): viser's image-based lighting (an HDRI "
-                        "environment map) and shadows; plain: shadows and lights without the environment "
-                        "map, for machines with no graphics card, where it costs each page seconds of CPU "
-                        "on opening and a fifth of its drawing")
-    args = p.parse_args(argv)
-    if args.max_sessions is None:
-        args.max_sessions = DEFAULT_MAX_SESSIONS * args.workers
-    from .origins import normal_origin
-
-    for origin in args.allow_origin:
-        if normal_origin(origin) is None:
-            p.error(f"--allow-origin {origin!r} is not an origin; allowed: http(s)://host[:port], e.g. "
-                    "http://lab.example.org:8080")
-    if args.controller is not None:
-        from .own_controller import controller_flag_problem
-
-        if (problem := controller_flag_problem(args.controller)) is not None:
-            p.error(problem)
-    if args.instructor_token is not None:
-        from .instructor import check_token_format
-
-        try:
-            check_token_format(args.instructor_token)
-        except ValueError as exc:
-            p.error(str(exc))
-    if args.lessons is not None and not args.lessons.is_dir():
-        what = "is not a folder" if args.lessons.exists() else "does not exist"
-        p.error(f"--lessons {args.lessons} {what}; allowed: a folder of lesson files (NAME.toml)")
-    args.lesson_dir = args.lessons  # None: the shipped lessons (resolved later: the core is slow to import)
-    if args.lesson is not None:
-        try:
-            args.lesson = _load_lesson(args.lesson, args.lesson_dir)
-        except ValueError as exc:  # exit status 2 with the message (it lists the known lessons)
-            p.error(" ".join(str(exc).split()))
-    from .startup import host_problem
-
-    problem = host_problem(args.host)  # viser would hang on it, or wander off to other ports
-    if problem is not None:
-        p.error(problem)
-    return args
-
-
 def _shipped_lessons() -> Path:
     from uotcs_core.experiments.lessons import LESSON_DIR
 
     return Path(LESSON_DIR)
 
-
-def _load_lesson(name: str, directory=None):
-    from uotcs_core.experiments.lessons import load_lesson
-
-    # A LessonError (ValueError) names the known lessons.
-    return load_lesson(name) if directory is None else load_lesson(name, directory)
 
 
 def is_loopback(host: str) -> bool:

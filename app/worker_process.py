@@ -31,7 +31,8 @@ def _worker_main(fd: int) -> int:
     logging.getLogger("uotcs_lab").addHandler(handler)
     from . import viser_compat
     from .class_hub import connect_hub
-    from .main import Lab, parse_args
+    from .command_line import parse_args
+    from .main import Lab
 
     args = parse_args(config["argv"])
     hub = connect_hub(config["hub"], bytes.fromhex(config["authkey"]))

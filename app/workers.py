@@ -34,14 +34,9 @@ import tempfile
 import threading
 import time
 
-__all__ = ["WorkerPool", "bind_listener", "default_workers", "MAX_WORKERS"]
+__all__ = ["WorkerPool", "bind_listener", "MAX_WORKERS"]
 
-MAX_WORKERS = 16
-
-
-def default_workers() -> int:
-    """One worker per core, at most 4 (a classroom laptop), and 1 on a single core."""
-    return max(1, min(os.cpu_count() or 1, 4))
+MAX_WORKERS = 16  # uotcs-lab --workers
 
 
 def bind_listener(host: str, port: int, tries: int = 1000) -> socket.socket:
@@ -105,7 +100,6 @@ class WorkerPool:
         self._log = log
         self._lock = threading.Lock()
         self._stopping = False
-        self.handed = 0
         self.workers: list[_Worker] = []
         for number in range(workers):
             parent_end, child_end = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
@@ -194,16 +188,11 @@ class WorkerPool:
             try:
                 with worker.send_lock:
                     socket.send_fds(worker.channel, [b"C"], [conn.fileno()])
-                self.handed += 1
                 return
             except OSError:
                 with self._lock:
                     worker.alive = False
                     worker.open = max(0, worker.open - 1)
-
-    def open_connections(self) -> list[int]:
-        with self._lock:
-            return [w.open for w in self.workers]
 
     def stop(self, timeout: float = 5.0) -> None:
         self._stopping = True

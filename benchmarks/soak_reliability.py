@@ -33,6 +33,8 @@ from pathlib import Path
 import msgspec
 import zstandard
 
+from bench_lab import child_pids  # the lab's worker processes (run as a script: benchmarks/ is on the path)
+
 ROOT = Path(__file__).resolve().parents[1]
 TOKEN = "reliability-token-0123456789"
 FRIEND = "http://friend.example:8000"  # given to the lab with --allow-origin
@@ -92,7 +94,7 @@ class LabProcess:
     def rss_mb(self) -> float:
         """Resident memory of the lab and of its worker processes (``--workers``), MB."""
         kb = 0
-        for pid in [self.proc.pid, *_children(self.proc.pid)]:
+        for pid in [self.proc.pid, *child_pids(self.proc.pid)]:
             try:
                 with open(f"/proc/{pid}/status") as f:
                     kb += next(int(line.split()[1]) for line in f if line.startswith("VmRSS:"))
@@ -107,19 +109,6 @@ class LabProcess:
         except subprocess.TimeoutExpired:
             self.proc.kill()
         os.unlink(self.err.name)
-
-
-def _children(pid: int) -> list[int]:
-    found = []
-    for entry in os.listdir("/proc"):
-        if entry.isdigit():
-            try:
-                with open(f"/proc/{entry}/stat") as f:
-                    if int(f.read().rsplit(")", 1)[1].split()[1]) == pid:
-                        found.append(int(entry))
-            except (OSError, IndexError, ValueError):
-                pass
-    return found
 
 
 # --------------------------------------------------------------------------- a tab

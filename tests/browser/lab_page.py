@@ -121,6 +121,22 @@ def elevation_series(page) -> np.ndarray:
     return np.array([float(r[col]) for r in rows[1:]])
 
 
+def raise_elevation_setpoint(page, settle_ms: int) -> tuple[float, float, float]:
+    """Press the elevation setpoint slider up 20 degrees from the keyboard, as a student can,
+    and wait ``settle_ms``; returns (simulated elevation before, after, in deg -- the lab's CSV --
+    and the fraction of the view's pixels that changed by more than 30 levels)."""
+    start = elevation_series(page)[-1]
+    page.get_by_role("tab", name="Setpoints").click()
+    before = view_picture(page)
+    thumb = slider_thumb(page, "elevation setpoint (deg)")
+    thumb.focus()
+    for _ in range(40):  # 0.5 deg per key: +20 deg
+        thumb.press("ArrowRight")
+    page.wait_for_timeout(settle_ms)
+    after = view_picture(page)
+    return start, elevation_series(page)[-1], float(np.mean(np.abs(after - before) > 30.0))
+
+
 def field_by_label(page, label: str):
     """The <input> of viser's text field labelled ``label``, found in the page alone."""
     return text_input(page, page.locator("label", has_text=label).first.get_attribute("for"))

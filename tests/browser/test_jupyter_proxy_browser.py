@@ -17,10 +17,9 @@ import sys
 import time
 import urllib.request
 
-import numpy as np
 import pytest
 
-from lab_page import TEST_LIGHTING, close_toasts, elevation_series, slider_thumb, view_picture
+from lab_page import TEST_LIGHTING, close_toasts, raise_elevation_setpoint
 
 pytestmark = pytest.mark.browser
 
@@ -72,18 +71,8 @@ def test_the_lab_runs_behind_jupyter_server_proxy(jupyter, browser):
         assert "/uotcs-lab/" in page.url
         close_toasts(page)
         page.wait_for_timeout(2000)
-        start = elevation_series(page)[-1]
-        page.get_by_role("tab", name="Setpoints").click()
-        before = view_picture(page)
-        thumb = slider_thumb(page, "elevation setpoint (deg)")
-        thumb.focus()
-        for _ in range(40):  # 0.5 deg per key: +20 deg
-            thumb.press("ArrowRight")
-        page.wait_for_timeout(6000)
-        after = view_picture(page)
-        climbed = elevation_series(page)[-1]
+        start, climbed, changed = raise_elevation_setpoint(page, 6000)
         assert climbed > start + 8.0, f"the simulated elevation went from {start:.1f}° to {climbed:.1f}°"
-        changed = np.mean(np.abs(after - before) > 30.0)
         assert changed > 0.002, f"only {changed:.2%} of the view's pixels changed"
     finally:
         page.close()

@@ -9,11 +9,9 @@ process -- shows, with both tabs in the class overview.
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
-from lab_page import (TEST_LIGHTING, close_toasts, elevation_series, field_by_label, slider_thumb, view_picture,
-                      wait_until)
+from lab_page import TEST_LIGHTING, close_toasts, field_by_label, raise_elevation_setpoint, wait_until
 from uotcs_lab.instructor import BROADCAST_LABEL, MAX_MESSAGE, TOKEN_FIELD, UNLOCK_LABEL
 
 pytestmark = pytest.mark.browser
@@ -49,18 +47,9 @@ def test_two_pages_on_two_workers_are_one_class(browser, pool):
 
         # The second page: its slider lifts its own helicopter, and its picture changes.
         page_b.wait_for_timeout(1500)
-        start = elevation_series(page_b)[-1]
-        page_b.get_by_role("tab", name="Setpoints").click()
-        before = view_picture(page_b)
-        thumb = slider_thumb(page_b, "elevation setpoint (deg)")
-        thumb.focus()
-        for _ in range(40):  # 0.5 deg per key: +20 deg
-            thumb.press("ArrowRight")
-        page_b.wait_for_timeout(5000)
-        after = view_picture(page_b)
-        climbed = elevation_series(page_b)[-1]
+        start, climbed, changed = raise_elevation_setpoint(page_b, 5000)
         assert climbed > start + 8.0, f"the simulated elevation went from {start:.1f}° to {climbed:.1f}°"
-        assert np.mean(np.abs(after - before) > 30.0) > 0.002, "the view did not change"
+        assert changed > 0.002, "the view did not change"
 
         # The first page unlocks the instructor tools and broadcasts; the other process's page shows it.
         page_a.get_by_role("tab", name="Instructor").click()
