@@ -33,7 +33,9 @@ from pathlib import Path
 import msgspec
 import zstandard
 
-from bench_lab import child_pids  # the lab's worker processes (run as a script: benchmarks/ is on the path)
+if str(Path(__file__).resolve().parent) not in sys.path:  # also when loaded by file (tests/test_reliability.py)
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_lab import child_pids  # noqa: E402  (the lab's worker processes)
 
 ROOT = Path(__file__).resolve().parents[1]
 TOKEN = "reliability-token-0123456789"
