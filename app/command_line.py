@@ -17,8 +17,8 @@ __all__ = ["parse_args", "DEFAULT_MAX_SESSIONS", "LIGHTINGS", "LIGHTING_ENV"]
 # three runs at load 0.6-1.3 but 18.8-22.2 Hz over five later the same day (load 1.3-2.6),
 # where 25 tabs still got 31.4-32.5 Hz; 35 tabs 20 Hz, 40 tabs 6 Hz. So 25, what held in both
 # states. A tab beyond it waits in the queue; an instructor with a faster machine raises it.
-# Per worker process: `--workers 2` defaults to 50 (60 tabs got 32.8-36.1 Hz over five runs in two
-# workers, the slowest tab 31.9, `bench_lab.py --sessions 60 --workers 2`; 50 keeps the slower state's margin).
+# Per worker process: `--workers 2` defaults to 50 (60 tabs got 29.4-36.1 Hz over eight runs in two
+# workers, seven of them >= 32.8, `bench_lab.py --sessions 60 --workers 2`; 50 keeps a margin).
 DEFAULT_MAX_SESSIONS = 25
 
 
