@@ -9,14 +9,13 @@ Each tick (40 Hz by default):
    of controller periods owed (an accumulator keeps the fractions), so the simulator step
    ``dt`` never changes with the speed -- only the number of steps does;
 3. all helicopters owing steps advance together: sample the controllers at their period
-   (zero-order hold, noise on the measured angles, then saturation), record history
-   samples, one ``step_batch`` call for every row, repeat until nobody owes steps.
-   Sessions on the bench rig (``InputValues.plant``) are stepped apart, one ``dt`` at a
-   time (one small ``step_batch`` per step for all of them), so that their rotors' thrust
-   follows its lag between samples, and their controllers read the encoders
-   (``uotcs_core.simulation.simulate``'s wiring, step for step). A rig flying a studio
-   test with ramps, torque pulses or faults (``app.flight_hooks``) is stepped on its own,
-   its hooks asked as ``simulate`` asks them;
+   (what the rig reads, noise on the measured angles, the command held by the rig's
+   ``RigState``: saturation, a flown test's faults), record history samples, then one
+   ``uotcs_core.stepper.advance`` of every rig to the next sample due, repeat until nobody
+   owes steps. The stepper is the one ``simulate`` runs on: ideal rigs in one kernel call,
+   bench rigs (``InputValues.plant``) one ``dt`` at a time so that their rotors' thrust
+   follows its lag, a rig flying a studio test with torque pulses or faults
+   (``app.flight_hooks``) on its own;
 4. every periodic update of every tab goes out from here, through the session's
    ``View``: scene poses at ``scene_hz``, plots at ``plot_hz``, the lesson panel (its
    progress, outcomes, and widgets following changes made by code) at ``lesson_hz`` and
@@ -48,9 +47,8 @@ import time
 
 import numpy as np
 
-from uotcs_core.model.limits import LAB_STOPS
 from uotcs_core.signals import AXES, DEFAULT_DT, LIMITS
-from uotcs_core.simulation import SimulationDiverged, step_batch, step_with_torque
+from uotcs_core.stepper import advance
 
 from .guards import RealTimeMeter, runaway_bounds, runaway_problem
 from .logs import LOG
@@ -97,7 +95,7 @@ class LabLoop:
         self.realtime = RealTimeMeter()  # simulated over wall time, for the status lines
         # CPU seconds of this thread per phase (thread_time, so other load does not count).
         self.stats = {"tick_s_mean": 0.0, "tick_s_max": 0.0, "dropped_s": 0.0, "overruns": 0,
-                      "batch_calls": 0, "rows_stepped": 0, "cpu_step_s": 0.0, "cpu_push_s": 0.0}
+                      "batch_calls": 0, "hooked_calls": 0, "rows_stepped": 0, "cpu_step_s": 0.0, "cpu_push_s": 0.0}
 
     # ------------------------------------------------------------------ registry
     def add(self, session: Session) -> None:
@@ -225,81 +223,26 @@ class LabLoop:
         return 0
 
     def _advance(self, work: list) -> None:
-        """Step every session in ``work`` ([session, steps owed]) to completion."""
+        """Step every session in ``work`` ([session, steps owed]) to completion: at each
+        round, every rig of every session to the next controller sample due, in one
+        ``advance`` of the closed-loop stepper (ideal rigs in one kernel call)."""
         while work:
             n = min(self._sample(s, remaining) for s, remaining in work)
-            rows = [(s, rig) for s, _ in work if not s.run.bench for rig in s.run.rigs() if rig.hooks is None]
-            bench = [(s, rig) for s, _ in work if s.run.bench for rig in s.run.rigs() if rig.hooks is None]
-            hooked = [(s, rig) for s, _ in work for rig in s.run.rigs() if rig.hooks is not None]
+            states = [rig.state for s, _ in work for rig in s.run.rigs()]
+            calls = advance(states, n)
+            st = self.stats
+            st["batch_calls"] += calls["plain"] + calls["bench"]
+            st["hooked_calls"] += calls["hooked"]
+            st["rows_stepped"] += len(states) * n
             bad = set()
-            if rows:
-                P = np.stack([s.run.values.p_row for s, _ in rows])
-                X = np.stack([rig.x for _, rig in rows])
-                U = np.stack([rig.u for _, rig in rows])
-                FR = np.stack([s.run.values.friction for s, _ in rows])
-                X = step_batch(P, X, U, self.dt, n, FR, stops=LAB_STOPS)
-                self.stats["batch_calls"] += 1
-                self.stats["rows_stepped"] += len(rows) * n
-                self._store(rows, X, bad)
-            if bench:
-                self._store(bench, self._step_bench(bench, n), bad)
-            if hooked:
-                self._store(hooked, self._step_hooked(hooked, n), bad)
             for item in work:
-                item[0].run.k += n
                 item[1] -= n
-                if id(item[0]) in bad:
+                if not all(np.isfinite(rig.x).all() for rig in item[0].run.rigs()):
+                    bad.add(id(item[0]))
                     self._diverged(item[0])
                 elif self._ran_away(item[0]):  # hardening: rates no rig can reach pause the session
                     bad.add(id(item[0]))
             work[:] = [w for w in work if w[1] > 0 and id(w[0]) not in bad]
-
-    @staticmethod
-    def _store(rows: list, X: np.ndarray, bad: set) -> None:
-        for (s, rig), x, ok in zip(rows, X, np.isfinite(X).all(axis=1)):
-            rig.x = x
-            if not ok:
-                bad.add(id(s))
-
-    def _step_bench(self, rows: list, n: int) -> np.ndarray:
-        """``n`` steps of the bench rigs ``rows``, one ``dt`` at a time: each step holds the
-        rotors' mean thrust over it (``Rig.applied``), as ``simulate`` does."""
-        P = np.stack([s.run.values.p_row for s, _ in rows])
-        X = np.stack([rig.x for _, rig in rows])
-        FR = np.stack([np.add(s.run.values.friction, s.run.plant.friction) for s, _ in rows])
-        for _ in range(n):
-            U = np.stack([rig.applied(self.dt) for _, rig in rows])
-            X = step_batch(P, X, U, self.dt, 1, FR, stops=LAB_STOPS)
-            for _, rig in rows:
-                rig.stepped()
-        self.stats["batch_calls"] += n
-        self.stats["rows_stepped"] += len(rows) * n
-        return X
-
-    def _step_hooked(self, rows: list, n: int) -> np.ndarray:
-        """``n`` steps of each rig flying a studio test with torque pulses, faults or ramps,
-        on its own, with the kernel and the hooks ``simulate`` uses (``app.flight_hooks``):
-        held thrust on the ideal rig, one ``dt`` at a time through the rotors' lag on the bench."""
-        out = []
-        for s, rig in rows:
-            run, h = s.run, rig.hooks
-            x = rig.x.copy()
-            fr = h.friction_now if h.friction_now is not None else h.friction(run.t, _base_friction(run))
-            tau = h.torques(run.k, n, self.dt)
-            try:
-                if rig.rotors is None:
-                    step_with_torque(run.values.p_row, x, rig.u, fr, self.dt, LAB_STOPS, tau)
-                else:
-                    for j in range(n):
-                        u = rig.applied(self.dt, (run.k + j) * self.dt)
-                        step_with_torque(run.values.p_row, x, u, fr, self.dt, LAB_STOPS, tau[j:j + 1])
-                        rig.stepped()
-            except SimulationDiverged:
-                x[:] = np.nan
-            out.append(x)
-        self.stats["batch_calls"] += len(rows)
-        self.stats["rows_stepped"] += len(rows) * n
-        return np.array(out)
 
     def _sample(self, s: Session, remaining: int) -> int:
         """Controller and record samples due now; returns the steps to the next one."""
@@ -334,12 +277,7 @@ class LabLoop:
                 notify(s.client, "Controller error, paused", f"{type(exc).__name__}: {exc}")
             if u_cmd.shape != (2,) or not (math.isfinite(u_cmd[0]) and math.isfinite(u_cmd[1])):
                 u_cmd = np.zeros(2)
-            rig.u_cmd = u_cmd
-            rig.u = np.asarray(v.saturation.apply(u_cmd), dtype=float)
-            if rig.hooks is not None:  # a flown test's faults, asked as simulate asks them
-                rig.hooks.friction(run.t, _base_friction(run))
-                if rig.rotors is None:  # on the bench, after the rotors' lag (Rig.applied)
-                    rig.u = rig.hooks.thrust(run.t, rig.u)
+            rig.state.hold(u_cmd, run.t)  # saturated; a flown test's faults asked as in simulate
 
     def _ran_away(self, s: Session) -> bool:
         """Pause ``s`` (and say why) if one of its rigs moves faster than a rig can (``app.guards``)."""
@@ -381,12 +319,6 @@ class LabLoop:
                     view.push_inside()
             except Exception:  # e.g. the tab closed mid-push; the disconnect removes it
                 s.log.exception("a push to the tab failed")
-
-
-def _base_friction(run: RunState) -> np.ndarray:
-    """The joint friction of the session's rigs before a fault (the bench's own added, as
-    ``StudioTest.total_friction``)."""
-    return np.add(run.values.friction, run.plant.friction)
 
 
 def _play_schedule(s: Session) -> None:

@@ -5,20 +5,22 @@ the loop, only that thread changes it (the views read it from the same thread wh
 loop pushes them). Other threads reach it only through commands queued on the session's
 inputs (a reset, a push, a new controller, a history snapshot).
 
-On the bench rig (``InputValues.plant``, ``uotcs_core.model.bench``) each helicopter
-also carries its rotors (an ``ActuatorState``: the thrust lags the command) and its
-encoders (a ``SensorState``: what the controller reads), as ``simulate`` wires them.
+Each helicopter's plant side is a ``uotcs_core.stepper.RigState`` -- on the bench rig
+(``InputValues.plant``) with its rotors and encoders, flying a studio test with its faults
+and torques -- the very object ``simulate`` steps a headless run with.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from uotcs_core.model.bench import PLANTS, Plant
+from uotcs_core.model.limits import LAB_STOPS
+from uotcs_core.model.params import Params
 from uotcs_core.signals import AXES
+from uotcs_core.stepper import RigState
 
 from .drivers import build_driver
 from .flight_hooks import FlightHooks
@@ -31,24 +33,65 @@ __all__ = ["Rig", "RunState", "periods"]
 _STEP_EPS_DEG = 0.05  # a setpoint change smaller than this is no step worth measuring
 
 
-@dataclass
 class Rig:
-    """One simulated helicopter of a session: the main one or the compare-mode ghost."""
+    """One simulated helicopter of a session: the main one or the compare-mode ghost.
 
-    name: str
-    x: np.ndarray
-    controller: object  # an app.drivers driver: reset(), update(t, x, ref, manual)
-    u: np.ndarray = field(default_factory=lambda: np.zeros(2))  # applied thrust, held (ZOH)
-    u_cmd: np.ndarray = field(default_factory=lambda: np.zeros(2))  # before saturation
-    rotors: object = None  # the bench's ActuatorState, None on the ideal rig
-    sensors: object = None  # the bench's SensorState, None on the ideal rig
-    hooks: FlightHooks | None = None  # a studio test's ramps, pulses and faults, while flying one
-    _next: np.ndarray | None = None  # the rotors' mean thrust over the coming step, once asked
+    Its plant side (state, held thrust, the bench's rotors and encoders, a flown test's
+    faults and torques) is a one-row ``uotcs_core.stepper.RigState``, stepped by the loop
+    with every other rig of the lab; here are only the controller and the test's ramps.
+    """
+
+    def __init__(self, name: str, x: np.ndarray, controller, *, dt: float, k: int = 0):
+        self.name = name
+        self.controller = controller  # an app.drivers driver: reset(), update(t, x, ref, manual)
+        self.hooks: FlightHooks | None = None  # a studio test's ramps, pulses and faults, while flying one
+        self.state = RigState(Params(), x, dt=dt, stops=LAB_STOPS, k=k)
+
+    # the state as the views read it (``advance`` replaces it whole: one read is one state)
+    @property
+    def x(self) -> np.ndarray:
+        return self.state.x[0]
+
+    @x.setter
+    def x(self, value) -> None:
+        self.state.x = np.array(value, dtype=float).reshape(1, 6)
+
+    @property
+    def u(self) -> np.ndarray:
+        """The applied thrust, held (ZOH), after the saturation [N]."""
+        return self.state.u[0]
+
+    @property
+    def u_cmd(self) -> np.ndarray:
+        """The controller's command, before the saturation [N]."""
+        return self.state.u_cmd[0]
+
+    @property
+    def rotors(self):
+        """The bench's ActuatorState, None on the ideal rig."""
+        return self.state.rotors
+
+    @property
+    def sensors(self):
+        """The bench's SensorState, None on the ideal rig."""
+        return self.state.sensors
+
+    @property
+    def thrust(self) -> np.ndarray:
+        """The thrust the rotors give now (the scene's thrust arrows)."""
+        return self.state.thrust[0]
+
+    def configure(self, values: InputValues, plant: Plant) -> None:
+        """The session's parameters, friction and saturation (taken by the loop)."""
+        st = self.state
+        st.set_params(values.p_row)
+        st.set_friction(np.add(values.friction, plant.friction))
+        st.saturation = values.saturation
 
     def reset(self, x0: np.ndarray, plant: Plant | None = None, thrust: float = 0.0) -> None:
-        self.x = x0.copy()
-        self.u = np.zeros(2)
-        self.u_cmd = np.zeros(2)
+        self.x = x0
+        self.state.u = np.zeros((1, 2))
+        self.state.u_cmd = np.zeros((1, 2))
         self.controller.reset()
         if plant is not None:
             self.fly(plant, np.full(2, float(thrust)))
@@ -56,34 +99,21 @@ class Rig:
     def fly(self, plant: Plant, thrust) -> None:
         """Fly ``plant`` from now on: on the bench, rotors spinning at ``thrust`` (N) and
         encoders read afresh; on the ideal rig neither."""
-        self.rotors = None if plant.actuators.ideal else plant.actuators.start(np.array(thrust, dtype=float))
-        self.sensors = None if plant.sensors.ideal else plant.sensors.start()
-        self._next = None
+        self.state.fly(plant.actuators, plant.sensors, np.array(thrust, dtype=float))
 
-    def measured(self, period: float, t: float = 0.0) -> np.ndarray:
+    def fly_test(self, hooks: FlightHooks | None) -> None:
+        """Fly a studio test's hooks (None: the free lab)."""
+        self.hooks = hooks
+        self.state.set_hooks(None if hooks is None else hooks.fault, None if hooks is None else hooks.disturbance)
+
+    def measured(self, period: float, t: float) -> np.ndarray:
         """What the controller reads at the sample at ``t``, ``period`` s after the last (a
         copy): the state, through a flown test's faulty encoder, then the bench's encoders."""
-        seen = self.x.copy() if self.hooks is None else self.hooks.measure(t, self.x.copy())
-        return seen if self.sensors is None else np.array(self.sensors.measure(seen, period))
+        return self.state.read(t, period)[0]
 
-    def applied(self, dt: float, t: float = 0.0) -> np.ndarray:
-        """The thrust the plant gets over the coming ``dt`` step (from ``t``): the held
-        command, or on the bench the rotors' mean thrust, after a flown test's thrust loss
-        (asked once per step; ``stepped`` moves on)."""
-        if self.rotors is None:
-            return self.u
-        if self._next is None:
-            thrust = self.rotors.step(self.u, dt)
-            self._next = thrust if self.hooks is None else self.hooks.thrust(t, thrust)
-        return self._next
-
-    def stepped(self) -> None:
-        self._next = None
-
-    @property
-    def thrust(self) -> np.ndarray:
-        """The thrust the rotors give now (the scene's thrust arrows)."""
-        return self.u if self.rotors is None else self.rotors.thrust
+    def applied(self, t: float) -> np.ndarray:
+        """The thrust the plant gets over the coming step (from ``t``)."""
+        return self.state.applied(t)[0]
 
 
 def periods(period_s: float, dt: float) -> tuple[int, int]:
@@ -105,14 +135,14 @@ class RunState:
         self.dt = float(dt)
         self._values = values
         self.rng = np.random.default_rng(seed)  # sensor noise
-        self.k = 0  # simulator steps since reset
         self.owed = 0.0  # controller periods owed to real time (fractional)
         self.history = History(capacity=int(HISTORY_SECONDS / RECORD_PERIOD))
         self.steps: dict[str, StepEvent] = {}
         self.main = Rig("main", rest_state(values.params),
-                        build_driver(values.params, values.config, values.saturation))
+                        build_driver(values.params, values.config, values.saturation), dt=self.dt)
         self.ghost: Rig | None = None
         self.plant: Plant = PLANTS["paper"]  # the rig its helicopters fly (values.plant, once taken)
+        self.main.configure(values, self.plant)
         self.applied_ref = np.array(values.ref)
         self.n_ctrl, self.n_rec = periods(0.01 if values.config is None else values.config.period, self.dt)
         self.runs = 0  # resets so far: a new run (and lesson clock) starts with each
@@ -132,6 +162,18 @@ class RunState:
         for reason, rigs in input_changes(self._values, new):
             self.freeze_steps(reason, rigs)
         self._values = new
+        for rig in self.rigs():
+            rig.configure(new, self.plant)
+
+    @property
+    def k(self) -> int:
+        """Simulator steps since reset (the stepper counts them as it steps the rigs)."""
+        return self.main.state.k
+
+    @k.setter
+    def k(self, value: int) -> None:
+        for rig in self.rigs():
+            rig.state.k = int(value)
 
     @property
     def t(self) -> float:
@@ -162,6 +204,7 @@ class RunState:
         self.plant = plant
         for rig in self.rigs():
             rig.fly(plant, rig.thrust.copy())
+            rig.configure(self.values, plant)
 
     def reset(self, x0: np.ndarray, lesson) -> None:
         """Back to ``x0`` at t = 0 with an empty record; ``lesson``'s clock restarts (the
@@ -169,7 +212,7 @@ class RunState:
         thrust = lesson.initial_thrust() if lesson is not None else 0.0
         for rig in self.rigs():
             rig.reset(x0, self.plant, thrust)
-            rig.hooks = FlightHooks.of(lesson)
+            rig.fly_test(FlightHooks.of(lesson))
         self.k = 0
         self.owed = 0.0
         self.history.clear()
@@ -186,17 +229,22 @@ class RunState:
     def set_ghost(self, driver) -> None:
         """Start (or with None, drop) the ghost, from the main rig's state: a fair side-by-side run."""
         m = self.main
-        self.ghost = None if driver is None else Rig("ghost", m.x.copy(), driver, m.u.copy(), m.u_cmd.copy())
+        self.ghost = None if driver is None else Rig("ghost", m.x.copy(), driver, dt=self.dt, k=self.k)
         if self.ghost is not None:
-            self.ghost.fly(self.plant, m.thrust.copy())
-            self.ghost.hooks = FlightHooks.of(self.clock_lesson)
+            g = self.ghost
+            g.configure(self.values, self.plant)
+            g.state.u, g.state.u_cmd = m.state.u.copy(), m.state.u_cmd.copy()
+            g.fly(self.plant, m.thrust.copy())
+            g.fly_test(FlightHooks.of(self.clock_lesson))
 
     def kick(self, d_elevation_rate: float, d_pitch_rate: float, d_travel_rate: float = 0.0) -> None:
         """A push: sudden changes of the rates (rad/s) of both rigs; it freezes the steps."""
         for rig in self.rigs():
-            rig.x[3] += d_travel_rate
-            rig.x[4] += d_elevation_rate
-            rig.x[5] += d_pitch_rate
+            x = rig.x.copy()  # replaced whole, as the stepper does (GUI threads read it)
+            x[3] += d_travel_rate
+            x[4] += d_elevation_rate
+            x[5] += d_pitch_rate
+            rig.x = x
         self.freeze_steps("push")
 
     # ------------------------------------------------------------------ the record
@@ -233,9 +281,9 @@ class RunState:
     def record(self) -> None:
         """One history row (before the coming step): the thrust applied over that step."""
         m, g = self.main, self.ghost
-        u = m.applied(self.dt, self.t)
+        u = m.applied(self.t)
         if g is not None:
-            gu = g.applied(self.dt, self.t)
+            gu = g.applied(self.t)
             ghost = (g.x[0], g.x[1], g.x[2], gu[0], gu[1])
         else:
             ghost = (np.nan,) * 5

@@ -79,12 +79,10 @@ def test_the_free_lab_after_a_flight_has_no_hooks_and_keeps_one_batch():
     s.inputs.clear_lesson()
     other = Session(loop.dt, config=None, seed=4)
     loop.add(other)
-    def refuse(rows, n):
-        raise AssertionError(f"{len(rows)} rigs stepped on their own")
-
-    loop._step_hooked = refuse
+    alone = loop.stats["hooked_calls"]
     t = run(loop, 0.5, t0=test.duration_s / 4.0 + 0.2 + 1.0)
-    assert s.run.main.hooks is None and s.run.t > 0.3
+    assert s.run.main.hooks is None and not s.run.main.state.hooked and s.run.t > 0.3
+    assert loop.stats["hooked_calls"] == alone  # no rig stepped on its own: one batch for both tabs
     s.inputs.apply_lesson(flight_lesson(test, PID))  # flying again steps it on its own again
-    with pytest.raises(AssertionError, match="1 rigs stepped on their own"):
-        run(loop, 0.2, t0=t)
+    run(loop, 0.2, t0=t)
+    assert s.run.main.state.hooked and loop.stats["hooked_calls"] > alone

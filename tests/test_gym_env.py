@@ -177,7 +177,12 @@ def test_truncation_at_the_time_limit():
 def test_a_non_finite_state_terminates_and_keeps_the_last_finite_observation(monkeypatch):
     env = HelicopterEnv()
     obs0, _ = env.reset(seed=0)
-    monkeypatch.setattr("uotcs_core.envs.rigs.step_batch", lambda *a, **k: np.full((1, 6), np.nan))
+
+    def blow_up(states, n):  # the stepper's physics gives a non-finite state
+        for s in states:
+            s.x = np.full((1, 6), np.nan)
+
+    monkeypatch.setattr("uotcs_core.envs.rigs.advance", blow_up)
     obs, reward, terminated, truncated, info = env.step([0.1, 0.1])
     assert terminated and np.array_equal(obs, obs0) and np.all(np.isfinite(info["state"]))
     assert reward == pytest.approx(-1.0 * 24.99)

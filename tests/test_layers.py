@@ -1,6 +1,6 @@
 """The core's layers: imports only go down, and no module imports itself round a circle.
 
-    signals  <  model  <  control, simulation, metrics  <  experiments  <  envs  <  cli
+    signals  <  model  <  stepper  <  control, simulation, metrics  <  experiments  <  envs  <  cli
 
 (``simulation`` and ``control`` are siblings: the simulation takes any object with the
 controller interface; ``__init__`` may import ``model`` only.) The app is checked by
@@ -13,7 +13,7 @@ import ast
 from pathlib import Path
 
 CORE = Path(__file__).resolve().parents[1] / "uotcs_core"
-RANK = {"signals": 0, "model": 1, "control": 2, "simulation": 2, "metrics": 2, "experiments": 3, "envs": 4,
+RANK = {"signals": 0, "model": 1, "stepper": 1.5, "control": 2, "simulation": 2, "metrics": 2, "experiments": 3, "envs": 4,
         "cli": 5, "cli_checks": 5, "__init__": 1,
         # SPEC §6's import paths: plain modules that hand over the layered module (the same rank)
         "dynamics": 1, "equilibrium": 1, "kinematics": 1, "fuzzy": 2}
@@ -123,3 +123,20 @@ def test_the_spec_import_paths_are_the_layered_modules_themselves_without_an_imp
             "print(f is g, any(type(x).__module__.startswith('uotcs') for x in sys.meta_path))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert out == ["True", "False"], out
+
+
+def test_only_the_stepper_calls_the_kernels():
+    """One closed-loop stepper (``uotcs_core.stepper``): outside the model layer no module
+    of the core or the app imports the compiled kernels, so every loop steps through it."""
+    root = CORE.parent
+    callers = []
+    for path in list(CORE.rglob("*.py")) + list((root / "app").rglob("*.py")):
+        if "__pycache__" in path.parts or path.parent.name == "model" and path.parent.parent == CORE:
+            continue
+        if path == CORE / "stepper.py":
+            continue
+        text = path.read_text(encoding="utf-8")
+        if "_kernels" in text and any(isinstance(n, (ast.Import, ast.ImportFrom)) and "_kernels" in ast.unparse(n)
+                                      for n in ast.walk(ast.parse(text))):
+            callers.append(str(path.relative_to(root)))
+    assert not callers, f"kernels called outside the stepper: {callers}"

@@ -14,25 +14,21 @@ Runs are deterministic: the same inputs give bit-identical trajectories.
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-import numba
 import numpy as np
 
-from .model import _kernels
-from .model.dynamics import N_PARAMS, param_rows
 from .model.bench import Actuators, Sensors
 from .model.limits import Saturation, Stops
 from .model.params import Params
 from .signals import CSV_COLUMNS, DEFAULT_DT, INPUT_NAMES, STATE_NAMES
+from .stepper import RigState, advance_recorded, disturbance_torques, step_batch
 
 __all__ = ["STATE_NAMES", "INPUT_NAMES", "CSV_COLUMNS", "Saturation", "Stops", "Trajectory",
-           "SimulationDiverged", "simulate", "simulate_linear", "step_batch", "step_with_torque",
-           "disturbance_torques", "csv_text"]
+           "SimulationDiverged", "simulate", "simulate_linear", "step_batch", "disturbance_torques", "csv_text"]
 
 # A state this large is not a helicopter any more (rad, rad/s): stop instead of printing nonsense.
 _RUNAWAY = 1e6
@@ -40,9 +36,6 @@ _RUNAWAY = 1e6
 
 class SimulationDiverged(ValueError):
     """The state became non-finite (or ran away); the message names the time and state."""
-
-
-_NO_STOPS = (np.full(3, -np.inf), np.full(3, np.inf))
 
 
 @dataclass
@@ -176,11 +169,9 @@ def simulate(params: Params, x0, t_final: float, *, controller=None, inputs=(0.0
     if not (math.isfinite(t_final) and t_final > 0.0):
         raise ValueError(f"t_final must be a positive number of seconds, got {t_final!r}")
     x = _state(x0)
-    p = params.as_array()
     fr = np.zeros(3) if friction is None else np.asarray(friction, dtype=float).reshape(3)
     if not np.all(np.isfinite(fr)) or np.any(fr < 0):
         raise ValueError(f"friction must be 3 finite values >= 0 N m s/rad, got {fr.tolist()}")
-    lo, hi = stops.arrays() if stops is not None else _NO_STOPS
     ref_of = _as_function(reference, 3, "reference")
     n_total = int(round(t_final / dt))
     if controller is not None:
@@ -198,165 +189,36 @@ def simulate(params: Params, x0, t_final: float, *, controller=None, inputs=(0.0
     sat = saturation if saturation is not None else Saturation(enabled=False)
     actuators = actuators if actuators is not None else Actuators()
     sensors = sensors if sensors is not None else Sensors()
-    if disturbance is not None or fault is not None:
-        return _simulate_hooked(params, x, t_final, dt, n_hold, command, ref_of, sat, fr, (lo, hi),
-                                actuators.start(np.asarray(rotor_start, dtype=float).reshape(2)),
-                                sensors.start(), disturbance, fault, ideal=actuators.ideal)
-    if not (actuators.ideal and sensors.ideal):
-        return _simulate_bench(params, x, t_final, dt, n_hold, command, ref_of, sat, fr, (lo, hi),
-                               actuators.start(np.asarray(rotor_start, dtype=float).reshape(2)), sensors.start())
-
+    rig = RigState(params, x, dt=dt, friction=fr, stops=stops, saturation=sat, actuators=actuators,
+                   sensors=sensors, rotor_start=np.asarray(rotor_start, dtype=float).reshape(2), fault=fault,
+                   disturbance=disturbance)
     t = np.arange(n_total + 1) * dt
-    X = np.empty((n_total + 1, 6))
-    U = np.empty((n_total + 1, 2))
-    UC = np.empty((n_total + 1, 2))
-    R = np.empty((n_total + 1, 3))
+    X, U, UC, R = np.empty((n_total + 1, 6)), np.empty((n_total + 1, 2)), np.empty((n_total + 1, 2)), \
+        np.empty((n_total + 1, 3))
     X[0] = x
     i = 0
     while i < n_total:
         r = ref_of(t[i])
-        u_cmd = np.asarray(command(t[i], x.copy(), r), dtype=float).reshape(2)
-        if not np.all(np.isfinite(u_cmd)):
-            raise _diverged(t[i], x)
-        u = sat.apply(u_cmd)
+        u_cmd = np.asarray(command(t[i], rig.read(t[i], period)[0], r), dtype=float).reshape(2)
+        if not (math.isfinite(u_cmd[0]) and math.isfinite(u_cmd[1])):  # np.all(np.isfinite()), faster
+            raise _diverged(t[i], rig.x[0])
+        rig.hold(u_cmd, t[i])
         n = min(n_hold, n_total - i)
-        U[i:i + n], UC[i:i + n], R[i:i + n] = u, u_cmd, r
-        bad = _kernels.rk4_record(p, x, u, fr, dt, lo, hi, X[i + 1:i + 1 + n])
+        UC[i:i + n], R[i:i + n] = u_cmd, r
+        bad = advance_recorded(rig, n, X[i + 1:i + 1 + n], U[i:i + n])
         if bad >= 0:
             raise _diverged(t[i + 1 + bad], X[i + bad])
-        if np.max(np.abs(x)) > _RUNAWAY:
-            raise _diverged(t[i + n], x)
+        if np.abs(rig.x).max() > _RUNAWAY:
+            raise _diverged(t[i + n], rig.x[0])
         i += n
     # The last row repeats the held input so every column has N rows.
     U[-1], UC[-1], R[-1] = U[-2], UC[-2], ref_of(t[-1])
-    return Trajectory(t=t, x=X, u=U, u_cmd=UC, ref=R,
-                      meta={"dt": dt, "period": period, "saturation": sat, "params": params})
-
-
-def _simulate_bench(params, x, t_final, dt, n_hold, command, ref_of, sat, fr, stops, rotors, sensors):
-    """``simulate`` with rotor dynamics and encoders: the plant is stepped one ``dt`` at a
-    time so that the thrust can follow its lag between controller samples."""
-    p = params.as_array()
-    lo, hi = stops
-    n_total = int(round(t_final / dt))
-    t = np.arange(n_total + 1) * dt
-    X, U, UC, R = np.empty((n_total + 1, 6)), np.empty((n_total + 1, 2)), np.empty((n_total + 1, 2)), \
-        np.empty((n_total + 1, 3))
-    X[0] = x
-    period = n_hold * dt
-    i = 0
-    while i < n_total:
-        r = ref_of(t[i])
-        u_cmd = np.asarray(command(t[i], sensors.measure(x, period).copy(), r), dtype=float).reshape(2)
-        if not np.all(np.isfinite(u_cmd)):
-            raise _diverged(t[i], x)
-        u = sat.apply(u_cmd)
-        for k in range(i, min(i + n_hold, n_total)):
-            U[k], UC[k], R[k] = rotors.step(u, dt), u_cmd, r
-            if _kernels.rk4_record(p, x, U[k], fr, dt, lo, hi, X[k + 1:k + 2]) >= 0:
-                raise _diverged(t[k + 1], X[k])
-        if np.max(np.abs(x)) > _RUNAWAY:
-            raise _diverged(t[k + 1], x)
-        i = k + 1
-    U[-1], UC[-1], R[-1] = U[-2], UC[-2], ref_of(t[-1])
-    return Trajectory(t=t, x=X, u=U, u_cmd=UC, ref=R,
-                      meta={"dt": dt, "period": period, "saturation": sat, "params": params,
-                            "actuators": rotors.a, "sensors": sensors.s})
-
-
-def disturbance_torques(disturbance, t) -> np.ndarray:
-    """(len(t), 3) disturbance torques [N m] at the step start times ``t`` (``simulate``'s
-    ``disturbance`` hook asked as ``simulate`` asks it; zeros for None)."""
-    if disturbance is None:
-        return np.zeros((len(t), 3))
-    if hasattr(disturbance, "samples"):
-        tau = np.asarray(disturbance.samples(t), dtype=float)
-    else:
-        tau = np.array([np.asarray(disturbance(ti), dtype=float).reshape(3) for ti in t])
-    if tau.shape != (len(t), 3) or not np.all(np.isfinite(tau)):
-        raise ValueError(f"disturbance must give 3 finite torques [N m] per time, got shape {tau.shape}")
-    return np.ascontiguousarray(tau)
-
-
-def _simulate_hooked(params, x, t_final, dt, n_hold, command, ref_of, sat, fr, stops, rotors, sensors,
-                     disturbance, fault, *, ideal):
-    """``simulate`` with a disturbance torque and/or a fault: the plant holds the torque
-    of each step (its own kernel); with rotor lag the thrust is stepped every ``dt``."""
-    for hook in ("measure", "thrust", "friction") if fault is not None else ():
-        if not callable(getattr(fault, hook, None)):
-            raise TypeError(f"fault needs a method {hook}(t, ...); got {type(fault).__name__}")
-    p = params.as_array()
-    lo, hi = stops
-    n_total = int(round(t_final / dt))
-    t = np.arange(n_total + 1) * dt
-    TAU = disturbance_torques(disturbance, t[:-1])
-    X, U, UC, R = np.empty((n_total + 1, 6)), np.empty((n_total + 1, 2)), np.empty((n_total + 1, 2)), \
-        np.empty((n_total + 1, 3))
-    X[0] = x
-    period = n_hold * dt
-    # Without a fault the bench's rotor lag runs inside the kernel, with the arithmetic of
-    # ActuatorState.step (the same numbers, bit for bit; one kernel call per sample).
-    lagged = not ideal and fault is None and np.ndim(rotors.tau) == 0
-    if lagged:
-        tau = float(rotors.tau)
-        if tau > 0.0 and rotors._decay is None:
-            rotors._decay = math.exp(-dt / tau)
-        lag = (rotors._decay, tau / dt, 1.0 - rotors._decay) if tau > 0.0 else (0.0, -1.0, 0.0)
-        rotors.thrust = np.array(rotors.thrust, dtype=float)  # stepped in place by the kernel
-    i = 0
-    while i < n_total:
-        r = ref_of(t[i])
-        seen = x if fault is None else np.asarray(fault.measure(t[i], x.copy()), dtype=float)
-        read = sensors.measure(seen, period)  # the bench's encoders make a new array; exact ones pass x
-        u_cmd = np.asarray(command(t[i], read.copy() if read is x else read, r), dtype=float).reshape(2)
-        if not (math.isfinite(u_cmd[0]) and math.isfinite(u_cmd[1])):  # np.all(np.isfinite()), faster
-            raise _diverged(t[i], x)
-        u = sat.apply(u_cmd)
-        f = fr if fault is None else np.asarray(fault.friction(t[i], fr), dtype=float).reshape(3)
-        n = min(n_hold, n_total - i)
-        if ideal:  # one kernel call per controller sample, as in the healthy run
-            U[i:i + n] = u if fault is None else np.asarray(fault.thrust(t[i], u), dtype=float).reshape(2)
-            UC[i:i + n], R[i:i + n] = u_cmd, r
-            bad = _kernels.rk4_record_tau(p, x, U[i], f, dt, lo, hi, X[i + 1:i + 1 + n], TAU[i:i + n])
-            if bad >= 0:
-                raise _diverged(t[i + 1 + bad], X[i + bad])
-        elif lagged:
-            target = rotors.a.target(u)
-            UC[i:i + n], R[i:i + n] = u_cmd, r
-            bad = _kernels.rk4_record_lag(p, x, target, rotors.thrust, *lag, f, dt, lo, hi, X[i + 1:i + 1 + n],
-                                          TAU[i:i + n], U[i:i + n])
-            if bad >= 0:
-                raise _diverged(t[i + 1 + bad], X[i + bad])
-        else:
-            for k in range(i, i + n):
-                thrust = rotors.step(u, dt)
-                U[k] = thrust if fault is None else fault.thrust(t[k], thrust)
-                UC[k], R[k] = u_cmd, r
-                if _kernels.rk4_record_tau(p, x, U[k], f, dt, lo, hi, X[k + 1:k + 2], TAU[k:k + 1]) >= 0:
-                    raise _diverged(t[k + 1], X[k])
-        if np.abs(x).max() > _RUNAWAY:
-            raise _diverged(t[i + n], x)
-        i += n
-    U[-1], UC[-1], R[-1] = U[-2], UC[-2], ref_of(t[-1])
-    meta = {"dt": dt, "period": period, "saturation": sat, "params": params, "torque": TAU, "fault": fault}
-    if not ideal or not sensors.s.ideal:
-        meta.update(actuators=rotors.a, sensors=sensors.s)
+    meta = {"dt": dt, "period": period, "saturation": sat, "params": params}
+    if disturbance is not None or fault is not None:
+        meta.update(torque=disturbance_torques(disturbance, t[:-1]), fault=fault)
+    if not (actuators.ideal and sensors.ideal):
+        meta.update(actuators=actuators, sensors=sensors)
     return Trajectory(t=t, x=X, u=U, u_cmd=UC, ref=R, meta=meta)
-
-
-def step_with_torque(p_row, x, u, friction, dt: float, stops: Stops | None, torque) -> np.ndarray:
-    """One helicopter ``len(torque)`` RK4 steps with held thrust ``u`` [N] and the joint
-    torques ``torque`` (n, 3) [N m], row i held over step i: the kernel ``simulate`` runs
-    a disturbed or faulted run with, for the lab's live flight of such a test. ``x`` (6,)
-    is advanced in place; returns the states after each step (n, 6). SimulationDiverged
-    on a non-finite state."""
-    tau = np.ascontiguousarray(torque, dtype=float).reshape(-1, 3)
-    out = np.empty((len(tau), 6))
-    lo, hi = stops.arrays() if stops is not None else _NO_STOPS
-    bad = _kernels.rk4_record_tau(_rows(p_row), x, _rows(u), _rows(friction), float(dt), lo, hi, out, tau)
-    if bad >= 0:
-        raise _diverged(float("nan"), x)
-    return out
 
 
 def simulate_linear(A, B, x_op, u_op, x0, t_final: float, *, controller, reference,
@@ -395,60 +257,3 @@ def simulate_linear(A, B, x_op, u_op, x0, t_final: float, *, controller, referen
         X[i + 1], U[i], UC[i], R[i] = x_op + dx, u, u_cmd, r
     U[-1], UC[-1], R[-1] = U[-2], UC[-2], R[-2]
     return Trajectory(t=t, x=X, u=U, u_cmd=UC, ref=R, meta={"dt": dt, "linear": True})
-
-
-def _rows(a, shape: tuple[int, ...] | None = None) -> np.ndarray:
-    """``a`` broadcast to ``shape`` as a C-contiguous, *writable* float64 array, without a
-    copy when it already is one. A read-only one (``broadcast_to`` returns read-only views,
-    even of an array already of the right shape) makes numba compile the batch kernel a
-    second time for read-only arrays, and that version ran 3.6x slower (5.0 against 1.4 ms
-    for 1024 rigs x 5 steps): a copy of a few kB is far cheaper, none cheaper still."""
-    a = np.asarray(a, dtype=float)
-    if shape is not None and a.shape != shape:
-        a = np.broadcast_to(a, shape)
-    a = np.ascontiguousarray(a)
-    return a if a.flags.writeable else a.copy()
-
-
-@functools.lru_cache(maxsize=32)
-def _stop_rows(stops: Stops | None, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """(LO, HI), each (n, 3), of ``stops`` (None: no stops). Kept between calls: a Gymnasium
-    step or a lab tick asks for the same ones every time, and the kernels only read them."""
-    lo, hi = stops.arrays() if stops is not None else _NO_STOPS
-    return _rows(lo, (n, 3)), _rows(hi, (n, 3))
-
-
-def step_batch(p_rows, x, u, dt: float = DEFAULT_DT, n_steps: int = 1, friction=None,
-               stops: Stops | None = None) -> np.ndarray:
-    """Advance n helicopters ``n_steps`` RK4 steps with held thrust; returns the new states.
-
-    ``p_rows`` (n, n_params) or one Params; ``x`` (n, 6); ``u`` (n, 2) applied thrust [N];
-    ``friction`` (n, 3) or (3,) [N m s/rad]. Used by the lab's session loop: one call steps
-    every student's helicopter.
-    """
-    X = np.array(x, dtype=float, copy=True, order="C")
-    if X.ndim != 2 or X.shape[1] != 6:
-        raise ValueError(f"x must have shape (n, 6), got {X.shape}")
-    n = X.shape[0]
-    rows = p_rows if isinstance(p_rows, np.ndarray) and p_rows.shape == (n, N_PARAMS) else param_rows(p_rows, (n,))
-    P = _rows(rows, (n, N_PARAMS))
-    U = _rows(u, (n, 2))
-    FR = _rows(np.zeros(3) if friction is None else friction, (n, 3))
-    try:
-        LO, HI = _stop_rows(stops, n)
-    except TypeError:  # a Stops built with lists is not hashable: worked out afresh
-        LO, HI = _stop_rows.__wrapped__(stops, n)
-    if not (math.isfinite(dt) and dt > 0) or int(n_steps) < 0:
-        raise ValueError(f"need dt > 0 and n_steps >= 0, got dt={dt!r}, n_steps={n_steps!r}")
-    # Waking numba's worker threads costs milliseconds on a busy machine: the lab's small,
-    # frequent batches (one row per student) run serially, big studies on every core.
-    # The kernel works on blocks of LANES rows: one block is one work item.
-    if n > _kernels.LANES and n * int(n_steps) >= 4 * _kernels.PARALLEL_MIN:
-        # One block per work item, not numba's default of one half per core: on a busy
-        # machine one core may be taken, and the other then works through the rest instead
-        # of waiting (rows are independent, so the result is the same bit for bit).
-        with numba.parallel_chunksize(1):
-            _kernels.rk4_batch(P, X, U, FR, float(dt), int(n_steps), LO, HI)
-    else:
-        _kernels.rk4_batch_serial(P, X, U, FR, float(dt), int(n_steps), LO, HI)
-    return X

@@ -21,11 +21,10 @@ import numpy as np
 
 from ..experiments.scenarios import get_scenario, rig
 from ..model.bench import Plant, plant as bench_plant
-from ..model.dynamics import N_PARAMS
 from ..model.limits import LAB_STOPS, Saturation
 from ..model.params import Params
 from ..signals import DEFAULT_DT, DEFAULT_FMAX, ELEVATION_STOP_DEG, LIMITS, PITCH_STOP_DEG
-from ..simulation import step_batch
+from ..stepper import RigState, advance
 from .tasks import Task, task as get_task
 
 __all__ = ["EnvConfig", "Rigs", "observation", "OBSERVATION_NAMES", "OBSERVATION_UNITS", "observation_bounds",
@@ -177,19 +176,21 @@ class Rigs:
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
             raise ValueError(f"the number of rigs must be a whole number >= 1, got {n!r}")
         self.n, self.config = int(n), config
-        self._P = np.ascontiguousarray(np.broadcast_to(config.params.as_array(), (self.n, N_PARAMS)))
-        # Rows already of step_batch's shape: it passes them to the kernel without a copy.
-        self._friction = np.tile(np.asarray(config.plant.friction, dtype=float), (self.n, 1))
-        self._saturation = Saturation(f_max=config.f_max)
-        self.x = np.tile(config.task.start(), (self.n, 1))
         self.steps = np.zeros(self.n, dtype=np.int64)
         self._rows = np.arange(self.n)
         self._sp = np.zeros((self.n, 2))
         self.setpoints = np.zeros((self.n, config.task.n_setpoints, 2))
         self.obs = np.zeros((self.n, 8))
         plant = config.plant
-        self._rotors = None if plant.actuators.ideal else plant.actuators.start(np.zeros((self.n, 2)))
-        self._sensors = None if plant.sensors.ideal else plant.sensors.start()
+        # the plant side of the loop (uotcs_core.stepper): saturation, rotors, encoders, stops
+        self._rigs = RigState(config.params, np.tile(config.task.start(), (self.n, 1)), dt=DEFAULT_DT,
+                              friction=plant.friction, stops=LAB_STOPS, saturation=Saturation(f_max=config.f_max),
+                              actuators=plant.actuators, sensors=plant.sensors)
+
+    @property
+    def x(self) -> np.ndarray:
+        """(n, 6) the true state [rad, rad/s]."""
+        return self._rigs.x
 
     def setpoint(self) -> np.ndarray:
         """The setpoint (n, 2) (elevation, pitch) [rad] in force at each row's time."""
@@ -208,12 +209,13 @@ class Rigs:
         rows = np.asarray(rows, dtype=bool)
         for k in np.flatnonzero(rows):
             self.setpoints[k] = self.config.task.draw(rngs[k])
-        self.x[rows] = self.config.task.start()
+        rigs = self._rigs
+        rigs.x[rows] = self.config.task.start()
         self.steps[rows] = 0
         self._look_up_setpoints()
-        if self._rotors is not None:  # motors off at the start
-            self._rotors.thrust = np.where(rows[:, None], 0.0, self._rotors.thrust)
-        measured = self._sensors.restart(self.x, rows) if self._sensors is not None else self.x[rows]
+        if rigs.rotors is not None:  # motors off at the start
+            rigs.rotors.thrust = np.where(rows[:, None], 0.0, rigs.rotors.thrust)
+        measured = rigs.sensors.restart(rigs.x, rows) if rigs.sensors is not None else rigs.x[rows]
         self.obs[rows] = observation(measured, self._sp[rows])
 
     def step(self, action) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -224,27 +226,21 @@ class Rigs:
             raise ValueError(f"action must have shape ({self.n}, 2) (Ff, Fb in N), got {u.shape}")
         if not np.all(np.isfinite(u)):
             raise ValueError("action must be finite thrusts in N")
-        cfg = self.config
-        u = self._saturation.apply(u)
+        cfg, rigs = self.config, self._rigs
+        rigs.hold(u)
         sp = self._sp  # held over the step
-        x_before = self.x
-        if self._rotors is None:
-            x = step_batch(self._P, x_before, u, DEFAULT_DT, cfg.n_hold, friction=self._friction, stops=LAB_STOPS)
-        else:  # the thrust follows its lag between samples: one RK4 step at a time
-            x = x_before
-            for _ in range(cfg.n_hold):
-                x = step_batch(self._P, x, self._rotors.step(u, DEFAULT_DT), DEFAULT_DT, 1,
-                               friction=self._friction, stops=LAB_STOPS)
+        x_before = rigs.x
+        advance([rigs], cfg.n_hold)  # replaces rigs.x: x_before stays as it was
+        x = rigs.x
         w = cfg.weights
         reward, terminated, truncated = np.empty(self.n), np.empty(self.n, dtype=bool), np.empty(self.n, dtype=bool)
-        _score(x, x_before, u, sp, self.steps, cfg.max_steps, cfg.period, w["elevation"], w["pitch"], w["effort"],
-               w["stop"], _LO, _HI, reward, terminated, truncated)
-        self.x = x
+        _score(x, x_before, rigs.u, sp, self.steps, cfg.max_steps, cfg.period, w["elevation"], w["pitch"],
+               w["effort"], w["stop"], _LO, _HI, reward, terminated, truncated)
         if self.setpoints.shape[1] > 1:  # fig11 has one setpoint an episode: nothing to look up
             self._look_up_setpoints()
-        measured = self._sensors.measure(x, cfg.period) if self._sensors is not None else x
+        measured = rigs.read(0.0, cfg.period)  # (the time is a fault's clock: none here)
         self.obs = np.empty((self.n, 8))
-        _observe(np.ascontiguousarray(measured, dtype=float), self._sp, self.obs)
+        _observe(measured, self._sp, self.obs)
         return reward, terminated, truncated
 
     def info(self) -> dict[str, np.ndarray]:

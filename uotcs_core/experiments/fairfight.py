@@ -31,8 +31,8 @@ equilibrium; on the bench each rig also gets its own rotor lag (± spread) and e
 resolution (2048, 4096 or 8192 counts). Controllers are designed on the nominal rig (LQR
 gain and trim) and never see the perturbation; all controllers fly the same rigs.
 
-``batch_closed_loop`` is ``simulate`` for n helicopters at once: the numba RK4 of
-``simulation.step_batch`` (all rows in one call per controller period) and the very
+``batch_closed_loop`` is ``simulate`` for n helicopters at once: the closed-loop stepper
+(``uotcs_core.stepper``: all rows in one kernel call per controller period) and the very
 controllers the scenarios and the lab use (``build_controller`` with n rows: every law
 is written once, on arrays), so every row equals the scalar run bit for bit
 (tests/test_fairfight.py).
@@ -58,7 +58,8 @@ from ..metrics import step_metrics
 from ..model.params import PARAM_NAMES, Params
 from .scenarios import get_scenario, rig
 from ..signals import CONTROLLED_AXES
-from ..simulation import DEFAULT_DT, Saturation, step_batch
+from ..simulation import DEFAULT_DT, Saturation
+from ..stepper import RigState, advance
 
 __all__ = ["BatchRun", "batch_closed_loop", "manoeuvre", "run_manoeuvre", "manoeuvre_metrics", "objective",
            "TuneResult", "tune", "perturbed_rigs", "robustness", "fair_fight", "MANOEUVRE", "OVERSHOOT_WEIGHT", "EFFORT_WEIGHT",
@@ -218,27 +219,24 @@ def _fly(controller, P, X, ref, saturation, period, dt, hold, steps, threads, pl
         rec, rec_u = np.empty((n, steps + 1, 6)), np.empty((n, steps + 1, 2))
         rec[:, 0] = X
         diverged = np.zeros(n, dtype=bool)
-        bench = plant is not None and not (plant.actuators.ideal and plant.sensors.ideal)
-        if bench:  # the bench's rotors start at the held thrust (0 from rest), its encoders count
-            rows = bench_rows or {}  # per-rig rotor lag and encoder counts (a Monte Carlo of benches)
-            rotors = plant.actuators.start(np.repeat(np.broadcast_to(np.asarray(initial_thrust, float), (n,))[:, None],
-                                                     2, axis=1), tau=rows.get("rotor_tau_s"))
-            sensors = plant.sensors.start(rows.get("counts_per_rev"))
+        rows = bench_rows or {}  # per-rig rotor lag and encoder counts (a Monte Carlo of benches)
+        # The bench's rotors start at the held thrust (0 from rest), its encoders count.
+        start = np.repeat(np.broadcast_to(np.asarray(initial_thrust, float), (n,))[:, None], 2, axis=1)
+        rigs = RigState(P, X, dt=dt, friction=None if plant is None else plant.friction, saturation=saturation,
+                        actuators=None if plant is None else plant.actuators,
+                        sensors=None if plant is None else plant.sensors, rotor_start=start,
+                        rotor_tau=rows.get("rotor_tau_s"), counts=rows.get("counts_per_rev"))
         for j in range(steps):
-            seen = sensors.measure(X, period) if bench else X
-            rec_u[:, j] = Fs = saturation.apply(controller.update(j * period, seen, ref))
-            friction = None if plant is None else plant.friction
-            if bench:
-                X_new = X
-                for _ in range(hold):  # the thrust follows its lag between samples
-                    X_new = step_batch(P, X_new, rotors.step(Fs, dt), dt, 1, friction=friction)
-            else:
-                X_new = step_batch(P, X, Fs, dt, hold, friction=friction)
+            rigs.hold(controller.update(j * period, rigs.read(j * period, period), ref))
+            rec_u[:, j] = rigs.u
+            before = rigs.x
+            advance([rigs], hold)
+            X_new = rigs.x
             bad = ~np.isfinite(X_new).all(axis=1) | (np.abs(X_new).max(axis=1) > _RUNAWAY)
             if bad.any():  # freeze the row: NaN must not reach the controllers (the fuzzy input rejects it)
                 diverged |= bad
-                X_new[bad] = X[bad]
-            rec[:, j + 1] = X = X_new
+                X_new[bad] = before[bad]
+            rec[:, j + 1] = X_new
         rec_u[:, -1] = rec_u[:, -2]
     finally:
         numba.set_num_threads(previous)
