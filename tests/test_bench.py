@@ -114,3 +114,73 @@ def test_the_map_travels_through_a_parameter_files_bench_table():
     assert back.actuators == rig.actuators
     with pytest.raises(ValueError, match="actuators.thrust_curve must be a number from 0 to 1"):
         bench_of({"thrust_curve": 2.0})
+
+
+def test_a_rate_filter_without_encoders_filters_from_its_second_sample_in_every_loop():
+    """The rate estimate keeps what it is given: the stepper hands it a copy, so the state
+    the kernel steps in place cannot alias its history (simulate handed it the live state,
+    and the second sample's estimate was the raw rate, unfiltered; the lab's was filtered)."""
+    from uotcs_core.stepper import RigState, advance
+
+    sensors = Sensors(rate_filter_s=0.05)
+    seen = []
+
+    class Spy:
+        period = 0.01
+
+        def reset(self):
+            seen.clear()
+
+        def update(self, t, x, ref):
+            seen.append(np.array(x))
+            return np.array([0.3, 0.1])
+
+    x0 = [0.0, -0.4, 0.1, 0.2, -0.3, 0.5]
+    tr = simulate(Params(), x0, 0.05, controller=Spy(), sensors=sensors, saturation=Saturation())
+    k = 0.01 / (0.05 + 0.01)
+    first, raw = np.array(x0[3:]), tr.x[5, 3:]
+    np.testing.assert_allclose(seen[1][3:], first + k * (raw - first), rtol=1e-12)
+    assert not np.allclose(seen[1][3:], raw)
+    # the same readings through a batch of the stepper (the fair fight's and the lab's way)
+    rig = RigState(Params(), [x0, x0], dt=0.002, sensors=sensors, saturation=Saturation())
+    readings = []
+    for j in range(3):
+        readings.append(rig.read(j * 0.01, 0.01))
+        rig.hold(np.tile([0.3, 0.1], (2, 1)))
+        advance([rig], 5)
+    for j in range(3):
+        np.testing.assert_array_equal(readings[j][0], seen[j])
+
+
+def test_a_thrust_asymmetry_reaches_every_loop_through_the_stepper():
+    """A plant effect added in one place (``Actuators.target``) is flown by simulate, the
+    fair fight's batch, a studio test's [rig] table and the linear analysis alike."""
+    from uotcs_core.experiments import studio_analysis, studio_files, studio_run
+    from uotcs_core.model.bench import Plant, bench_of
+
+    a = Actuators(thrust_asymmetry=0.1)
+    assert not a.ideal and np.allclose(a.target([0.2, 0.2]), [0.22, 0.18])
+    with pytest.raises(ValueError, match="thrust_asymmetry must be a number from -0.5 to 0.5"):
+        Actuators(thrust_asymmetry=0.7)
+    # the open loop: equal commands, unequal thrust, so the beam pitches (front up: pitch > 0 turns…)
+    even = simulate(Params(), [0, 0, 0], 1.0, inputs=(0.2, 0.2), actuators=Actuators())
+    odd = simulate(Params(), [0, 0, 0], 1.0, inputs=(0.2, 0.2), actuators=a)
+    assert np.allclose(odd.u[-1], [0.22, 0.18]) and abs(odd.x[-1, 2]) > 10 * abs(even.x[-1, 2]) + 1e-3
+    # the fair fight's batch flies it as the scalar run does
+    skew = Plant("skew", "a rig whose front motor pulls 10 % more", a)
+    cfg = ControllerConfig()
+    batch = ff.run_manoeuvre(cfg, plant=skew)
+    params, x0, ref, duration = ff.manoeuvre()
+    single = simulate(params, x0, duration, controller=build_controller(params, cfg), reference=ref,
+                      saturation=Saturation(f_max=0.5), actuators=a)
+    np.testing.assert_array_equal(batch.x[0], single.x[::5])
+    # a parameter file's [bench] table and a test's [rig] carry it
+    assert bench_of({"thrust_asymmetry": -0.05}).actuators.thrust_asymmetry == -0.05
+    test = studio_files.parse_test('title = "a skewed rig"\nduration_s = 8.0\ninitial = {elevation_deg = -30.0}\n'
+                                   '[[reference]]\naxis = "elevation"\nt_s = 0.0\nto_deg = 0.0\n'
+                                   '[rig]\nthrust_asymmetry = 0.1\n', "skew.toml", "skew")
+    assert test.plant.actuators.thrust_asymmetry == 0.1
+    run = studio_run.run_test(test, cfg)
+    assert run.trajectory.u[-1, 0] != pytest.approx(run.trajectory.u[-1, 1], rel=1e-3)
+    analysis = studio_analysis.analyze(test, cfg)
+    assert any("front rotor gives 1.1" in n for n in analysis.notes)

@@ -360,6 +360,11 @@ def _plant(test: StudioTest, plant, e_op: float, p_op: float):
         notes.append(f"the counterweight holds {math.degrees(e_op):g}° down by itself: no trim thrust, "
                      "so this point is not an equilibrium")
     a, s = plant.actuators, plant.sensors
+    if a.thrust_asymmetry:  # each motor's own gain, on its column (B's inputs are (c, d) since above)
+        to_cd, from_cd = np.array([[1.0, -1.0], [1.0, 1.0]]), np.array([[0.5, 0.5], [-0.5, 0.5]])
+        B = B @ from_cd @ np.diag(a.motor_gains) @ to_cd
+        notes.append(f"the front rotor gives {a.motor_gains[0]:.3g}, the back {a.motor_gains[1]:.3g} times its "
+                     "command (linearised at the twin rotors' trim)")
     if a.thrust_curve:  # the voltage→thrust map, by its slope at the trim command
         k = a.slope(a.command_for(F0))
         B = B * k

@@ -54,6 +54,8 @@ TEST_KEYS: dict[str, Key] = {
         "rate_filter_s": Key("float", "low-pass of the rate estimate", None, "s", 0.0, 1.0),
         "thrust_curve": Key("float", "shape of the voltage→thrust map (0 linear, 1 quadratic)", None, "", 0.0, 1.0),
         "full_scale_N": Key("float", "thrust at full voltage", None, "N", 0.01, 5.0),
+        "thrust_asymmetry": Key("float", "the front rotor gives 1 + a, the back 1 − a times the thrust", None, "",
+                                -0.5, 0.5),
     }),
     "reference": Key("table_list", "setpoint changes: a step, or a ramp over ramp_s", (), sub={
         "axis": Key("str", "the axis whose setpoint changes", None, choices=AXES, required=True),

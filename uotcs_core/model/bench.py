@@ -18,6 +18,7 @@ counts_per_rev      counts   encoder resolution (travel, elevation, pitch); 0 = 
 rate_filter_s       s        time constant of the rate estimate's low-pass; 0 = exact rates
 thrust_curve        1        shape of the rotor's voltage→thrust map: 0 = linear, 1 = quadratic
 full_scale_N        N        thrust at full voltage (the map's end point)
+thrust_asymmetry    1        a: the front rotor gives (1 + a), the back (1 − a) times the map's thrust
 ==================  =======  ===============================================================
 
 A real bench's controller commands volts, and a propeller's thrust grows with the square
@@ -46,7 +47,7 @@ __all__ = ["Actuators", "Sensors", "Plant", "PLANTS", "plant", "bench_of", "load
            "BENCH_SOURCES"]
 
 BENCH_KEYS = ("rotor_tau_s", "dead_zone_N", "counts_per_rev", "rate_filter_s", "friction", "thrust_curve",
-              "full_scale_N")
+              "full_scale_N", "thrust_asymmetry")
 
 
 @dataclass(frozen=True)
@@ -57,27 +58,39 @@ class Actuators:
     dead_zone_N: float = 0.0
     thrust_curve: float = 0.0
     full_scale_N: float = 0.5  # the paper's Fmax
+    # Twin motors are never quite twins (winding, propeller pitch): one pulls more for the
+    # same command. The controllers' integral action and the pitch loop have to absorb it.
+    thrust_asymmetry: float = 0.0
 
     def __post_init__(self):
         for name, lo, hi in (("rotor_tau_s", 0.0, 1.0), ("dead_zone_N", 0.0, 0.5), ("thrust_curve", 0.0, 1.0),
-                             ("full_scale_N", 0.01, 5.0)):
+                             ("full_scale_N", 0.01, 5.0), ("thrust_asymmetry", -0.5, 0.5)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
                 raise ValueError(f"actuators.{name} must be a number from {lo:g} to {hi:g}, got {v!r}")
 
     @property
     def ideal(self) -> bool:
-        return self.rotor_tau_s == 0.0 and self.dead_zone_N == 0.0 and self.thrust_curve == 0.0
+        return self.rotor_tau_s == 0.0 and self.dead_zone_N == 0.0 and self.thrust_curve == 0.0 \
+            and self.thrust_asymmetry == 0.0
+
+    @property
+    def motor_gains(self) -> np.ndarray:
+        """(2,) each rotor's thrust over the map's (front, back): 1 ± ``thrust_asymmetry``."""
+        return np.array([1.0 + self.thrust_asymmetry, 1.0 - self.thrust_asymmetry])
 
     def target(self, command) -> np.ndarray:
         """The thrust [N] the rotors settle at under ``command`` [N as calibrated]: the dead
-        zone, then the voltage→thrust map (module docstring)."""
+        zone, then the voltage→thrust map (module docstring), then each motor's own gain
+        (``thrust_asymmetry``; ``command``'s last axis is (front, back))."""
         command = np.asarray(command, dtype=float)
         target = np.where(command < self.dead_zone_N, 0.0, command) if self.dead_zone_N else command
         if self.thrust_curve:
             c, full = self.thrust_curve, self.full_scale_N
             s = target / full
             target = full * ((1.0 - c) * s + c * s * np.abs(s))
+        if self.thrust_asymmetry:
+            target = target * self.motor_gains
         return target
 
     def command_for(self, thrust: float) -> float:
@@ -228,7 +241,8 @@ class Plant:
         a = self.actuators
         return {"rotor_tau_s": a.rotor_tau_s, "dead_zone_N": a.dead_zone_N,
                 "counts_per_rev": list(self.sensors.counts_per_rev), "rate_filter_s": self.sensors.rate_filter_s,
-                "friction": list(self.friction), "thrust_curve": a.thrust_curve, "full_scale_N": a.full_scale_N}
+                "friction": list(self.friction), "thrust_curve": a.thrust_curve, "full_scale_N": a.full_scale_N,
+                "thrust_asymmetry": a.thrust_asymmetry}
 
 
 PLANTS: dict[str, Plant] = {
@@ -284,6 +298,9 @@ BENCH_SOURCES: tuple[Source, ...] = (
     Source("full_scale_N", 0.5, "N",
            cites="the paper's Fmax = 0.5 N per motor (SPEC §3), the end point of the voltage map; the map's K_f = "
                  "full_scale_N / V_max enters only through the map's shape, so V_max is no parameter"),
+    Source("thrust_asymmetry", 0.0, "-",
+           cites="none in the preset: the paper's rotors are twins (SPEC §3); a lab whose motors differ sets it "
+                 "in a parameter file's [bench] table or a test's [rig]"),
     Source("friction", (0.0, 0.0, 0.0), "N m s/rad",
            cites="the paper's model has no joint friction (its eq. 9-11); identified per rig by `uotcs identify`"),
 )
@@ -306,7 +323,8 @@ def bench_of(table: dict, source: str = "[bench]") -> Plant:
     try:
         return Plant("file", f"the rig of {source}",
                      Actuators(table.get("rotor_tau_s", 0.0), table.get("dead_zone_N", 0.0),
-                               table.get("thrust_curve", 0.0), table.get("full_scale_N", 0.5)),
+                               table.get("thrust_curve", 0.0), table.get("full_scale_N", 0.5),
+                               table.get("thrust_asymmetry", 0.0)),
                      Sensors(tuple(table.get("counts_per_rev", (0, 0, 0))), table.get("rate_filter_s", 0.0)),
                      tuple(table.get("friction", (0.0, 0.0, 0.0))))
     except (TypeError, ValueError) as exc:
