@@ -96,7 +96,11 @@ BROADCAST_LABEL = "broadcast message"
 CSV_LABEL = "download the class's results (CSV)"
 CSV_NAME = "class_results.csv"
 LOCK_CHOICES = {"lock": "locked", "unlock": "unlocked", "as the lesson says": None}
-CONTROL_CHOICES = {CONTROL_LABELS[n]: n for n in CONTROL_NAMES}  # the dropdown's words -> the control
+
+
+def control_choices() -> dict[str, str]:
+    """The lock dropdown's words -> the control (the registry read now: a control added later is listed)."""
+    return {CONTROL_LABELS[n]: n for n in CONTROL_NAMES}
 
 
 class NotInstructor(RefusedChange):
@@ -203,7 +207,7 @@ class _Tools:
         self.running = running  # the lesson the tab ran at the last overview refresh
         self.push = gui.add_button(PUSH_LABEL, hint="Every tab starts this lesson from t = 0")
         self.result = gui.add_markdown("", visible=False)
-        self.control = gui.add_dropdown(CONTROL_FIELD, tuple(CONTROL_CHOICES))
+        self.control = gui.add_dropdown(CONTROL_FIELD, tuple(control_choices()))
         self.reason = gui.add_text(REASON_FIELD, "", hint="Shown with the lock in every tab, e.g. "
                                                           "“watch the demo first”")
         self.lock = gui.add_button_group(LOCK_LABEL, tuple(LOCK_CHOICES))
@@ -214,7 +218,7 @@ class _Tools:
         self.csv.on_click(guarded(client, lambda: desk.send_results(session)))
         self.lesson.on_update(lambda _event: setattr(self.lesson_title, "content", desk.title_of(self.lesson.value)))
         self.lock.on_click(lambda event: guarded(client, lambda: desk.set_control(
-            session, CONTROL_CHOICES.get(self.control.value, self.control.value),
+            session, control_choices().get(self.control.value, self.control.value),
             LOCK_CHOICES.get(event.target.value, "?"), self.reason.value))(event))
 
         @self.require_name.on_update
@@ -396,7 +400,7 @@ class InstructorDesk:
         ``reason`` (``check_reason``) to every tab, also those opened later."""
         self._require(session, "locking a control")
         if name not in CONTROL_NAMES:
-            raise RefusedChange(f"unknown control {name!r}; allowed: {', '.join(CONTROL_CHOICES)}")
+            raise RefusedChange(f"unknown control {name!r}; allowed: {', '.join(control_choices())}")
         if state not in ("locked", "unlocked", None):
             raise RefusedChange(f"unknown lock state {state!r}; allowed: lock, unlock, as the lesson says")
         reason = check_reason(reason) if state == "locked" else ""

@@ -4,16 +4,19 @@ Every GUI-facing setter of ``app.inputs.StudentInputs`` validates through here, 
 message gets the same answer as a widget: :class:`RefusedChange` (a ``ValueError``)
 naming the value and what is allowed, and nothing applied. The ranges themselves are
 the core's ``LIMITS`` (``uotcs_core.signals``). A lesson (or the instructor)
-can lock any of the lesson format's ``CONTROL_NAMES``; a locked control's setter raises
-:class:`ControlLocked`, whatever the page sends.
+can lock any of the controls of the registry ``uotcs_core.controls`` (``CONTROL_NAMES``;
+what a reader sees of each, ``CONTROL_LABELS``: the words of the control's widget labels,
+never the identifier); a locked control's setter raises :class:`ControlLocked`, whatever
+the page sends.
 """
 
 from __future__ import annotations
 
-from uotcs_core.experiments.lesson_schema import CONTROL_NAMES
+from uotcs_core.controls import CONTROL_LABELS, CONTROL_NAMES
 from uotcs_core.signals import OutOfRange
 
-__all__ = ["RefusedChange", "ControlLocked", "CONTROL_LABELS", "is_plural", "control_list", "check_control_names"]
+__all__ = ["RefusedChange", "ControlLocked", "CONTROL_LABELS", "CONTROL_NAMES", "is_plural", "control_list",
+           "check_control_names"]
 
 
 #: A requested change is refused (out of range, unknown, locked); nothing of it was
@@ -36,21 +39,8 @@ class ControlLocked(RefusedChange):
                          "that are not greyed out.")
 
 
-#: What a student or instructor reads for each of ``CONTROL_NAMES``: the words of the
-#: control's widget labels (a test checks every word against a real tab's labels, so
-#: that a lock message names what the student sees), never the identifier.
-CONTROL_LABELS: dict[str, str] = {
-    "elevation_setpoint": "elevation setpoint", "pitch_setpoint": "pitch setpoint",
-    "travel_setpoint": "travel setpoint", "controller": "controllers and options", "gains": "gains",
-    "thrust": "manual thrust", "saturation": "saturation and Fmax", "counterweight": "counterweight Lw and balance",
-    "model": "model and rig", "friction": "friction", "disturbance": "disturbance pushes",
-    "noise": "sensor noise", "compare": "compare mode", "run": "run (play, pause, step, reset) and speed",
-    "frames": "DH frames", "export": "downloads (CSV and PNG)",
-}
-
-
 def is_plural(label: str) -> bool:
-    """Whether a label of ``CONTROL_LABELS`` names several things ("gains", "model and rig")."""
+    """Whether a label names several things ("gains", "model and rig")."""
     head = label.split(" (")[0]
     return " and " in label or head.endswith("s")
 

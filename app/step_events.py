@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from uotcs_core.controls import CONTROLS
+
 __all__ = ["StepEvent", "Freeze", "RIGS", "input_changes"]
 
 RIGS = ("main", "ghost")
@@ -94,13 +96,10 @@ def input_changes(old, new) -> list[tuple[str, tuple[str, ...]]]:
                  if getattr(old.base_params, f.name) != getattr(new.base_params, f.name)]
         if names:
             out.append((f"{', '.join(names)} change", both))
-    for name, reason in (("model", "model change"), ("plant", "rig change"), ("saturation", "saturation change")):
-        if not _same(getattr(old, name), getattr(new, name)):
-            out.append((reason, both))
-    if not np.array_equal(old.friction, new.friction):
-        out.append(("friction change", both))
-    if old.noise_rad != new.noise_rad:
-        out.append(("sensor noise change", both))
+    for control in CONTROLS.values():  # what each control's changes freeze (the registry says)
+        for name, reason in control.freezes:
+            if not _same(getattr(old, name), getattr(new, name)):
+                out.append((reason, both))
     main = _config_change(old.config, new.config)
     if main is not None:
         out.append((main, ("main",)))

@@ -13,7 +13,7 @@ import ast
 from pathlib import Path
 
 CORE = Path(__file__).resolve().parents[1] / "uotcs_core"
-RANK = {"signals": 0, "model": 1, "stepper": 1.5, "control": 2, "simulation": 2, "metrics": 2, "experiments": 3, "envs": 4,
+RANK = {"signals": 0, "registry": 0, "controls": 0.5, "model": 1, "stepper": 1.5, "control": 2, "simulation": 2, "metrics": 2, "experiments": 3, "envs": 4,
         "cli": 5, "cli_checks": 5, "__init__": 1,
         # SPEC §6's import paths: plain modules that hand over the layered module (the same rank)
         "dynamics": 1, "equilibrium": 1, "kinematics": 1, "fuzzy": 2}

@@ -65,7 +65,10 @@ def widgets_of(handles: dict, name: str) -> list:
         "frames": lambda: [handles["display"]["frames"]],
         "export": lambda: [handles["export"]["csv"], handles["export"]["png"]],
     }
-    return table[name]()
+    if name in table:
+        return table[name]()
+    # a control registered elsewhere (uotcs_core.controls): its own panel code lists its widgets here
+    return list(handles.get("controls", {}).get(name, ()))
 
 
 def control_states(lesson, overrides: dict) -> dict[str, tuple[bool, bool]]:

@@ -19,6 +19,8 @@ from typing import Callable
 
 import numpy as np
 
+from ..registry import Attribute, Names
+
 __all__ = ["AxisKind", "register", "unregister", "kind", "AXIS_KINDS", "KIND_TITLES", "LinearBlock"]
 
 #: A controller axis as a linear system, inputs (r, y, ẏ), output u [N]: (A, B, C, D, state names).
@@ -70,39 +72,9 @@ def kind(name: str) -> AxisKind:
         raise ValueError(f"unknown controller {name!r}; valid: {list(_KINDS)}") from None
 
 
-class _Kinds(Sequence):
-    """The registered kinds' names, in registration order, read at each use."""
-
-    def __getitem__(self, i):
-        return tuple(_KINDS)[i]
-
-    def __len__(self) -> int:
-        return len(_KINDS)
-
-    def __contains__(self, name) -> bool:
-        return name in _KINDS
-
-    def __repr__(self) -> str:
-        return repr(tuple(_KINDS))
-
-
-class _Titles(Mapping):
-    """What a student reads for each kind (plus "off" for a travel loop that is off)."""
-
-    def __getitem__(self, name):
-        if name == "off":
-            return "off"
-        return _KINDS[name].title
-
-    def __iter__(self):
-        return iter((*_KINDS, "off"))
-
-    def __len__(self) -> int:
-        return len(_KINDS) + 1
-
-
-AXIS_KINDS: Sequence = _Kinds()
-KIND_TITLES: Mapping = _Titles()
+AXIS_KINDS: Sequence = Names(_KINDS)
+#: What a student reads for each kind (plus "off" for a travel loop that is off).
+KIND_TITLES: Mapping = Attribute(_KINDS, "title", {"off": "off"})
 
 
 def rows_or_one(anti, rows: int, on, off):

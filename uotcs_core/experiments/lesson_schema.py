@@ -23,6 +23,7 @@ from ..model.bench import PLANTS
 from ..model.equilibrium import counterweight_length
 from ..model.params import PARAM_NAMES, PARAM_UNITS, Params
 from ..signals import AXES as SIGNAL_AXES, LIMITS
+from ..controls import CONTROL_NAMES
 from .scenarios import SCENARIOS
 
 _ELEV, _PITCH = LIMITS["elevation"], LIMITS["pitch"]  # setpoint and start ranges [deg]
@@ -33,18 +34,8 @@ __all__ = ["LessonError", "Key", "CONTROL_NAMES", "METRICS", "METRIC_LABELS", "m
            "Controls", "Compare", "check_table", "check_value", "describe_allowed", "controller_config",
            "schedule_entries", "checked_outcomes", "rig_params", "inherited_defaults", "compare_config"]
 
-#: Names of the lab's controls a lesson can show, hide or lock (the app maps each one to
-#: its widgets): the three setpoint sliders, the controller choice and its options, the
-#: gain fields, the manual thrust sliders, saturation on/off and Fmax, the counterweight
-#: slider and the eq. (8) balance button, first/second model and the rig (paper/bench), joint friction, the push
-#: buttons, sensor noise, compare mode (the ghost), play/pause/step/reset/speed, the DH
-#: frames toggle, and the CSV/PNG export.
-CONTROL_NAMES: tuple[str, ...] = (
-    "elevation_setpoint", "pitch_setpoint", "travel_setpoint", "controller", "gains", "thrust",
-    "saturation", "counterweight", "model", "friction", "disturbance", "noise", "compare",
-    "run", "frames", "export",
-)
-
+# The lab's controls a lesson can show, hide or lock: the registry ``uotcs_core.controls``
+# (a live view: a control registered later is a valid lesson key too).
 #: Metrics an outcome may check: name -> (unit, meaning). The step metrics are those of
 #: ``uotcs_core.metrics.step_metrics`` (angles in degrees) and need a setpoint change of
 #: the outcome's axis at its step; the others are measured over any window.
@@ -403,7 +394,7 @@ class Outcome:
 class Controls:
     """Which of the lab's controls (``CONTROL_NAMES``) are shown, and which are locked."""
 
-    shown: frozenset = frozenset(CONTROL_NAMES)
+    shown: frozenset = field(default_factory=lambda: frozenset(CONTROL_NAMES))  # read when made: a live registry
     locked: frozenset = frozenset()
 
     def is_shown(self, name: str) -> bool:
