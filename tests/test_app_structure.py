@@ -121,6 +121,8 @@ def test_one_scheduler_the_loop():
         "startup.py": 1,  # one name look-up with a timeout (long work: isolation's pool)
         "origins.py": 1,  # the same: the machine's own names for the Host check, looked up once with a timeout
         "memory.py": 1,  # the reaper of closed tabs: asleep until a tab closes (no period of its own)
+        "studio_jobs.py": 1,  # the studio's scheduler: asleep until a tab's job comes (no period of its own)
+        "studio_process.py": 1,  # in the studio's own process: the reader of its jobs (exits with the lab)
         "workers.py": 2, "class_hub.py": 1}  # the parent's acceptor and its reader per worker; the hub's server
     assert "REFRESHER" not in "\n".join(p.read_text(encoding="utf-8") for p in SOURCES)
 

@@ -261,7 +261,9 @@ def test_the_analysis_shows_the_headless_analysis(lab, no_tabs_left, tab):
     a = p.start_analysis().result(30)
     headless = studio.analyze("step_m30_0", PID, plant="paper")
     assert np.array_equal(np.sort_complex(a.poles), np.sort_complex(headless.poles))
-    assert a.loops == headless.loops
+    # repr: exact for floats, and NaN equals NaN (the analysis crossed the studio's process:
+    # its NaN is another object than the headless one's, and == compared them by identity)
+    assert repr(a.loops) == repr(headless.loops)
     for pole, wn, zeta in headless.pole_rows():
         assert f"{wn:.4g}" in p.poles_html.content and f"{zeta:.3g}" in p.poles_html.content
     m = headless.loops["elevation"]

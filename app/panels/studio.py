@@ -3,9 +3,12 @@ overlaid, a run's design back into the controls, "fly it" live, the linear analy
 
 Everything it computes comes from the headless API (``uotcs_core.experiments.studio``):
 ``run_test`` for a run, ``analyze`` for the analysis, so the tab shows the numbers
-``uotcs test`` and ``uotcs analyze`` print. Runs, analyses and a flight's check are jobs on
-the studio's small worker pool (``app.studio_jobs``, a timeout on every run), one run at
-a time per tab; the callbacks here only read widgets, start a job and say what happened.
+``uotcs test`` and ``uotcs analyze`` print. Runs and analyses are jobs of the studio's
+fair scheduler (``app.studio_jobs``: one job per tab, tabs in turn, a CPU budget, the
+computing in the studio's own process, a timeout on every run); a click while the tab's
+job waits or runs is refused before any work, and told once every few seconds. A
+flight's watch waits on a pool of its own. The callbacks here only read widgets, start a
+job and say what happened.
 
 The run list keeps the newest :data:`MAX_RUNS` runs (issue 29): each run holds its whole
 trajectory (~1.4 MB for a 25 s test), and a tab pressing "simulate" without pause grew
@@ -34,7 +37,7 @@ from ..own_controller import OwnConfig
 from ..safe_markdown import safe_markdown
 from ..studio_charts import OVERLAY_SIGNALS, bode, off_plot, overlay, s_plane
 from ..studio_flight import FlightAbandoned, check_flight, flight_timeout, watch_flight
-from ..studio_jobs import BusyError, TabJob
+from ..studio_jobs import BUSY_NOTICE_S, BusyError, StudioProcessError, TabJob, TabWait
 from ..studio_tables import (STUDIO_CSS, events_table, flight_table, margins_table, notes_list, poles_table,
                              runlist_table, specs_table)
 from .common import guarded
@@ -78,7 +81,9 @@ class StudioPanel:
         self.designs: dict[int, object] = {}  # run id -> the config the tab flew (OwnConfig too)
         self.flown: dict[int, str] = {}  # run id -> what its flight showed
         self.boxes: dict[int, object] = {}  # run id -> its overlay checkbox
-        self.job, self.flight_job = TabJob(), TabJob()
+        self.job, self.flight_job = TabJob(), TabWait()
+        self.job.jobs.warm()  # the lab's first tab starts the studio's process (imports, kernels) now
+        self._busy_notice = Throttle(BUSY_NOTICE_S)  # "busy": told once every few seconds, not per click
         self.analysis = None
         self.closed = False  # the tab closed: jobs still running keep nothing (release)
         self._drop_notice = Throttle(60.0)  # "oldest run dropped": told once a minute at most
@@ -238,7 +243,10 @@ class StudioPanel:
 
     # ------------------------------------------------------------------ instant runs
     def start_run(self):
-        """"simulate": the chosen test with the tab's design, as a job; returns its future."""
+        """"simulate": the chosen test with the tab's design, as a job; returns its future
+        (None for a click refused while the tab's job waits or runs)."""
+        if not self.job.admits():  # the cheap check first: a refused click prepares nothing
+            return self._busy()
         test, design, plant = self.chosen_test(), self._design(), self._plant()
         with self._lock:
             specs = tuple(self.specs)
@@ -246,22 +254,38 @@ class StudioPanel:
             check_specs(specs, test)
         except ValueError as exc:
             raise RefusedChange(f"not simulated: {exc}") from None
+        ahead = self.job.ahead()
+        # Before the job starts: its own line ("Run k: ...") must be the last word.
+        self.status.content = (f"*Simulating {safe_markdown(test.title)} …*"
+                               + (f" *(after {ahead} job(s) of other tabs)*" if ahead else ""))
         try:
-            future = self.job.start("a run", self._run, test, design, specs, plant)
+            return self.job.start("a run", self._run, test, design, specs, plant)
         except BusyError as exc:
-            raise RefusedChange(str(exc)) from None
-        self.status.content = f"*Simulating {safe_markdown(test.title)} …*"
-        return future
+            return self._busy(str(exc))
 
-    def _run(self, test, design, specs, plant):
-        flown = self.own.current() if isinstance(design, OwnConfig) else design
-        label = self.own.label if isinstance(design, OwnConfig) else None
+    def _busy(self, text: str | None = None):
+        """A click while this tab's job waits or runs: refused; the tab is told once every
+        ``BUSY_NOTICE_S`` (its status line shows the job meanwhile), so a flood of clicks
+        costs no work and no notices."""
+        if self._busy_notice.ready() is not None:
+            raise RefusedChange(text or f"the studio is still busy with {self.job.what} of this tab; allowed: one "
+                                "job per tab at a time -- wait for it to finish")
+        return None
+
+    def _run(self, compute, test, design, specs, plant):
+        """On the studio's scheduler: the run in the studio's process, then its row here."""
+        own = isinstance(design, OwnConfig)
         try:
-            run = studio.run_test(test, flown, plant=plant, specs=specs, timeout_s=RUN_TIMEOUT_S, label=label)
-        except (ValueError, TimeoutError) as exc:  # a diverged run, a timeout, a controller file's mistake
+            flown = self.own.current() if own else design  # the operator's file, loaded again if it changed
+            run = compute("run", test, self.own.text if own else design, plant, specs, RUN_TIMEOUT_S,
+                          self.own.label if own else None)
+        except (ValueError, TimeoutError, StudioProcessError) as exc:
+            # a diverged run, a timeout, a controller file's mistake, the studio's process gone
             self.status.content = f"*Not simulated:* {safe_markdown(exc)}"
             notify(self.client, "Not simulated", exc)
             return None
+        if own:
+            run.design = flown  # the class as the lab loaded it (the studio's process loads its own)
         with self._lock:
             if self.closed:  # the tab closed while it ran: nobody to show it to
                 return None
@@ -469,6 +493,10 @@ class StudioPanel:
 
     # ------------------------------------------------------------------ linear analysis
     def start_analysis(self):
+        """"analyze": the linear analysis of the tab's design, as a job; returns its future
+        (None for a click refused while the tab's job waits or runs)."""
+        if not self.job.admits():  # the cheap check first, as for "simulate"
+            return self._busy()
         test, design, plant = self.chosen_test(), self.session.inputs.snapshot().config, self._plant()
         if isinstance(design, OwnConfig) or design is None:
             raise RefusedChange("linear analysis needs a built-in controller kind (flc, flc-linear, pid, pd, pid2dof, "
@@ -476,12 +504,12 @@ class StudioPanel:
         try:
             return self.job.start("an analysis", self._analyze, test, design, plant)
         except BusyError as exc:
-            raise RefusedChange(str(exc)) from None
+            return self._busy(str(exc))
 
-    def _analyze(self, test, design, plant):
+    def _analyze(self, compute, test, design, plant):
         try:
-            a = studio.analyze(test, design, plant=plant, n_freq=300)
-        except ValueError as exc:
+            a = compute("analyze", test, design, plant, 300)
+        except (ValueError, TimeoutError, StudioProcessError) as exc:
             notify(self.client, "Not analysed", exc)
             return None
         if self.closed:
@@ -523,6 +551,7 @@ class StudioPanel:
         """The tab closed (``Session.close``): let the runs, their designs and flights, the
         overlay and the analysis go now, not when the garbage collector next finds the
         tab's widgets (a job still running for it keeps nothing: it sees ``closed``)."""
+        self.job.cancel_waiting()  # its job still waiting will not run
         with self._lock:
             self.closed = True
             self.runs = studio.RunList()
