@@ -86,7 +86,9 @@ class FairScheduler:
         self.process = process if process is not None else StudioProcess()
         self.budget, self.burst, self.per_owner, self.clock = float(budget), float(burst), int(per_owner), clock
         self._cond = threading.Condition()
-        self._waiting: OrderedDict[object, deque] = OrderedDict()  # owner -> its jobs; the order is the turn
+        self._waiting: OrderedDict[object, deque] = OrderedDict()  # owner -> its waiting jobs, in order of coming
+        self._turns: dict[object, int] = {}  # owner -> when it was last served (until it is forgotten)
+        self._served = 0
         self._count: dict[object, int] = {}  # owner -> jobs waiting or running
         self._running: _Job | None = None
         self._tokens, self._t = self.burst, clock()
@@ -137,6 +139,7 @@ class FairScheduler:
         """Drop ``owner``'s waiting jobs (its tab closed); their Futures get None. Returns how many."""
         with self._cond:
             jobs = self._waiting.pop(owner, deque())
+            self._turns.pop(owner, None)
             left = self._count.get(owner, 0) - len(jobs)
             if left > 0:
                 self._count[owner] = left
@@ -166,15 +169,20 @@ class FairScheduler:
             self._thread.start()
 
     def _next(self) -> _Job:
-        """The next owner's first job, round robin (caller holds the condition)."""
+        """The first waiting job of the owner served least recently (caller holds the
+        condition): round robin that holds while owners come and go -- a tab whose job just
+        ran and clicks again waits for every tab that waited meanwhile."""
         while True:
-            for owner, jobs in self._waiting.items():
-                if jobs:
-                    job = jobs.popleft()
-                    self._waiting.move_to_end(owner)  # its turn is spent: the others' come first
-                    if not jobs:
-                        del self._waiting[owner]
-                    return job
+            waiting = [owner for owner, jobs in self._waiting.items() if jobs]
+            if waiting:
+                owner = min(waiting, key=lambda o: self._turns.get(o, -1))  # ties: the first to come
+                jobs = self._waiting[owner]
+                job = jobs.popleft()
+                if not jobs:
+                    del self._waiting[owner]
+                self._turns[owner] = self._served
+                self._served += 1
+                return job
             self._cond.wait()
 
     def _pace(self) -> None:
