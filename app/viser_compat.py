@@ -22,7 +22,9 @@ every function here falls back to plain public viser -- slower, never broken:
   :func:`quiet_software_webgl_notice` neither: viser's software-WebGL notice stays up;
 * :func:`guard_messages` and :func:`isolate_callbacks` install nothing: viser then
   decodes and casts what a page sends itself, checks no Origin, and runs callbacks on
-  its shared pool (the session's setters still check every value they are given).
+  its shared pool (the session's setters still check every value they are given);
+* :func:`get_render_png` asks viser's public ``get_render``, which decodes the tab's
+  picture before anything can look at it, and checks only the decoded size.
 
 The fallback is logged once (logger ``"uotcs_lab"``), never printed.
 """
@@ -50,7 +52,7 @@ from .origins import origin_refusal
 __all__ = ["TESTED_VERSIONS", "internals_usable", "widget_uuid", "is_removed", "client_is_connected",
            "client_address", "refuse_share_requests", "speed_up", "speed_ups_active", "install_gate",
            "guard_messages", "isolate_callbacks", "sent_value", "SentEvent", "recording_servers",
-           "connection_adopter", "keep_widget_keys_from_the_camera", "quiet_software_webgl_notice",
+           "connection_adopter", "keep_widget_keys_from_the_camera", "quiet_software_webgl_notice", "get_render_png",
            # for tests and benchmarks
            "input_widgets", "receive_value", "widget_callbacks", "share_tunnel_open", "scene_message_buffer",
            "wire_markdown", "wire_tabs"]
@@ -62,6 +64,8 @@ TESTED_VERSIONS = ("1.1.1",)
 _INTERNALS = (
     ("viser._messages", "ShareUrlRequest"),
     ("viser._messages", "GuiUpdateMessage"),
+    ("viser._messages", "GetRenderRequestMessage"),
+    ("viser._messages", "GetRenderResponseMessage"),
     ("viser._scene_handles", "_set_pose_vector"),
     ("viser._scene_api", "cast_vector"),
     ("viser._assignable_props_api", "AssignablePropsBase._cast_value_recursive"),
@@ -445,6 +449,82 @@ def isolate_callbacks(client, log_=log) -> TabWorker | None:
     if hasattr(client.scene, "_thread_executor"):
         client.scene._thread_executor = _TabExecutor(worker)
     return worker
+
+
+# ------------------------------------------------------------------ the view's picture
+def get_render_png(client, width: int, height: int, *, timeout: float, check) -> bytes:
+    """The PNG of ``client``'s view that its page renders at ``width`` x ``height`` (its own
+    camera), as the bytes the page sent, once ``check(data)`` (a problem in words, or
+    None) has passed them: viser 1.1.1's ``ClientHandle.get_render`` decodes every answer
+    with imageio on the caller's thread, before anyone can look at it, so this is its
+    round trip up to the payload (the same request, flushes and waits) without the decode.
+
+    Raises ``app.png_check.PictureRefused`` (the check's words), TimeoutError after
+    ``timeout`` s, RuntimeError if the tab closed first. Where the internals may not be
+    used: public ``get_render`` (decoded there), its size checked, encoded again."""
+    from .png_check import PictureRefused
+
+    if not internals_usable():
+        import imageio.v3 as iio
+
+        _fallback(f"viser {viser.__version__}: the view's picture decoded before it is checked")
+        image = client.get_render(height, width, transport_format="png", timeout=timeout)
+        if image.shape[:2] != (height, width):
+            raise PictureRefused(f"a picture of {image.shape[1]}x{image.shape[0]} pixels; allowed: the "
+                                 f"{width}x{height} pixels that were asked")
+        return iio.imwrite("<bytes>", image, extension=".png")
+    import threading
+    import uuid
+
+    messages = importlib.import_module("viser._messages")
+    cast_vector = importlib.import_module("viser._scene_api").cast_vector
+    connection, server = client._websock_connection, client._viser_server
+    render_uuid = uuid.uuid4().hex
+    arrived = threading.Event()
+    payload: list = []
+    unregister_lock = threading.Lock()
+    registered = [True]
+
+    def unregister_once() -> bool:
+        # As viser's own: the answer (event loop) and this thread's give-up race to remove
+        # the handler, and removing it twice raises.
+        with unregister_lock:
+            if not registered[0]:
+                return False
+            registered[0] = False
+        connection.unregister_handler(messages.GetRenderResponseMessage, got)
+        return True
+
+    def got(_client_id, message) -> None:  # on viser's event loop: keep the bytes, nothing more
+        if message.render_uuid != render_uuid or not unregister_once():
+            return
+        payload.append(message.payload)
+        arrived.set()
+
+    if client.client_id not in server.get_clients():
+        raise RuntimeError("the tab closed before the picture was asked for")
+    connection.register_handler(messages.GetRenderResponseMessage, got)
+    server.flush()  # scene updates made before the click go out before the request
+    camera = client.camera
+    connection.queue_message(messages.GetRenderRequestMessage(
+        format="image/png", height=height, width=width, quality=80, wxyz=cast_vector(camera.wxyz, 4),
+        position=cast_vector(camera.position, 3), fov=camera.fov, render_uuid=render_uuid))
+    client.flush()
+    deadline = time.monotonic() + timeout
+    while not arrived.wait(0.1):
+        gone = client.client_id not in server.get_clients()
+        if gone or time.monotonic() > deadline:
+            if unregister_once():
+                if gone:
+                    raise RuntimeError("the tab closed before it sent the picture")
+                raise TimeoutError(f"the tab sent no picture within {timeout:g} s")
+            arrived.wait()  # the answer won the race: take it
+            break
+    data = payload[0]
+    problem = check(data)
+    if problem is not None:
+        raise PictureRefused(problem)
+    return bytes(data)
 
 
 # ------------------------------------------------------------------ scripts in the page

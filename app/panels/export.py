@@ -5,7 +5,9 @@ on screen in device pixels (its CSS size times ``devicePixelRatio``, as the page
 it: :func:`canvas_size`). viser's camera message gives only the canvas's drawing buffer,
 which viser's adaptive resolution shrinks to 75 % on a slow GPU (a 373x504 PNG of a
 498x672 canvas, issue 24); a render at the on-screen size draws at the page's own
-resolution and scales up as the screen does.
+resolution and scales up as the screen does. The page's answer is checked before
+anything decodes it (``app.png_check``: the size asked, bytes and pixels; issue 29) and
+its bytes are the download: the lab decodes and encodes no picture.
 """
 
 from __future__ import annotations
@@ -19,9 +21,11 @@ import numpy as np
 from uotcs_core.signals import AXES, CSV_COLUMNS, STATE_NAMES
 from uotcs_core.simulation import Trajectory, csv_text
 
+from .. import viser_compat
 from ..history import HISTORY_SECONDS, History
 from ..isolation import start_long
 from ..notify import NOT_APPLIED, notify
+from ..png_check import PictureRefused, png_problem
 from ..session import Session
 from .common import guarded
 
@@ -33,6 +37,7 @@ _GHOST = {"ghost_travel_deg": "ghost_travel", "ghost_elevation_deg": "ghost_elev
 GHOST_COLUMNS = tuple(_GHOST)
 RENDER_TIMEOUT_S = 10.0  # a browser renders the view in well under a second; a tab that never answers is let go
 MAX_PNG = (2560, 1440)  # px: a larger canvas is rendered scaled down, its shape kept
+MAX_PIXELS = MAX_PNG[0] * MAX_PNG[1]  # the most a picture the lab asks for can hold (app.png_check)
 CANVAS_TIMEOUT_S = 2.0  # the page reports its canvas at once; without an answer the camera message's size is used
 _CANVAS_KEY = "uotcs-lab.canvas"
 # The page writes its canvas's on-screen size where client.local_storage reads it: viser
@@ -73,18 +78,10 @@ def csv_bytes(rows: np.ndarray) -> bytes:
     return csv_text(cols, names).encode()
 
 
-def png_bytes(image: np.ndarray) -> bytes:
-    import imageio.v3 as iio  # a dependency of viser
-
-    return iio.imwrite("<bytes>", image, extension=".png")
-
-
 def canvas_size(client, timeout: float = CANVAS_TIMEOUT_S) -> tuple[int, int] | None:
     """(width, height) of the page's 3D canvas on screen in device pixels (CSS size times
     ``devicePixelRatio``), as the page reports it; None when it does not say (viser's
     internals not usable, no answer in ``timeout`` s, or an answer that is no canvas)."""
-    from .. import viser_compat  # the script goes through its one helper, behind its internals check
-
     if not viser_compat._run_in_page(client, _CANVAS_JS, "report the 3D canvas's size"):
         return None
     try:
@@ -128,15 +125,20 @@ def build_export_panel(gui, session: Session) -> dict:
             return
         width, height = png_size(*size)
         try:
-            # What the screen shows: the page's own camera (no pose given), its canvas's shape.
-            image = client.get_render(height, width, transport_format="png", timeout=RENDER_TIMEOUT_S)
+            # What the screen shows: the page's own camera, its canvas's shape. The answer is
+            # checked before anything decodes it, and nothing does: its bytes are the download.
+            data = viser_compat.get_render_png(client, width, height, timeout=RENDER_TIMEOUT_S,
+                                               check=lambda d: png_problem(d, width, height, max_pixels=MAX_PIXELS))
+        except PictureRefused as exc:
+            notify(client, NOT_APPLIED, f"No PNG: the browser sent {exc}")
+            return
         except TimeoutError:
             notify(client, NOT_APPLIED, f"the browser did not send a picture within {RENDER_TIMEOUT_S:g} s")
             return
         except RuntimeError:  # the tab closed while it rendered: nobody to send it to
             return
         stamp = time.strftime("%Y%m%d-%H%M%S")
-        client.send_file_download(f"uotcs_view_{stamp}.png", png_bytes(image), save_immediately=True)
+        client.send_file_download(f"uotcs_view_{stamp}.png", data, save_immediately=True)
 
     def send_png() -> None:
         if start_long(session, render_png) is None:
