@@ -233,6 +233,9 @@ class FairScheduler:
                 else:
                     self._count.pop(job.owner, None)
                 self._cond.notify_all()
+            # Nothing of the job outlives it here: a closed tab's panel and runs must not wait
+            # for the next job to let go (app.memory finds a closed tab's runs dead at once).
+            job = result = compute = None
 
 
 _scheduler: FairScheduler | None = None
