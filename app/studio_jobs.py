@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import threading
 import time
-from collections import OrderedDict, deque
+from collections import deque
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, Callable
@@ -86,7 +86,7 @@ class FairScheduler:
         self.process = process if process is not None else StudioProcess()
         self.budget, self.burst, self.per_owner, self.clock = float(budget), float(burst), int(per_owner), clock
         self._cond = threading.Condition()
-        self._waiting: OrderedDict[object, deque] = OrderedDict()  # owner -> its waiting jobs, in order of coming
+        self._waiting: dict[object, deque] = {}  # owner -> its waiting jobs, in order of coming
         self._turns: dict[object, int] = {}  # owner -> when it was last served (until it is forgotten)
         self._served = 0
         self._count: dict[object, int] = {}  # owner -> jobs waiting or running
@@ -107,11 +107,14 @@ class FairScheduler:
             return self._count.get(owner, 0) > 0
 
     def ahead(self, owner) -> int:
-        """Jobs of other owners that run before ``owner``'s next one (at most one each, in
-        turn, and the one running)."""
+        """Jobs of other owners that run before a job ``owner`` submits now: the one running,
+        and the first job of each owner waiting that was served less recently (at most one
+        each: by then ``owner``'s turn has come)."""
         with self._cond:
-            others = sum(1 for o, q in self._waiting.items() if o is not owner and q)
-            return others + (self._running is not None and self._running.owner is not owner)
+            mine = self._turns.get(owner, -1)
+            first = sum(1 for o, jobs in self._waiting.items() if o is not owner and jobs
+                        and self._turns.get(o, -1) <= mine)  # ties: those already waiting come first
+            return first + (self._running is not None and self._running.owner is not owner)
 
     def submit(self, owner, what: str, fn: Callable, *args) -> Future:
         """Queue ``fn(compute, *args)`` for ``owner``; BusyError if it has ``per_owner`` jobs.

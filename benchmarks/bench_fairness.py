@@ -5,13 +5,14 @@
 For each count of flooding tabs, a fresh ``uotcs-lab`` (``soak_reliability.LabProcess``)
 and one watching tab (raw websockets, ``soak_reliability.Tab``):
 
-1. *idle*: the watcher's scene rate (frames carrying a pose of the rig, per second) and
-   its setpoint echoes (seconds from a click on "step elevation to (deg)" until the
-   elevation slider's new value comes back: viser's callback pool, the tab's worker and
-   the callback, the path of every control) over ``--seconds``;
-2. *cold*: one tab presses "simulate" once (the lab's first run: the studio's imports and
-   kernels); the watcher's longest gap between two scene frames and its slowest echo in
-   the 4 s after the click;
+1. *cold*: one tab presses "simulate" once (the lab's first run: the studio's imports and
+   kernels); the watcher's longest gap between two scene frames (see below) and its
+   slowest echo in the 4 s after the click, and how long the run took;
+2. *idle*: once that run is done, the watcher's scene rate (frames carrying a pose of the
+   rig, per second) and its setpoint echoes (seconds from a click on "step elevation to
+   (deg)" until the elevation slider's new value comes back: viser's callback pool, the
+   tab's worker and the callback, the path of every control) over ``--seconds``, and the
+   CPU of each lab process (of its studio process in brackets);
 3. *flood*: ``--flooders`` tabs each press "simulate" ``--rate`` times a second (inside
    the message budget, so every click reaches the lab) for ``--seconds``; the watcher's
    rate and echoes meanwhile, each flooder's completed runs and the server's CPU.
@@ -28,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import statistics
 import sys
 import threading
@@ -109,10 +111,27 @@ def flood(tab: Tab, uuid: str, rate: float, seconds: float, stop: threading.Even
     return n
 
 
-def worker_cpu(lab: LabProcess, workers: int) -> dict[int, float]:
-    """CPU seconds of each lab process with its child processes: the lab's, or each worker's."""
+def own_cpu(pid: int) -> float:
+    """utime + stime of process ``pid`` alone, s (0 once it has gone)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (FileNotFoundError, ProcessLookupError):
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def lab_cpu(lab: LabProcess, workers: int) -> list[tuple[int, float, float]]:
+    """(pid, its own CPU s, its child processes' CPU s: the studio's) of each lab process:
+    the lab's, or each worker's."""
     pids = child_pids(lab.proc.pid) if workers > 1 else [lab.proc.pid]
-    return {pid: cpu_seconds(pid) for pid in pids}
+    return [(pid, own_cpu(pid), cpu_seconds(pid) - own_cpu(pid)) for pid in pids]
+
+
+def cpu_words(before, after, seconds: float) -> str:
+    """Cores of each lab process over a window, and of its studio process in brackets."""
+    then = {pid: (own, kids) for pid, own, kids in before}
+    return ", ".join(f"{(own - then.get(pid, (0, 0))[0]) / seconds:.2f} ({(kids - then.get(pid, (0, 0))[1]) / seconds:.2f})"
+                     for pid, own, kids in after)
 
 
 def scenario(flooders: int, workers: int, seconds: float, rate: float) -> dict:
@@ -133,20 +152,23 @@ def scenario(flooders: int, workers: int, seconds: float, rate: float) -> dict:
             first.append(tab)
         simulate = [t.uuid("simulate") for t in first]
         time.sleep(3.0)  # every tab built (a tab's first seconds carry its whole GUI and meshes)
-        idle = probe(watcher, seconds)
-        # The lab's first run, while the watcher measures.
+        # The lab's first run, while the watcher measures: the studio's imports and kernels
+        # (in the studio's process, warmed since the first tab was built, if it is done).
         cold_tab, cold_uuid = first[0], simulate[0]
         t_click = time.monotonic()
         cold_tab.set(cold_uuid, True)
         cold = probe(watcher, 4.0)
-        done = cold_tab.wait_for(lambda m: (wire_markdown(m) or "").startswith("Run 1: "), 30.0, since=t_click)
+        done = cold_tab.wait_for(lambda m: (wire_markdown(m) or "").startswith("Run 1: "), 60.0, since=t_click)
         cold_run_s = math.inf if done is None else done[0] - t_click
         time.sleep(1.0)
+        cpu0, w0 = lab_cpu(lab, workers), time.monotonic()
+        idle = probe(watcher, seconds)  # nothing else happens: the baseline
+        idle_cpu = cpu_words(cpu0, lab_cpu(lab, workers), time.monotonic() - w0)
         before = {t: runs_done(t) for t in first[1:]}
         stop, sent = threading.Event(), {}
         threads = [threading.Thread(target=lambda t=t, u=u: sent.setdefault(t, flood(t, u, rate, seconds + 1.5, stop)))
                    for t, u in zip(first[1:], simulate[1:])]
-        cpu0, w0 = worker_cpu(lab, workers), time.monotonic()
+        cpu0, w0 = lab_cpu(lab, workers), time.monotonic()
         for th in threads:
             th.start()
         time.sleep(1.0)  # the flood under way
@@ -154,13 +176,13 @@ def scenario(flooders: int, workers: int, seconds: float, rate: float) -> dict:
         stop.set()
         for th in threads:
             th.join()
-        cpu1, w1 = worker_cpu(lab, workers), time.monotonic()
+        flood_cpu = cpu_words(cpu0, lab_cpu(lab, workers), time.monotonic() - w0)
         time.sleep(1.0)
         runs = [runs_done(t) - before[t] for t in first[1:]]
         busy = sum(len(t.notices("busy")) for t in first[1:])
         return {"idle": idle, "cold": cold, "cold_run_s": cold_run_s, "during": during, "runs": runs,
                 "clicks": sum(sent.values()), "busy_notices": busy,
-                "cpu": [(cpu1.get(p, 0.0) - c) / (w1 - w0) for p, c in cpu0.items()],
+                "idle_cpu": idle_cpu, "flood_cpu": flood_cpu,
                 "tracebacks": lab.tracebacks()}
     finally:
         for t in tabs:
@@ -191,13 +213,14 @@ def main(argv=None) -> int:
         ok &= met
         print(f"--- {n} flooding tab(s), --workers {args.workers}, {args.rate:g} clicks/s each; "
               f"load average before {load0}, after {loadavg()}")
-        print(f"watcher idle          scene {idle['hz']:.1f} Hz; setpoint echo {echo_words(idle['echoes'])}")
         print(f"first run (cold)      longest scene gap {cold['gap']:.3f} s; echo {echo_words(cold['echoes'])}; "
               f"the run took {r['cold_run_s']:.2f} s")
+        print(f"watcher idle          scene {idle['hz']:.1f} Hz; setpoint echo {echo_words(idle['echoes'])}; "
+              f"lab CPU {r['idle_cpu']} cores")
         print(f"watcher during flood  scene {during['hz']:.1f} Hz ({100 * ratio:.0f} % of idle), longest gap "
               f"{during['gap']:.3f} s; setpoint echo {echo_words(during['echoes'])}")
         print(f"flooders              {r['clicks']} clicks, runs completed {r['runs']}, 'busy' notices "
-              f"{r['busy_notices']}; lab CPU per process {', '.join(f'{c:.2f}' for c in r['cpu'])} cores; "
+              f"{r['busy_notices']}; lab CPU {r['flood_cpu']} cores; "
               f"tracebacks {r['tracebacks']}")
         print(f"target (>= 80 % of idle rate, every echo < 0.3 s): {'MET' if met else 'NOT MET'}"
               + ("" if done else " (no echo came back)"))

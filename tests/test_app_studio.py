@@ -312,6 +312,9 @@ def test_the_own_kind_flies_in_the_lab_and_the_studio(lab, own_file, no_tabs_lef
         assert lab.own.current() is lab.own.spec is not None  # the last class that loaded
         assert "does not load" in lab.own.error
         notified(t, "Controller file not loaded")
+        # the studio's process loads the file as it is: its run says why it cannot
+        assert p.start_run().result(60) is None and "Not simulated" in p.status.content
+        assert "does not load" in p.status.content
     finally:
         own_file.write_text(text)
     assert lab.own.current() is lab.own.spec and lab.own.error is None  # loads again once mended
