@@ -20,6 +20,7 @@ Jobs are named (``JOBS``): a frame can only ask for one of them.
 
 from __future__ import annotations
 
+import importlib
 import logging
 import os
 import pickle
@@ -104,6 +105,13 @@ def _read_frame(stream) -> bytes | None:
     return body if len(body) == n else None
 
 
+def _write_all(stream, data: bytes) -> None:
+    """All of ``data`` to an unbuffered stream (one write to a pipe may take only part)."""
+    view = memoryview(data)
+    while view:
+        view = view[stream.write(view):]
+
+
 def _serve() -> None:
     frames = os.fdopen(os.dup(1), "wb", buffering=0)
     os.dup2(2, 1)  # a print anywhere in a job must not break the frames
@@ -125,21 +133,27 @@ def _serve() -> None:
 
     threading.Thread(target=read, name="uotcs-studio-inbox", daemon=True).start()
     while True:
-        job_id, kind, args = pickle.loads(inbox.get())
+        job_id, kind, packed = pickle.loads(inbox.get())  # (int, str, bytes): always readable
         c0 = time.process_time()
         try:
-            ok, value = True, JOBS[kind](*args)
+            args = pickle.loads(packed)
         except Exception as exc:
-            ok, value = False, _portable(exc)
-            if isinstance(value, StudioProcessError):  # a bug: its traceback goes to the lab's log with it
-                value = StudioProcessError(f"{value}\n{logging.Formatter().formatException(sys.exc_info())}")
+            ok, value = False, StudioProcessError(f"the studio's {kind}: its arguments cannot be read here "
+                                                  f"({type(exc).__name__}: {exc})")
+        else:
+            try:
+                ok, value = True, JOBS[kind](*args)
+            except Exception as exc:
+                ok, value = False, _portable(exc)
+                if isinstance(value, StudioProcessError):  # a bug: its traceback goes to the lab's log with it
+                    value = StudioProcessError(f"{value}\n{logging.Formatter().formatException(sys.exc_info())}")
         cpu = time.process_time() - c0
         try:
             data = pickle.dumps((job_id, ok, value, cpu), protocol=pickle.HIGHEST_PROTOCOL)
         except Exception as exc:
             data = pickle.dumps((job_id, False, StudioProcessError(f"{kind}: its result cannot be sent back "
                                                                    f"({type(exc).__name__}: {exc})"), cpu))
-        frames.write(len(data).to_bytes(_HEADER, "little") + data)
+        _write_all(frames, len(data).to_bytes(_HEADER, "little") + data)
 
 
 # ------------------------------------------------------------------ the lab's handle (parent side)
@@ -171,9 +185,10 @@ class StudioProcess:
             proc = self._running()
             self._next += 1
             job = self._next
-            data = pickle.dumps((job, kind, args), protocol=pickle.HIGHEST_PROTOCOL)
+            packed = pickle.dumps(args, protocol=pickle.HIGHEST_PROTOCOL)
+            data = pickle.dumps((job, kind, packed), protocol=pickle.HIGHEST_PROTOCOL)
             try:
-                proc.stdin.write(len(data).to_bytes(_HEADER, "little") + data)
+                _write_all(proc.stdin, len(data).to_bytes(_HEADER, "little") + data)
                 frame = self._reply(proc, time.monotonic() + timeout)
             except TimeoutError:
                 self._stop(proc)
@@ -181,7 +196,11 @@ class StudioProcess:
             except (OSError, EOFError) as exc:
                 self._stop(proc)
                 raise StudioProcessError(f"the studio's process stopped during a {kind} ({exc})") from None
-            job_id, ok, value, cpu = pickle.loads(frame)
+            try:
+                job_id, ok, value, cpu = pickle.loads(frame)
+            except Exception as exc:  # a class the lab cannot import: the pipe is fine, the answer is not
+                raise StudioProcessError(f"the studio's {kind}: its answer cannot be read here "
+                                         f"({type(exc).__name__}: {exc})") from None
             if job_id != job:  # one job at a time: another answer means the pipe is out of step
                 self._stop(proc)
                 raise StudioProcessError(f"the studio's process answered job {job_id} to job {job}")
@@ -249,4 +268,6 @@ def _read_exactly(fd: int, n: int, deadline: float) -> bytes:
 
 
 if __name__ == "__main__":
-    _serve()
+    # Serve as the package's module, not as __main__: the exceptions sent back must be
+    # classes the lab can import (uotcs_lab.studio_process.StudioProcessError).
+    importlib.import_module(f"{__package__}.studio_process")._serve()

@@ -26,7 +26,7 @@ from uotcs_core.experiments import studio
 from uotcs_lab import studio_jobs
 from uotcs_lab.panels.studio import StudioPanel
 from uotcs_lab.studio_jobs import BusyError, FairScheduler
-from uotcs_lab.studio_process import NICE, StudioProcess
+from uotcs_lab.studio_process import NICE, StudioProcess, StudioProcessError, _portable
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -144,6 +144,10 @@ def test_runs_compute_in_a_niced_process_of_their_own_with_the_headless_numbers(
         # a job's own error crosses as itself: the panel tells the student its words
         with pytest.raises(ValueError, match="kind"):
             process.call("run", test, "no-such-kind", "paper", None, 30.0, None, timeout=60)
+        # what the studio's process cannot import comes back in words, and it serves on
+        with pytest.raises(StudioProcessError, match="its arguments cannot be read here"):
+            process.call("run", Unreadable(), "pid", "paper", None, 30.0, None, timeout=60)
+        assert process.pid == pid
         # a job over its time: the process is stopped, the next job gets a new one
         with pytest.raises(TimeoutError, match="within 0.01 s"):
             process.call("run", test, "pid", "paper", None, 30.0, None, timeout=0.01)
@@ -152,6 +156,23 @@ def test_runs_compute_in_a_niced_process_of_their_own_with_the_headless_numbers(
         assert process.starts == 2 and process.pid != pid
     finally:
         process.close()
+
+
+class Unreadable:
+    """A class of this test module: the studio's process cannot import it."""
+
+
+class NeedsTwo(Exception):
+    def __init__(self, a, b):  # pickles, but cannot be made again from its args
+        super().__init__(f"{a} and {b}")
+
+
+def test_an_error_crosses_as_itself_or_as_its_builtin_kind():
+    assert isinstance(_portable(ValueError("x")), ValueError)
+    again = _portable(type("LocalTimeout", (TimeoutError,), {})("slow"))  # no importable class
+    assert type(again) is TimeoutError and "LocalTimeout: slow" in str(again)
+    bug = _portable(NeedsTwo(1, 2))
+    assert type(bug) is StudioProcessError and "NeedsTwo: 1 and 2" in str(bug)
 
 
 def test_a_killed_lab_leaves_no_studio_process_behind():
