@@ -261,7 +261,9 @@ def test_the_analysis_shows_the_headless_analysis(lab, no_tabs_left, tab):
     a = p.start_analysis().result(30)
     headless = studio.analyze("step_m30_0", PID, plant="paper")
     assert np.array_equal(np.sort_complex(a.poles), np.sort_complex(headless.poles))
-    assert a.loops == headless.loops
+    # repr: exact for floats, and NaN equals NaN (the analysis crossed the studio's process:
+    # its NaN is another object than the headless one's, and == compared them by identity)
+    assert repr(a.loops) == repr(headless.loops)
     for pole, wn, zeta in headless.pole_rows():
         assert f"{wn:.4g}" in p.poles_html.content and f"{zeta:.3g}" in p.poles_html.content
     m = headless.loops["elevation"]
@@ -310,6 +312,9 @@ def test_the_own_kind_flies_in_the_lab_and_the_studio(lab, own_file, no_tabs_lef
         assert lab.own.current() is lab.own.spec is not None  # the last class that loaded
         assert "does not load" in lab.own.error
         notified(t, "Controller file not loaded")
+        # the studio's process loads the file as it is: its run says why it cannot
+        assert p.start_run().result(60) is None and "Not simulated" in p.status.content
+        assert "does not load" in p.status.content
     finally:
         own_file.write_text(text)
     assert lab.own.current() is lab.own.spec and lab.own.error is None  # loads again once mended
