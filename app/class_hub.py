@@ -4,9 +4,12 @@ A lab is one process (``uotcs-lab --workers 1``, and every ``Lab`` made in Pytho
 parent with several worker processes behind one port (``app.workers``). Either way each
 ``Lab`` asks one :class:`ClassHub` for
 
-* a place for a new tab (``claim``; at most ``max_sessions`` in all processes together),
+* a place for a new tab (``claim``; at most ``max_sessions`` in all processes together,
+  and at most ``per_address`` for the tabs of one address: ``--max-sessions-per-address``),
   and for a queue ticket when there is none: tickets are served first come first served
-  across the processes (``admit``), and each queued tab is told its number (``positions``);
+  across the processes (``admit``), a ticket whose address holds its share waiting
+  without holding up the tickets of other addresses, and each queued tab is told its
+  number and whether its address is what it waits for (``waiting``);
 * the instructor's actions (push a lesson, lock a control, broadcast), posted by the
   process whose tab acted and read by the others (``post`` / ``actions``);
 * the class overview: each process publishes its tabs' rows and count (``publish``) and
@@ -22,19 +25,24 @@ In one process the hub is a plain object. With workers it lives in the parent an
 workers reach it through ``multiprocessing.managers`` proxies (:func:`serve_hub`,
 :func:`connect_hub`): every method takes and returns plain picklable values, and none
 blocks (a worker calls it from a tab's callback thread or its once-a-few-ticks beat).
+A worker holds its proxy in a :class:`HubLink`: once the parent is gone (killed, so it
+could not say goodbye), the calls still in flight and those of the worker's own stopping
+go to a hub of the worker's own instead of raising in every closing tab's callback.
 """
 
 from __future__ import annotations
 
 import itertools
+import os
 import secrets
 import threading
-from collections import deque
+import time
+from collections import Counter, deque
 from multiprocessing.managers import BaseManager
 
 from .attempts import AttemptLimiter
 
-__all__ = ["ClassHub", "serve_hub", "connect_hub", "INSTRUCTOR_PLACES"]
+__all__ = ["ClassHub", "HubLink", "serve_hub", "connect_hub", "INSTRUCTOR_PLACES"]
 
 _KEPT_ACTIONS = 256  # actions kept for processes that read late (each reads every beat)
 INSTRUCTOR_PLACES = 2  # places beyond max_sessions for tabs that entered the token (an instructor, an assistant)
@@ -49,53 +57,82 @@ class ClassHub:
         Places in all processes together.
     attempts : AttemptLimiter, optional
         The wrong-token record (default: the instructor desk's limits).
+    per_address : int, optional
+        Places the tabs of one address may hold together (default: all of them). The
+        instructor's places (``claim_instructor``) are not held back by it.
     """
 
-    def __init__(self, max_sessions: int, attempts: AttemptLimiter | None = None):
+    def __init__(self, max_sessions: int, attempts: AttemptLimiter | None = None, per_address: int | None = None):
         if attempts is None:
             from .instructor import new_attempt_limiter
 
             attempts = new_attempt_limiter()
         self.max_sessions = int(max_sessions)
+        self.per_address = self.max_sessions if per_address is None else int(per_address)
         self._attempts = attempts
         self._lock = threading.Lock()
-        self._places: dict[int, int] = {}  # worker -> places taken
-        self._queue: deque = deque()  # (ticket, worker), first come first
+        self._places: dict[int, Counter] = {}  # worker -> address -> places taken
+        self._by_address: Counter = Counter()  # address -> places taken, in every worker
+        self._queue: deque = deque()  # (ticket, worker, address), first come first
         self._tickets = itertools.count(1)
         self._turned_away = 0
         self._actions: deque = deque(maxlen=_KEPT_ACTIONS)  # (seq, worker, action)
         self._seq = 0
         self._published: dict[int, tuple] = {}  # worker -> (rows, tabs)
 
+    # ------------------------------------------------------------------ places (under _lock)
+    def _taken(self) -> int:
+        return sum(self._by_address.values())
+
+    def _may_hold(self, address) -> bool:
+        return self._by_address[address] < self.per_address
+
+    def _take(self, worker: int, address) -> None:
+        self._places.setdefault(worker, Counter())[address] += 1
+        self._by_address[address] += 1
+
+    def _first_eligible(self):
+        """The first queued (ticket, worker, address) whose address may take a place."""
+        return next((e for e in self._queue if self._may_hold(e[2])), None)
+
     # ------------------------------------------------------------------ places
-    def claim(self, worker: int) -> bool:
-        """Take a place for a new tab of ``worker`` if one is free and nobody queues."""
+    def claim(self, worker: int, address=None) -> bool:
+        """Take a place for a new tab of ``worker`` (from ``address``) if one is free, its
+        address holds less than its share and no tab that may take it queues."""
         with self._lock:
-            if self._queue or sum(self._places.values()) >= self.max_sessions:
+            if self._taken() >= self.max_sessions or not self._may_hold(address) or self._first_eligible():
                 return False
-            self._places[worker] = self._places.get(worker, 0) + 1
+            self._take(worker, address)
             return True
 
-    def claim_instructor(self, worker: int) -> bool:
+    def claim_instructor(self, worker: int, address=None) -> bool:
         """Take a place for a tab of ``worker`` that entered the instructor token: a free
-        one, ahead of the queue, or one of the ``INSTRUCTOR_PLACES`` beyond ``max_sessions``."""
+        one, ahead of the queue, or one of the ``INSTRUCTOR_PLACES`` beyond ``max_sessions``,
+        whatever its address holds."""
         with self._lock:
-            if sum(self._places.values()) >= self.max_sessions + INSTRUCTOR_PLACES:
+            if self._taken() >= self.max_sessions + INSTRUCTOR_PLACES:
                 return False
-            self._places[worker] = self._places.get(worker, 0) + 1
+            self._take(worker, address)
             return True
 
-    def release(self, worker: int) -> None:
-        """A tab of ``worker`` that held a place closed."""
+    def release(self, worker: int, address=None) -> None:
+        """A tab of ``worker`` (from ``address``) that held a place closed."""
         with self._lock:
-            if self._places.get(worker, 0) > 0:
-                self._places[worker] -= 1
+            held = self._places.get(worker)
+            if held is None or held[address] <= 0:
+                return
+            held[address] -= 1
+            self._by_address[address] -= 1
+            if held[address] == 0:
+                del held[address]
+            if self._by_address[address] <= 0:
+                del self._by_address[address]
 
-    def enqueue(self, worker: int) -> int:
-        """A tab of ``worker`` found the lab full: its ticket in the queue."""
+    def enqueue(self, worker: int, address=None) -> int:
+        """A tab of ``worker`` (from ``address``) found no place: its ticket in the queue."""
         with self._lock:
             ticket = next(self._tickets)
-            self._queue.append((ticket, worker))
+            self._queue.append((ticket, worker, address))
             self._turned_away += 1
             return ticket
 
@@ -105,33 +142,48 @@ class ClassHub:
             self._queue = deque(e for e in self._queue if e[0] != ticket)
 
     def admit(self, ticket: int) -> bool:
-        """Give ``ticket`` a place if it is first in the queue and a place is free."""
+        """Give ``ticket`` a place if it is the first in the queue that may take one and a
+        place is free."""
+        return self.admit_first([ticket]) == ticket
+
+    def admit_first(self, tickets: list[int]):
+        """Give a free place to the first queued ticket that may take one, if it is one of
+        ``tickets`` (a worker's, in its order); returns that ticket, or None."""
         with self._lock:
-            if not self._queue or self._queue[0][0] != ticket or sum(self._places.values()) >= self.max_sessions:
-                return False
-            _, worker = self._queue.popleft()
-            self._places[worker] = self._places.get(worker, 0) + 1
-            return True
+            first = self._first_eligible()
+            if first is None or first[0] not in tickets or self._taken() >= self.max_sessions:
+                return None
+            self._queue.remove(first)
+            self._take(first[1], first[2])
+            return first[0]
 
     def positions(self, tickets: list[int]) -> list[int]:
         """Each ticket's number in the queue (1 = next), 0 for one no longer queued."""
+        return [k for k, _ in self.waiting(tickets)]
+
+    def waiting(self, tickets: list[int]) -> list[tuple[int, bool]]:
+        """Each ticket's (number in the queue, 0 for one no longer queued; whether its
+        address holds its share of the places, so that it waits for one of them)."""
         with self._lock:
-            where = {t: k for k, (t, _) in enumerate(self._queue, start=1)}
-        return [where.get(t, 0) for t in tickets]
+            where = {t: (k, not self._may_hold(a)) for k, (t, _, a) in enumerate(self._queue, start=1)}
+        return [where.get(t, (0, False)) for t in tickets]
 
     def forget(self, worker: int) -> None:
         """A worker process stopped: its places, queued tabs and rows go."""
         with self._lock:
-            self._places.pop(worker, None)
+            self._by_address.subtract(self._places.pop(worker, Counter()))
+            self._by_address = +self._by_address  # drops the addresses left with none
             self._queue = deque(e for e in self._queue if e[1] != worker)
             self._published.pop(worker, None)
 
     def status(self) -> dict:
-        """Places taken (in all and per worker), tabs queued, and tabs that ever found the lab full."""
+        """Places taken (in all, per worker and per address), tabs queued, and tabs that
+        ever found no place."""
         with self._lock:
-            return {"sessions": sum(self._places.values()), "per_worker": dict(self._places),
-                    "queued": len(self._queue), "turned_away": self._turned_away,
-                    "max_sessions": self.max_sessions}
+            return {"sessions": self._taken(), "per_worker": {w: sum(c.values()) for w, c in self._places.items()},
+                    "per_address": dict(self._by_address), "queued": len(self._queue),
+                    "turned_away": self._turned_away, "max_sessions": self.max_sessions,
+                    "per_address_limit": self.per_address}
 
     # ------------------------------------------------------------------ the instructor
     def post(self, worker: int, action: tuple) -> int:
@@ -174,6 +226,62 @@ class ClassHub:
 
     def attempts_left(self, address, tab) -> tuple[int, int]:
         return self._attempts.left(address, tab)
+
+
+class HubLink:
+    """A worker's way to the parent's hub (a proxy): every method of :class:`ClassHub`,
+    forwarded. A call that fails because the parent is gone -- this process has another
+    parent now, so nobody serves the hub again -- is made on a hub of this process's own,
+    and so is every later call: the worker is stopping (``app.worker_process``), and its
+    closing tabs release places, leave the queue and forget their attempts without a
+    traceback each. A failure while the parent lives is raised as it was."""
+
+    def __init__(self, proxy, max_sessions: int, parent: int | None = None, wait: float = 2.0):
+        self._proxy, self._max_sessions, self._wait = proxy, int(max_sessions), float(wait)
+        self._parent = os.getppid() if parent is None else int(parent)
+        self._local: ClassHub | None = None
+        self._lock = threading.Lock()
+
+    @property
+    def detached(self) -> bool:
+        return self._local is not None
+
+    def parent_alive(self) -> bool:
+        return os.getppid() == self._parent
+
+    def parent_gone(self) -> bool:
+        """Whether the parent is gone, waiting up to ``wait`` s to be sure: a dying process
+        closes its sockets (its end of every connection to the hub) before its children
+        are given another parent, so a call can fail while ``getppid`` still names it."""
+        deadline = time.monotonic() + self._wait
+        while self.parent_alive():
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.01)
+        return True
+
+    def detach(self) -> ClassHub:
+        """From now on the calls go to a hub of this process's own (the parent is gone)."""
+        with self._lock:
+            if self._local is None:
+                self._local = ClassHub(self._max_sessions)
+            return self._local
+
+    def __getattr__(self, name: str):
+        if name.startswith("_") or not callable(getattr(ClassHub, name, None)):
+            raise AttributeError(name)
+
+        def call(*args, **kwargs):
+            if self._local is not None:
+                return getattr(self._local, name)(*args, **kwargs)
+            try:
+                return getattr(self._proxy, name)(*args, **kwargs)
+            except (EOFError, OSError):  # the proxy's connection: refused, reset, closed
+                if not self.parent_gone():
+                    raise
+                return getattr(self.detach(), name)(*args, **kwargs)
+
+        return call
 
 
 class _HubClient(BaseManager):  # its own class: registering here must not touch the server's registry

@@ -48,6 +48,21 @@ def parse_args(argv=None) -> argparse.Namespace:
                         "what one core serves at 30 Hz); later tabs wait in a queue and start by themselves")
     from .workers import MAX_WORKERS  # stdlib imports only
 
+    from .connections import CONNECTIONS_PER_PLACE, MAX_CONNECTIONS_PER_ADDRESS, MIN_CONNECTIONS_PER_ADDRESS
+
+    p.add_argument("--max-sessions-per-address", type=number(1, 500, "", integer=True), default=None, metavar="N",
+                   help="simulation places the tabs of one network address may hold together (default: all of "
+                        "--max-sessions); its further tabs wait as in a full lab while other addresses' tabs go "
+                        "ahead. Lower it only when every student has an address of their own: behind a NAT, a "
+                        "reverse proxy or JupyterHub (whose proxy connects from 127.0.0.1) the whole class is one "
+                        "address")
+    p.add_argument("--max-connections-per-address", type=number(MIN_CONNECTIONS_PER_ADDRESS,
+                                                               MAX_CONNECTIONS_PER_ADDRESS, "", integer=True),
+                   default=None, metavar="N",
+                   help=f"open connections one network address may have at once (default {CONNECTIONS_PER_PLACE} "
+                        "per place of --max-sessions: a tab's websocket, its page, a reload, a queued tab); one "
+                        "more is answered 503 and closed, so that one machine cannot use up the lab's file "
+                        "descriptors. A class behind one NAT or proxy is one address: the default fits it")
     p.add_argument("--workers", type=number(1, MAX_WORKERS, "", integer=True), default=1, metavar="N",
                    help="lab processes behind the one port (default 1). One process uses about one core: "
                         "for a classroom give one per core, e.g. --workers 2 on a 2-core laptop (app.workers)")
@@ -83,6 +98,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     args = p.parse_args(argv)
     if args.max_sessions is None:
         args.max_sessions = DEFAULT_MAX_SESSIONS * args.workers
+    if args.max_sessions_per_address is None:
+        args.max_sessions_per_address = args.max_sessions
+    if args.max_connections_per_address is None:
+        from .connections import default_connections_per_address
+
+        args.max_connections_per_address = default_connections_per_address(args.max_sessions)
     from .origins import normal_origin
 
     for origin in args.allow_origin:

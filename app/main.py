@@ -3,6 +3,7 @@
     uotcs-lab [--host 127.0.0.1] [--port 8080] [--workers 1] [--max-sessions 25] [--lessons DIR]
               [--lesson NAME] [--instructor-token TOKEN] [--controller FILE.py:ClassName]
               [--allow-origin ORIGIN ...] [--allow-host NAME[:PORT] ...]
+              [--max-sessions-per-address N] [--max-connections-per-address N]
 
 The server binds loopback by default. viser has no login: binding any other address
 opens every session's controls to the network, so it is done only when asked and with a
@@ -36,8 +37,8 @@ from pathlib import Path
 
 from .command_line import DEFAULT_MAX_SESSIONS, LIGHTINGS, parse_args
 
-__all__ = ["Lab", "main", "parse_args", "warm_up", "announce", "FULL_MESSAGE", "PREPARING_MESSAGE",
-           "DEFAULT_MAX_SESSIONS"]
+__all__ = ["Lab", "main", "parse_args", "warm_up", "announce", "FULL_MESSAGE", "ADDRESS_FULL_MESSAGE",
+           "PREPARING_MESSAGE", "DEFAULT_MAX_SESSIONS"]
 
 _T_START = time.perf_counter()
 PREPARING_AFTER_S = 0.5  # a warm-up longer than this is announced in the terminal
@@ -47,6 +48,14 @@ FULL_MESSAGE = ("## The lab is full\n\nAll {n} simulation places are taken. This
                 "tab closes): no need to reload. Closing an unused tab of your own frees one; an "
                 "instructor can start the lab with a larger `--max-sessions`, or enter the instructor token "
                 "under **Instructor** below to take a place kept for the instructor.")
+# A tab whose address holds its share of the places (uotcs-lab --max-sessions-per-address).
+ADDRESS_FULL_MESSAGE = ("## Your address holds its share of the lab\n\nTabs from this page's network address "
+                        "already hold **{n}** simulation places, the most one address may hold. This page starts "
+                        "its session by itself as soon as one of them closes (number **{k}** in the queue): no "
+                        "need to reload. Closing an unused tab of your own frees one. A class behind one shared "
+                        "address (a proxy, a NAT) needs the lab started with a larger "
+                        "`--max-sessions-per-address`; an instructor can enter the instructor token under "
+                        "**Instructor** below to take a place kept for the instructor.")
 PREPARING_MESSAGE = ("**Preparing the simulator, first run only — this page starts by itself in a few "
                      "seconds.**\n\nIts numerical kernels are being compiled; later starts skip this.")
 
@@ -141,13 +150,20 @@ class Lab:
         The lab owns its process (``uotcs-lab``, each worker process): once ready, what
         exists is moved out of the garbage collector's way (``app.memory.freeze_startup``),
         so that collecting closed tabs costs milliseconds. Off for a ``Lab`` made in Python.
+    connections_per_address : int, optional
+        Open connections one address may have (``--max-connections-per-address``; default
+        ``connections.CONNECTIONS_PER_PLACE`` per place).
+    sessions_per_address : int, optional
+        Places the tabs of one address may hold (``--max-sessions-per-address``; default
+        all). With ``hub`` the hub's own limit holds (the parent's).
     """
 
     def __init__(self, host: str = "127.0.0.1", port: int = 8080, *, max_sessions: int = DEFAULT_MAX_SESSIONS,
                  lesson=None, instructor_token: str | None = None, lesson_dir=None, warm: bool = True,
                  verbose: bool = False, controller: str | None = None,
                  allow_origins=(), allow_hosts=(), public_host: str | None = None, lighting: str = "full",
-                 hub=None, worker: int = 0, freeze: bool = False):
+                 hub=None, worker: int = 0, freeze: bool = False, connections_per_address: int | None = None,
+                 sessions_per_address: int | None = None):
         if lighting not in LIGHTINGS:
             raise ValueError(f"lighting {lighting!r} is not one of {', '.join(LIGHTINGS)}")
         import viser
@@ -162,21 +178,27 @@ class Lab:
         self.max_sessions = int(max_sessions)
         self.lesson = lesson
         self.lesson_dir = Path(lesson_dir) if lesson_dir is not None else _shipped_lessons()
-        # viser prints its own address box at once, before the lab is ready (and "localhost"
-        # for 0.0.0.0); uotcs-lab prints the address when the page is served instead.
-        with contextlib.nullcontext() if verbose else contextlib.redirect_stdout(io.StringIO()), \
-                viser_compat.recording_servers() as recorded:
-            self.server = viser.ViserServer(host=host, port=port, verbose=verbose)
+        from .connections import default_connections_per_address
         from .http_door import HttpDoor  # hardening: every HTTP request names the lab in its Host (DNS rebinding)
         from .origins import served_hosts
 
+        # Before viser starts its server: the door also makes its connections (per-address
+        # limit, handshake and ping timeouts: app.connections).
         self.http_door = HttpDoor(served_hosts(host if public_host is None else public_host, allow_origins,
-                                               allow_hosts))
+                                               allow_hosts),
+                                  connections_per_address=connections_per_address if connections_per_address
+                                  is not None else default_connections_per_address(self.max_sessions))
+        # viser prints its own address box at once, before the lab is ready (and "localhost"
+        # for 0.0.0.0); uotcs-lab prints the address when the page is served instead.
+        with contextlib.nullcontext() if verbose else contextlib.redirect_stdout(io.StringIO()), \
+                viser_compat.recording_servers(**self.http_door.serve_options()) as recorded:
+            self.server = viser.ViserServer(host=host, port=port, verbose=verbose)
         installed = bool(recorded) and self.http_door.install(getattr(recorded[-1], "server", None))
         if not installed and viser_compat.internals_usable():  # (on public viser alone its fallback line says so)
             logging.getLogger("uotcs_lab").warning(
                 "viser %s: no HTTP door -- requests naming another site in their Host header (DNS rebinding) "
-                "are not refused", getattr(viser, "__version__", "?"))
+                "are not refused, connections not limited per address, idle ones closed only after "
+                "websockets' own timeouts", getattr(viser, "__version__", "?"))
         self.server.gui.configure_theme(show_share_button=False, control_width="large", titlebar_content=_titlebar())
         viser_compat.refuse_share_requests(self.server)
         from .message_guard import GuardPolicy  # hardening: every frame a tab sends passes one door
@@ -197,10 +219,11 @@ class Lab:
         self.freeze = bool(freeze)
         self.reaper = Reaper()  # issue 29: closed tabs' sessions are collected soon after they close
         self.sessions: dict[int, object] = {}  # client_id -> Session (None while built): the places taken here
+        self._addresses: dict[int, str | None] = {}  # client_id -> the tab's address (its place is counted there)
         from .class_hub import ClassHub
 
         self.shared = hub is not None  # one of several worker processes (app.workers)
-        self.hub = hub if hub is not None else ClassHub(self.max_sessions)
+        self.hub = hub if hub is not None else ClassHub(self.max_sessions, per_address=sessions_per_address)
         self.worker = int(worker)
         self._lock = threading.Lock()
         self._started = False  # under _lock: from here on tabs get their session at once
@@ -297,20 +320,24 @@ class Lab:
 
     def _connect(self, client) -> None:
         from . import viser_compat
+        from .connections import address_key
         from .logs import session_log
 
         viser_compat.isolate_callbacks(client, session_log(client))  # hardening: one tab, one pool thread
         viser_compat.keep_widget_keys_from_the_camera(client)  # issue 24: a slider's arrow keys orbited the view
         viser_compat.quiet_software_webgl_notice(client)  # issue 24: a permanent toast over every GPU-less view
         self.desk.tab_opened(client)
+        # A proxy's or a NAT's address carries many tabs; an IPv6 one counts as its /64.
+        address = address_key(viser_compat.client_address(client))
         with self._lock:
-            full = not self.hub.claim(self.worker)
+            self._addresses[client.client_id] = address
+            full = not self.hub.claim(self.worker, address)
             if not full:
                 self.sessions[client.client_id] = None  # claim the place before building
         if full:
             notice = client.gui.add_markdown(FULL_MESSAGE.format(n=self.max_sessions, k="…"))
             with self._lock:
-                self._queue[client.client_id] = (client, notice, self.hub.enqueue(self.worker))
+                self._queue[client.client_id] = (client, notice, self.hub.enqueue(self.worker, address))
             if viser_compat.client_is_connected(client) is False and self._drop_queued(client.client_id):
                 # It closed before it was queued (its disconnect found nothing to take back): a
                 # ticket nobody holds would stand first in the queue for ever.
@@ -374,7 +401,7 @@ class Lab:
                 entry = self._queue.get(cid)
                 if entry is None:
                     return "this tab is no longer waiting for a place"
-                if not self.hub.claim_instructor(self.worker):
+                if not self.hub.claim_instructor(self.worker, self._addresses.get(cid)):
                     return (f"the lab is full, and its {INSTRUCTOR_PLACES} places kept for the instructor are taken "
                             "too: close another tab that entered the token, or start the lab with a larger "
                             "--max-sessions")
@@ -422,12 +449,20 @@ class Lab:
                 notify(client, f"Controller file not loaded: {self.own.name}", self.own.error, color="yellow")
             if refused is not None:
                 session.view.lesson.show_error(self.lesson.name, refused)
-        except Exception:
+        except Exception as exc:
             with self._lock:
                 placed = client.client_id in self.sessions
                 self.sessions.pop(client.client_id, None)
+                address = self._addresses.get(client.client_id)
             if placed:
-                self.hub.release(self.worker)
+                self.hub.release(self.worker, address)
+            from .connections import log_out_of_descriptors, out_of_descriptors
+
+            if out_of_descriptors(exc):  # many connections at once: one line a minute, not a traceback a tab
+                log_out_of_descriptors("a new tab's session could not be built")
+                notify(client, "Could not start your session", "The lab is busy: reload this page in a moment.",
+                       seconds=None)
+                return
             session_log(client).exception("could not build the session of a new tab")
             notify(client, "Could not start your session", "See the server log.", seconds=None)
             return
@@ -454,10 +489,18 @@ class Lab:
             session = self.sessions.pop(client.client_id, None)
             self._waiting.pop(client.client_id, None)
             self._granted.discard(client.client_id)
-        queued = self._drop_queued(client.client_id)
+            address = self._addresses.pop(client.client_id, None)
+            # Out of the queue under the same lock: between two holds, _admit_queued (another
+            # tab's close, the class beat) gave the closing tab a place, which nobody released
+            # again (issue 29: places that stayed taken after a mass close).
+            entry = self._queue.pop(client.client_id, None)
+            self._queue_tools.pop(client.client_id, None)
+        queued = entry is not None
+        if queued:
+            self.hub.leave(entry[2])
         self.desk.tab_closed(client)
         if placed:
-            self.hub.release(self.worker)
+            self.hub.release(self.worker, address)
         if session is not None:
             session.close()  # the loop stops drawing the closed tab at once; its Studio runs go now
             self.loop.remove(session)
@@ -478,16 +521,18 @@ class Lab:
         return entry is not None
 
     def _admit_queued(self) -> None:
-        """Give free places to the queued tabs, first come first served."""
+        """Give free places to the queued tabs, first come first served (a tab whose
+        address holds its share lets the tabs behind it go first)."""
         while True:
             with self._lock:
                 if not self._queue or self._stopped:
                     return
-                client_id = next(iter(self._queue))
-                client, notice, ticket = self._queue[client_id]
-                if not self.hub.admit(ticket):  # no free place, or an earlier tab (maybe of another worker) first
+                by_ticket = {entry[2]: cid for cid, entry in self._queue.items()}
+                ticket = self.hub.admit_first(list(by_ticket))  # None: no free place, or an earlier tab first
+                if ticket is None:
                     return
-                del self._queue[client_id]
+                client_id = by_ticket[ticket]
+                client, notice, _ = self._queue.pop(client_id)
                 self.sessions[client_id] = None  # claim the place before building
                 folder = self._queue_tools.pop(client_id, None)
             try:
@@ -510,12 +555,14 @@ class Lab:
             queued = list(self._queue.values())
         if not queued:
             return
-        numbers = self.hub.positions([ticket for _, _, ticket in queued])
-        for k, (_client, notice, _ticket) in zip(numbers, queued):
+        states = self.hub.waiting([ticket for _, _, ticket in queued])
+        per_address = self.hub.status()["per_address_limit"] if any(own for _, own in states) else None
+        for (k, own), (_client, notice, _ticket) in zip(states, queued):
             if k == 0:  # admitted meanwhile
                 continue
             try:
-                notice.content = FULL_MESSAGE.format(n=self.max_sessions, k=k)
+                notice.content = ADDRESS_FULL_MESSAGE.format(n=per_address, k=k) if own else \
+                    FULL_MESSAGE.format(n=self.max_sessions, k=k)
             except Exception:  # closed meanwhile
                 pass
 
@@ -605,7 +652,8 @@ def _main_with_workers(args, argv) -> int:
 
         own = OwnController(args.controller)
     pool = WorkerPool(list(sys.argv[1:] if argv is None else argv), args.host, args.port, workers=args.workers,
-                      max_sessions=args.max_sessions, token=token)
+                      max_sessions=args.max_sessions, token=token, sessions_per_address=args.max_sessions_per_address,
+                      connections_per_address=args.max_connections_per_address)
     face = _PoolFace(pool, token, own)
 
     def _terminate(_signum, _frame):  # `kill`, a service manager, a test's terminate(): stop as Ctrl+C does
@@ -626,6 +674,9 @@ def _main_with_workers(args, argv) -> int:
 
 def main(argv=None) -> int:
     args = parse_args(argv)
+    from .connections import raise_descriptor_limit
+
+    raise_descriptor_limit()  # the usual 1,024 is a few hundred tabs' page loads (app.connections)
     if not is_loopback(args.host):
         print(f"WARNING: binding {args.host}: the lab has NO login. Anyone who can reach this "
               "address can open a session. Use only on a network you trust.", file=sys.stderr)
@@ -646,7 +697,8 @@ def main(argv=None) -> int:
         lab = Lab(args.host, args.port, max_sessions=args.max_sessions, lesson=args.lesson,
                   instructor_token=args.instructor_token, lesson_dir=args.lesson_dir, controller=args.controller,
                   allow_origins=args.allow_origin, allow_hosts=args.allow_host, lighting=args.lighting,
-                  freeze=True)
+                  freeze=True, sessions_per_address=args.max_sessions_per_address,
+                  connections_per_address=args.max_connections_per_address)
         if not announce(lab, args):
             return 1
         _serve_until_interrupted()

@@ -50,7 +50,8 @@ from .origins import origin_refusal
 __all__ = ["TESTED_VERSIONS", "internals_usable", "widget_uuid", "is_removed", "client_is_connected",
            "client_address", "refuse_share_requests", "speed_up", "speed_ups_active", "install_gate",
            "guard_messages", "isolate_callbacks", "sent_value", "SentEvent", "recording_servers",
-           "connection_adopter", "keep_widget_keys_from_the_camera", "quiet_software_webgl_notice",
+           "connection_adopter", "call_on_server_loop", "keep_widget_keys_from_the_camera",
+           "quiet_software_webgl_notice",
            # for tests and benchmarks
            "input_widgets", "receive_value", "widget_callbacks", "share_tunnel_open", "scene_message_buffer",
            "wire_markdown", "wire_tabs"]
@@ -549,10 +550,12 @@ def quiet_software_webgl_notice(client) -> bool:
 
 # ------------------------------------------------------------------ worker processes
 @contextlib.contextmanager
-def recording_servers():
+def recording_servers(**serve_options):
     """While inside, record every websockets ``serve`` viser starts (in a list yielded):
-    :func:`connection_adopter` needs the one of a server made meanwhile. Outside
-    :func:`internals_usable` it records nothing."""
+    :func:`connection_adopter` needs the one of a server made meanwhile. ``serve_options``
+    are given to that ``serve`` over viser's own (``HttpDoor.serve_options``: the
+    connection class, the handshake and ping timeouts). Outside :func:`internals_usable`
+    it records and gives nothing."""
     made: list = []
     if not internals_usable():
         yield made
@@ -563,7 +566,7 @@ def recording_servers():
 
     class _Recorded(original):  # viser calls websockets.asyncio.server.serve(...) by attribute
         def __init__(self, *args, **kwargs):
-            super().__init__(*args, **kwargs)
+            super().__init__(*args, **{**kwargs, **serve_options})
             made.append(self)
 
     wss.serve = _Recorded
@@ -613,6 +616,23 @@ def connection_adopter(server, recorded: list):
         future.add_done_callback(check)
 
     return adopt
+
+
+def call_on_server_loop(server, fn) -> bool:
+    """Run ``fn()`` on ``server``'s event loop (the one that serves every connection), from
+    any thread: a worker answers its parent's health beat there (``app.worker_process``),
+    so a worker whose loop is stuck does not answer. False where it cannot be done (no
+    such loop, or it is closed)."""
+    if not internals_usable():
+        return False
+    loop = getattr(getattr(server, "_websock_server", None), "_background_event_loop", None)
+    if loop is None:
+        return False
+    try:
+        loop.call_soon_threadsafe(fn)
+    except RuntimeError:  # the loop closed (the lab is stopping)
+        return False
+    return True
 
 
 # ------------------------------------------------------------------ for tests and benchmarks

@@ -121,7 +121,9 @@ def test_one_scheduler_the_loop():
         "startup.py": 1,  # one name look-up with a timeout (long work: isolation's pool)
         "origins.py": 1,  # the same: the machine's own names for the Host check, looked up once with a timeout
         "memory.py": 1,  # the reaper of closed tabs: asleep until a tab closes (no period of its own)
-        "workers.py": 2, "class_hub.py": 1}  # the parent's acceptor and its reader per worker; the hub's server
+        # the parent's acceptor, its reader per worker and its health beat (a process with no
+        # loop: it steps nothing, it checks that each worker answers); the hub's server
+        "workers.py": 3, "class_hub.py": 1}
     assert "REFRESHER" not in "\n".join(p.read_text(encoding="utf-8") for p in SOURCES)
 
 

@@ -35,8 +35,8 @@ def test_places_span_the_workers_and_the_queue_is_first_come_first_served():
     assert not hub.claim(0)  # a free place, but tabs queue: they come first
     assert not hub.admit(t2)  # not first in the queue
     assert hub.admit(t1) and hub.positions([t1, t2]) == [0, 1]
-    assert hub.status() == {"sessions": 3, "per_worker": {0: 0, 1: 3}, "queued": 1, "turned_away": 2,
-                            "max_sessions": 3}
+    assert hub.status() == {"sessions": 3, "per_worker": {0: 0, 1: 3}, "per_address": {None: 3}, "queued": 1,
+                            "turned_away": 2, "max_sessions": 3, "per_address_limit": 3}
     hub.leave(t2)
     hub.forget(1)  # worker 1 stopped: its places go back
     assert hub.status()["sessions"] == 0 and hub.claim(0)
