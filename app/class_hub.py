@@ -162,10 +162,12 @@ class ClassHub:
         return [k for k, _ in self.waiting(tickets)]
 
     def waiting(self, tickets: list[int]) -> list[tuple[int, bool]]:
-        """Each ticket's (number in the queue, 0 for one no longer queued; whether its
-        address holds its share of the places, so that it waits for one of them)."""
+        """Each ticket's (number in the queue, 0 for one no longer queued; whether it waits
+        for its address rather than for the lab: places are free, but its address holds its
+        share of them)."""
         with self._lock:
-            where = {t: (k, not self._may_hold(a)) for k, (t, _, a) in enumerate(self._queue, start=1)}
+            free = self._taken() < self.max_sessions
+            where = {t: (k, free and not self._may_hold(a)) for k, (t, _, a) in enumerate(self._queue, start=1)}
         return [where.get(t, (0, False)) for t in tickets]
 
     def forget(self, worker: int) -> None:

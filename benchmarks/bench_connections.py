@@ -23,7 +23,8 @@ loop is bounded in count and time. The figures of issue 29, items 4, 7 and 8:
   tracebacks on stderr, what is left in the lab's temporary folder; and a worker killed
   with SIGKILL while the parent runs (is it reaped, what does the parent say);
 * ``closes``: ``--workers 2`` with 12 places, 20 tabs (8 queued) closed at once, five
-  rounds: how long until the hub's places and queue are empty, and what stays.
+  rounds: how long until the hub's places and queue are empty, and what stays;
+* ``bytes``: what one tab receives in its first seconds (a pong waits behind it).
 """
 
 from __future__ import annotations
@@ -471,9 +472,34 @@ def mass_closes(rounds: int = 5, places: int = 12, tabs: int = 20) -> dict:
     return {"rounds": results}
 
 
+def tab_bytes(seconds: float = 10.0) -> dict:
+    """Bytes one tab receives in its first 1, 5 and ``seconds`` s (what a pong waits behind)."""
+    import viser
+    from websockets.sync.client import connect
+
+    lab = Lab(max_sessions=4)
+    try:
+        tab = connect(f"ws://127.0.0.1:{lab.port}", subprotocols=[f"viser-v{viser.__version__}"], max_size=None,
+                      compression=None, source_address=("127.0.11.1", 0))
+        tab.send(msgspec.msgpack.encode(R.camera_message()))
+        t0, got, marks = time.monotonic(), 0, {}
+        while (now := time.monotonic() - t0) < seconds:
+            try:
+                got += len(tab.recv(timeout=0.2))
+            except TimeoutError:
+                pass
+            for mark in (1.0, 5.0, seconds):
+                if now < mark:
+                    marks[mark] = got
+        tab.close()
+        return {"bytes": marks, "steady_kB_s": (marks[seconds] - marks[5.0]) / (seconds - 5.0) / 1000}
+    finally:
+        lab.stop()
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--only", default="fd,deaf,stopped,crash,closes")
+    p.add_argument("--only", default="fd,deaf,stopped,crash,closes,bytes")
     p.add_argument("--addresses", type=int, default=1, help="addresses of the fd attack (127.0.1.10 ...)")
     p.add_argument("--workers", type=int, default=1, help="uotcs-lab --workers of the fd attack")
     args = p.parse_args(argv)
@@ -507,6 +533,10 @@ def main(argv=None) -> int:
         m = mass_closes()
         print(f"closes: 20 tabs (12 places, 8 queued) closed at once, per round (s until empty, places left, queued "
               f"left): {m['rounds']}")
+    if "bytes" in only:
+        b = tab_bytes()
+        print(f"bytes: a tab received {', '.join(f'{v / 1000:.0f} kB in {k:g} s' for k, v in b['bytes'].items())} "
+              f"({b['steady_kB_s']:.0f} kB/s after its first 5 s)")
     print(f"load average {load()}")
     return 0
 

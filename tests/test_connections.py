@@ -360,10 +360,10 @@ def test_places_per_address_in_the_hub():
     assert hub.claim(0, "a") and hub.claim(1, "a") and not hub.claim(0, "a")  # its share, over both workers
     ta = hub.enqueue(0, "a")
     assert hub.claim(1, "b")  # a's ticket waits for its own address, not in b's way
-    assert hub.waiting([ta]) == [(1, True)]
+    assert hub.waiting([ta]) == [(1, True)]  # places are free: it waits for its address
     tb = hub.enqueue(1, "b")
     assert hub.admit_first([tb]) == tb and hub.status()["per_address"] == {"a": 2, "b": 2}  # a's ticket first, but held
-    assert hub.admit_first([ta]) is None  # and now the lab is full too (4)
+    assert hub.admit_first([ta]) is None and hub.waiting([ta]) == [(1, False)]  # now it waits for the full lab
     hub.release(0, "a")
     assert hub.admit_first([ta]) == ta and hub.status()["per_address"] == {"a": 2, "b": 2}
     assert all(hub.claim_instructor(0, "a") for _ in range(INSTRUCTOR_PLACES))  # the token is not held back
