@@ -123,7 +123,9 @@ def test_one_scheduler_the_loop():
         "memory.py": 1,  # the reaper of closed tabs: asleep until a tab closes (no period of its own)
         "studio_jobs.py": 1,  # the studio's scheduler: asleep until a tab's job comes (no period of its own)
         "studio_process.py": 1,  # in the studio's own process: the reader of its jobs (exits with the lab)
-        "workers.py": 2, "class_hub.py": 1}  # the parent's acceptor and its reader per worker; the hub's server
+        # the parent's acceptor, its reader per worker and its health beat (a process with no
+        # loop: it steps nothing, it checks that each worker answers); the hub's server
+        "workers.py": 3, "class_hub.py": 1}
     assert "REFRESHER" not in "\n".join(p.read_text(encoding="utf-8") for p in SOURCES)
 
 
