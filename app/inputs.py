@@ -30,6 +30,7 @@ from typing import Callable
 import numpy as np
 
 from uotcs_core import Params
+from uotcs_core.controls import CONTROL_NAMES
 from uotcs_core.model.bench import PLANTS
 from uotcs_core.model.equilibrium import counterweight_length, resting_elevation
 from uotcs_core.model.limits import LAB_STOPS
@@ -39,7 +40,7 @@ from uotcs_core.simulation import Saturation
 from .controller_checks import check_flyable
 from .drivers import build_driver, default_config
 from .history import Snapshot
-from .limits import CONTROL_NAMES, ControlLocked, RefusedChange, check_control_names
+from .limits import ControlLocked, RefusedChange, check_control_names
 
 __all__ = ["StudentInputs", "InputValues", "initial_values", "rest_state", "start_state", "DEFAULT_CONFIG",
            "SINGLE_STEP"]

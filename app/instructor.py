@@ -8,7 +8,7 @@ the right token gets the tools, created only then:
 * how many sessions are connected (updated on every connect and disconnect);
 * push a lesson to every session (each tab installs it as its own "load lesson" would);
 * lock or unlock a control for every session (any of the lesson format's
-  ``CONTROL_NAMES``, listed by their words, ``limits.CONTROL_LABELS``), with a reason
+  ``CONTROL_NAMES``, listed by their words, ``CONTROL_LABELS``: ``uotcs_core.controls``), with a reason
   the students read (optional), or give it back to what each session's lesson says. A
   lock and its reason reach every tab, also those opened later: the lesson panel says
   "Locked by the instructor: <controls> — <reason>", and the locked widgets' hints too;
@@ -55,14 +55,14 @@ import secrets
 import threading
 import time
 
-from uotcs_core.experiments.lesson_schema import CONTROL_NAMES
+from uotcs_core.controls import CONTROL_LABELS, CONTROL_NAMES
 from uotcs_core.experiments.lessons import LESSON_DIR, LessonError, load_lesson
 
 from . import viser_compat
 from .attempts import AttemptLimiter
 from .class_overview import Row, overview_markdown, results_csv
 from .lesson_catalog import catalog, same_folder
-from .limits import CONTROL_LABELS, RefusedChange
+from .limits import RefusedChange
 from .logs import LOG
 from .notify import NOT_APPLIED, for_students, notify
 from .safe_markdown import safe_markdown

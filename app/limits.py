@@ -15,8 +15,7 @@ from __future__ import annotations
 from uotcs_core.controls import CONTROL_LABELS, CONTROL_NAMES
 from uotcs_core.signals import OutOfRange
 
-__all__ = ["RefusedChange", "ControlLocked", "CONTROL_LABELS", "CONTROL_NAMES", "is_plural", "control_list",
-           "check_control_names"]
+__all__ = ["RefusedChange", "ControlLocked", "is_plural", "control_list", "check_control_names"]
 
 
 #: A requested change is refused (out of range, unknown, locked); nothing of it was

@@ -13,7 +13,8 @@ import pytest
 
 from uotcs_lab import viser_compat
 from uotcs_lab.history import History
-from uotcs_lab.limits import CONTROL_LABELS, ControlLocked, RefusedChange
+from uotcs_core.controls import CONTROL_LABELS
+from uotcs_lab.limits import ControlLocked, RefusedChange
 from uotcs_lab.loop import LabLoop
 from uotcs_lab.main import parse_args
 from uotcs_lab.lesson_catalog import OWN_GROUP

@@ -16,7 +16,8 @@ from uotcs_core.experiments.lessons import load_lesson
 from uotcs_lab.class_overview import CSV_COLUMNS, Progress, Row, overview_markdown, results_csv
 from uotcs_lab.instructor import (CONTROL_FIELD, LOCK_LABEL, REASON_FIELD, REQUIRE_NAME_LABEL, TOKEN_FIELD,
                                   UNLOCK_LABEL, InstructorDesk)
-from uotcs_lab.limits import CONTROL_LABELS, RefusedChange
+from uotcs_core.controls import CONTROL_LABELS
+from uotcs_lab.limits import RefusedChange
 from uotcs_lab.names import MAX_NAME, NO_NAME, check_name, csv_cell, name_markdown
 from uotcs_lab.panels.lesson import NO_LESSON
 from uotcs_lab.panels.name import ASK_NAME, NAME_LABEL

@@ -44,7 +44,7 @@ def main() -> None:
     from playwright.sync_api import sync_playwright
 
     from uotcs_lab.instructor import PUSH_LABEL, TOKEN_FIELD, UNLOCK_LABEL
-    from uotcs_lab.limits import CONTROL_LABELS
+    from uotcs_core.controls import CONTROL_LABELS
     from uotcs_lab.main import Lab
 
     lab = Lab("127.0.0.1", 0, instructor_token=TOKEN)
