@@ -45,9 +45,10 @@ __all__ = ["AddressCounter", "address_key", "HANDSHAKE_TIMEOUT_S", "PING_INTERVA
 # A browser sends its request as soon as TCP connects; 5 s still covers two lost packets
 # (Linux resends after 1 s, then 2 s). websockets' own default was 10 s.
 HANDSHAKE_TIMEOUT_S = 5.0
-# A tab receives ~40 kB/s, ~190 kB in its first 5 s (`python benchmarks/bench_connections.py
-# --only bytes`): the pong to a ping waits behind what was queued before it, and 10 s lets a
-# tab's first 5 s of traffic through a link of ~20 kB/s, half what a tab needs to keep up.
+# A tab receives 39-44 kB/s, 135-191 kB in its first 5 s (`python benchmarks/bench_connections.py
+# --only bytes`, docs/measurements.md): the pong to a ping waits behind what was queued before
+# it, and 10 s lets a tab's first 5 s of traffic through a link of ~20 kB/s, half what a tab
+# needs to keep up.
 # A websocket that reads nothing is closed within PING_INTERVAL_S + PONG_TIMEOUT_S of
 # opening (was websockets' 20 + 20 s, and its ping could wait unbounded behind a full buffer).
 PING_INTERVAL_S = 5.0
