@@ -48,7 +48,8 @@ def parse_args(argv=None) -> argparse.Namespace:
                         "what one core serves at 30 Hz); later tabs wait in a queue and start by themselves")
     from .workers import MAX_WORKERS  # stdlib imports only
 
-    from .connections import CONNECTIONS_PER_PLACE, MAX_CONNECTIONS_PER_ADDRESS, MIN_CONNECTIONS_PER_ADDRESS
+    from .connections import (CONNECTIONS_PER_PLACE, DEFAULT_CONNECTIONS_FLOOR, MAX_CONNECTIONS_PER_ADDRESS,
+                              MIN_CONNECTIONS_PER_ADDRESS)
 
     p.add_argument("--max-sessions-per-address", type=number(1, 500, "", integer=True), default=None, metavar="N",
                    help="simulation places the tabs of one network address may hold together (default: all of "
@@ -60,7 +61,8 @@ def parse_args(argv=None) -> argparse.Namespace:
                                                                MAX_CONNECTIONS_PER_ADDRESS, "", integer=True),
                    default=None, metavar="N",
                    help=f"open connections one network address may have at once (default {CONNECTIONS_PER_PLACE} "
-                        "per place of --max-sessions: a tab's websocket, its page, a reload, a queued tab); one "
+                        f"per place of --max-sessions, at least {DEFAULT_CONNECTIONS_FLOOR}: a tab's websocket, its "
+                        "page, a reload, a queued tab); one "
                         "more is answered 503 and closed, so that one machine cannot use up the lab's file "
                         "descriptors. A class behind one NAT or proxy is one address: the default fits it")
     p.add_argument("--workers", type=number(1, MAX_WORKERS, "", integer=True), default=1, metavar="N",

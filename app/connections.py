@@ -23,7 +23,7 @@ and 20 websockets that never read held 20 places for ~45 s. So:
 The defaults never break a class behind one address: behind a NAT, a reverse proxy or
 JupyterHub's (whose connections all come from 127.0.0.1) the whole class is one address,
 so its defaults are the whole lab's -- every place (``--max-sessions``) and
-:data:`CONNECTIONS_PER_PLACE` connections a place. The operator of a lab whose students
+:data:`CONNECTIONS_PER_PLACE` connections a place (at least :data:`DEFAULT_CONNECTIONS_FLOOR`). The operator of a lab whose students
 each have their own address sets them lower (docs/design.md, "Connections").
 """
 
@@ -38,7 +38,8 @@ from .isolation import Throttle
 from .logs import LOG
 
 __all__ = ["AddressCounter", "address_key", "HANDSHAKE_TIMEOUT_S", "PING_INTERVAL_S", "PONG_TIMEOUT_S", "CONNECTIONS_PER_PLACE",
-           "MIN_CONNECTIONS_PER_ADDRESS", "MAX_CONNECTIONS_PER_ADDRESS", "default_connections_per_address",
+           "DEFAULT_CONNECTIONS_FLOOR", "MIN_CONNECTIONS_PER_ADDRESS",
+           "MAX_CONNECTIONS_PER_ADDRESS", "default_connections_per_address",
            "refusal_response", "raise_descriptor_limit", "descriptor_limit", "out_of_descriptors",
            "log_out_of_descriptors", "DESCRIPTOR_LOG"]
 
@@ -56,6 +57,10 @@ PONG_TIMEOUT_S = 10.0
 # One place is a tab's websocket, its page's request, a reload's overlap (the old websocket
 # closing while the new page loads) and one queued tab's websocket: 4 a place.
 CONNECTIONS_PER_PLACE = 4
+# The default's floor: a lab of a few places still takes a room's page loads and reloads at
+# once (and a test's tabs, whose closes the lab counts a moment later), far below any
+# descriptor limit.
+DEFAULT_CONNECTIONS_FLOOR = 64
 MIN_CONNECTIONS_PER_ADDRESS = 4  # a page and its websocket, with a reload's overlap
 MAX_CONNECTIONS_PER_ADDRESS = 65536
 
@@ -79,8 +84,9 @@ def address_key(address: str | None) -> str | None:
 
 
 def default_connections_per_address(max_sessions: int) -> int:
-    """``--max-connections-per-address``'s default: :data:`CONNECTIONS_PER_PLACE` a place."""
-    return max(MIN_CONNECTIONS_PER_ADDRESS, CONNECTIONS_PER_PLACE * int(max_sessions))
+    """``--max-connections-per-address``'s default: :data:`CONNECTIONS_PER_PLACE` a place,
+    at least :data:`DEFAULT_CONNECTIONS_FLOOR`."""
+    return max(DEFAULT_CONNECTIONS_FLOOR, CONNECTIONS_PER_PLACE * int(max_sessions))
 
 
 def refusal_response(limit: int) -> bytes:

@@ -419,6 +419,7 @@ def test_the_limits_are_options_with_defaults_that_fit_a_class_behind_one_addres
     one, two = parse_args([]), parse_args(["--workers", "2"])
     assert (one.max_sessions_per_address, one.max_connections_per_address) == (25, 100)  # every place; 4 a place
     assert (two.max_sessions_per_address, two.max_connections_per_address) == (50, 200)
+    assert parse_args(["--max-sessions", "4"]).max_connections_per_address == 64  # the floor
     set_ = parse_args(["--max-sessions-per-address", "2", "--max-connections-per-address", "16"])
     assert (set_.max_sessions_per_address, set_.max_connections_per_address) == (2, 16)
     for option, bad, why in (("--max-sessions-per-address", "0", "0 is out of range; allowed 1 to 500"),
