@@ -23,7 +23,7 @@ and 20 websockets that never read held 20 places for ~45 s. So:
 The defaults never break a class behind one address: behind a NAT, a reverse proxy or
 JupyterHub's (whose connections all come from 127.0.0.1) the whole class is one address,
 so its defaults are the whole lab's -- every place (``--max-sessions``) and
-:data:`CONNECTIONS_PER_PLACE` connections a place. The operator of a lab whose students
+:data:`CONNECTIONS_PER_PLACE` connections a place (at least :data:`DEFAULT_CONNECTIONS_FLOOR`). The operator of a lab whose students
 each have their own address sets them lower (docs/design.md, "Connections").
 """
 
@@ -38,16 +38,18 @@ from .isolation import Throttle
 from .logs import LOG
 
 __all__ = ["AddressCounter", "address_key", "HANDSHAKE_TIMEOUT_S", "PING_INTERVAL_S", "PONG_TIMEOUT_S", "CONNECTIONS_PER_PLACE",
-           "MIN_CONNECTIONS_PER_ADDRESS", "MAX_CONNECTIONS_PER_ADDRESS", "default_connections_per_address",
+           "DEFAULT_CONNECTIONS_FLOOR", "MIN_CONNECTIONS_PER_ADDRESS",
+           "MAX_CONNECTIONS_PER_ADDRESS", "default_connections_per_address",
            "refusal_response", "raise_descriptor_limit", "descriptor_limit", "out_of_descriptors",
            "log_out_of_descriptors", "DESCRIPTOR_LOG"]
 
 # A browser sends its request as soon as TCP connects; 5 s still covers two lost packets
 # (Linux resends after 1 s, then 2 s). websockets' own default was 10 s.
 HANDSHAKE_TIMEOUT_S = 5.0
-# A tab receives ~40 kB/s, ~190 kB in its first 5 s (`python benchmarks/bench_connections.py
-# --only bytes`): the pong to a ping waits behind what was queued before it, and 10 s lets a
-# tab's first 5 s of traffic through a link of ~20 kB/s, half what a tab needs to keep up.
+# A tab receives 39-44 kB/s, 135-191 kB in its first 5 s (`python benchmarks/bench_connections.py
+# --only bytes`, docs/measurements.md): the pong to a ping waits behind what was queued before
+# it, and 10 s lets a tab's first 5 s of traffic through a link of ~20 kB/s, half what a tab
+# needs to keep up.
 # A websocket that reads nothing is closed within PING_INTERVAL_S + PONG_TIMEOUT_S of
 # opening (was websockets' 20 + 20 s, and its ping could wait unbounded behind a full buffer).
 PING_INTERVAL_S = 5.0
@@ -55,6 +57,10 @@ PONG_TIMEOUT_S = 10.0
 # One place is a tab's websocket, its page's request, a reload's overlap (the old websocket
 # closing while the new page loads) and one queued tab's websocket: 4 a place.
 CONNECTIONS_PER_PLACE = 4
+# The default's floor: a lab of a few places still takes a room's page loads and reloads at
+# once (and a test's tabs, whose closes the lab counts a moment later), far below any
+# descriptor limit.
+DEFAULT_CONNECTIONS_FLOOR = 64
 MIN_CONNECTIONS_PER_ADDRESS = 4  # a page and its websocket, with a reload's overlap
 MAX_CONNECTIONS_PER_ADDRESS = 65536
 
@@ -78,8 +84,9 @@ def address_key(address: str | None) -> str | None:
 
 
 def default_connections_per_address(max_sessions: int) -> int:
-    """``--max-connections-per-address``'s default: :data:`CONNECTIONS_PER_PLACE` a place."""
-    return max(MIN_CONNECTIONS_PER_ADDRESS, CONNECTIONS_PER_PLACE * int(max_sessions))
+    """``--max-connections-per-address``'s default: :data:`CONNECTIONS_PER_PLACE` a place,
+    at least :data:`DEFAULT_CONNECTIONS_FLOOR`."""
+    return max(DEFAULT_CONNECTIONS_FLOOR, CONNECTIONS_PER_PLACE * int(max_sessions))
 
 
 def refusal_response(limit: int) -> bytes:
