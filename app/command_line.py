@@ -46,10 +46,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--max-sessions", type=number(1, 500, "", integer=True), default=None, metavar="N",
                    help=f"concurrent tabs with a simulation (default {DEFAULT_MAX_SESSIONS} per worker process, "
                         "what one core serves at 30 Hz); later tabs wait in a queue and start by themselves")
-    from .workers import MAX_WORKERS  # stdlib imports only
+    from .server.workers import MAX_WORKERS  # stdlib imports only
 
-    from .connections import (CONNECTIONS_PER_PLACE, DEFAULT_CONNECTIONS_FLOOR, MAX_CONNECTIONS_PER_ADDRESS,
-                              MIN_CONNECTIONS_PER_ADDRESS)
+    from .server.connections import CONNECTIONS_PER_PLACE, DEFAULT_CONNECTIONS_FLOOR, MAX_CONNECTIONS_PER_ADDRESS, MIN_CONNECTIONS_PER_ADDRESS
 
     p.add_argument("--max-sessions-per-address", type=number(1, 500, "", integer=True), default=None, metavar="N",
                    help="simulation places the tabs of one network address may hold together (default: all of "
@@ -103,28 +102,28 @@ def parse_args(argv=None) -> argparse.Namespace:
     if args.max_sessions_per_address is None:
         args.max_sessions_per_address = args.max_sessions
     if args.max_connections_per_address is None:
-        from .connections import default_connections_per_address
+        from .server.connections import default_connections_per_address
 
         args.max_connections_per_address = default_connections_per_address(args.max_sessions)
-    from .origins import normal_origin
+    from .server.origins import normal_origin
 
     for origin in args.allow_origin:
         if normal_origin(origin) is None:
             p.error(f"--allow-origin {origin!r} is not an origin; allowed: http(s)://host[:port], e.g. "
                     "http://lab.example.org:8080")
-    from .origins import normal_allowed_host
+    from .server.origins import normal_allowed_host
 
     for host in args.allow_host:
         if normal_allowed_host(host) is None:
             p.error(f"--allow-host {host!r} is not a host name or address; allowed: NAME or NAME:PORT, e.g. "
                     "lab.example.org or 192.168.1.20:8080 ([v6] in brackets)")
     if args.controller is not None:
-        from .own_controller import controller_flag_problem
+        from .live.own_controller import controller_flag_problem
 
         if (problem := controller_flag_problem(args.controller)) is not None:
             p.error(problem)
     if args.instructor_token is not None:
-        from .instructor import check_token_format
+        from .classroom.instructor import check_token_format
 
         try:
             check_token_format(args.instructor_token)
@@ -139,7 +138,7 @@ def parse_args(argv=None) -> argparse.Namespace:
             args.lesson = _load_lesson(args.lesson, args.lesson_dir)
         except ValueError as exc:  # exit status 2 with the message (it lists the known lessons)
             p.error(" ".join(str(exc).split()))
-    from .startup import host_problem
+    from .server.startup import host_problem
 
     problem = host_problem(args.host)  # viser would hang on it, or wander off to other ports
     if problem is not None:

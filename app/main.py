@@ -16,10 +16,10 @@ warm, the loop runs and the page comes back over HTTP. A tab opened meanwhile sh
 notice and gets its session by itself when the lab is ready.
 
 The instructor token (printed at start, or given with ``--instructor-token``) unlocks
-the instructor tools in a tab that enters it (``uotcs_lab.instructor``).
+the instructor tools in a tab that enters it (``uotcs_lab.classroom.instructor``).
 
 ``--workers N`` (N > 1) makes this process the parent of N lab processes behind the one
-port (``uotcs_lab.workers``): a classroom then uses every core.
+port (``uotcs_lab.server.workers``): a classroom then uses every core.
 """
 
 from __future__ import annotations
@@ -87,7 +87,7 @@ def warm_up(dt: float) -> float:
 
     from uotcs_core.model.limits import LAB_STOPS
 
-    from .drivers import build_driver, default_config
+    from .live.drivers import build_driver, default_config
 
     t0 = time.perf_counter()
     step_batch(Params().as_array()[None, :], np.zeros((1, 6)), np.zeros((1, 2)), dt, 1,
@@ -169,8 +169,8 @@ class Lab:
         import viser
 
         from . import viser_compat
-        from .instructor import InstructorDesk
-        from .loop import LabLoop
+        from .classroom.instructor import InstructorDesk
+        from .live.loop import LabLoop
 
         viser_compat.speed_up()
         # A tab that closes mid-frame gets one last pose update; viser warns, nothing is wrong.
@@ -178,9 +178,9 @@ class Lab:
         self.max_sessions = int(max_sessions)
         self.lesson = lesson
         self.lesson_dir = Path(lesson_dir) if lesson_dir is not None else _shipped_lessons()
-        from .connections import default_connections_per_address
-        from .http_door import HttpDoor  # hardening: every HTTP request names the lab in its Host (DNS rebinding)
-        from .origins import served_hosts
+        from .server.connections import default_connections_per_address
+        from .server.http_door import HttpDoor  # hardening: every HTTP request names the lab in its Host (DNS rebinding)
+        from .server.origins import served_hosts
 
         # Before viser starts its server: the door also makes its connections (per-address
         # limit, handshake and ping timeouts: app.connections).
@@ -201,7 +201,7 @@ class Lab:
                 "websockets' own timeouts", getattr(viser, "__version__", "?"))
         self.server.gui.configure_theme(show_share_button=False, control_width="large", titlebar_content=_titlebar())
         viser_compat.refuse_share_requests(self.server)
-        from .message_guard import GuardPolicy  # hardening: every frame a tab sends passes one door
+        from .server.message_guard import GuardPolicy  # hardening: every frame a tab sends passes one door
 
         viser_compat.guard_messages(self.server, GuardPolicy(allowed_origins=tuple(allow_origins)))
         self.server.scene.set_up_direction("+z")
@@ -214,13 +214,13 @@ class Lab:
         self.server.initial_camera.look_at = (0.12, 0.0, -0.06)
         self.server.initial_camera.up = (0.0, 0.0, 1.0)
         self.loop = LabLoop()
-        from .memory import Reaper
+        from .server.memory import Reaper
 
         self.freeze = bool(freeze)
         self.reaper = Reaper()  # issue 29: closed tabs' sessions are collected soon after they close
         self.sessions: dict[int, object] = {}  # client_id -> Session (None while built): the places taken here
         self._addresses: dict[int, str | None] = {}  # client_id -> the tab's address (its place is counted there)
-        from .class_hub import ClassHub
+        from .server.class_hub import ClassHub
 
         self.shared = hub is not None  # one of several worker processes (app.workers)
         self.hub = hub if hub is not None else ClassHub(self.max_sessions, per_address=sessions_per_address)
@@ -238,7 +238,7 @@ class Lab:
         self.desk = InstructorDesk(instructor_token, sessions=self.live_sessions, clients=self.server.get_clients,
                                    turned_away=lambda: self.turned_away, lesson_dir=self.lesson_dir,
                                    hub=hub, worker=self.worker)
-        from .own_controller import OwnController
+        from .live.own_controller import OwnController
 
         # uotcs-lab --controller: the operator's class; a file that does not load is logged
         # and told to the tabs, and the lab serves on without it.
@@ -301,7 +301,7 @@ class Lab:
     def _start(self) -> None:
         """Run the loop, then build the sessions of the tabs that waited for it."""
         if self.freeze:  # before the loop and the tabs' sessions: only what the lab made so far
-            from .memory import freeze_startup
+            from .server.memory import freeze_startup
 
             freeze_startup()
         with self._lock:
@@ -320,7 +320,7 @@ class Lab:
 
     def _connect(self, client) -> None:
         from . import viser_compat
-        from .connections import address_key
+        from .server.connections import address_key
         from .logs import session_log
 
         viser_compat.isolate_callbacks(client, session_log(client))  # hardening: one tab, one pool thread
@@ -385,7 +385,7 @@ class Lab:
         """A queued tab entered the right instructor token: a place now, ahead of the queue
         (beyond ``max_sessions`` if need be: ``class_hub.INSTRUCTOR_PLACES``), and its
         session starts with the tools unlocked. Returns None, or why not in words."""
-        from .class_hub import INSTRUCTOR_PLACES
+        from .server.class_hub import INSTRUCTOR_PLACES
 
         cid = client.client_id
         with self._lock:
@@ -427,11 +427,11 @@ class Lab:
         return None
 
     def _build(self, client) -> None:
-        from .limits import RefusedChange
+        from .live.limits import RefusedChange
         from .logs import session_log
         from .notify import notify
         from .panels import build_session_ui
-        from .session import Session
+        from .live.session import Session
 
         with self._lock:
             if client.client_id not in self.sessions:  # the tab closed while it waited
@@ -456,7 +456,7 @@ class Lab:
                 address = self._addresses.get(client.client_id)
             if placed:
                 self.hub.release(self.worker, address)
-            from .connections import log_out_of_descriptors, out_of_descriptors
+            from .server.connections import log_out_of_descriptors, out_of_descriptors
 
             if out_of_descriptors(exc):  # many connections at once: one line a minute, not a traceback a tab
                 log_out_of_descriptors("a new tab's session could not be built")
@@ -580,7 +580,7 @@ def announce(lab: Lab, args, out=None, workers: int = 1) -> bool:
     "Ready" needs the kernels warm, the loop running and the page served (fetched here
     over HTTP). Returns False (with a line on stderr) if the page never comes back.
     """
-    from .startup import page_served, page_url, shown_url
+    from .server.startup import page_served, page_url, shown_url
 
     out = out or sys.stdout
     if workers > 1:  # starting Python processes takes seconds by itself: say that, not "compiling"
@@ -642,13 +642,13 @@ class _PoolFace:
 
 def _main_with_workers(args, argv) -> int:
     """``uotcs-lab --workers N`` (N > 1): the parent of N lab processes (``app.workers``)."""
-    from .instructor import new_token
-    from .workers import WorkerPool
+    from .classroom.instructor import new_token
+    from .server.workers import WorkerPool
 
     token = args.instructor_token or new_token()
     own = None
     if args.controller:  # loaded in every worker; here only to say whether it loads
-        from .own_controller import OwnController
+        from .live.own_controller import OwnController
 
         own = OwnController(args.controller)
     pool = WorkerPool(list(sys.argv[1:] if argv is None else argv), args.host, args.port, workers=args.workers,
@@ -674,7 +674,7 @@ def _main_with_workers(args, argv) -> int:
 
 def main(argv=None) -> int:
     args = parse_args(argv)
-    from .connections import raise_descriptor_limit
+    from .server.connections import raise_descriptor_limit
 
     raise_descriptor_limit()  # the usual 1,024 is a few hundred tabs' page loads (app.connections)
     if not is_loopback(args.host):

@@ -42,12 +42,12 @@ from typing import Any
 
 import viser
 
-from .isolation import TabWorker
+from .server.isolation import TabWorker
 from .logs import LOG as log
 from .logs import SessionLog
-from .message_guard import GuardPolicy, TabGuard
+from .server.message_guard import GuardPolicy, TabGuard
 from .notify import NOT_APPLIED, notify
-from .origins import origin_refusal
+from .server.origins import origin_refusal
 
 __all__ = ["TESTED_VERSIONS", "internals_usable", "widget_uuid", "is_removed", "client_is_connected",
            "client_address", "refuse_share_requests", "speed_up", "speed_ups_active", "install_gate",
@@ -463,7 +463,7 @@ def get_render_png(client, width: int, height: int, *, timeout: float, check) ->
     Raises ``app.png_check.PictureRefused`` (the check's words), TimeoutError after
     ``timeout`` s, RuntimeError if the tab closed first. Where the internals may not be
     used: public ``get_render`` (decoded there), its size checked, encoded again."""
-    from .png_check import PictureRefused
+    from .server.png_check import PictureRefused
 
     if not internals_usable():
         import imageio.v3 as iio

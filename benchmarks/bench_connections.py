@@ -333,7 +333,7 @@ class OpeningTab:
 
 
 def stopped_worker(tabs: int = 20, every: float = 0.5, wait: float = 8.0) -> dict:
-    from uotcs_lab.workers import WorkerPool
+    from uotcs_lab.server.workers import WorkerPool
 
     pool = WorkerPool(["--max-sessions", "40", "--lighting", "plain"], "127.0.0.1", 0, workers=2, max_sessions=40,
                       token=TOKEN)
@@ -436,7 +436,7 @@ def parent_crash() -> dict:
 
 
 def mass_closes(rounds: int = 5, places: int = 12, tabs: int = 20) -> dict:
-    from uotcs_lab.workers import WorkerPool
+    from uotcs_lab.server.workers import WorkerPool
 
     pool = WorkerPool(["--max-sessions", str(places), "--lighting", "plain"], "127.0.0.1", 0, workers=2,
                       max_sessions=places, token=TOKEN)

@@ -37,7 +37,7 @@ import numpy as np
 
 from uotcs_core.experiments.diagnosis import (Model, Thresholds, calibrate, diagnose, expected_faults, fly,
                                               score)
-from uotcs_core.experiments.studio_tests import get_test
+from uotcs_core.experiments.studio.tests import get_test
 
 FAULT_TESTS = ("fault_rotor_loss", "fault_rotor_fade", "fault_travel_friction", "fault_encoder_bias",
                "fault_encoder_stuck")

@@ -8,9 +8,7 @@ import time
 
 import numpy as np
 
-from uotcs_core.control.fuzzy import (
-    ELEVATION_CENTERS, MACVICAR_WHELAN, PAPER_TABLE, PITCH_CENTERS, RuleBase,
-)
+from uotcs_core.control.fuzzy import ELEVATION_CENTERS, MACVICAR_WHELAN, PAPER_TABLE, PITCH_CENTERS, RuleBase
 
 SINGLE_CALLS = 20_000
 BATCH = 1_000_000

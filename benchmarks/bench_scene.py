@@ -18,7 +18,7 @@ import time
 import numpy as np
 import viser
 
-from uotcs_lab.scene import HelicopterScene, joint_poses, link_poses
+from uotcs_lab.scene.rig import HelicopterScene, joint_poses, link_poses
 from uotcs_lab.viser_compat import scene_message_buffer
 from uotcs_core.model.kinematics import frames
 from uotcs_core.model.params import Params

@@ -16,7 +16,7 @@ import os
 import statistics
 import time
 
-from uotcs_core.experiments.studio_run import run_test
+from uotcs_core.experiments.studio.run import run_test
 
 TARGET_S = 0.2
 

@@ -6,7 +6,7 @@ Run it on any studio test, headless:
     uotcs test disturbance --controller examples/my_controller.py:MyController --out results
 
 or from Python: ``run_test("step_m30_0", "examples/my_controller.py:MyController")``
-(``uotcs_core.experiments.studio_run``). docs/studio.md describes the interface.
+(``uotcs_core.experiments.studio.run``). docs/studio.md describes the interface.
 
 The law: a PID on each axis, per motor, plus the gravity trim of eq. (8) at the elevation
 setpoint, so the integral only has to remove what the model gets wrong:

@@ -10,10 +10,10 @@ import math
 import numpy as np
 import pytest
 
-from uotcs_lab.history import RECORD_PERIOD
-from uotcs_lab.loop import LabLoop
+from uotcs_lab.live.history import RECORD_PERIOD
+from uotcs_lab.live.loop import LabLoop
 from uotcs_lab.panels.export import GHOST_COLUMNS, csv_bytes
-from uotcs_lab.session import Session
+from uotcs_lab.live.session import Session
 from uotcs_core.control import ControllerConfig
 from uotcs_core.simulation import CSV_COLUMNS
 

@@ -1,5 +1,5 @@
-"""The studio's expensive clicks cannot starve the lab (issue 29, item 2): app/studio_jobs.py
-(one job per tab, tabs in turn, a CPU budget) and app/studio_process.py (the computing in a
+"""The studio's expensive clicks cannot starve the lab (issue 29, item 2): app/studio/jobs.py
+(one job per tab, tabs in turn, a CPU budget) and app/studio/process.py (the computing in a
 process of its own, which no lab outlives), then the lab under tabs flooding "simulate".
 
 Each test fails without the protection it names: FIFO order, a queue without a bound,
@@ -23,10 +23,10 @@ import pytest
 
 from _labtools import open_session, wait_until
 from uotcs_core.experiments import studio
-from uotcs_lab import studio_jobs
+from uotcs_lab.studio import jobs as studio_jobs
 from uotcs_lab.panels.studio import StudioPanel
-from uotcs_lab.studio_jobs import BusyError, FairScheduler
-from uotcs_lab.studio_process import NICE, StudioProcess, StudioProcessError, _portable
+from uotcs_lab.studio.jobs import BusyError, FairScheduler
+from uotcs_lab.studio.process import NICE, StudioProcess, StudioProcessError, _portable
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -178,7 +178,7 @@ def test_an_error_crosses_as_itself_or_as_its_builtin_kind():
 def test_a_killed_lab_leaves_no_studio_process_behind():
     code = textwrap.dedent("""
         import sys
-        from uotcs_lab.studio_process import StudioProcess
+        from uotcs_lab.studio.process import StudioProcess
         p = StudioProcess()
         p.call("warm", timeout=120)
         print(p.pid, flush=True)

@@ -13,12 +13,12 @@ import pytest
 from test_app_session import run
 from uotcs_core.control import ControllerConfig
 from uotcs_core.experiments import studio
-from uotcs_core.experiments.studio_lessons import flight_lesson
+from uotcs_core.experiments.studio.flights import flight_lesson
 from uotcs_core.model.bench import PLANTS
-from uotcs_lab.flight_hooks import FlightHooks
-from uotcs_lab.loop import LabLoop
-from uotcs_lab.session import Session
-from uotcs_lab.studio_flight import check_flight
+from uotcs_lab.live.flight_hooks import FlightHooks
+from uotcs_lab.live.loop import LabLoop
+from uotcs_lab.live.session import Session
+from uotcs_lab.studio.flight import check_flight
 
 # (test, how much of it) -- long enough for each ramp, pulse and fault to act and settle
 HOOKED = {"ramp": 24.0, "disturbance": 17.0, "verification": 54.0, "fault_rotor_loss": 9.0,

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 import viser.transforms as vtf
 
-from uotcs_lab import framing
+from uotcs_lab.scene import framing
 from uotcs_lab.panels.inside import SURFACE_HALF_EXTENTS
-from uotcs_lab.rig_limits import FREE, limit_facts
-from uotcs_lab.scene import DH_LABEL_AXIS, DH_LABEL_REACH, _DH_FRAMES
+from uotcs_lab.scene.rig_limits import FREE, limit_facts
+from uotcs_lab.scene.rig import DH_LABEL_AXIS, DH_LABEL_REACH, _DH_FRAMES
 from uotcs_core.model.kinematics import frames
 from uotcs_core.model.limits import Saturation
 from uotcs_core.model.params import Params
@@ -228,7 +228,7 @@ def test_no_limit_when_the_command_fits_or_saturation_is_off():
 
 # ------------------------------------------------------------------ how numbers print
 def test_numbers_print_to_the_digits_that_mean_something():
-    from uotcs_lab.numbers import significant, to_resolution
+    from uotcs_lab.panels.numbers import significant, to_resolution
 
     assert significant(1.524486) == "1.52" and significant(-0.25) == "−0.25"
     assert significant(3.85e-17) == "0" and significant(0.0446312) == "0.0446"

@@ -14,7 +14,7 @@ import pytest
 
 from uotcs_lab.panels.equations import SIGNIFICANT, compute, format_angle, format_number, live_mathml
 from uotcs_lab.panels.inside import SURFACE_N, parse_rows, row_text, surface_mesh
-from uotcs_lab.limits import RefusedChange
+from uotcs_lab.live.limits import RefusedChange
 from uotcs_core.model.dynamics import gravity, mass_matrix
 from uotcs_core.model.equilibrium import trim_thrust
 from uotcs_core.control.fuzzy import ELEVATION_CENTERS, MACVICAR_WHELAN, PAPER_TABLE, PITCH_CENTERS, RuleBase

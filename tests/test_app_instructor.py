@@ -13,13 +13,12 @@ from pathlib import Path
 import msgspec
 import pytest
 
-import uotcs_lab.instructor as instructor
-from uotcs_lab.instructor import (ATTEMPT_WINDOW_S, BROADCAST_LABEL, LOCK_LABEL, MAX_ATTEMPTS, MAX_MESSAGE, PUSH_LABEL,
-                            TOKEN_FIELD, UNLOCK_LABEL, InstructorDesk, NotInstructor, check_token_format)
+import uotcs_lab.classroom.instructor as instructor
+from uotcs_lab.classroom.instructor import ATTEMPT_WINDOW_S, BROADCAST_LABEL, LOCK_LABEL, MAX_ATTEMPTS, MAX_MESSAGE, PUSH_LABEL, TOKEN_FIELD, UNLOCK_LABEL, InstructorDesk, NotInstructor, check_token_format
 from uotcs_core.controls import CONTROL_LABELS
-from uotcs_lab.limits import RefusedChange
+from uotcs_lab.live.limits import RefusedChange
 from uotcs_lab.main import parse_args
-from uotcs_lab.session import Session
+from uotcs_lab.live.session import Session
 from _labtools import notified, open_session
 from _labtools import wait_until as _wait
 

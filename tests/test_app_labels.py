@@ -14,9 +14,9 @@ from pathlib import Path
 import pytest
 
 from uotcs_core.control import AXIS_KINDS
-from uotcs_core.experiments.lesson_schema import CONTROL_NAMES, METRIC_LABELS, METRICS, Outcome
+from uotcs_core.experiments.lessons.schema import CONTROL_NAMES, METRIC_LABELS, METRICS, Outcome
 from uotcs_core.experiments.lessons import LESSON_DIR, load_lesson
-from uotcs_core.experiments.studio_specs import SPEC_METRICS, Spec
+from uotcs_core.experiments.studio.specs import SPEC_METRICS, Spec
 from uotcs_core.controls import CONTROL_LABELS
 from uotcs_lab.panels.lesson_controls import widgets_of
 from uotcs_lab import viser_compat

@@ -12,17 +12,17 @@ import numpy as np
 import pytest
 
 from uotcs_lab import viser_compat
-from uotcs_lab.history import History
+from uotcs_lab.live.history import History
 from uotcs_core.controls import CONTROL_LABELS
-from uotcs_lab.limits import ControlLocked, RefusedChange
-from uotcs_lab.loop import LabLoop
+from uotcs_lab.live.limits import ControlLocked, RefusedChange
+from uotcs_lab.live.loop import LabLoop
 from uotcs_lab.main import parse_args
-from uotcs_lab.lesson_catalog import OWN_GROUP
+from uotcs_lab.classroom.lesson_catalog import OWN_GROUP
 from uotcs_lab.panels.lesson import FREE_LAB, ICONS, error_card, outcomes_markdown, schedule_markdown
 from uotcs_lab.panels.lesson_picker import FREE_GROUP
 from uotcs_lab.panels.lesson_controls import USER_GRACE_S, Follower, control_states
-from uotcs_lab.session import Session
-from uotcs_core.experiments.lesson_schema import CONTROL_NAMES
+from uotcs_lab.live.session import Session
+from uotcs_core.experiments.lessons.schema import CONTROL_NAMES
 from uotcs_core.experiments.lessons import LessonError, evaluate_outcomes, load_lesson, parse_lesson, run_lesson
 
 from test_app_session import run

@@ -10,10 +10,10 @@ import math
 import numpy as np
 import pytest
 
-from uotcs_lab.loop import LabLoop
+from uotcs_lab.live.loop import LabLoop
 from uotcs_lab.panels.step_table import metrics_markdown
-from uotcs_lab.session import Session
-from uotcs_lab.step_events import StepEvent, input_changes
+from uotcs_lab.live.session import Session
+from uotcs_lab.live.step_events import StepEvent, input_changes
 
 from test_app_session import run
 
@@ -119,7 +119,7 @@ def test_pushes_both_ways_on_every_axis_kick_the_rates():
 @pytest.mark.parametrize("text, value", [("1e6", 1e6), ("0.5", 0.5), ("5e-1", 0.5), ("-2", -2.0), ("−2", -2.0),
                                          (" .25 ", 0.25), ("1E3", 1000.0), ("+3", 3.0)])
 def test_typed_numbers_are_read_as_written(text, value):
-    from uotcs_lab.typed_numbers import parse_number
+    from uotcs_lab.live.typed_numbers import parse_number
 
     assert parse_number(text, "kp", -1e7, 1e7, "N/rad") == value
 
@@ -130,8 +130,8 @@ def test_typed_numbers_are_read_as_written(text, value):
                                        ("", "is not a number"), ("1e6", "out of range; allowed 0 to 100 1/rad"),
                                        ("1e400", "out of range")])
 def test_anything_else_is_refused_naming_the_text_and_the_range(text, why):
-    from uotcs_lab.limits import RefusedChange
-    from uotcs_lab.typed_numbers import parse_number
+    from uotcs_lab.live.limits import RefusedChange
+    from uotcs_lab.live.typed_numbers import parse_number
 
     with pytest.raises(RefusedChange) as info:
         parse_number(text, "ke", 0.0, 100.0, "1/rad")
@@ -140,7 +140,7 @@ def test_anything_else_is_refused_naming_the_text_and_the_range(text, why):
 
 
 def test_the_settler_takes_only_the_last_value_after_the_pause_and_a_valid_one_cancels_a_refusal():
-    from uotcs_lab.typed_numbers import Settler
+    from uotcs_lab.live.typed_numbers import Settler
 
     now = [0.0]
     s = Settler(clock=lambda: now[0])
@@ -172,7 +172,7 @@ def _own_folder(tmp_path):
 
 
 def test_the_catalogue_groups_own_lessons_first_then_the_papers_figures_and_teaching(tmp_path):
-    from uotcs_lab.lesson_catalog import OWN_GROUP, catalog, groups
+    from uotcs_lab.classroom.lesson_catalog import OWN_GROUP, catalog, groups
 
     _own_folder(tmp_path)
     entries = catalog(tmp_path)
@@ -228,7 +228,7 @@ def test_the_class_overview_and_its_csv_follow_each_tabs_progress():
     import io
 
     from uotcs_core.experiments.lessons import evaluate_outcomes, load_lesson
-    from uotcs_lab.class_overview import CSV_COLUMNS, Progress, Row, overview_markdown, results_csv
+    from uotcs_lab.classroom.overview import CSV_COLUMNS, Progress, Row, overview_markdown, results_csv
 
     lesson = load_lesson("fig11")
     t = np.linspace(0.0, 25.0, 1251)
@@ -256,7 +256,7 @@ def test_broadcasts_stay_in_the_message_area_until_dismissed_and_push_defaults_t
     import viser
 
     from uotcs_core.experiments.lessons import load_lesson
-    from uotcs_lab.instructor import InstructorDesk
+    from uotcs_lab.classroom.instructor import InstructorDesk
 
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     try:
@@ -315,7 +315,7 @@ def test_lesson_to_push_follows_the_instructors_running_lesson():
     import viser
 
     from uotcs_core.experiments.lessons import load_lesson
-    from uotcs_lab.instructor import InstructorDesk, _Tools
+    from uotcs_lab.classroom.instructor import InstructorDesk, _Tools
 
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     try:

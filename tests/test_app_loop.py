@@ -9,9 +9,9 @@ import time
 import numpy as np
 import pytest
 
-from uotcs_lab.loop import LabLoop
-from uotcs_lab.inputs import SINGLE_STEP, rest_state
-from uotcs_lab.session import Session
+from uotcs_lab.live.loop import LabLoop
+from uotcs_lab.live.inputs import SINGLE_STEP, rest_state
+from uotcs_lab.live.session import Session
 from uotcs_core.simulation import DEFAULT_DT
 
 from test_app_session import run
@@ -207,7 +207,7 @@ def _hover(loop, plant="paper", thrust=(0.3, 0.3)):
 
 
 def test_the_rig_choice_is_checked_versioned_and_locked_with_model():
-    from uotcs_lab.limits import ControlLocked, RefusedChange
+    from uotcs_lab.live.limits import ControlLocked, RefusedChange
 
     s = Session(DEFAULT_DT)
     v = s.inputs.version

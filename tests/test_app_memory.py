@@ -97,7 +97,7 @@ def test_the_run_list_keeps_the_newest_runs_and_says_so(lab, raw_tab, no_tabs_le
 
 
 def test_the_reaper_retries_a_session_still_held_then_says_so(caplog):
-    from uotcs_lab.memory import Reaper
+    from uotcs_lab.server.memory import Reaper
 
     class Thing:
         pass

@@ -13,12 +13,11 @@ import time
 import pytest
 
 from uotcs_core.experiments.lessons import load_lesson
-from uotcs_lab.class_overview import CSV_COLUMNS, Progress, Row, overview_markdown, results_csv
-from uotcs_lab.instructor import (CONTROL_FIELD, LOCK_LABEL, REASON_FIELD, REQUIRE_NAME_LABEL, TOKEN_FIELD,
-                                  UNLOCK_LABEL, InstructorDesk)
+from uotcs_lab.classroom.overview import CSV_COLUMNS, Progress, Row, overview_markdown, results_csv
+from uotcs_lab.classroom.instructor import CONTROL_FIELD, LOCK_LABEL, REASON_FIELD, REQUIRE_NAME_LABEL, TOKEN_FIELD, UNLOCK_LABEL, InstructorDesk
 from uotcs_core.controls import CONTROL_LABELS
-from uotcs_lab.limits import RefusedChange
-from uotcs_lab.names import MAX_NAME, NO_NAME, check_name, csv_cell, name_markdown
+from uotcs_lab.live.limits import RefusedChange
+from uotcs_lab.classroom.names import MAX_NAME, NO_NAME, check_name, csv_cell, name_markdown
 from uotcs_lab.panels.lesson import NO_LESSON
 from uotcs_lab.panels.name import ASK_NAME, NAME_LABEL
 from _labtools import markdowns, notified, open_session, wait_until
@@ -168,7 +167,7 @@ def test_a_lock_carries_its_reason_to_every_tab_also_one_opened_later(lab, raw_t
 def test_names_the_requirement_and_lock_reasons_cross_the_worker_processes(raw_tab):
     import pickle
 
-    from uotcs_lab.class_hub import ClassHub
+    from uotcs_lab.server.class_hub import ClassHub
     from uotcs_lab.main import Lab
 
     assert pickle.loads(pickle.dumps(Row("tab 1.0", None, name="Bea"))).name == "Bea"  # what the hub's proxy sends

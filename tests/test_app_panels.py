@@ -115,7 +115,7 @@ def test_text_a_setpoint_box_refuses_is_named_with_the_range_as_a_doctored_numbe
     as the message guard refuses a doctored page's out-of-range number; nothing changes."""
     import json
 
-    from uotcs_lab.slider_boxes import CHANNEL_LABEL
+    from uotcs_lab.panels.slider_boxes import CHANNEL_LABEL
 
     t, s = tab
     before = s.inputs.snapshot().ref.copy()

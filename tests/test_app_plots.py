@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 from uotcs_core.control import ControllerConfig
-from uotcs_lab.chart_data import AxisRange, column_width, merge_columns, minmax_columns, nice_ticks, without_gaps
-from uotcs_lab.history import HISTORY_BUDGET_BYTES, HISTORY_SECONDS, RECORD_PERIOD, History
-from uotcs_lab.loop import LabLoop
+from uotcs_lab.live.chart_data import AxisRange, column_width, merge_columns, minmax_columns, nice_ticks, without_gaps
+from uotcs_lab.live.history import HISTORY_BUDGET_BYTES, HISTORY_SECONDS, RECORD_PERIOD, History
+from uotcs_lab.live.loop import LabLoop
 from uotcs_lab.panels.plots import COLUMNS, LIVE_WIDTH, chart_layout, tracked_axes
-from uotcs_lab.replay import Replay
-from uotcs_lab.session import Session
+from uotcs_lab.live.replay import Replay
+from uotcs_lab.live.session import Session
 
 from test_app_session import run
 

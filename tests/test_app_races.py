@@ -17,12 +17,12 @@ import viser
 from uotcs_core import Params
 from uotcs_core.control import ControllerConfig, gain_specs
 from uotcs_lab import viser_compat
-from uotcs_lab.inputs import rest_state
-from uotcs_lab.limits import ControlLocked, RefusedChange
-from uotcs_lab.loop import LabLoop
+from uotcs_lab.live.inputs import rest_state
+from uotcs_lab.live.limits import ControlLocked, RefusedChange
+from uotcs_lab.live.loop import LabLoop
 from uotcs_lab.panels.common import guarded
 from uotcs_lab.panels.controller import ControllerPanel, _groups
-from uotcs_lab.session import Session
+from uotcs_lab.live.session import Session
 
 from test_app_lessons import short_lesson
 

@@ -9,10 +9,10 @@ import math
 import numpy as np
 import pytest
 
-from uotcs_lab.loop import LabLoop
-from uotcs_lab.history import History
-from uotcs_lab.limits import RefusedChange
-from uotcs_lab.session import Session
+from uotcs_lab.live.loop import LabLoop
+from uotcs_lab.live.history import History
+from uotcs_lab.live.limits import RefusedChange
+from uotcs_lab.live.session import Session
 from uotcs_core.signals import LIMITS
 from uotcs_core import Params
 from uotcs_core.model.equilibrium import counterweight_length, resting_elevation

@@ -9,10 +9,12 @@ from pathlib import Path
 
 import uotcs_lab
 from uotcs_lab.panels.view import SessionView
-from uotcs_lab.session import View
+from uotcs_lab.live.session import View
 
 APP = Path(uotcs_lab.__file__).resolve().parent
-SOURCES = sorted(APP.glob("*.py")) + sorted((APP / "panels").glob("*.py"))
+SOURCES = sorted(p for p in APP.rglob("*.py") if "__pycache__" not in p.parts)
+#: app/'s rooms (issue 25): what lives in each is its package's docstring (docs/design.md, "The house")
+ROOMS = ("server", "live", "scene", "panels", "studio", "classroom")
 
 
 def _module(path: Path) -> str:
@@ -79,8 +81,8 @@ def _cycle(graph: dict[str, set[str]]) -> list[str] | None:
 
 def test_no_import_circle_in_app():
     graph = _graph()
-    assert {"loop", "session", "inputs", "run_state", "panels.view"} <= set(graph)
-    assert "session" in graph["loop"] and "inputs" in graph["session"]  # the scan sees the imports
+    assert {"live.loop", "live.session", "live.inputs", "live.run_state", "panels.view"} <= set(graph)
+    assert "live.session" in graph["live.loop"] and "live.inputs" in graph["live.session"]  # the scan sees imports
     assert _cycle(graph) is None, " -> ".join(_cycle(graph))
 
 
@@ -92,7 +94,7 @@ def test_the_cycle_finder_would_see_one():
 
 def test_session_and_limits_reexport_nothing():
     # Importers take a name from the module that defines it (the core's, or app's own).
-    for name in ("session", "limits"):
+    for name in ("live/session", "live/limits"):
         tree = ast.parse((APP / f"{name}.py").read_text(encoding="utf-8"))
         defined = {n.name for n in tree.body if isinstance(n, (ast.ClassDef, ast.FunctionDef))}
         defined |= {t.id for n in tree.body if isinstance(n, (ast.Assign, ast.AnnAssign))
@@ -114,18 +116,18 @@ def test_one_scheduler_the_loop():
     starts = {p.relative_to(APP).as_posix(): p.read_text(encoding="utf-8").count("threading.Thread(")
               for p in SOURCES}
     assert {k: v for k, v in starts.items() if v} == {
-        "loop.py": 1,  # the loop
+        "live/loop.py": 1,  # the loop
         # the one-off warm-up; with --workers, a worker's class beat (its hub calls are IPC, kept
         # off the loop thread) and the parent's one-off wait for its workers' "ready"
         "main.py": 3,
-        "startup.py": 1,  # one name look-up with a timeout (long work: isolation's pool)
-        "origins.py": 1,  # the same: the machine's own names for the Host check, looked up once with a timeout
-        "memory.py": 1,  # the reaper of closed tabs: asleep until a tab closes (no period of its own)
-        "studio_jobs.py": 1,  # the studio's scheduler: asleep until a tab's job comes (no period of its own)
-        "studio_process.py": 1,  # in the studio's own process: the reader of its jobs (exits with the lab)
+        "server/startup.py": 1,  # one name look-up with a timeout (long work: isolation's pool)
+        "server/origins.py": 1,  # the same: the machine's own names for the Host check, looked up once with a timeout
+        "server/memory.py": 1,  # the reaper of closed tabs: asleep until a tab closes (no period of its own)
+        "studio/jobs.py": 1,  # the studio's scheduler: asleep until a tab's job comes (no period of its own)
+        "studio/process.py": 1,  # in the studio's own process: the reader of its jobs (exits with the lab)
         # the parent's acceptor, its reader per worker and its health beat (a process with no
         # loop: it steps nothing, it checks that each worker answers); the hub's server
-        "workers.py": 3, "class_hub.py": 1}
+        "server/workers.py": 3, "server/class_hub.py": 1}
     assert "REFRESHER" not in "\n".join(p.read_text(encoding="utf-8") for p in SOURCES)
 
 
@@ -144,3 +146,13 @@ def test_no_printed_tracebacks_in_app():
 def test_one_notification_helper():
     calls = {p.relative_to(APP).as_posix() for p in SOURCES if ".add_notification(" in p.read_text(encoding="utf-8")}
     assert calls == {"notify.py"}
+
+
+def test_app_lives_in_rooms_with_at_most_ten_modules_at_its_top():
+    """app/ is rooms whose names say what lives there, not one flat room (issue 25)."""
+    top = sorted(p.name for p in APP.glob("*.py"))
+    assert len(top) <= 10, top
+    for room in ROOMS:
+        init = APP / room / "__init__.py"
+        assert init.is_file() and ast.get_docstring(ast.parse(init.read_text(encoding="utf-8"))), room
+    assert {p.parent.name for p in SOURCES if p.parent != APP} == set(ROOMS)

@@ -23,12 +23,12 @@ from _labtools import notified, open_session, wait_until
 from uotcs_core.control import ControllerConfig
 from uotcs_core.experiments import studio
 from uotcs_core.experiments.lessons import load_lesson, run_lesson
-from uotcs_core.experiments.studio_lessons import flight_lesson, flight_problem, lesson_as_test
-from uotcs_core.experiments.studio_run import RunTimeout
+from uotcs_core.experiments.studio.flights import flight_lesson, flight_problem, lesson_as_test
+from uotcs_core.experiments.studio.run import RunTimeout
 from uotcs_core.model.bench import PLANTS
-from uotcs_lab.limits import RefusedChange
-from uotcs_lab.own_controller import OwnConfig
-from uotcs_lab.studio_charts import POINTS, dominant, off_plot, s_plane
+from uotcs_lab.live.limits import RefusedChange
+from uotcs_lab.live.own_controller import OwnConfig
+from uotcs_lab.studio.charts import POINTS, dominant, off_plot, s_plane
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"

@@ -155,7 +155,7 @@ def test_a_rate_filter_without_encoders_filters_from_its_second_sample_in_every_
 def test_a_thrust_asymmetry_reaches_every_loop_through_the_stepper():
     """A plant effect added in one place (``Actuators.target``) is flown by simulate, the
     fair fight's batch, a studio test's [rig] table and the linear analysis alike."""
-    from uotcs_core.experiments import studio_analysis, studio_files, studio_run
+    from uotcs_core.experiments.studio import analysis as studio_analysis, files as studio_files, run as studio_run
     from uotcs_core.model.bench import Plant, bench_of
 
     a = Actuators(thrust_asymmetry=0.1)

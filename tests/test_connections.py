@@ -304,7 +304,7 @@ def test_out_of_descriptors_is_one_line_and_the_lab_serves_again():
 
 # --------------------------------------------------------------------------- the parts
 def test_the_timeouts_are_the_labs():
-    from uotcs_lab import connections, workers
+    from uotcs_lab.server import connections, workers
 
     assert (connections.HANDSHAKE_TIMEOUT_S, connections.PING_INTERVAL_S, connections.PONG_TIMEOUT_S,
             workers.BEAT_TIMEOUT_S) == (HANDSHAKE_TIMEOUT_S, PING_INTERVAL_S, PONG_TIMEOUT_S, BEAT_TIMEOUT_S)
@@ -354,7 +354,7 @@ def test_a_tab_closing_while_a_place_frees_for_it_leaves_no_place_taken(raw_tab)
 
 
 def test_places_per_address_in_the_hub():
-    from uotcs_lab.class_hub import ClassHub, INSTRUCTOR_PLACES
+    from uotcs_lab.server.class_hub import ClassHub, INSTRUCTOR_PLACES
 
     hub = ClassHub(4, per_address=2)
     assert hub.claim(0, "a") and hub.claim(1, "a") and not hub.claim(0, "a")  # its share, over both workers
@@ -373,7 +373,7 @@ def test_places_per_address_in_the_hub():
 
 
 def test_a_hub_link_turns_to_its_own_hub_only_once_the_parent_is_gone():
-    from uotcs_lab.class_hub import HubLink
+    from uotcs_lab.server.class_hub import HubLink
 
     class Gone:
         def claim(self, worker, address=None):
@@ -388,7 +388,7 @@ def test_a_hub_link_turns_to_its_own_hub_only_once_the_parent_is_gone():
 
 
 def test_connections_per_address_are_counted_and_ipv6_counts_its_64():
-    from uotcs_lab.connections import AddressCounter, address_key
+    from uotcs_lab.server.connections import AddressCounter, address_key
 
     logged = []
 
@@ -434,7 +434,7 @@ def test_the_limits_are_options_with_defaults_that_fit_a_class_behind_one_addres
 
 
 def test_a_refused_connection_is_answered_in_one_line_before_it_is_closed():
-    from uotcs_lab.connections import refusal_response
+    from uotcs_lab.server.connections import refusal_response
 
     head, _, body = refusal_response(8).partition(b"\r\n\r\n")
     assert head.startswith(b"HTTP/1.1 503 ") and b"Content-Length: %d" % len(body) in head

@@ -16,10 +16,7 @@ import pytest
 control = pytest.importorskip("control")  # test-only dependency (python-control)
 
 from uotcs_core import Params  # noqa: E402
-from uotcs_core.control import (  # noqa: E402
-    ACTUATOR_SCALE, AXIS_KINDS, PAPER_GAINS, PID, PID2DOF, TRAVEL_KINDS, ControllerConfig, FuzzyAxis,
-    HelicopterController, LQRController, ManualAxis, Mixer, TravelCascade, build_controller, gain_specs,
-)
+from uotcs_core.control import ACTUATOR_SCALE, AXIS_KINDS, PAPER_GAINS, PID, PID2DOF, TRAVEL_KINDS, ControllerConfig, FuzzyAxis, HelicopterController, LQRController, ManualAxis, Mixer, TravelCascade, build_controller, gain_specs
 from uotcs_core.control.flc import rule_base  # noqa: E402
 from uotcs_core.control.lqr import LQR_SPECS, lqr_gain  # noqa: E402
 from uotcs_core.control.tuning import DEFAULT_OMEGA, pole_placement_pd, pole_placement_pid  # noqa: E402

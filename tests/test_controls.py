@@ -57,11 +57,11 @@ def test_a_new_control_is_a_lesson_key_only_while_registered(beacon):
 
 
 def test_a_new_control_reaches_the_refusals_step_events_desk_and_tab(beacon):
-    from uotcs_lab.inputs import initial_values
-    from uotcs_lab.instructor import control_choices
-    from uotcs_lab.limits import ControlLocked, check_control_names
+    from uotcs_lab.live.inputs import initial_values
+    from uotcs_lab.classroom.instructor import control_choices
+    from uotcs_lab.live.limits import ControlLocked, check_control_names
     from uotcs_lab.panels.lesson_controls import control_states, widgets_of
-    from uotcs_lab.step_events import input_changes
+    from uotcs_lab.live.step_events import input_changes
 
     assert check_control_names(["beacon"]) == {"beacon"}
     assert "The beacon light is locked" in str(ControlLocked("beacon", "0.5 x"))

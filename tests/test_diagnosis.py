@@ -21,8 +21,8 @@ import pytest
 
 from _cli import run_uotcs
 from uotcs_core.experiments import diagnosis as dg
-from uotcs_core.experiments.studio_run import run_test
-from uotcs_core.experiments.studio_tests import get_test
+from uotcs_core.experiments.studio.run import run_test
+from uotcs_core.experiments.studio.tests import get_test
 from uotcs_core.simulation import disturbance_torques
 
 NOISE = 0.5  # counts (standard deviation) of angle noise before the encoders, in the loop
@@ -74,7 +74,7 @@ def test_the_two_rotors_are_told_apart_by_the_sign_of_pitch():
     """The same loss on the other rotor: the elevation residual is the same, pitch's opposite."""
     from dataclasses import replace
 
-    from uotcs_core.experiments.studio_faults import ThrustLoss
+    from uotcs_core.experiments.studio.faults import ThrustLoss
 
     test = replace(get_test("fault_rotor_loss"), name="back_loss", faults=(ThrustLoss("back", 0.3, 5.0),))
     traj, log = dg.fly(test, "pid", noise_counts=NOISE, seed=4, duration=10.0)

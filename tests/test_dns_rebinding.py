@@ -20,7 +20,7 @@ import msgspec
 import pytest
 import zstandard
 
-from uotcs_lab.origins import host_refusal, normal_allowed_host, served_hosts, split_host
+from uotcs_lab.server.origins import host_refusal, normal_allowed_host, served_hosts, split_host
 
 ROOT = Path(__file__).resolve().parents[1]
 _spec = importlib.util.spec_from_file_location("soak_reliability", ROOT / "benchmarks" / "soak_reliability.py")

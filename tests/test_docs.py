@@ -47,3 +47,34 @@ def _update() -> None:
 
 if __name__ == "__main__":
     sys.exit(_update())
+
+
+DESIGN = Path(__file__).resolve().parents[1] / "docs" / "design.md"
+
+
+def _resolve(dotted: str):
+    """The object a dotted name of the journey names: the longest importable module, then attributes."""
+    import importlib
+
+    parts = dotted.split(".")
+    for i in range(len(parts), 0, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:i]))
+        except ImportError:
+            continue
+        for attr in parts[i:]:
+            obj = getattr(obj, attr)
+        return obj
+    raise ImportError(dotted)
+
+
+def test_the_design_journey_names_real_code():
+    """docs/design.md's journey of a slider (browser to kernel to scene) names modules,
+    classes and functions that exist where it says: a move or a rename that leaves the
+    picture behind fails here."""
+    text = DESIGN.read_text(encoding="utf-8")
+    journey = re.search(r"<!-- journey -->(.*?)<!-- /journey -->", text, re.S).group(1)
+    names = re.findall(r"`((?:uotcs_lab|uotcs_core)\.[\w.]+)`", journey)
+    assert len(names) >= 12, names
+    for name in names:
+        assert callable(_resolve(name)), name

@@ -94,7 +94,7 @@ def test_the_terminal_says_starting_preparing_then_ready(monkeypatch, capsys):
     monkeypatch.setattr(lab_main, "warm_up", lambda dt: time.sleep(1.5) or 1.5)  # a cold numba cache
     monkeypatch.setattr(lab_main, "_serve_until_interrupted", _interrupt)
     served = []
-    from uotcs_lab import startup
+    from uotcs_lab.server import startup
 
     real = startup.page_served
     monkeypatch.setattr(startup, "page_served", lambda url: served.append(url) or real(url))
@@ -117,7 +117,7 @@ def test_a_warm_start_says_no_preparing(monkeypatch, capsys):
 
 
 def test_no_ready_without_the_page(monkeypatch, capsys):
-    from uotcs_lab import startup
+    from uotcs_lab.server import startup
 
     monkeypatch.setattr(startup, "page_served", lambda url: False)
     monkeypatch.setattr(lab_main, "_serve_until_interrupted", _interrupt)

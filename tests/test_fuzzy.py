@@ -7,10 +7,7 @@ import pytest
 
 from _fuzzy_oracle import evaluate_reference
 
-from uotcs_core.control.fuzzy import (
-    ELEVATION_CENTERS, MACVICAR_WHELAN, PAPER_TABLE, PITCH_CENTERS, SET_NAMES, RuleBase,
-    membership, output_membership, table_to_text,
-)
+from uotcs_core.control.fuzzy import ELEVATION_CENTERS, MACVICAR_WHELAN, PAPER_TABLE, PITCH_CENTERS, SET_NAMES, RuleBase, membership, output_membership, table_to_text
 
 fuzz = pytest.importorskip("skfuzzy")  # test-only dependency
 from skfuzzy.defuzzify.exceptions import EmptyMembershipError  # noqa: E402

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from uotcs_lab.http_door import MAX_PATH
+from uotcs_lab.server.http_door import MAX_PATH
 
 ROOT = Path(__file__).resolve().parents[1]
 _spec = importlib.util.spec_from_file_location("soak_reliability", ROOT / "benchmarks" / "soak_reliability.py")

@@ -51,7 +51,7 @@ def test_the_proxy_sends_the_labs_own_address_as_host_and_origin():
     # the hub's Host and the browser's Origin unless told otherwise.
     override = setup_uotcs_lab()["request_headers_override"]
     assert override == {"Host": "127.0.0.1:{port}", "Origin": "http://127.0.0.1:{port}"}
-    from uotcs_lab.origins import host_refusal, served_hosts
+    from uotcs_lab.server.origins import host_refusal, served_hosts
 
     served = served_hosts("127.0.0.1")  # the command line the proxy runs
     assert host_refusal(override["Host"].format(port=43210), served) is None

@@ -53,8 +53,8 @@ def test_a_new_kind_is_built_configured_and_refused_when_gone():
 def test_a_new_kind_is_in_the_cli_choices_the_lesson_schema_and_the_analysis():
     from _cli import run_uotcs
     from uotcs_core.cli import build_parser
-    from uotcs_core.experiments.lesson_schema import _CONTROLLER as CONTROLLER_KEYS
-    from uotcs_core.experiments.studio_analysis import analyze
+    from uotcs_core.experiments.lessons.schema import _CONTROLLER as CONTROLLER_KEYS
+    from uotcs_core.experiments.studio.analysis import analyze
 
     with throwaway_kind():
         assert "pdstiff" in build_parser().parse_args(["lesson", "gains", "pdstiff", "elevation"]).kind

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from uotcs_core.experiments.lesson_schema import CONTROL_NAMES, METRICS, TOP_KEYS
+from uotcs_core.experiments.lessons.schema import CONTROL_NAMES, METRICS, TOP_KEYS
 from uotcs_core.experiments.lessons import (LESSON_DIR, LessonError, list_lessons, load_lesson, load_lessons,
                                 outcome_status, parse_lesson, run_lesson)
 from uotcs_core.experiments.scenarios import SCENARIOS, run_curve
@@ -346,7 +346,7 @@ def test_bounded_text_lists_and_nesting(text, words):
 
 
 def test_a_huge_file_is_refused_before_it_is_read(tmp_path):
-    from uotcs_core.experiments.lesson_schema import MAX_LESSON_CHARS
+    from uotcs_core.experiments.lessons.schema import MAX_LESSON_CHARS
 
     path = tmp_path / "huge.toml"
     with path.open("w") as fh:

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from uotcs_lab.message_guard import CHECKED_KINDS, CLIENT_KINDS, DROPPED_KINDS, PASSED_KINDS
+from uotcs_lab.server.message_guard import CHECKED_KINDS, CLIENT_KINDS, DROPPED_KINDS, PASSED_KINDS
 
 ROOT = Path(__file__).resolve().parents[1]
 _spec = importlib.util.spec_from_file_location("soak_reliability", ROOT / "benchmarks" / "soak_reliability.py")

@@ -1,5 +1,5 @@
 """The picture a tab sends for the PNG download is checked before anything decodes it
-(issue 29, item 3): app/png_check.py on crafted PNGs, then a real lab whose raw tab answers
+(issue 29, item 3): app/server/png_check.py on crafted PNGs, then a real lab whose raw tab answers
 the render request itself -- a small PNG whose header says 6000 x 6000, one of too many
 bytes, and the right one, which still downloads byte for byte."""
 
@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from uotcs_lab.panels.export import MAX_PIXELS
-from uotcs_lab.png_check import max_png_bytes, png_problem
+from uotcs_lab.server.png_check import max_png_bytes, png_problem
 
 ROOT = Path(__file__).resolve().parents[1]
 _spec = importlib.util.spec_from_file_location("bench_png_bomb", ROOT / "benchmarks" / "bench_png_bomb.py")

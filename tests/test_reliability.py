@@ -190,7 +190,7 @@ def test_churn_leaves_no_session_behind(lab, clean):
 
 
 def test_guessing_the_token_by_reconnecting_is_limited(lab, clean):
-    from uotcs_lab.instructor import ADDRESS_ATTEMPTS, FRESH_WAIT_S, MAX_ATTEMPTS
+    from uotcs_lab.classroom.instructor import ADDRESS_ATTEMPTS, FRESH_WAIT_S, MAX_ATTEMPTS
 
     # Each reconnect is a new tab with MAX_ATTEMPTS of its own: the address's record (it
     # outlives each tab) is what stops the guessing, after ADDRESS_ATTEMPTS.
@@ -229,7 +229,7 @@ def test_a_tab_worker_runs_one_job_at_a_time_and_the_latest_wins():
     import threading
     from concurrent.futures import ThreadPoolExecutor
 
-    from uotcs_lab.isolation import TabWorker
+    from uotcs_lab.server.isolation import TabWorker
 
     pool = ThreadPoolExecutor(8)
     running, peak, ran = [0], [0], []
@@ -261,7 +261,7 @@ def test_a_tab_worker_runs_one_job_at_a_time_and_the_latest_wins():
 def test_a_failing_callback_is_logged_not_printed(caplog):
     from concurrent.futures import ThreadPoolExecutor
 
-    from uotcs_lab.isolation import TabWorker
+    from uotcs_lab.server.isolation import TabWorker
 
     pool = ThreadPoolExecutor(1)
     future = TabWorker(pool).submit("k", lambda: 1 / 0)
@@ -271,7 +271,7 @@ def test_a_failing_callback_is_logged_not_printed(caplog):
 
 
 def test_origins():
-    from uotcs_lab.origins import origin_refusal
+    from uotcs_lab.server.origins import origin_refusal
 
     assert origin_refusal("http://127.0.0.1:8080", "127.0.0.1:8080") is None
     assert origin_refusal("http://Lab.Example", "lab.example:80") is None  # default ports, any case
@@ -283,7 +283,7 @@ def test_origins():
 
 
 def test_token_attempts_per_tab_and_per_address_with_backoff_never_lab_wide():
-    from uotcs_lab.attempts import AttemptLimiter
+    from uotcs_lab.server.attempts import AttemptLimiter
 
     clock = _Clock()
     lim = AttemptLimiter(per_tab=5, per_address=20, window=60.0, fresh_wait=10.0, clock=clock)
@@ -348,8 +348,8 @@ def test_students_see_no_server_paths_and_no_file_lines(tmp_path):
 
 def test_an_lqr_that_cannot_be_designed_is_refused_when_set():
     from uotcs_core.control import ControllerConfig
-    from uotcs_lab.limits import RefusedChange
-    from uotcs_lab.session import Session
+    from uotcs_lab.live.limits import RefusedChange
+    from uotcs_lab.live.session import Session
 
     s = Session(0.002)
     before = s.inputs.snapshot()
@@ -363,9 +363,9 @@ def test_an_lqr_that_cannot_be_designed_is_refused_when_set():
 def test_a_runaway_pauses_the_session_and_reset_recovers():
     import numpy as np
 
-    from uotcs_lab.guards import runaway_bounds
-    from uotcs_lab.loop import LabLoop
-    from uotcs_lab.session import Session
+    from uotcs_lab.server.guards import runaway_bounds
+    from uotcs_lab.live.loop import LabLoop
+    from uotcs_lab.live.session import Session
 
     clock = _Clock()
     loop, s = LabLoop(clock=clock), Session(0.002)
@@ -387,9 +387,9 @@ def test_a_runaway_pauses_the_session_and_reset_recovers():
 
 
 def test_the_status_line_says_when_the_lab_falls_behind_real_time():
-    from uotcs_lab.loop import LabLoop
+    from uotcs_lab.live.loop import LabLoop
     from uotcs_lab.panels.run import status_text
-    from uotcs_lab.session import Session
+    from uotcs_lab.live.session import Session
 
     clock = _Clock()
     loop, s = LabLoop(clock=clock), Session(0.002)

@@ -17,7 +17,7 @@ from html.parser import HTMLParser
 import pytest
 from markdown_it import MarkdownIt
 
-from uotcs_lab.class_overview import Progress, Row, overview_markdown
+from uotcs_lab.classroom.overview import Progress, Row, overview_markdown
 from uotcs_lab.safe_markdown import ALLOWED_SCHEMES, safe_markdown
 from uotcs_lab.viser_compat import wire_markdown
 from _labtools import open_session, wait_until

@@ -13,8 +13,8 @@ import viser.transforms as vtf
 import pytest
 import viser
 
-from uotcs_lab import meshes
-from uotcs_lab.scene import HelicopterScene, joint_poses, link_poses
+from uotcs_lab.scene import meshes
+from uotcs_lab.scene.rig import HelicopterScene, joint_poses, link_poses
 from uotcs_core.model.kinematics import FRAME_NAMES, frames
 from uotcs_core.model.params import Params
 
@@ -270,8 +270,8 @@ def test_visibility_and_remove(server):
 
 # -- limits in sight --------------------------------------------------------------------------
 def test_limits_colour_the_arrow_and_label_the_motor_and_the_stop(heli, server):
-    from uotcs_lab.rig_limits import FREE, limit_facts
-    from uotcs_lab.scene import LIMIT_COLOR
+    from uotcs_lab.scene.rig_limits import FREE, limit_facts
+    from uotcs_lab.scene.rig import LIMIT_COLOR
     from uotcs_core.model.limits import Saturation
 
     sat = Saturation(f_max=0.5)
@@ -299,7 +299,7 @@ def test_limits_colour_the_arrow_and_label_the_motor_and_the_stop(heli, server):
 
 
 def test_dh_labels_sit_past_the_tips_of_their_z_axes(heli, server):
-    from uotcs_lab.scene import DH_LABEL_AXIS, DH_LABEL_REACH, _DH_FRAMES
+    from uotcs_lab.scene.rig import DH_LABEL_AXIS, DH_LABEL_REACH, _DH_FRAMES
 
     heli.show_frames(True)
     q = RNG_QS[3]

@@ -16,15 +16,13 @@ import pytest
 
 from uotcs_core import Params
 from uotcs_core.control import ControllerConfig, build_controller
-from uotcs_core.experiments.lesson_schema import LessonError
+from uotcs_core.experiments.lessons.schema import LessonError
 from uotcs_core.experiments.scenarios import get_scenario, run_curve
-from uotcs_core.experiments.studio_faults import (Disturbance, EncoderBias, EncoderStuck, ExtraFriction, Faults,
-                                                  ThrustLoss, TorquePulse)
-from uotcs_core.experiments.studio_files import load_test, parse_test
-from uotcs_core.experiments.studio_run import RunList, run_test
-from uotcs_core.experiments.studio_specs import (Spec, check_specs, evaluate_specs, load_specs,
-                                                 spec_sheet_csv, spec_sheet_markdown)
-from uotcs_core.experiments.studio_tests import STANDARD_TESTS, SetpointChange, StudioTest, get_test
+from uotcs_core.experiments.studio.faults import Disturbance, EncoderBias, EncoderStuck, ExtraFriction, Faults, ThrustLoss, TorquePulse
+from uotcs_core.experiments.studio.files import load_test, parse_test
+from uotcs_core.experiments.studio.run import RunList, run_test
+from uotcs_core.experiments.studio.specs import Spec, check_specs, evaluate_specs, load_specs, spec_sheet_csv, spec_sheet_markdown
+from uotcs_core.experiments.studio.tests import STANDARD_TESTS, SetpointChange, StudioTest, get_test
 from uotcs_core.metrics import step_metrics
 from uotcs_core.model.bench import PLANTS
 from uotcs_core.model.limits import LAB_STOPS
@@ -481,9 +479,9 @@ DOCS = __import__("pathlib").Path(__file__).resolve().parents[1] / "docs" / "stu
 
 
 def test_the_studio_docs_name_every_key_metric_fault_and_test():
-    from uotcs_core.experiments.studio_faults import FAULT_KINDS
-    from uotcs_core.experiments.studio_files import FAULT_KEYS, TEST_KEYS
-    from uotcs_core.experiments.studio_specs import SPEC_KEYS, SPEC_METRICS
+    from uotcs_core.experiments.studio.faults import FAULT_KINDS
+    from uotcs_core.experiments.studio.files import FAULT_KEYS, TEST_KEYS
+    from uotcs_core.experiments.studio.specs import SPEC_KEYS, SPEC_METRICS
 
     text = DOCS.read_text(encoding="utf-8")
 
@@ -520,7 +518,7 @@ def test_the_docs_tables_show_todays_numbers():
         assert f"{m['overshoot_pct']:.3g} %" in rows[kind] and f"{m['settling_time_s']:.3g} s" in rows[kind], kind
         assert f"{run.run_metrics['motors']['peak_thrust_N']:.3g} N" in rows[kind]
         assert ("**FAIL**" in rows[kind]) == (not run.passed)
-    from uotcs_core.experiments.studio_analysis import analyze
+    from uotcs_core.experiments.studio.analysis import analyze
 
     table = {line.split("|")[1].strip(" `").split("`")[0]: line for line in text.splitlines()
              if line.startswith("| `flc` (twin)") or line.startswith("| `pid` |") or line.startswith("| `lqr` |")}
@@ -563,7 +561,7 @@ def test_one_name_one_answer_the_paper_figure_and_the_manoeuvre_for_a_design_are
 
     from uotcs_core.control import ControllerConfig
     from uotcs_core.experiments.scenarios import get_scenario, run_curve
-    from uotcs_core.experiments.studio_run import anti_windup_words
+    from uotcs_core.experiments.studio.run import anti_windup_words
 
     with pytest.raises(ValueError, match=r"fig11 is a paper figure: `uotcs run fig11`.*step_m30_0"):
         get_test("fig11")
@@ -579,8 +577,8 @@ def test_one_name_one_answer_the_paper_figure_and_the_manoeuvre_for_a_design_are
 def test_a_rig_table_the_bench_refuses_is_a_lesson_error_naming_it(monkeypatch):
     """studio_files._plant raised a NameError (an undefined name, found by ruff's F821) where
     a LessonError naming the [rig] table was meant."""
-    from uotcs_core.experiments import studio_files
-    from uotcs_core.experiments.lesson_schema import LessonError
+    from uotcs_core.experiments.studio import files as studio_files
+    from uotcs_core.experiments.lessons.schema import LessonError
 
     def refuse(table, source):
         raise ValueError("friction must be 3 numbers from 0 to 0.5 N m s/rad, got [9]")

@@ -13,9 +13,9 @@ from scipy import signal
 from uotcs_core.control import ControllerConfig, build_controller
 from uotcs_core.control.flc import LinearSurface
 from uotcs_core.control.lqr import lqr_gain
-from uotcs_core.experiments.studio_analysis import analyze, margins, operating_point
-from uotcs_core.experiments.studio_run import run_test
-from uotcs_core.experiments.studio_tests import SetpointChange, StudioTest, get_test
+from uotcs_core.experiments.studio.analysis import analyze, margins, operating_point
+from uotcs_core.experiments.studio.run import run_test
+from uotcs_core.experiments.studio.tests import SetpointChange, StudioTest, get_test
 from uotcs_core.model.equilibrium import trim_thrust
 from uotcs_core.model.linearization import linearize
 

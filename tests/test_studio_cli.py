@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from _cli import run_uotcs
-from uotcs_core.experiments.studio_tests import STANDARD_TESTS
+from uotcs_core.experiments.studio.tests import STANDARD_TESTS
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "my_controller.py"

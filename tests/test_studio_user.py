@@ -12,8 +12,8 @@ import pytest
 
 from uotcs_core import Params
 from uotcs_core.control import build_controller
-from uotcs_core.experiments.studio_run import controller_of, run_test
-from uotcs_core.experiments.studio_user import ControllerFileError, UserSpec, load_user_spec
+from uotcs_core.experiments.studio.run import controller_of, run_test
+from uotcs_core.experiments.studio.user import ControllerFileError, UserSpec, load_user_spec
 from uotcs_core.model.limits import Saturation
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "my_controller.py"

@@ -199,7 +199,7 @@ def test_an_untested_version_falls_back_to_public_viser(fresh_compat, monkeypatc
     import viser._scene_handles as handles
 
     from uotcs_core.experiments.lessons import parse_lesson
-    from uotcs_lab.instructor import _mask_css
+    from uotcs_lab.classroom.instructor import _mask_css
 
     assert viser_compat.speed_up()  # as an earlier lab in this process left them
     original = viser_compat._originals["pose"]

@@ -15,9 +15,9 @@ import urllib.request
 
 import pytest
 
-from uotcs_lab.class_hub import ClassHub, connect_hub, serve_hub
-from uotcs_lab.class_overview import Row
-from uotcs_lab.instructor import ADDRESS_ATTEMPTS, MAX_ATTEMPTS
+from uotcs_lab.server.class_hub import ClassHub, connect_hub, serve_hub
+from uotcs_lab.classroom.overview import Row
+from uotcs_lab.classroom.instructor import ADDRESS_ATTEMPTS, MAX_ATTEMPTS
 from uotcs_lab.main import DEFAULT_MAX_SESSIONS, Lab, parse_args
 from _labtools import markdowns, notified, open_session, wait_until
 
@@ -58,7 +58,7 @@ def test_a_workers_actions_and_rows_reach_the_others_not_itself():
 def test_the_hub_serves_its_methods_to_other_processes(tmp_path):
     hub = ClassHub(2)
     _manager, authkey, _thread = serve_hub(hub, str(tmp_path / "hub"))
-    code = ("import sys; from uotcs_lab.class_hub import connect_hub; "
+    code = ("import sys; from uotcs_lab.server.class_hub import connect_hub; "
             f"h = connect_hub({str(tmp_path / 'hub')!r}, bytes.fromhex(sys.argv[1])); "
             "print(h.claim(7), h.claim(7), h.claim(7), h.status()['per_worker'])")
     out = subprocess.run([sys.executable, "-c", code, authkey.hex()], capture_output=True, text=True, timeout=60)
@@ -115,7 +115,7 @@ def test_wrong_tokens_are_counted_once_for_all_the_workers(two_labs, raw_tab):
 
 # --------------------------------------------------------------------------- the real processes
 def test_worker_processes_share_one_port_evenly_and_stop_with_their_parent(raw_tab):
-    from uotcs_lab.workers import WorkerPool
+    from uotcs_lab.server.workers import WorkerPool
 
     pool = WorkerPool(["--max-sessions", "3", "--lighting", "plain"], "127.0.0.1", 0, workers=2, max_sessions=3,
                       token=TOKEN)

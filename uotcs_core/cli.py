@@ -313,12 +313,12 @@ def cmd_lesson_gains(args) -> int:
 # --------------------------------------------------------------------------- the design studio
 def _studio_test(text: str):
     """A standard test's name or a test file, loaded (a LessonError names a bad key)."""
-    from .experiments.studio_files import load_test
+    from .experiments.studio.files import load_test
 
     try:
         return load_test(text)
     except ValueError as exc:
-        from .experiments.lesson_schema import LessonError
+        from .experiments.lessons.schema import LessonError
 
         if isinstance(exc, LessonError):
             raise
@@ -328,8 +328,8 @@ def _studio_test(text: str):
 def _studio_controller(text: str, *, kinds_only: bool = False):
     """``--controller``: a kind (``flc``, ``pid,pd``) or ``FILE.py:Class`` (loaded now)."""
     from .control import AXIS_KINDS
-    from .experiments.studio_run import controller_of
-    from .experiments.studio_user import ControllerFileError
+    from .experiments.studio.run import controller_of
+    from .experiments.studio.user import ControllerFileError
 
     is_file = ".py" in text
     if is_file and kinds_only:
@@ -364,10 +364,10 @@ def _studio_plant(args):
 
 
 def cmd_test(args) -> int:
-    from .experiments.studio_run import RunList, anti_windup_words, run_test
-    from .experiments.studio_specs import check_specs, load_specs, spec_sheet_csv, spec_sheet_markdown
-    from .experiments.studio_tests import STANDARD_TESTS
-    from .experiments.studio_user import ControllerFileError
+    from .experiments.studio.run import RunList, anti_windup_words, run_test
+    from .experiments.studio.specs import check_specs, load_specs, spec_sheet_csv, spec_sheet_markdown
+    from .experiments.studio.tests import STANDARD_TESTS
+    from .experiments.studio.user import ControllerFileError
     from .simulation import SimulationDiverged
 
     if args.list:
@@ -419,7 +419,7 @@ def cmd_test(args) -> int:
 
 
 def cmd_analyze(args) -> int:
-    from .experiments.studio_analysis import analyze
+    from .experiments.studio.analysis import analyze
 
     test = _studio_test(args.test)
     controller = _studio_controller(args.controller, kinds_only=True)
@@ -657,7 +657,7 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     where = f"uotcs {args.command}" + (f" {args.lesson_command}" if getattr(args, "lesson_command", None) else "")
-    from .experiments.lesson_schema import LessonError
+    from .experiments.lessons.schema import LessonError
     from .simulation import SimulationDiverged
 
     try:

@@ -10,10 +10,10 @@ from __future__ import annotations
 
 from uotcs_core.experiments.lessons import LESSON_DIR
 
-from .. import slider_boxes
+from . import slider_boxes
 from ..assets_files import style_tag
-from ..replay import Replay
-from ..session import Session
+from ..live.replay import Replay
+from ..live.session import Session
 from .controller import ControllerPanel
 from .export import build_export_panel
 from .lesson import LessonPanel

@@ -6,9 +6,9 @@ from typing import Any, Callable
 
 from uotcs_core.signals import LIMITS
 
-from .. import typed_numbers
+from ..live import typed_numbers
 from .. import viser_compat
-from ..limits import RefusedChange
+from ..live.limits import RefusedChange
 from ..logs import session_log
 from ..notify import NOT_APPLIED, notify
 

@@ -16,12 +16,12 @@ import threading
 
 from uotcs_core.control import AXIS_KINDS, KIND_TITLES, TRAVEL_KINDS, ControllerConfig, gain_specs
 
-from ..drivers import is_manual
-from ..limits import RefusedChange
+from ..live.drivers import is_manual
+from ..live.limits import RefusedChange
 from ..notify import NOT_APPLIED, notify
-from ..own_controller import OwnConfig
-from ..session import Session
-from ..typed_numbers import add_typed_number
+from ..live.own_controller import OwnConfig
+from ..live.session import Session
+from ..live.typed_numbers import add_typed_number
 from .common import bind, slider_range
 
 __all__ = ["ControllerPanel", "COMPARE_PRESETS", "ghost_config"]

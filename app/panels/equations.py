@@ -30,7 +30,7 @@ from uotcs_core.model.equilibrium import counterweight_length, trim_thrust
 from uotcs_core.model.linearization import SecondOrder, channels, linearize, operating_point
 
 from ..assets_files import read_asset
-from ..numbers import significant, to_resolution
+from .numbers import significant, to_resolution
 
 __all__ = ["EquationsPanel", "Equations", "compute", "live_mathml", "STATIC_MATHML", "format_number",
            "format_angle", "SIGNIFICANT", "ANGLE_RESOLUTION_DEG"]

@@ -22,11 +22,11 @@ from uotcs_core.signals import AXES, CSV_COLUMNS, STATE_NAMES
 from uotcs_core.simulation import Trajectory, csv_text
 
 from .. import viser_compat
-from ..history import HISTORY_SECONDS, History
-from ..isolation import start_long
+from ..live.history import HISTORY_SECONDS, History
+from ..server.isolation import start_long
 from ..notify import NOT_APPLIED, notify
-from ..png_check import PictureRefused, png_problem
-from ..session import Session
+from ..server.png_check import PictureRefused, png_problem
+from ..live.session import Session
 from .common import guarded
 
 __all__ = ["build_export_panel", "csv_bytes", "GHOST_COLUMNS"]

@@ -32,7 +32,7 @@ import trimesh
 import viser.transforms as vtf
 import viser.uplot as up
 
-from .. import framing
+from ..scene import framing
 
 from uotcs_core.control import ControllerConfig, gain_specs
 from uotcs_core.control.flc import rule_base
@@ -40,8 +40,8 @@ from uotcs_core.control.fuzzy import (ELEVATION_CENTERS, MACVICAR_WHELAN, PAPER_
                               RuleBase, membership, output_membership)
 
 from .. import viser_compat
-from ..limits import RefusedChange
-from ..session import Session
+from ..live.limits import RefusedChange
+from ..live.session import Session
 from .common import guarded
 from .equations import EquationsPanel
 

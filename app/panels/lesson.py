@@ -32,15 +32,15 @@ from uotcs_core.experiments.lessons import (LESSON_DIR, METRICS, LessonError, ev
 from uotcs_core.signals import AXES
 
 from .. import viser_compat
-from ..history import RECORD_PERIOD, History
-from ..isolation import start_long
-from ..limits import ControlLocked, RefusedChange, control_list
+from ..live.history import RECORD_PERIOD, History
+from ..server.isolation import start_long
+from ..live.limits import ControlLocked, RefusedChange, control_list
 from ..logs import LOG
 from ..notify import for_students, notify
 from ..safe_markdown import safe_markdown
-from ..session import Session
-from ..typed_numbers import SETTLE
-from ..class_overview import Progress
+from ..live.session import Session
+from ..live.typed_numbers import SETTLE
+from ..classroom.overview import Progress
 from .common import guarded
 from .lesson_controls import Follower, apply_controls, control_states
 from .lesson_picker import FREE_LAB, LessonPicker

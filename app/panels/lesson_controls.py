@@ -30,12 +30,12 @@ import time
 
 from viser import GuiButtonGroupHandle
 
-from uotcs_core.experiments.lesson_schema import CONTROL_NAMES
+from uotcs_core.experiments.lessons.schema import CONTROL_NAMES
 from uotcs_core.signals import AXES, LIMITS
 
 from .. import viser_compat
-from ..drivers import is_manual
-from ..session import Session
+from ..live.drivers import is_manual
+from ..live.session import Session
 from .controller import CUSTOM_TABLE, KIND_LABELS, SHARES, TABLES, TRAVEL_LABELS
 from .rig import MODELS, RIGS
 

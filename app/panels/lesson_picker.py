@@ -15,7 +15,7 @@ from pathlib import Path
 
 from uotcs_core.experiments.lessons import LESSON_DIR
 
-from ..lesson_catalog import Entry, catalog, groups, same_folder
+from ..classroom.lesson_catalog import Entry, catalog, groups, same_folder
 from ..safe_markdown import safe_markdown
 
 __all__ = ["LessonPicker", "FREE_LAB", "FREE_GROUP", "STARTED_GROUP"]

@@ -10,10 +10,10 @@ kept before.
 
 from __future__ import annotations
 
-from ..limits import RefusedChange
-from ..names import MAX_NAME, check_name
+from ..live.limits import RefusedChange
+from ..classroom.names import MAX_NAME, check_name
 from ..notify import NOT_APPLIED, notify
-from ..typed_numbers import SETTLE, SETTLE_S
+from ..live.typed_numbers import SETTLE, SETTLE_S
 
 __all__ = ["NameField", "NAME_LABEL", "ASK_NAME"]
 

@@ -21,10 +21,10 @@ import numpy as np
 import viser.uplot as up
 
 from ..assets_files import read_asset
-from ..chart_data import AxisRange, column_width, without_gaps
-from ..history import RECORD_PERIOD
+from ..live.chart_data import AxisRange, column_width, without_gaps
+from ..live.history import RECORD_PERIOD
 from ..notify import NOT_APPLIED, notify
-from ..session import Session
+from ..live.session import Session
 from .step_table import NO_STEP, metrics_markdown  # the table has its own module
 
 __all__ = ["LivePlots", "WINDOW_S", "WINDOWS", "PLOT_BYTES_PER_S", "tracked_axes", "chart_layout"]

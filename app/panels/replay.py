@@ -15,10 +15,10 @@ import time
 
 import numpy as np
 
-from ..limits import ControlLocked, RefusedChange
+from ..live.limits import ControlLocked, RefusedChange
 from ..notify import NOT_APPLIED, notify
-from ..replay import Replay
-from ..session import Session
+from ..live.replay import Replay
+from ..live.session import Session
 from .common import guarded
 from .export import csv_bytes
 
@@ -202,7 +202,7 @@ class ReplayPanel:
 
 
 def _columns() -> dict:
-    from ..history import History
+    from ..live.history import History
 
     i = History.COLUMNS.index
     return {"q": [i("travel"), i("elevation"), i("pitch")], "Ff": i("Ff"), "Fb": i("Fb"),

@@ -8,7 +8,7 @@ from uotcs_core.model.bench import PLANTS
 from uotcs_core.signals import AXES
 
 from ..notify import NOT_APPLIED, notify
-from ..session import Session
+from ..live.session import Session
 from .common import bind, guarded, slider_range
 
 __all__ = ["build_rig_panel", "PUSHES", "MODELS", "RIGS"]

@@ -6,10 +6,10 @@ import math
 
 from uotcs_core.signals import AXES
 
-from ..inputs import SINGLE_STEP
-from ..limits import RefusedChange
+from ..live.inputs import SINGLE_STEP
+from ..live.limits import RefusedChange
 from ..notify import NOT_APPLIED, notify
-from ..session import Session
+from ..live.session import Session
 from .common import bind, slider_range
 
 __all__ = ["build_run_panel", "build_setpoint_panel", "STEP_TARGETS_DEG"]

@@ -15,9 +15,9 @@ import numpy as np
 from uotcs_core.metrics import step_metrics
 from uotcs_core.signals import AXES
 
-from ..history import RECORD_PERIOD
-from ..run_state import RunState
-from ..numbers import to_resolution
+from ..live.history import RECORD_PERIOD
+from ..live.run_state import RunState
+from .numbers import to_resolution
 
 __all__ = ["metrics_markdown", "step_row", "NO_STEP", "HEAD"]
 

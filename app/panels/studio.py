@@ -22,24 +22,23 @@ from __future__ import annotations
 import threading
 
 from uotcs_core.experiments import studio
-from uotcs_core.experiments.studio_lessons import flight_lesson, lesson_as_test
-from uotcs_core.experiments.lesson_schema import metric_label as metric_words
-from uotcs_core.experiments.studio_specs import SPEC_METRICS, check_specs
+from uotcs_core.experiments.studio.flights import flight_lesson, lesson_as_test
+from uotcs_core.experiments.lessons.schema import metric_label as metric_words
+from uotcs_core.experiments.studio.specs import SPEC_METRICS, check_specs
 from uotcs_core.model.bench import PLANTS
 from uotcs_core.signals import AXES
 import viser.uplot as up
 
-from ..drivers import is_manual
-from ..isolation import Throttle
-from ..limits import RefusedChange
+from ..live.drivers import is_manual
+from ..server.isolation import Throttle
+from ..live.limits import RefusedChange
 from ..notify import notify
-from ..own_controller import OwnConfig
+from ..live.own_controller import OwnConfig
 from ..safe_markdown import safe_markdown
-from ..studio_charts import OVERLAY_SIGNALS, bode, off_plot, overlay, s_plane
-from ..studio_flight import FlightAbandoned, check_flight, flight_timeout, watch_flight
-from ..studio_jobs import BUSY_NOTICE_S, BusyError, StudioProcessError, TabJob, TabWait
-from ..studio_tables import (STUDIO_CSS, events_table, flight_table, margins_table, notes_list, poles_table,
-                             runlist_table, specs_table)
+from ..studio.charts import OVERLAY_SIGNALS, bode, off_plot, overlay, s_plane
+from ..studio.flight import FlightAbandoned, check_flight, flight_timeout, watch_flight
+from ..studio.jobs import BUSY_NOTICE_S, BusyError, StudioProcessError, TabJob, TabWait
+from ..studio.tables import STUDIO_CSS, events_table, flight_table, margins_table, notes_list, poles_table, runlist_table, specs_table
 from .common import guarded
 
 __all__ = ["StudioPanel", "RUN_TIMEOUT_S", "LESSON_TEST", "test_label", "MAX_RUNS"]

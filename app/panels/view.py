@@ -15,11 +15,11 @@ import time
 
 import numpy as np
 
-from .. import framing
-from ..limits import RefusedChange
-from ..rig_limits import FREE, limit_facts
-from ..scene import HelicopterScene
-from ..session import Session
+from ..scene import framing
+from ..live.limits import RefusedChange
+from ..scene.rig_limits import FREE, limit_facts
+from ..scene.rig import HelicopterScene
+from ..live.session import Session
 from .common import guarded
 from .plots import LivePlots
 from .run import status_text

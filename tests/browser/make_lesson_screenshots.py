@@ -43,7 +43,7 @@ def no_toasts(page, keep: str | None = None) -> None:
 def main() -> None:
     from playwright.sync_api import sync_playwright
 
-    from uotcs_lab.instructor import PUSH_LABEL, TOKEN_FIELD, UNLOCK_LABEL
+    from uotcs_lab.classroom.instructor import PUSH_LABEL, TOKEN_FIELD, UNLOCK_LABEL
     from uotcs_core.controls import CONTROL_LABELS
     from uotcs_lab.main import Lab
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import pytest
 
-from uotcs_lab.instructor import PUSH_LABEL, TOKEN_FIELD, UNLOCK_LABEL
+from uotcs_lab.classroom.instructor import PUSH_LABEL, TOKEN_FIELD, UNLOCK_LABEL
 from lab_page import close_toasts, lab_with_token, open_tab, text_input, wait_until, widget_uuid
 
 pytestmark = pytest.mark.browser

@@ -16,7 +16,7 @@ import time
 import pytest
 
 from lab_page import close_toasts, lab_with_token, open_lesson_picker, open_tab, text_input, wait_until, widget_uuid
-from uotcs_lab.instructor import BROADCAST_LABEL, CSV_LABEL, MAX_MESSAGE, PUSH_LABEL, TOKEN_FIELD, UNLOCK_LABEL
+from uotcs_lab.classroom.instructor import BROADCAST_LABEL, CSV_LABEL, MAX_MESSAGE, PUSH_LABEL, TOKEN_FIELD, UNLOCK_LABEL
 from uotcs_lab.panels.messages import DISMISS_LABEL
 
 pytestmark = pytest.mark.browser

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from uotcs_lab.instructor import CONTROL_FIELD, LOCK_LABEL, REASON_FIELD, TOKEN_FIELD, UNLOCK_LABEL
+from uotcs_lab.classroom.instructor import CONTROL_FIELD, LOCK_LABEL, REASON_FIELD, TOKEN_FIELD, UNLOCK_LABEL
 from uotcs_lab.panels.name import NAME_LABEL
 from lab_page import choose, close_toasts, lab_with_token, open_tab, text_input, wait_until, widget_uuid
 

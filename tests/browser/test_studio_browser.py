@@ -18,7 +18,7 @@ import pytest
 from lab_page import TEST_LIGHTING, choose, close_toasts, open_tab, text_input, view_picture, wait_until, widget_uuid
 from uotcs_core.control import ControllerConfig
 from uotcs_core.experiments import studio
-from uotcs_lab.own_controller import OwnConfig
+from uotcs_lab.live.own_controller import OwnConfig
 
 pytestmark = pytest.mark.browser
 

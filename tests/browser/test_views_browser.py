@@ -24,8 +24,8 @@ import pytest
 import viser.transforms as vtf
 
 from lab_page import close_toasts, open_tab, wait_until
-from uotcs_lab import framing
-from uotcs_lab.meshes import PROP_Z
+from uotcs_lab.scene import framing
+from uotcs_lab.scene.meshes import PROP_Z
 from uotcs_core.model.kinematics import frames
 
 pytestmark = pytest.mark.browser

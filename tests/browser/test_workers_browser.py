@@ -12,7 +12,7 @@ from __future__ import annotations
 import pytest
 
 from lab_page import TEST_LIGHTING, close_toasts, field_by_label, raise_elevation_setpoint, wait_until
-from uotcs_lab.instructor import BROADCAST_LABEL, MAX_MESSAGE, TOKEN_FIELD, UNLOCK_LABEL
+from uotcs_lab.classroom.instructor import BROADCAST_LABEL, MAX_MESSAGE, TOKEN_FIELD, UNLOCK_LABEL
 
 pytestmark = pytest.mark.browser
 TOKEN = "workers-browser-test-token"
@@ -20,7 +20,7 @@ TOKEN = "workers-browser-test-token"
 
 @pytest.fixture(scope="module")
 def pool(chromium_ready):
-    from uotcs_lab.workers import WorkerPool
+    from uotcs_lab.server.workers import WorkerPool
 
     pool = WorkerPool(["--lighting", TEST_LIGHTING], "127.0.0.1", 0, workers=2, max_sessions=4, token=TOKEN)
     try:

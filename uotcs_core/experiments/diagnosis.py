@@ -196,8 +196,8 @@ def fly(test, controller="flc", *, plant="bench", noise_counts: float = 0.5, see
     in the loop, for ``duration`` [s] (default the test's); returns the trajectory (the
     true state) and the rig's log (what its encoders read, and the commands)."""
     from ..simulation import simulate
-    from .studio_run import _sampled, build_for
-    from .studio_tests import get_test
+    from .studio.run import _sampled, build_for
+    from .studio.tests import get_test
 
     test = get_test(test) if isinstance(test, str) else test
     if params is not None:
@@ -281,7 +281,7 @@ class Model:
     def of_test(cls, test, plant=None):
         """The rig of a studio test (its parameters, balance, saturation, friction and
         stops; ``plant`` replaces its actuators and sensors)."""
-        from .studio_tests import get_test
+        from .studio.tests import get_test
 
         test = get_test(test) if isinstance(test, str) else test
         p = test.plant if plant is None else bench_plant(plant)
@@ -893,7 +893,7 @@ def expected_faults(test, traj=None) -> list[dict]:
     """What a test injects, in the monitor's words: component, kind, onset [s], size, unit
     (from the run ``traj``: a stuck encoder's size is the true angle when it stuck, a
     fading rotor's the loss reached at the run's end)."""
-    from .studio_faults import EncoderBias, EncoderStuck, ExtraFriction, ThrustLoss
+    from .studio.faults import EncoderBias, EncoderStuck, ExtraFriction, ThrustLoss
 
     out = []
     for f in test.faults:

@@ -127,7 +127,7 @@ def score_run(run) -> float:
 def _score(config: ControllerConfig, plant: Plant, manoeuvre: str) -> float:
     if manoeuvre == TUNED_ON:
         return float(ff.objective(ff.run_manoeuvre(config, plant=plant))[0])
-    from .studio_run import run_test
+    from .studio.run import run_test
 
     return score_run(run_test(manoeuvre, config, plant=plant))
 
@@ -218,7 +218,7 @@ def verdict(*, quick: bool = False, budget: str | None = None, seeds=None, plant
     if bad or budget not in ff.BUDGETS or not seeds or TUNED_ON not in manoeuvres:
         raise ValueError(f"plants {bad} unknown (allowed: {', '.join(all_plants)}), or budget {budget!r} not one of "
                          f"{list(ff.BUDGETS)}, or no seeds, or the manoeuvres {manoeuvres} lack {TUNED_ON!r}")
-    from .studio_tests import STANDARD_TESTS
+    from .studio.tests import STANDARD_TESTS
 
     unknown = [m for m in manoeuvres if m != TUNED_ON and m not in STANDARD_TESTS]
     if unknown:

@@ -1,0 +1,136 @@
+"""The instructor's class overview: one row per connected tab, and the class's results as CSV.
+
+Each tab's lesson panel leaves a :class:`Progress` in ``LessonPanel.report`` at its 1 Hz
+tick (the loop thread; replaced whole, so any thread may read it). The desk reads them
+for :func:`overview_markdown` (live, ≤ 1 Hz) and :func:`results_csv` (the download).
+Each row carries the student's display name (``app.names``: escaped in the table,
+formula-safe in the CSV) beside the tab id, which tells two equal names apart. No viser here.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from dataclasses import dataclass
+
+from uotcs_core.experiments.lessons import METRICS
+
+from .names import NO_NAME, csv_cell, name_markdown
+from ..safe_markdown import safe_markdown
+
+__all__ = ["Progress", "Row", "overview_markdown", "results_csv", "CSV_COLUMNS"]
+
+CSV_COLUMNS = ("tab", "name", "lesson", "title", "run", "t_s", "duration_s", "step", "steps", "outcome", "of", "state",
+               "result", "value", "unit")
+
+
+@dataclass(frozen=True)
+class Progress:
+    """Where one tab's lesson run stands: lesson time ``t`` (s) of ``duration``, schedule
+    entries applied ``step`` of ``steps``, and its outcome statuses (``OutcomeStatus``)."""
+
+    name: str
+    title: str
+    run: int
+    step: int
+    steps: int
+    t: float
+    duration: float
+    statuses: tuple
+
+    @classmethod
+    def start(cls, lesson, run: int) -> "Progress":
+        return cls(lesson.name, lesson.title, run, 0, len(lesson.schedule), 0.0, lesson.duration_s, ())
+
+    @classmethod
+    def now(cls, lesson, run: int, step: int, t: float, statuses) -> "Progress":
+        return cls(lesson.name, lesson.title, run, min(step, len(lesson.schedule)), len(lesson.schedule),
+                   min(t, lesson.duration_s), lesson.duration_s, tuple(statuses))
+
+    def counts(self) -> tuple[int, int, int]:
+        """(passed, failed, not yet decided) outcomes."""
+        done = [s for s in self.statuses if s.state == "done"]
+        passed = sum(1 for s in done if s.passed)
+        return passed, len(done) - passed, len(self.statuses) - len(done)
+
+    @property
+    def finished(self) -> bool:
+        return self.t >= self.duration
+
+
+@dataclass(frozen=True)
+class Row:
+    """One connected tab: its id in the overview, its progress (None: free lab) and the
+    display name its student typed ("" : none; checked by ``app.names.check_name``)."""
+
+    tab: str
+    progress: Progress | None
+    you: bool = False
+    name: str = ""
+
+
+def _name(r: Row, required: bool, blank: str) -> str:
+    return r.name if r.name else (NO_NAME if required else blank)
+
+
+def _cell(text: str) -> str:
+    # A cell of a markdown table: no pipe, one line, and no HTML, image or script link (a lesson's title).
+    return " ".join(safe_markdown(str(text).replace("|", "/")).split())
+
+
+def _where(p: Progress) -> str:
+    if p.finished:
+        return f"finished ({p.duration:g} s)"
+    steps = f"step {p.step} of {p.steps} · " if p.steps else ""
+    return f"{steps}{p.t:.0f} of {p.duration:g} s"
+
+
+def overview_markdown(rows: list[Row], name_required: bool = False) -> str:
+    """The overview table: name, tab, lesson, where it stands, outcomes passed / failed.
+    A tab without a name shows "(no name)" while the instructor requires one, else "—"."""
+    if not rows:
+        return "*No tab is connected.*"
+    lines = ["| name | tab | lesson | progress | outcomes |", "|---|---|---|---|---|"]
+    for r in rows:
+        name = name_markdown(r.name) if r.name else (f"*{NO_NAME}*" if name_required else "—")
+        tab = _cell(r.tab) + (" (you)" if r.you else "")
+        p = r.progress
+        if p is None:
+            lines.append(f"| {name} | {tab} | *free lab* | — | — |")
+            continue
+        passed, failed, open_ = p.counts()
+        if not p.statuses:
+            outcomes = "none listed" if p.t > 0 or p.finished else "—"
+        else:
+            outcomes = f"{passed} passed, {failed} failed" + (f", {open_} to come" if open_ else "")
+        lines.append(f"| {name} | {tab} | `{_cell(p.name)}` {_cell(p.title)} | {_where(p)} | {outcomes} |")
+    return "\n".join(lines)
+
+
+def _value(status) -> str:
+    v = status.value
+    return "" if v is None or math.isnan(v) else ("inf" if math.isinf(v) else f"{v:.6g}")
+
+
+def results_csv(rows: list[Row], name_required: bool = False) -> bytes:
+    """The class's results: one line per tab and expected outcome (one line for a tab
+    with no lesson or no outcomes), UTF-8 with a header of ``CSV_COLUMNS``. Text a
+    student or a lesson file wrote is formula-safe (``app.names.csv_cell``)."""
+    out = io.StringIO()
+    w = csv.writer(out, lineterminator="\n")
+    w.writerow(CSV_COLUMNS)
+    for r in rows:
+        who = [csv_cell(r.tab), csv_cell(_name(r, name_required, ""))]
+        p = r.progress
+        if p is None:
+            w.writerow(who + ["", "", "", "", "", "", "", "", "", "free lab", "", "", ""])
+            continue
+        head = who + [csv_cell(p.name), csv_cell(p.title), p.run, f"{p.t:.2f}", f"{p.duration:g}", p.step, p.steps]
+        if not p.statuses:
+            w.writerow(head + ["", "", "finished" if p.finished else "running", "", "", ""])
+        for s in p.statuses:
+            result = ("passed" if s.passed else "failed") if s.state == "done" else ""
+            w.writerow(head + [csv_cell(s.outcome.describe()), s.outcome.of, s.state, result, _value(s),
+                               METRICS[s.outcome.metric][0]])
+    return out.getvalue().encode("utf-8")

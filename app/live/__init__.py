@@ -1,0 +1,1 @@
+"""One tab's live session: the inputs its widgets set (checked, versioned), the loop that steps every tab's rigs in real time, the run state it owns (rigs, clock, history, step events), replay, and the controllers it flies."""

@@ -1,0 +1,1 @@
+"""The lab as a server: the HTTP and websocket doors (Host, Origin, message budget and kinds, typed values, image checks), the tab workers and the closed-tab reaper, the instructor token's attempt limits, the worker processes and the class hub they share."""
