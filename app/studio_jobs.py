@@ -45,7 +45,9 @@ MAX_PER_TAB = 1  # jobs a tab may have waiting or running: a click meanwhile is 
 CPU_BUDGET = 0.5  # cores: the studio's CPU seconds per wall second, per lab process, on average
 CPU_BURST = 2.0  # CPU seconds the studio may spend at once before the budget paces it (one long run)
 BUSY_NOTICE_S = 3.0  # a tab is told "busy" at most this often; refused clicks in between cost nothing
-JOB_TIMEOUT_S = 60.0  # s a job may hold the studio's process (a run bounds itself at 30 s)
+# s of wall time a job may hold the studio's process: a run stops itself after 30 s of CPU, so
+# beyond this the machine is far too busy, or the process is stuck (it is then replaced)
+JOB_TIMEOUT_S = 180.0
 WAIT_WORKERS = 32  # waiting jobs at once (a flight's watch per tab): they sleep, they do not compute
 
 

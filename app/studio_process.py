@@ -7,7 +7,11 @@ to 6.2 Hz (issue 29). So the studio's computing runs here, in one child process 
 process (each ``--workers`` worker has its own), started on first use and warmed at once
 (imports and numba kernels: the first run of a lab no longer stalls every tab):
 
-* niced (``NICE``): when the lab and its studio want the same core, the lab wins it;
+* niced (``NICE``): when the lab and its studio want the same core, the lab gets three
+  quarters of it; not more, or the studio starves on a machine busy with other work (at
+  nice 10 and load 8-15 a first run took 7-49 s: docs/measurements.md);
+* a run is stopped after its budget of CPU seconds (``_cpu_limit``), not of wall time:
+  a niced process waits for the CPU of a busy machine, and must not be stopped for that;
 * numba on one thread: the studio never holds more than the one core its budget counts
   (``app.studio_jobs``), measured as this process's CPU time per job;
 * it reads its jobs from stdin on a thread of its own and exits at end of file, also in
@@ -20,12 +24,14 @@ Jobs are named (``JOBS``): a frame can only ask for one of them.
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import logging
 import os
 import pickle
 import queue
 import select
+import signal
 import subprocess
 import sys
 import threading
@@ -33,7 +39,7 @@ import time
 
 __all__ = ["StudioProcess", "StudioProcessError", "JOBS", "NICE"]
 
-NICE = 10  # the child's niceness: CFS weight 110 against the lab's 1024 (about 10 % of a shared core)
+NICE = 5  # the child's niceness: CFS weight 335 against the lab's 1024 (a quarter of a shared core)
 _HEADER = 8
 
 
@@ -51,18 +57,38 @@ def _warm() -> float:
     from uotcs_core.model.bench import PLANTS
 
     test = studio.get_test("step_m30_0")
-    for plant in PLANTS:
-        for kind in ("flc", "pid"):
-            studio.run_test(test, kind, plant=plant, duration=0.2)
+    for plant in PLANTS:  # the kernels of both rigs (the controllers are the same code on either)
+        studio.run_test(test, "flc", plant=plant, duration=0.2)
     studio.analyze(test, "flc", n_freq=10)
     return time.perf_counter() - t0
 
 
-def _run(test, controller, plant, specs, timeout_s, label):
+@contextlib.contextmanager
+def _cpu_limit(seconds: float, what: str):
+    """Stop the job (RunTimeout) once this process has spent ``seconds`` of CPU on it.
+    CPU, not wall time: a niced process on a busy machine waits for the CPU, and a run
+    must not be stopped for waiting (run_test's own ``timeout_s`` counts wall time)."""
+    from uotcs_core.experiments.studio_run import RunTimeout
+
+    def stop(_signum, _frame):
+        raise RunTimeout(f"{what} took more than {seconds:g} s of CPU time and was stopped")
+
+    previous = signal.signal(signal.SIGPROF, stop)
+    signal.setitimer(signal.ITIMER_PROF, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_PROF, 0)
+        signal.signal(signal.SIGPROF, previous)
+
+
+def _run(test, controller, plant, specs, cpu_s, label):
+    """``run_test`` within ``cpu_s`` seconds of CPU."""
     from uotcs_core.control import ControllerConfig
     from uotcs_core.experiments import studio
 
-    run = studio.run_test(test, controller, plant=plant, specs=specs, timeout_s=timeout_s, label=label)
+    with _cpu_limit(cpu_s, f"the run of {getattr(test, 'name', test)!r}"):
+        run = studio.run_test(test, controller, plant=plant, specs=specs, label=label)
     if not isinstance(run.design, ControllerConfig):
         # The operator's class: loaded here under a module name of this process, which the
         # lab cannot import; the lab puts its own copy of the class back.

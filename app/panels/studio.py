@@ -44,7 +44,9 @@ from .common import guarded
 
 __all__ = ["StudioPanel", "RUN_TIMEOUT_S", "LESSON_TEST", "test_label", "MAX_RUNS"]
 
-RUN_TIMEOUT_S = 30.0  # s of wall time for one instant run (an LQR ramp takes tens of seconds)
+# s of CPU time for one instant run (an LQR ramp takes tens of seconds), in the studio's process:
+# CPU, not wall time, so that a run waiting for the CPU of a busy machine is not stopped for it
+RUN_TIMEOUT_S = 30.0
 LESSON_TEST = "the loaded lesson's test"
 NO_RUN = "(no run yet)"
 # the specification sheet's downloads: button -> (file name, writer)
