@@ -266,10 +266,10 @@ def test_workers_each_run_their_studio_process_and_stop_it_with_them():
 def test_another_tabs_scene_and_controls_hold_while_five_tabs_flood_simulate():
     """The benchmark's scenario, shorter: the watcher's scene rate during the flood against
     its idle rate measured just before, and its setpoint echoes against its idle ones.
-    Before: 9-32 % of the idle rate in ten runs at load 1-15; after: 62-103 % (the lower
-    end at load 10-17, where every extra ms of the lab's own work costs it a share of two
-    cores that a dozen processes want). Half the idle rate tells the two apart on any load
-    seen; the benchmark's target on a quiet machine is 80 %."""
+    With five flooders and one worker, before: 9-32 % of the idle rate in eight runs at load
+    1-15; after: 62-103 % in twelve (the lower end at load 10-17, where every extra ms of the
+    lab's own work costs it a share of two cores a dozen processes want). Half the idle rate
+    tells the two apart at any load seen; the benchmark's target on a quiet machine is 80 %."""
     F = _load("bench_fairness")
     r = F.scenario(flooders=5, workers=1, seconds=5.0, rate=20.0)
     idle, during = r["idle"], r["during"]
