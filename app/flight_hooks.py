@@ -11,6 +11,10 @@ lesson's. What a schedule cannot say:
 * the test's **ramps** are setpoints sample by sample: ``reference(t)``, asked by the loop
   at every controller sample, as ``simulate`` asks ``reference=test.reference``.
 
+A mystery fault round's hidden faults (``InputValues.hidden_faults``, ``app.mystery_round``)
+ride the same way: the rig gets hooks whose fault is the test's faults and the hidden ones
+together (or the hidden ones alone, in any lesson or the free lab).
+
 Each rig has its own :class:`FlightHooks`: a stuck encoder remembers the angle that rig read.
 """
 
@@ -18,23 +22,31 @@ from __future__ import annotations
 
 import numpy as np
 
+from uotcs_core.experiments.studio_faults import Faults
+
 __all__ = ["FlightHooks"]
 
 
 class FlightHooks:
-    """The live side of ``test``'s disturbance, faults and ramps (see the module doc)."""
+    """The live side of ``test``'s disturbance, faults and ramps (see the module doc), with
+    ``hidden`` faults beside them (``test`` None: those alone)."""
 
-    def __init__(self, test):
+    def __init__(self, test, hidden=()):
         self.test = test
-        self.disturbance = test.disturbance()
-        self.fault = test.fault_hook()  # a fresh one: its stuck encoders read afresh
-        self.ramps = any(c.ramp_s > 0 for c in test.changes)
+        self.disturbance = test.disturbance() if test is not None else None
+        faults = tuple(test.faults) if test is not None else ()
+        if hidden:  # a fresh hook either way: its stuck encoders read afresh
+            self.fault = Faults(faults + tuple(hidden))
+        else:
+            self.fault = test.fault_hook() if test is not None else None
+        self.ramps = test is not None and any(c.ramp_s > 0 for c in test.changes)
 
     @classmethod
-    def of(cls, lesson) -> "FlightHooks | None":
-        """Hooks for a rig flying ``lesson``; None unless it flies a test that needs them."""
+    def of(cls, lesson, hidden=()) -> "FlightHooks | None":
+        """Hooks for a rig flying ``lesson`` with ``hidden`` faults; None unless it flies a
+        test that needs them or has hidden faults."""
         test = getattr(lesson, "flight", None)
-        hooks = None if test is None else cls(test)
+        hooks = None if test is None and not hidden else cls(test, hidden)
         return hooks if hooks is not None and (hooks.disturbance or hooks.fault or hooks.ramps) else None
 
     def reference(self, t: float, held: np.ndarray) -> np.ndarray:

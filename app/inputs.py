@@ -77,6 +77,9 @@ class InputValues:
     ref: np.ndarray  # setpoints (travel, elevation, pitch), rad
     lesson: object  # the uotcs_core Lesson the session was started from, or None
     locked: frozenset  # CONTROL_NAMES the setters refuse
+    # a mystery fault round's hidden faults (studio_faults objects; app.mystery_round): they
+    # ride on the rig from each reset on, whatever lesson it flies; never shown to the tab
+    hidden_faults: tuple = ()
 
 
 def rest_state(params: Params) -> np.ndarray:
@@ -362,6 +365,14 @@ class StudentInputs:
         with self._lock:
             self._allow(self._values, "run", "reset", override)
             self._install(self._values, reset=True)
+
+    def set_hidden_faults(self, faults) -> None:
+        """Fly ``faults`` (``studio_faults`` objects; () for none) hidden on the rig from a
+        reset now on (a mystery fault round, ``app.mystery_round``: the instructor's or a
+        lesson's, so no lock refuses it)."""
+        faults = tuple(faults)
+        with self._lock:
+            self._install(self._values, reset=True, hidden_faults=faults)
 
     def request_snapshot(self, *, override: bool = False) -> Snapshot:
         """Ask the loop for a consistent copy of the history (the CSV download; refused

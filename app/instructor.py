@@ -20,7 +20,10 @@ the right token gets the tools, created only then:
   its lesson, progress through the
   schedule, outcomes passed and failed), refreshed once a second by the loop's beat
   of the instructor's tab, and the class's results as a CSV download
-  (``app.class_overview``).
+  (``app.class_overview``);
+* fault diagnosis (``app.diagnosis_desk``): hide the health monitor from the students,
+  hand out mystery faults (each tab a hidden fault drawn from a lesson's ``[mystery]``
+  set), reveal them, end the round; the overview then scores each tab's diagnosis.
 
 The lessons on offer are the shipped ones and the lab's ``--lessons`` folder
 (``app.lesson_catalog``); "lesson to push" starts at the lesson the instructor's tab runs.
@@ -60,7 +63,8 @@ from uotcs_core.experiments.lessons import LESSON_DIR, LessonError, load_lesson
 
 from . import viser_compat
 from .attempts import AttemptLimiter
-from .class_overview import Row, overview_markdown, results_csv
+from .class_overview import Row, overview_markdown, results_csv, round_markdown
+from .diagnosis_desk import DiagnosisDesk, DiagnosisTools
 from .lesson_catalog import catalog, same_folder
 from .limits import CONTROL_LABELS, RefusedChange
 from .logs import LOG
@@ -214,6 +218,8 @@ class _Tools:
         self.overrides = gui.add_markdown(desk.overrides_text())
         self.message = gui.add_text(f"message (≤ {MAX_MESSAGE} characters)", "")
         self.send = gui.add_button(BROADCAST_LABEL)
+        with gui.add_folder("Fault diagnosis: the monitor, mystery faults", expand_by_default=False):
+            self.diagnosis = DiagnosisTools(desk.diagnosis, gui, session)
         self.push.on_click(guarded(client, lambda: desk.push_lesson(session, self.lesson.value)))
         self.csv.on_click(guarded(client, lambda: desk.send_results(session)))
         self.lesson.on_update(lambda _event: setattr(self.lesson_title, "content", desk.title_of(self.lesson.value)))
@@ -278,6 +284,7 @@ class InstructorDesk:
         self._seq = 0  # the last action of another worker carried out here
         self._tools: dict[int, tuple] = {}  # id(session) -> (session, _Tools)
         self.own_dir = None if same_folder(lesson_dir, LESSON_DIR) else lesson_dir
+        self.diagnosis = DiagnosisDesk(self)  # the health monitor's visibility and mystery fault rounds
 
     @property
     def token(self) -> str:
@@ -501,19 +508,28 @@ class InstructorDesk:
         first, then those of the lab's other worker processes as of the last beat)."""
         return self._rows_here(viewer) + list(self._others[0])
 
+    def tab_name(self, s) -> str:
+        """``s``'s id in the overview ("tab 3"; "tab W.N" with worker processes): also the
+        name its mystery fault is drawn for."""
+        client_id = getattr(s.client, "client_id", None)
+        tab = f"tab {client_id}" if client_id is not None else f"session {id(s) % 10000}"
+        if self.hub is not None:  # tab numbers start at 0 in every worker process
+            tab = f"tab {self.worker}.{client_id}" if client_id is not None else tab
+        return tab
+
     def _rows_here(self, viewer=None) -> list[Row]:
         rows = []
         for s in self.sessions():
             panel = getattr(s.view, "lesson", None) if s.view is not None else None
-            client_id = getattr(s.client, "client_id", None)
-            tab = f"tab {client_id}" if client_id is not None else f"session {id(s) % 10000}"
-            if self.hub is not None:  # tab numbers start at 0 in every worker process
-                tab = f"tab {self.worker}.{client_id}" if client_id is not None else tab
-            rows.append(Row(tab, getattr(panel, "report", None), s is viewer, getattr(s, "display_name", "")))
+            rows.append(Row(self.tab_name(s), getattr(panel, "report", None), s is viewer, getattr(s, "display_name", ""),
+                            self.diagnosis.result_of(s)))
         return rows
 
     def overview_text(self, viewer=None) -> str:
-        return "**Class overview**\n\n" + overview_markdown(self.class_rows(viewer), self.name_required())
+        rows = self.class_rows(viewer)
+        mystery = round_markdown(rows, self.name_required())
+        return ("**Class overview**\n\n" + overview_markdown(rows, self.name_required())
+                + (f"\n\n{mystery}" if mystery else ""))
 
     def _refresh_overview(self, session, tools) -> None:
         """One refresh of ``session``'s overview: at 1 Hz on the loop thread (a hook of
@@ -577,6 +593,7 @@ class InstructorDesk:
             for key in [k for k, (s, _) in self._tools.items() if getattr(s, "closed", False)]:
                 del self._tools[key]
         self._refresh_tools()
+        self.diagnosis.join()  # a tab built during a mystery fault round gets its draw
 
     def _refresh_tools(self) -> None:
         count, overrides, required = self.count_text(), self.overrides_text(), self.name_required()
@@ -630,6 +647,8 @@ class InstructorDesk:
             self._require_name_here(bool(action[1]))
         elif kind == "broadcast":
             self._broadcast_here(" ".join(str(action[1]).split())[:MAX_MESSAGE])
+        elif kind == "diagnosis":
+            self.diagnosis.carry_out(action[1:])
 
     # ------------------------------------------------------------------ per tab
     def build_folder(self, gui, session) -> None:

@@ -278,6 +278,8 @@ class LabLoop:
             if u_cmd.shape != (2,) or not (math.isfinite(u_cmd[0]) and math.isfinite(u_cmd[1])):
                 u_cmd = np.zeros(2)
             rig.state.hold(u_cmd, run.t)  # saturated; a flown test's faults asked as in simulate
+            if rig is run.main:  # the health monitor's log: what the controller read and sent
+                run.note_sample(x_meas, u_cmd)
 
     def _ran_away(self, s: Session) -> bool:
         """Pause ``s`` (and say why) if one of its rigs moves faster than a rig can (``app.guards``)."""

@@ -35,7 +35,7 @@ from uotcs_core.model.params import Params
 
 __all__ = [
     "Part", "build_parts", "COLORS", "POST_HEIGHT", "PROP_Z", "REAR_MIN",
-    "propeller_radius", "rear_length",
+    "propeller_radius", "rear_length", "fault_ring",
 ]
 
 POST_HEIGHT = 0.35  # m, table top -> pivot (paper fig. 1: a table-top rig)
@@ -202,6 +202,17 @@ def _propeller(radius: float) -> trimesh.Trimesh:
         blade.apply_transform(trimesh.transformations.rotation_matrix(turn, (0, 0, 1)))
         blades.append(blade)
     return _concat(hub, *blades)
+
+
+@lru_cache(maxsize=16)
+def fault_ring(radius: float, axis: str) -> trimesh.Trimesh:
+    """A ring of ``radius`` [m] around the ``axis`` ("x", "y" or "z") through the origin:
+    the health monitor's mark of a faulty part (a rotor's guard, a joint's encoder)."""
+    ring = trimesh.creation.torus(radius, 0.0045, major_sections=48, minor_sections=10)
+    if axis != "z":  # the torus lies around z: turn its axis onto x or y
+        turn = (0, 1, 0) if axis == "x" else (1, 0, 0)
+        ring.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, turn))
+    return ring
 
 
 def build_parts(params: Params, *, fixed: bool = True) -> list[Part]:

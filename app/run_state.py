@@ -7,7 +7,13 @@ inputs (a reset, a push, a new controller, a history snapshot).
 
 Each helicopter's plant side is a ``uotcs_core.stepper.RigState`` -- on the bench rig
 (``InputValues.plant``) with its rotors and encoders, flying a studio test with its faults
-and torques -- the very object ``simulate`` steps a headless run with.
+and torques, or a mystery round's hidden fault -- the very object ``simulate`` steps a
+headless run with.
+
+What the main rig's controller read and sent at each sample goes to ``log``, the health
+monitor's log (``uotcs_core.experiments.monitor.LogRecorder``; ``app.panels.diagnose``
+reads it on another thread): a rig's own log, as ``diagnosis.rig_log`` makes it of a
+headless run. It restarts with each run and whenever the rig it describes changes.
 """
 
 from __future__ import annotations
@@ -16,6 +22,8 @@ import math
 
 import numpy as np
 
+from uotcs_core.experiments.diagnosis import Model
+from uotcs_core.experiments.monitor import LogRecorder
 from uotcs_core.model.bench import PLANTS, Plant
 from uotcs_core.model.limits import LAB_STOPS
 from uotcs_core.model.params import Params
@@ -28,7 +36,7 @@ from .history import HISTORY_SECONDS, RECORD_PERIOD, History
 from .inputs import InputValues, rest_state
 from .step_events import StepEvent, input_changes
 
-__all__ = ["Rig", "RunState", "periods"]
+__all__ = ["Rig", "RunState", "periods", "monitor_key", "monitor_model"]
 
 _STEP_EPS_DEG = 0.05  # a setpoint change smaller than this is no step worth measuring
 
@@ -146,6 +154,9 @@ class RunState:
         self.applied_ref = np.array(values.ref)
         self.n_ctrl, self.n_rec = periods(0.01 if values.config is None else values.config.period, self.dt)
         self.runs = 0  # resets so far: a new run (and lesson clock) starts with each
+        self.log = LogRecorder()  # the health monitor's log of the main rig (see the module doc)
+        self._log_key: tuple | None = None  # the rig the log's segment describes (monitor_key)
+        self._log_version = -1  # the inputs' version that key was taken from
         self.clock_lesson = None  # the lesson whose schedule plays on this run
         self.lesson_step = 0  # schedule entries applied so far on this run
 
@@ -212,13 +223,14 @@ class RunState:
         thrust = lesson.initial_thrust() if lesson is not None else 0.0
         for rig in self.rigs():
             rig.reset(x0, self.plant, thrust)
-            rig.fly_test(FlightHooks.of(lesson))
+            rig.fly_test(FlightHooks.of(lesson, self.values.hidden_faults))
         self.k = 0
         self.owed = 0.0
         self.history.clear()
         self.steps.clear()
         self.applied_ref = np.full(3, np.nan)  # re-notes a step on every axis away from rest
         self.runs += 1
+        self._log_key, self._log_version = None, -1  # the log starts afresh at the first sample
         self.clock_lesson = lesson
         self.lesson_step = -1  # the first sample writes the start setpoints (entry 0 or 1)
 
@@ -235,7 +247,7 @@ class RunState:
             g.configure(self.values, self.plant)
             g.state.u, g.state.u_cmd = m.state.u.copy(), m.state.u_cmd.copy()
             g.fly(self.plant, m.thrust.copy())
-            g.fly_test(FlightHooks.of(self.clock_lesson))
+            g.fly_test(FlightHooks.of(self.clock_lesson, self.values.hidden_faults))
 
     def kick(self, d_elevation_rate: float, d_pitch_rate: float, d_travel_rate: float = 0.0) -> None:
         """A push: sudden changes of the rates (rad/s) of both rigs; it freezes the steps."""
@@ -248,6 +260,19 @@ class RunState:
         self.freeze_steps("push")
 
     # ------------------------------------------------------------------ the record
+    def note_sample(self, seen: np.ndarray, u_cmd: np.ndarray) -> None:
+        """At a controller sample of the main rig: what its controller read (``seen``) and
+        sent (``u_cmd``) into the monitor's log, a new segment first if the rig changed."""
+        v = self.values
+        if v.version != self._log_version:
+            self._log_version = v.version
+            key = monitor_key(v, self.n_ctrl)
+            if key != self._log_key:
+                reason = "" if self._log_key is None else _changed(self._log_key, key)
+                self._log_key = key
+                self.log.restart(monitor_model(v), self.n_ctrl * self.dt, self.t, reason)
+        self.log.append(self.t, seen, u_cmd)
+
     def freeze_steps(self, reason: str, rigs=("main", "ghost")) -> None:
         """Stop measuring every step now (for ``rigs``): ``reason`` altered the response."""
         for axis, ev in self.steps.items():
@@ -288,3 +313,27 @@ class RunState:
         else:
             ghost = (np.nan,) * 5
         self.history.append((self.t, *m.x, *self.applied_ref, *u, *m.u_cmd, *ghost))
+
+
+# What the health monitor models of a session's rig (``diagnosis.Model``): a change of any
+# of these starts its log afresh. Labels say which one changed.
+_KEY_LABELS = ("the rig's parameters", "the rig (paper or bench)", "the friction", "the saturation",
+               "the controller's period")
+
+
+def monitor_key(values: InputValues, n_ctrl: int) -> tuple:
+    sat = values.saturation
+    return (values.p_row.tobytes(), values.plant, tuple(values.friction), (sat.enabled, sat.f_max), n_ctrl)
+
+
+def _changed(old: tuple, new: tuple) -> str:
+    return ", ".join(label for label, a, b in zip(_KEY_LABELS, old, new) if a != b) + " changed"
+
+
+def monitor_model(values: InputValues) -> Model:
+    """The rig of ``values`` as the health monitor models it: its parameters, the plant's
+    rotors and rate filter, the friction in force, the saturation, the lab's stops."""
+    sat = values.saturation
+    plant = PLANTS[values.plant]
+    return Model.of(values.params, values.plant, sat.f_max if sat.enabled else math.inf,
+                    np.add(values.friction, plant.friction), LAB_STOPS)

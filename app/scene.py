@@ -38,9 +38,9 @@ import viser.transforms as vtf
 from uotcs_core.model.kinematics import frames
 from uotcs_core.model.params import Params
 
-from .meshes import PROP_Z, Part, build_parts
+from .meshes import PROP_Z, Part, build_parts, fault_ring, propeller_radius
 
-__all__ = ["HelicopterScene", "joint_poses", "link_poses", "LIMIT_COLOR", "ARROW_MAX", "ARROW_LIFT"]
+__all__ = ["HelicopterScene", "joint_poses", "link_poses", "LIMIT_COLOR", "ARROW_MAX", "ARROW_LIFT", "MARK_PLACES"]
 
 _OMEGA_MAX = 25.0  # rad/s of the drawn propeller at f_max: below 4 rev/s a 30 Hz view does not alias
 _MAX_DT = 0.1  # s; a longer gap between calls (paused loop) does not jump the propellers
@@ -92,6 +92,20 @@ _LIMIT_LINKS = {
     "pitch": ("pitch", (0.0, 0.0, 0.06)),
     "travel": ("world", (0.0, 0.0, -0.2)),
 }
+
+# Where the health monitor marks a faulty component (its diagnosis' words): (link, ring
+# radius [m] or None for the propeller's guard, the ring's axis, its centre, the label's
+# position), in the link's frame. A rotor's guard rings its propeller; an encoder's ring
+# sits on its joint's axle; the travel bearing's around the slip ring.
+MARK_PLACES = {
+    "front rotor": ("front_motor", None, "z", (0.0, 0.0, PROP_Z), (0.0, 0.0, PROP_Z + 0.05)),
+    "back rotor": ("back_motor", None, "z", (0.0, 0.0, PROP_Z), (0.0, 0.0, PROP_Z + 0.05)),
+    "travel bearing": ("world", 0.055, "z", (0.0, 0.0, -0.09), (0.0, 0.0, -0.15)),
+    "travel encoder": ("world", 0.05, "z", (0.0, 0.0, -0.066), (0.0, 0.0, -0.15)),
+    "elevation encoder": ("travel", 0.032, "y", (0.0, 0.0, 0.0), (0.0, 0.0, 0.1)),
+    "pitch encoder": ("pitch", 0.03, "x", (-0.012, 0.0, 0.0), (0.0, 0.0, 0.1)),
+}
+_GUARD_MARGIN = 0.012  # m between a propeller's tip and its guard ring
 
 # World pose of the link frames from the DH frames: the links use "x along the beam,
 # z up at rest" axes, the DH frames their own (x2 up, z2 along the beam). These constant
@@ -203,6 +217,7 @@ class HelicopterScene:
         self._motor_limits: tuple = (None, None)
         self._arrow_colors: tuple = ()  # the colours last sent, one per drawn arrow
         self._limit_labels: dict = {}  # created on the first limit reached, then shown or hidden
+        self._marks: dict[str, tuple] = {}  # component -> (ring, label, text): the monitor's marks
         self._params = params
         self._update_parts(params)
         self._place_fixed_links()
@@ -337,6 +352,42 @@ class HelicopterScene:
                 if where not in texts and label.visible:
                     label.visible = False
             self._draw_arrows()
+
+    def show_marks(self, marks: dict[str, str]) -> None:
+        """Mark the components the health monitor found faulty, ``{component: text}`` (the
+        keys of ``MARK_PLACES``; others are left out): a red ring (a rotor's guard, an
+        encoder's axle, the travel bearing) and a label with the text. Marks not in
+        ``marks`` are removed; unchanged ones send nothing. Nodes exist only while marked."""
+        with self._lock:
+            self._check_alive()
+            for component in [c for c in self._marks if c not in marks]:
+                ring, label, _ = self._marks.pop(component)
+                ring.remove()
+                label.remove()
+            for component, text in marks.items():
+                place = MARK_PLACES.get(component)
+                if place is None:
+                    continue
+                old = self._marks.get(component)
+                if old is not None:
+                    if old[2] != text:
+                        old[1].text = text
+                        self._marks[component] = (old[0], old[1], text)
+                    continue
+                link, radius, axis, centre, at = place
+                radius = propeller_radius(self._params) + _GUARD_MARGIN if radius is None else radius
+                mesh = fault_ring(round(radius, 4), axis)
+                base = f"{self._path(link)}/fault_mark_{list(MARK_PLACES).index(component)}"
+                ring = self._scene.add_mesh_simple(base, mesh.vertices.astype(np.float32),
+                                                   mesh.faces.astype(np.uint32), color=LIMIT_COLOR,
+                                                   position=centre, cast_shadow=False, receive_shadow=False)
+                label = self._scene.add_label(f"{base}_label", text, position=at, anchor="bottom-center")
+                self._marks[component] = (ring, label, text)
+
+    @property
+    def marks(self) -> dict[str, str]:
+        """The components marked now and their labels' text."""
+        return {c: text for c, (_, _, text) in self._marks.items()}
 
     # -- parameters -------------------------------------------------------------------------
     def set_params(self, params: Params) -> None:

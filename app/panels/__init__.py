@@ -69,6 +69,10 @@ def build_session_ui(client, session: Session, desk=None, lesson_dir=LESSON_DIR,
         from .inside import InsidePanel  # rule table, membership, surface u(e, ė), equations
 
         handles["inside"] = InsidePanel(gui, session, view)
+    with tabs.add_tab("Diagnose"):  # the health monitor; a mystery fault round's diagnosis
+        from .diagnose import DiagnosePanel
+
+        handles["diagnose"] = DiagnosePanel(gui, session, view, desk=desk)
     if desk is not None:
         with tabs.add_tab("Instructor"):  # one click away; its tools exist only once unlocked
             desk.build_folder(gui, session)
@@ -85,6 +89,7 @@ def build_session_ui(client, session: Session, desk=None, lesson_dir=LESSON_DIR,
     gui.main_panel.dock_right()
     view.handles = handles
     lesson.attach(handles)
+    lesson.every_second.append(handles["diagnose"].tick)  # the monitor follows the run once a second
     view.lesson = lesson  # from here on the loop pushes its progress and outcomes
     view.inside = handles["inside"]  # and refreshes the Inside tab's live blocks
     return view

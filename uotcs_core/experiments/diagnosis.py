@@ -118,7 +118,7 @@ from ..model.params import Params
 from ..signals import AXES, DEFAULT_FMAX
 
 __all__ = ["RigLog", "SensorNoise", "fly", "rig_log", "read_log", "trajectory_log", "Model", "thrust_model",
-           "residuals", "Residuals", "Thresholds", "Fault", "Report", "Hypothesis", "HYPOTHESES", "diagnose",
+           "residuals", "Residuals", "ObserverState", "Thresholds", "Fault", "Report", "Hypothesis", "HYPOTHESES", "diagnose",
            "detect_jumps", "signature", "calibrate", "NoiseStats", "expected_faults", "score",
            "OBSERVER_GAIN", "POST_TAU_S"]
 
@@ -293,20 +293,24 @@ class Model:
 def thrust_model(model: Model, u_cmd, dt: float, start=None):
     """The rotors' mean thrust over each sample interval [N] (..., n, 2): the command held
     over the interval, saturated, through the dead zone and the first-order lag (exact)."""
+    return _thrust_over(model, u_cmd, dt, start)[0]
+
+
+def _thrust_over(model: Model, u_cmd, dt: float, start=None):
+    """``thrust_model``'s mean thrust, and the rotors' thrust at the start of the interval
+    after the last (..., 1, 2): where a log continued later picks up (``start`` there)."""
     target = model.actuators.target(np.clip(u_cmd, 0.0, model.f_max))
     tau = model.actuators.rotor_tau_s
     if tau == 0.0:
-        return target
+        return target, target[..., -1:, :]
     A = math.exp(-dt / tau)
     c = tau / dt * (1.0 - A)
     shape = target[..., :1, :].shape
     F0 = target[..., :1, :] if start is None else np.broadcast_to(np.asarray(start, dtype=float), shape)
     # the thrust at the start of each interval: F_{k+1} = A F_k + (1 - A) target_k
-    Fstart = np.empty_like(target)
-    Fstart[..., :1, :] = F0
-    if target.shape[-2] > 1:
-        Fstart[..., 1:, :], _ = lfilter([1.0 - A], [1.0, -A], target[..., :-1, :], axis=-2, zi=A * F0)
-    return target + (Fstart - target) * c
+    after, _ = lfilter([1.0 - A], [1.0, -A], target, axis=-2, zi=A * F0)
+    Fstart = np.concatenate([np.broadcast_to(F0, shape), after[..., :-1, :]], axis=-2)
+    return target + (Fstart - target) * c, after[..., -1:, :]
 
 
 #: The residual's filters: the observer gain K [1/s] and the post-filter (two first-order
@@ -336,6 +340,7 @@ class Residuals:
     gains: tuple = (OBSERVER_GAIN, POST_TAU_S)
     B: np.ndarray = None     # thrust matrix at the midpoints (n, 3, 2) [m]
     beta: np.ndarray = None  # the model's torque tau + C^T qd - g - friction qd (n, 3) [N m]
+    state: "ObserverState" = None  # where the observer stands after the last row (to go on)
 
     def filtered(self, torque, observer_only: bool = False) -> np.ndarray:
         """A joint torque at the intervals (n, 3) [N m] as it shows in ``rf`` (through the
@@ -370,49 +375,85 @@ def resting_thrust(params, q0) -> np.ndarray:
     return np.repeat(F[..., None, None], 2, axis=-1)
 
 
+@dataclass(frozen=True)
+class ObserverState:
+    """Where the observer stands after a log's last row: what ``residuals(..., state=)``
+    needs to continue it on the rows that follow, as if the log had been one (bit for bit:
+    the same recursions from the same numbers). Each field (..., 3) or (..., 2) [SI]."""
+
+    dt: float
+    q: np.ndarray        # the last reading
+    fstart: np.ndarray   # the rotors' thrust at the next interval's start (..., 1, 2)
+    thrust: np.ndarray   # the last interval's mean thrust
+    rate: np.ndarray     # the filters' last outputs: the bench's rate estimate ...
+    smooth: np.ndarray   # ... the quadratic term's smoothed rate, the momentum's angle,
+    angle: np.ndarray
+    momentum: np.ndarray  # ... the momentum, the integrand and its filtered half-sample average,
+    beta: np.ndarray
+    beta_f: np.ndarray
+    r: np.ndarray        # ... the residual and its two post-filter lags
+    post: np.ndarray
+    rf: np.ndarray
+    rows: int            # rows seen so far
+
+
+def _prev(state, name, first):
+    return first if state is None else getattr(state, name)[..., None, :]
+
+
 def residuals(model: Model, t, q, u_cmd, gains=(OBSERVER_GAIN, POST_TAU_S), rotor_start=None,
-              jumps=()) -> Residuals:
+              jumps=(), state: ObserverState | None = None) -> Residuals:
     """The generalized-momentum observer on a log (module docstring), array-native: ``q``
     (..., n, 3) readings [rad], ``u_cmd`` (..., n, 2) commands [N], ``t`` (n,) evenly spaced.
-    ``jumps`` [(axis, sample, size [rad])] (one log): encoder jumps left out of the rates."""
+    ``jumps`` [(axis, sample, size [rad])] (one log): encoder jumps left out of the rates.
+    ``state``: the ``.state`` of the residuals of the rows before these (a log that goes on;
+    ``t`` may then be a single row): the result is that of the whole log's rows here."""
     t = np.asarray(t, dtype=float)
     q = np.asarray(q, dtype=float)
     u_cmd = np.asarray(u_cmd, dtype=float)
-    dt = float(t[1] - t[0])
+    first = state is None
+    dt = float(t[1] - t[0]) if first else state.dt
     p = model.params
     aL, aK, aP = _alphas(dt, model, gains)
-    raw = np.zeros_like(q)
-    raw[..., 1:, :] = np.diff(q, axis=-2) / dt
+    # Each recursion continues from the row before this log's first (at a log's start:
+    # that first row itself, so differences are 0 and averages the row).
+    qx = np.concatenate([_prev(state, "q", q[..., :1, :]), q], axis=-2)
+    raw = np.diff(qx, axis=-2) / dt
     for j, k, size in jumps:  # a jump of the reading is no motion
         raw[..., k, j] -= size / dt
-    rate = _lowpass(raw, aL)                      # the bench's estimate (starts at rest)
-    qm = q.copy()
-    qm[..., 1:, :] = 0.5 * (q[..., 1:, :] + q[..., :-1, :])
-    if rotor_start is None:
-        rotor_start = resting_thrust(p, q[..., 0, :])
-    thrust = np.empty_like(u_cmd)
-    F = thrust_model(model, u_cmd, dt, rotor_start)
-    thrust[..., 1:, :], thrust[..., :1, :] = F[..., :-1, :], F[..., :1, :]
+    rate = _lowpass(raw, aL, None if first else state.rate)  # the bench's estimate (starts at rest)
+    qm = 0.5 * (qx[..., 1:, :] + qx[..., :-1, :])
+    if first:
+        start = resting_thrust(p, q[..., 0, :]) if rotor_start is None else rotor_start
+    F, fstart = _thrust_over(model, u_cmd, dt, start if first else state.fstart)
+    thrust = np.concatenate([_prev(state, "thrust", F[..., :1, :]), F[..., :-1, :]], axis=-2)
     # the integrand beta = tau + C^T qd - g - friction qd over each interval (midpoint values)
     B = dyn.thrust_matrix(p, qm)
     # the quadratic (Coriolis) term from a smoother rate: the square of the encoder's count
     # flicker would not average out (a bias of ~1e-3 N m on elevation at 20 deg)
-    sm = _lowpass(raw, 1.0 - math.exp(-dt / QUADRATIC_RATE_TAU_S))
+    sm = _lowpass(raw, 1.0 - math.exp(-dt / QUADRATIC_RATE_TAU_S), None if first else state.smooth)
     dT = np.stack([0.5 * np.einsum("...i,...ij,...j->...", sm, _ddq(p, qm, j), sm) for j in range(3)], -1)
     beta = np.einsum("...ij,...j->...i", B, thrust) + dT - dyn.gravity(p, qm) - np.asarray(model.friction) * raw
-    beta[..., :1, :] = 0.0
+    if first:
+        beta[..., :1, :] = 0.0
     # the measured momentum: D at the same (filtered) angle as the filtered rate
-    qL = _lowpass(qm, aL, q[..., 0, :])
+    qL = _lowpass(qm, aL, q[..., 0, :] if first else state.angle)
     P = np.einsum("...ij,...j->...i", dyn.mass_matrix(p, qL), rate)
-    m = np.zeros_like(P)
-    m[..., 1:, :] = np.diff(P, axis=-2) / dt
+    Px = np.concatenate([_prev(state, "momentum", P[..., :1, :]), P], axis=-2)
+    m = np.diff(Px, axis=-2) / dt
     res = Residuals(t, dt, None, None, q, rate, qm, raw, thrust, model, tuple(gains), B, beta)
-    avg = beta.copy()
-    avg[..., 1:, :] = 0.5 * (beta[..., 1:, :] + beta[..., :-1, :])
-    dhat = m - _lowpass(avg, aL)
-    dhat[..., :1, :] = 0.0
-    res.r = _lowpass(dhat, aK)
-    res.rf = _lowpass(_lowpass(res.r, aP), aP)
+    bx = np.concatenate([_prev(state, "beta", beta[..., :1, :]), beta], axis=-2)
+    beta_f = _lowpass(0.5 * (bx[..., 1:, :] + bx[..., :-1, :]), aL, None if first else state.beta_f)
+    dhat = m - beta_f
+    if first:
+        dhat[..., :1, :] = 0.0
+    res.r = _lowpass(dhat, aK, None if first else state.r)
+    post = _lowpass(res.r, aP, None if first else state.post)
+    res.rf = _lowpass(post, aP, None if first else state.rf)
+    last = lambda a: a[..., -1, :].copy()  # noqa: E731
+    res.state = ObserverState(dt, last(q), fstart.copy(), last(F), last(rate), last(sm), last(qL), last(P),
+                              last(beta), last(beta_f), last(res.r), last(post), last(res.rf),
+                              q.shape[-2] + (0 if first else state.rows))
     return res
 
 
@@ -505,7 +546,7 @@ class Report:
 
 
 def _stop_valid(model: Model, t, q, dt):
-    valid = t >= WARMUP_S - 1e-9
+    valid = t >= t[0] + WARMUP_S - 1e-9  # (a log that starts later: the lab's after a change)
     if model.stops is None:
         return valid
     lo, hi = model.stops.arrays()

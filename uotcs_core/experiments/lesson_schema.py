@@ -24,6 +24,7 @@ from ..model.equilibrium import counterweight_length
 from ..model.params import PARAM_NAMES, PARAM_UNITS, Params
 from ..signals import AXES as SIGNAL_AXES, LIMITS
 from ..controls import CONTROL_NAMES
+from .mystery import FAULT_NAMES, MAX_ONSET_S, SIZE_KEYS
 from .scenarios import SCENARIOS
 
 _ELEV, _PITCH = LIMITS["elevation"], LIMITS["pitch"]  # setpoint and start ranges [deg]
@@ -134,7 +135,7 @@ class Key:
 
     ``kind``: "str", "float", "int", "bool", "str_list", "table" (``sub`` = its keys, or
     None for a free-form table checked elsewhere), "table_list" (``sub`` = each item's
-    keys) or "number_or_pair". ``lo``/``hi`` bound numbers (``open_lo``: lo excluded);
+    keys), "number_or_pair" or "pair" ([from, to], from < to). ``lo``/``hi`` bound numbers (``open_lo``: lo excluded);
     ``choices`` lists the allowed strings.
     """
 
@@ -173,6 +174,8 @@ def describe_allowed(key: Key) -> str:
     kind = "a whole number" if key.kind == "int" else "a number"
     if key.kind == "number_or_pair":
         kind = "a number (or [lo, hi] with op = 'between')"
+    if key.kind == "pair":
+        kind = "a range [from, to] with from < to, each"
     return f"{kind}, {rng}{unit}"
 
 
@@ -186,9 +189,14 @@ def _type_ok(key: Key, value) -> bool:
         "str_list": isinstance(value, list) and all(isinstance(v, str) for v in value),
         "table": isinstance(value, dict),
         "table_list": isinstance(value, list) and all(isinstance(v, dict) for v in value),
-        "number_or_pair": number or (isinstance(value, list) and len(value) == 2
-                                     and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)),
+        "number_or_pair": number or _pair_ok(value),
+        "pair": _pair_ok(value),
     }[key.kind]
+
+
+def _pair_ok(value) -> bool:
+    return isinstance(value, list) and len(value) == 2 and all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
 
 
 #: Bounds that keep a hostile or broken file from tying up the server (issue 12).
@@ -220,7 +228,9 @@ def check_value(file, path: str, key: Key, value):
         return tuple(value)
     if key.choices is not None and value not in key.choices:
         raise LessonError(file, path, value, "not one of the allowed values", describe_allowed(key))
-    if key.kind in ("float", "int", "number_or_pair"):
+    if key.kind == "pair" and not float(value[0]) < float(value[1]):
+        raise LessonError(file, path, value, "empty range", describe_allowed(key))
+    if key.kind in ("float", "int", "number_or_pair", "pair"):
         numbers = value if isinstance(value, list) else [value]
         for v in numbers:
             v = float(v)
@@ -322,6 +332,15 @@ TOP_KEYS: dict[str, Key] = {
     "controls": Key("table", "which of the lab's controls are shown and which are locked", {}, sub={
         "shown": Key("str_list", "controls shown (default: all)", CONTROL_NAMES, choices=CONTROL_NAMES),
         "locked": Key("str_list", "controls shown but not editable", (), choices=CONTROL_NAMES),
+    }),
+    "mystery": Key("table", "a hidden fault for each tab, drawn from this set (docs/diagnosis.md)", None, sub={
+        "faults": Key("str_list", "the faults a tab may get ('none': no fault)", None, choices=FAULT_NAMES,
+                      required=True),
+        "onset_s": Key("pair", "when the fault starts, drawn in this range (before duration_s)", None, "s", 0.0,
+                       MAX_ONSET_S, required=True),
+        **{k: Key("pair", f"the size of a {what}, drawn in this range", default, unit, *allowed)
+           for (k, (allowed, default, unit, _)), what in zip(SIZE_KEYS.items(), (
+               "rotor's thrust loss", "bearing's extra friction", "encoder's bias (either sign)"))},
     }),
     "outcomes": Key("table_list", "expected outcomes the student checks", (), sub={
         "axis": Key("str", "angle axis, or 'motors' for the thrust metrics", None, choices=OUTCOME_AXES,

@@ -83,6 +83,7 @@ class Lesson:
     the rig flown, "paper" (ideal) or "bench" (``uotcs_core.model.bench.PLANTS``).
     ``flight``: the design studio's test this lesson flies (``studio_lessons.flight_lesson``),
     whose ramps, torque pulses and faults the run plays too; None for a lesson from a file.
+    ``mystery``: the set a tab's hidden fault is drawn from (``mystery.Assignment``), or None.
     """
 
     name: str
@@ -110,6 +111,7 @@ class Lesson:
     linear: bool = False
     plant: str = "paper"
     flight: object = None
+    mystery: object = None  # the [mystery] table: a mystery.Assignment (seed 0) or None
 
     def x0(self) -> np.ndarray:
         """Start state (travel, elevation, pitch, rates) in rad, rad/s."""
@@ -251,9 +253,22 @@ def parse_lesson(text: str, file="<lesson>", name: str = "lesson") -> Lesson:
         schedule=schedule_entries(file, top["schedule"], duration, config) if "schedule" in top else inh["schedule"],
         duration_s=duration,
         controls=Controls(frozenset(ctl.get("shown", CONTROL_NAMES)), frozenset(ctl.get("locked", ()))),
-        outcomes=(), linear=inh["linear"], plant=top.get("plant", "paper"))
+        outcomes=(), linear=inh["linear"], plant=top.get("plant", "paper"),
+        mystery=_mystery(file, top["mystery"], duration, name) if "mystery" in top else None)
     # Outcomes are checked against the built lesson: its schedule, setpoints and ghost.
     return replace(lesson, outcomes=checked_outcomes(file, top.get("outcomes", ()), lesson))
+
+
+def _mystery(file, table: dict, duration: float, name: str):
+    """The [mystery] table as an Assignment (its onsets before the run ends)."""
+    from .mystery import Assignment
+
+    lo, hi = table["onset_s"]
+    if hi >= duration:
+        raise LessonError(file, "mystery.onset_s", list(table["onset_s"]), "ends after the run",
+                          f"a range [from, to] with to < duration_s = {duration:g} s")
+    return Assignment.checked(table["faults"], (lo, hi), {k: v for k, v in table.items() if k in
+                                                          ("loss_pct", "friction_Nms", "bias_deg")}, lesson=name)
 
 
 # --------------------------------------------------------------------------- loading
