@@ -218,8 +218,6 @@ class _Tools:
         self.overrides = gui.add_markdown(desk.overrides_text())
         self.message = gui.add_text(f"message (≤ {MAX_MESSAGE} characters)", "")
         self.send = gui.add_button(BROADCAST_LABEL)
-        with gui.add_folder("Fault diagnosis: the monitor, mystery faults", expand_by_default=False):
-            self.diagnosis = DiagnosisTools(desk.diagnosis, gui, session)
         self.push.on_click(guarded(client, lambda: desk.push_lesson(session, self.lesson.value)))
         self.csv.on_click(guarded(client, lambda: desk.send_results(session)))
         self.lesson.on_update(lambda _event: setattr(self.lesson_title, "content", desk.title_of(self.lesson.value)))
@@ -237,6 +235,9 @@ class _Tools:
                 notify(client, NOT_APPLIED, exc)
                 self.require_name.value = desk.name_required()
         self.send.on_click(guarded(client, lambda: self._send(desk, session)))
+        # last: the tools above work while these are built (they read the lesson files)
+        with gui.add_folder("Fault diagnosis: the monitor, mystery faults", expand_by_default=False):
+            self.diagnosis = DiagnosisTools(desk.diagnosis, gui, session)
 
     def _send(self, desk, session) -> None:
         n = desk.broadcast(session, self.message.value)

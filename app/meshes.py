@@ -208,7 +208,7 @@ def _propeller(radius: float) -> trimesh.Trimesh:
 def fault_ring(radius: float, axis: str) -> trimesh.Trimesh:
     """A ring of ``radius`` [m] around the ``axis`` ("x", "y" or "z") through the origin:
     the health monitor's mark of a faulty part (a rotor's guard, a joint's encoder)."""
-    ring = trimesh.creation.torus(radius, 0.0045, major_sections=48, minor_sections=10)
+    ring = trimesh.creation.torus(radius, 0.007, major_sections=48, minor_sections=10)
     if axis != "z":  # the torus lies around z: turn its axis onto x or y
         turn = (0, 1, 0) if axis == "x" else (1, 0, 0)
         ring.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, turn))

@@ -175,7 +175,8 @@ class Assignment:
             raise MysteryError(f"lesson {lesson!r}; allowed: a lesson's name")
         if not isinstance(round, str) or len(round) > 40:
             raise MysteryError(f"round {round!r}; allowed: a name of at most 40 characters")
-        return cls(tuple(dict.fromkeys(faults)), onset, ranges, int(seed), lesson, round)
+        # in FAULT_NAMES' order: the same set draws the same faults however it was listed
+        return cls(tuple(f for f in FAULT_NAMES if f in faults), onset, ranges, int(seed), lesson, round)
 
     def size_range(self, key: str) -> tuple[float, float]:
         return next((lo, hi) for k, lo, hi in self.sizes if k == key)
