@@ -361,9 +361,8 @@ class HelicopterScene:
         with self._lock:
             self._check_alive()
             for component in [c for c in self._marks if c not in marks]:
-                ring, label, _ = self._marks.pop(component)
-                ring.remove()
-                label.remove()
+                ring, _, _ = self._marks.pop(component)
+                ring.remove()  # its label, a child, goes with it
             for component, text in marks.items():
                 place = MARK_PLACES.get(component)
                 if place is None:
@@ -381,7 +380,8 @@ class HelicopterScene:
                 ring = self._scene.add_mesh_simple(base, mesh.vertices.astype(np.float32),
                                                    mesh.faces.astype(np.uint32), color=LIMIT_COLOR,
                                                    position=centre, cast_shadow=False, receive_shadow=False)
-                label = self._scene.add_label(f"{base}_label", text, position=at, anchor="bottom-center")
+                label = self._scene.add_label(f"{base}/text", text, position=tuple(np.subtract(at, centre)),
+                                              anchor="bottom-center")
                 self._marks[component] = (ring, label, text)
 
     @property

@@ -160,9 +160,9 @@ def test_the_tabs_monitor_shows_the_fault_marks_the_rotor_and_the_instructor_can
     tab.set_widget(tab.widget_uuid(MONITOR_LABEL), True)
     assert wait_until(lambda: "back rotor thrust loss" in panel.verdict.content, 60), panel.verdict.content
     assert "**Fault:**" in panel.verdict.content and panel.chart.visible
-    assert s.view.scene.marks.keys() == {"back rotor"}
+    assert wait_until(lambda: s.view.scene.marks.keys() == {"back rotor"}, 5)  # drawn just after the verdict
     mark = s.view.scene.link_path("back_motor") + "/fault_mark_1"
-    assert wait_until(lambda: {mark, mark + "_label"} <= _scene_names(tab), 5)  # sent to the tab
+    assert wait_until(lambda: {mark, mark + "/text"} <= _scene_names(tab), 5)  # sent to the tab
     chart = widget_uuid(panel.chart)
     sent = [m["updates"]["data"] for m in list(tab.messages)
             if m.get("type") == "GuiUpdateMessage" and m.get("uuid") == chart and "data" in m.get("updates", {})]

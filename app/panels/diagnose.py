@@ -56,8 +56,7 @@ HIDDEN_UNTIL_REVEALED = ("*The health monitor is off until your mystery fault is
 INTRO = ("A model-based **health monitor** compares what the rig does with what its model says it should, "
          "joint by joint: the *residual* is the torque the model cannot explain. Beyond its threshold it raises "
          "an alarm, then names the faulty part, when it started and how big it is (docs/diagnosis.md).")
-LEGEND = ("<small>travel **purple**, elevation **blue**, pitch **green**; dashed red: the alarm threshold "
-          "(±1)</small>")
+LEGEND = "*travel* purple, *elevation* blue, *pitch* green; dashed red: the alarm threshold (±1)"
 COLUMNS = 80  # min/max columns of the chart (one every ~3 px of the panel)
 _MIN_SPAN = 2.4  # the chart shows at least ±1.2 thresholds
 _SERIES_STYLE = {"travel": "#9467bd", "elevation": "#1f6fb4", "pitch": "#2ca02c"}
@@ -146,6 +145,8 @@ class DiagnosePanel:
 
     # ------------------------------------------------------------------ the monitor (long-work pool)
     def _refresh(self, on: bool) -> None:
+        if self.session.closed:  # the tab went while the job waited for a thread
+            return
         c0 = time.thread_time()
         with self._lock:
             if not on:
@@ -215,8 +216,8 @@ class DiagnosePanel:
         elif state == "watching":
             head = f"**No fault detected** — watched from {m.t_first:.1f} to {m.t_end:.1f} s."
         elif state == "isolating":
-            head = (f"**Alarm** at {m.first_event:.2f} s on {m.event_axis}: isolating (2 s of log after the "
-                    "alarm)…")
+            where = "an encoder's reading jumped" if m.event_axis == "encoder" else f"on the {m.event_axis} joint"
+            head = f"**Alarm** at {m.first_event:.2f} s ({where}): isolating (2 s of log after it)…"
         else:
             lines = [f.line().removeprefix("fault: ") for f in m.report.faults]
             head = ("**Fault:** " + "; ".join(lines) if lines else "**No fault detected**") + \

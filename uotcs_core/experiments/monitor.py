@@ -14,8 +14,10 @@ follows the log as it grows:
   beyond the parity limit). While neither has happened, ``diagnose`` on the log would
   report nothing: the verdict is "no fault detected" without running it;
 * once one has, ``diagnose`` runs on the whole log (:meth:`LiveMonitor.due` says when:
-  ``FIT_S`` after the first event, so that the isolation has its window, then every
-  ``REDIAGNOSE_S`` of new log), and the verdict is its report "as of" the log's end.
+  ``FIT_S`` after the first event, so that the isolation has its window, then after
+  ``REDIAGNOSE_S`` of new log, twice that, ... up to ``MAX_REDIAGNOSE_S``: a run of ten
+  minutes is diagnosed a dozen times, not a hundred), and the verdict is its report "as of"
+  the log's end it saw.
 
 So the live verdict *is* ``diagnose`` on the same log (tests/test_monitor.py flies a run in
 the lab and compares). The log restarts when the rig the monitor models changes (its
@@ -35,9 +37,10 @@ from ..signals import AXES
 from .diagnosis import (FIT_S, STOP_GATE_S, STOP_MARGIN_DEG, WARMUP_S, Model, Report, RigLog, Thresholds, diagnose,
                         residuals)
 
-__all__ = ["LogRecorder", "LogSegment", "LiveMonitor", "REDIAGNOSE_S", "MONITOR_SECONDS"]
+__all__ = ["LogRecorder", "LogSegment", "LiveMonitor", "REDIAGNOSE_S", "MAX_REDIAGNOSE_S", "MONITOR_SECONDS"]
 
-REDIAGNOSE_S = 5.0  # s of new log between two diagnoses once an event was seen
+REDIAGNOSE_S = 5.0  # s of new log before the second diagnosis; the gap doubles each time ...
+MAX_REDIAGNOSE_S = 60.0  # ... up to this: a verdict that stands costs less and less to keep
 MONITOR_SECONDS = 600.0  # s of log kept per run (a lesson's longest); later rows are not monitored
 
 
@@ -134,6 +137,8 @@ class LiveMonitor:
         self.event_axis: str | None = None
         self.report: Report | None = None
         self.as_of: float | None = None
+        self.runs = 0  # diagnoses so far
+        self._gap = REDIAGNOSE_S
 
     # ------------------------------------------------------------------ the observer, row by row
     def feed(self, rows: np.ndarray) -> None:
@@ -193,12 +198,15 @@ class LiveMonitor:
         """Whether ``diagnose`` should run on the log now."""
         if self.first_event is None or self.t_end < self.first_event + FIT_S - 1e-9:
             return False
-        return self.as_of is None or self.t_end >= self.as_of + REDIAGNOSE_S - 1e-9
+        return self.as_of is None or self.t_end >= self.as_of + self._gap - 1e-9
 
     def run(self, log: RigLog) -> Report:
         """``diagnose`` on the whole segment's log (``log``: the recorder's rows so far)."""
         self.report = diagnose(log, self.model, self.th)
+        if self.as_of is not None:
+            self._gap = min(2.0 * self._gap, MAX_REDIAGNOSE_S)
         self.as_of = float(log.t[-1])
+        self.runs += 1
         return self.report
 
     @property
