@@ -69,10 +69,6 @@ def build_session_ui(client, session: Session, desk=None, lesson_dir=LESSON_DIR,
         from .inside import InsidePanel  # rule table, membership, surface u(e, ė), equations
 
         handles["inside"] = InsidePanel(gui, session, view)
-    with tabs.add_tab("Diagnose"):  # the health monitor; a mystery fault round's diagnosis
-        from .diagnose import DiagnosePanel
-
-        handles["diagnose"] = DiagnosePanel(gui, session, view, desk=desk)
     if desk is not None:
         with tabs.add_tab("Instructor"):  # one click away; its tools exist only once unlocked
             desk.build_folder(gui, session)
@@ -84,6 +80,10 @@ def build_session_ui(client, session: Session, desk=None, lesson_dir=LESSON_DIR,
         replay = Replay()  # the charts' window and the scene follow it while replaying
         view.plots = LivePlots(gui, session, replay=replay, container=plots_tab)
         view.replay = view.plots.replay_panel = ReplayPanel(gui, session, replay)
+    with plots.add_tab("Diagnose"):  # the health monitor beside the charts; a mystery round's diagnosis
+        from .diagnose import DiagnosePanel
+
+        handles["diagnose"] = DiagnosePanel(gui, session, view, desk=desk)
     plots.dock_left()
     plots.set_width(PLOT_PANEL_WIDTH)
     gui.main_panel.dock_right()

@@ -119,6 +119,11 @@ class DiagnosePanel:
         self.submit.on_click(guarded(self.client, self._submit))
         self.practice.on_click(guarded(self.client, self._start_practice))
 
+    def release(self) -> None:
+        """The tab closed (``Session.close``): the monitor's trace goes now, not with the cycle."""
+        with self._lock:
+            self.monitor = None
+
     # ------------------------------------------------------------------ what is allowed
     def hidden_because(self) -> str | None:
         """Why the monitor is not offered now, or None."""
