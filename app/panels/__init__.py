@@ -80,11 +80,16 @@ def build_session_ui(client, session: Session, desk=None, lesson_dir=LESSON_DIR,
         replay = Replay()  # the charts' window and the scene follow it while replaying
         view.plots = LivePlots(gui, session, replay=replay, container=plots_tab)
         view.replay = view.plots.replay_panel = ReplayPanel(gui, session, replay)
+    with plots.add_tab("Diagnose"):  # the health monitor beside the charts; a mystery round's diagnosis
+        from .diagnose import DiagnosePanel
+
+        handles["diagnose"] = DiagnosePanel(gui, session, view, desk=desk)
     plots.dock_left()
     plots.set_width(PLOT_PANEL_WIDTH)
     gui.main_panel.dock_right()
     view.handles = handles
     lesson.attach(handles)
+    lesson.every_second.append(handles["diagnose"].tick)  # the monitor follows the run once a second
     view.lesson = lesson  # from here on the loop pushes its progress and outcomes
     view.inside = handles["inside"]  # and refreshes the Inside tab's live blocks
     return view
