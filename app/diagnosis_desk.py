@@ -90,6 +90,9 @@ class TabRound:
             if self.answer is not None:
                 raise RefusedChange(f"this tab has submitted its diagnosis already ({self.answer.words()}); "
                                     "allowed: one diagnosis per round")
+            if self.revealed:
+                raise RefusedChange("the truth of this round has been revealed; allowed: a diagnosis before the "
+                                    "reveal")
             self.answer, self.score = answer, score(self._draw, answer)
             self.revealed = True
             return self.score

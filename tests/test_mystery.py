@@ -127,6 +127,16 @@ def lab_options():
     return {"max_sessions": 3, "instructor_token": TOKEN}
 
 
+@pytest.fixture(autouse=True)
+def _no_round_left(request):
+    """Each test starts without a class round (the module's lab outlives a test's tabs)."""
+    yield
+    if "lab" in request.fixturenames:
+        desk = request.getfixturevalue("lab").desk.diagnosis
+        if desk.assignment is not None:
+            desk._end_here(desk.assignment.round)  # the instructor's tab of that test is gone
+
+
 def _strings(messages) -> list[str]:
     """Every text in ``messages`` (props, updates, names, notifications, at any depth)."""
     out: list[str] = []
@@ -243,6 +253,35 @@ def test_a_bad_diagnosis_from_the_page_is_refused_in_words(lab, raw_tab, no_tabs
     with pytest.raises(Exception, match="handing out mystery faults refused: this tab has not entered the"):
         lab.desk.diagnosis.hand_out(s, "mystery_fault", ["none"], (6, 10), 1)  # a student is no instructor
     assert lesson.mystery is not None
+
+
+def test_the_instructor_reveals_every_tab_then_ends_the_round(lab, raw_tab, no_tabs_left):
+    teacher_tab, teacher = open_session(lab, raw_tab)
+    (ta, a), (tb, b) = open_session(lab, raw_tab), open_session(lab, raw_tab)
+    assert lab.desk.check_token(teacher, TOKEN)
+    with pytest.raises(Exception, match="no mystery fault round runs, nothing to reveal"):
+        lab.desk.diagnosis.reveal(teacher)
+    lab.desk.diagnosis.hand_out(teacher, "mystery_fault", ["front rotor thrust loss", "pitch encoder bias"], (6, 12), 5)
+    for t in (ta, tb):
+        notified(t, "A mystery fault round")
+    draws = {s: s.mystery.assignment.draw(lab.desk.tab_name(s)) for s in (a, b)}
+    assert all(s.inputs.snapshot().hidden_faults == draws[s].faults() for s in (a, b))
+    lab.desk.diagnosis.reveal(teacher)
+    for t, s in ((ta, a), (tb, b)):
+        notified(t, "The mystery fault is revealed")
+        assert wait_until(lambda s=s: f"The truth:** {draws[s].words()}" in s.view.handles["diagnose"].result.content, 5)
+        assert s.view.handles["diagnose"].submit.disabled
+    text = lab.desk.overview_text(teacher)
+    assert "0 of 2 tab(s) submitted" in text and text.count("*revealed, no diagnosis*") == 2
+    assert all(draws[s].words() in text for s in (a, b))
+    tb.click(tb.widget_uuid(SUBMIT_LABEL))  # the truth known, a page that ignores the greyed button
+    assert "allowed: a diagnosis before the reveal" in notified(tb, "has been revealed")["props"]["body"]
+    lab.desk.diagnosis.end(teacher)
+    for t, s in ((ta, a), (tb, b)):
+        notified(t, "The mystery fault round ended")
+        assert wait_until(lambda s=s: s.run.main.hooks is None and s.inputs.snapshot().hidden_faults == (), 10)
+    assert lab.desk.diagnosis.assignment is None and "No mystery fault round runs" in lab.desk.diagnosis.status_text()
+    assert lab.desk.overview_text(teacher).count("*revealed, no diagnosis*") == 2  # the results stay
 
 
 # ---------------------------------------------------------------------------- across worker processes

@@ -261,7 +261,7 @@ class DiagnosePanel:
                     f"from some moment between {a.onset_s[0]:g} and {a.onset_s[1]:g} s of every run (a reset "
                     "plays it again), or none. Fly it, read the plots, then give your diagnosis.")
         self.round_text.content = head
-        done = r.answer is not None or r.ended
+        done = r.answer is not None or r.ended or r.revealed
         self.submit.disabled = done
         for h in (self.component, self.kind, self.onset, self.size):
             h.disabled = done
