@@ -23,7 +23,7 @@ from _labtools import open_session, wait_until
 from test_app_session import run
 from uotcs_core.control import ControllerConfig
 from uotcs_core.experiments import diagnosis as dg
-from uotcs_core.experiments.monitor import LiveMonitor, LogSegment, log_of
+from uotcs_core.experiments.monitor import MAX_ROWS, LiveMonitor, LogRecorder, log_of
 from uotcs_core.experiments.studio_faults import ThrustLoss
 from uotcs_core.experiments.studio_lessons import flight_lesson
 from uotcs_core.experiments.studio_tests import get_test
@@ -136,6 +136,21 @@ def test_the_log_restarts_at_a_reset_and_when_the_modelled_rig_changes():
     run(loop, 0.3, t0=t)
     seg, rows = s.run.log.read()
     assert seg.reason == "" and rows[0, 0] == 0.0 and seg.model.params.Lw == 0.25
+
+
+def test_the_log_keeps_ten_minutes_and_says_when_it_is_full():
+    rec = LogRecorder()
+    rec.restart(dg.Model(), 0.01, 0.0)
+    q, u = np.zeros(3), np.zeros(2)
+    for k in range(MAX_ROWS + 5):
+        rec.append(k * 0.01, q, u)
+    segment, rows = rec.read(MAX_ROWS - 2)
+    assert len(rec) == MAX_ROWS and rec.full and rows[-1, 0] == pytest.approx((MAX_ROWS - 1) * 0.01)
+    rec.restart(dg.Model(), 0.002, 1.0, "the controller's period changed")  # 2 ms: the rows, not the minutes, bind
+    assert len(rec) == 0 and not rec.full and rec.segment.number == segment.number + 1
+    for k in range(MAX_ROWS + 1):
+        rec.append(1.0 + k * 0.002, q, u)
+    assert len(rec) == MAX_ROWS and rec.full  # 2 minutes at 500 Hz
 
 
 # ---------------------------------------------------------------------------- in a tab of a real lab

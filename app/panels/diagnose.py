@@ -214,7 +214,8 @@ class DiagnosePanel:
             return "**Health monitor:** waiting for the run's first samples."
         seg = m.segment
         since = f" Its log restarted at {seg.t0:.1f} s: {safe_markdown(seg.reason)}." if seg.reason else ""
-        full = " It monitors the first 10 min of a run; reset to monitor again." if self.session.run.log.full else ""
+        full = (" It monitors the first 10 min of a run (at 100 Hz; less at a faster controller): reset to monitor "
+                "again." if self.session.run.log.full else "")
         state = m.state
         if state == "warming up":
             head = "**Health monitor:** warming up (its filters settle over the log's first 2 s)."

@@ -37,11 +37,13 @@ from ..signals import AXES
 from .diagnosis import (FIT_S, STOP_GATE_S, STOP_MARGIN_DEG, WARMUP_S, Model, Report, RigLog, Thresholds, diagnose,
                         residuals)
 
-__all__ = ["LogRecorder", "LogSegment", "LiveMonitor", "REDIAGNOSE_S", "MAX_REDIAGNOSE_S", "MONITOR_SECONDS"]
+__all__ = ["LogRecorder", "LogSegment", "LiveMonitor", "REDIAGNOSE_S", "MAX_REDIAGNOSE_S", "MONITOR_SECONDS",
+           "MAX_ROWS"]
 
 REDIAGNOSE_S = 5.0  # s of new log before the second diagnosis; the gap doubles each time ...
 MAX_REDIAGNOSE_S = 60.0  # ... up to this: a verdict that stands costs less and less to keep
-MONITOR_SECONDS = 600.0  # s of log kept per run (a lesson's longest); later rows are not monitored
+MONITOR_SECONDS = 600.0  # s of log kept per run (a lesson's longest); later rows are not monitored ...
+MAX_ROWS = 60_000  # ... nor rows beyond this many (2.9 MB: ten minutes at the default 100 Hz)
 
 
 @dataclass(frozen=True)
@@ -59,8 +61,8 @@ class LogRecorder:
     """What a rig logs at each controller sample: time, the three readings the controller
     got [rad] and its two commands [N] -- one writer thread, any readers (one lock).
 
-    Rows are kept for ``MONITOR_SECONDS`` of a segment (memory: 48 bytes a row, 2.9 MB for
-    ten minutes at 100 Hz; grown as needed); ``full`` says that later rows were dropped."""
+    Rows are kept for ``MONITOR_SECONDS`` of a segment, at most ``MAX_ROWS`` (48 bytes a row:
+    2.9 MB, ten minutes at 100 Hz; grown as needed); ``full`` says that later rows were dropped."""
 
     def __init__(self, capacity_s: float = MONITOR_SECONDS):
         self.capacity_s = float(capacity_s)
@@ -77,7 +79,7 @@ class LogRecorder:
         with self._lock:
             self.segment = LogSegment(number, model, float(period), float(t0), reason)
             self._n, self.full = 0, False
-            self._capacity = int(round(self.capacity_s / period)) + 1
+            self._capacity = min(int(round(self.capacity_s / period)) + 1, MAX_ROWS)
             if len(self._rows) > 4096:  # a long run's memory goes back at a reset
                 self._rows = np.empty((0, 6))
 
