@@ -214,7 +214,8 @@ class DiagnosePanel:
             return "**Health monitor:** waiting for the run's first samples."
         seg = m.segment
         since = f" Its log restarted at {seg.t0:.1f} s: {safe_markdown(seg.reason)}." if seg.reason else ""
-        full = " It monitors the first 10 min of a run; reset to monitor again." if self.session.run.log.full else ""
+        full = (" It monitors the first 10 min of a run (at 100 Hz; less at a faster controller): reset to monitor "
+                "again." if self.session.run.log.full else "")
         state = m.state
         if state == "warming up":
             head = "**Health monitor:** warming up (its filters settle over the log's first 2 s)."
@@ -261,7 +262,7 @@ class DiagnosePanel:
                     f"from some moment between {a.onset_s[0]:g} and {a.onset_s[1]:g} s of every run (a reset "
                     "plays it again), or none. Fly it, read the plots, then give your diagnosis.")
         self.round_text.content = head
-        done = r.answer is not None or r.ended
+        done = r.answer is not None or r.ended or r.revealed
         self.submit.disabled = done
         for h in (self.component, self.kind, self.onset, self.size):
             h.disabled = done
