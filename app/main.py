@@ -152,7 +152,7 @@ class Lab:
         so that collecting closed tabs costs milliseconds. Off for a ``Lab`` made in Python.
     connections_per_address : int, optional
         Open connections one address may have (``--max-connections-per-address``; default
-        ``connections.CONNECTIONS_PER_PLACE`` per place).
+        ``connections.CONNECTIONS_PER_PLACE`` per place, at least 64).
     sessions_per_address : int, optional
         Places the tabs of one address may hold (``--max-sessions-per-address``; default
         all). With ``hub`` the hub's own limit holds (the parent's).
@@ -341,6 +341,8 @@ class Lab:
             if viser_compat.client_is_connected(client) is False and self._drop_queued(client.client_id):
                 # It closed before it was queued (its disconnect found nothing to take back): a
                 # ticket nobody holds would stand first in the queue for ever.
+                with self._lock:
+                    self._addresses.pop(client.client_id, None)
                 self._admit_queued()
                 return
             self._add_queue_tools(client)

@@ -560,13 +560,21 @@ def recording_servers(**serve_options):
     if not internals_usable():
         yield made
         return
+    import inspect
+
     import websockets.asyncio.server as wss
 
     original = wss.serve
+    known = inspect.signature(original.__init__).parameters
+    unknown = sorted(set(serve_options) - set(known))
+    if unknown:  # an older websockets: the lab runs without them, and says so once
+        _fallback(f"websockets {getattr(importlib.import_module('websockets'), '__version__', '?')}: its serve() "
+                  f"takes no {', '.join(unknown)} (no per-address connection limit or early close)")
+    given = {k: v for k, v in serve_options.items() if k in known}
 
     class _Recorded(original):  # viser calls websockets.asyncio.server.serve(...) by attribute
         def __init__(self, *args, **kwargs):
-            super().__init__(*args, **{**kwargs, **serve_options})
+            super().__init__(*args, **{**kwargs, **given})
             made.append(self)
 
     wss.serve = _Recorded
