@@ -177,10 +177,19 @@ class Tab:
         time.sleep(0.5)  # the rest of the tab's widgets come in the same burst
         return {m["uuid"]: m for _, m in self.find(lambda m: m.get("type") in INPUT_KINDS)}
 
-    def uuid(self, label: str) -> str:
-        found = self.wait_for(lambda m: m.get("type") in INPUT_KINDS and m["props"].get("label") == label)
-        assert found is not None, f"no widget {label!r}"
+    def uuid(self, label: str, timeout: float = 10.0) -> str:
+        found = self.wait_for(lambda m: m.get("type") in INPUT_KINDS and m["props"].get("label") == label, timeout)
+        assert found is not None, f"no widget {label!r} within {timeout:g} s ({self.state()})"
         return found[1]["uuid"]
+
+    def state(self) -> str:
+        """What the tab got so far, for a failure to say why (a session half built, a queue or
+        "preparing" notice, nothing at all, a closed connection)."""
+        got = self.find(lambda m: True)
+        texts = [wire_markdown(m) or "" for _, m in got]
+        return (f"{len(got)} messages, {sum(1 for _, m in got if m.get('type') in INPUT_KINDS)} input widgets, "
+                f"queued: {any('in the queue' in t for t in texts)}, preparing: "
+                f"{any('Preparing the simulator' in t for t in texts)}, closed: {self.close_code}")
 
     def notices(self, text: str = "", since: float = 0.0) -> list[str]:
         return [m["props"]["title"] + ": " + m["props"]["body"] for _, m in self.find(
