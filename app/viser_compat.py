@@ -71,7 +71,7 @@ _INTERNALS = (
     ("viser.infra._infra", "WebsockServer"),
 )
 _checked: dict[str, str | None] = {}  # viser version -> why the internals are not usable (None: usable)
-_logged: set[str] = set()
+_logged: set = set()  # fallback reasons (and serve() options) already logged
 
 
 def _attr(module: str, dotted: str):
@@ -565,11 +565,16 @@ def recording_servers(**serve_options):
     import websockets.asyncio.server as wss
 
     original = wss.serve
-    known = inspect.signature(original.__init__).parameters
+    # websockets' own class (an outer `with`'s recording is a subclass of it): the options it
+    # names; what it does not name goes on to asyncio's create_server, which would refuse it.
+    real = next((c for c in original.__mro__ if c.__module__ == wss.__name__), original)
+    known = {name for name, p in inspect.signature(real.__init__).parameters.items() if p.kind is not p.VAR_KEYWORD}
     unknown = sorted(set(serve_options) - set(known))
-    if unknown:  # an older websockets: the lab runs without them, and says so once
-        _fallback(f"websockets {getattr(importlib.import_module('websockets'), '__version__', '?')}: its serve() "
-                  f"takes no {', '.join(unknown)} (no per-address connection limit or early close)")
+    if unknown and ("serve", tuple(unknown)) not in _logged:  # an older websockets: the lab runs without them
+        _logged.add(("serve", tuple(unknown)))
+        log.warning("websockets %s: its serve() takes no %s: no per-address connection limit, idle connections "
+                    "closed only after websockets' own timeouts",
+                    getattr(importlib.import_module("websockets"), "__version__", "?"), ", ".join(unknown))
     given = {k: v for k, v in serve_options.items() if k in known}
 
     class _Recorded(original):  # viser calls websockets.asyncio.server.serve(...) by attribute

@@ -31,6 +31,7 @@ import importlib.util
 import json
 import os
 import re
+import resource
 import signal
 import subprocess
 import sys
@@ -50,6 +51,7 @@ _spec.loader.exec_module(B)
 pytestmark = pytest.mark.xdist_group("connections")  # one lab (three processes), the tests in order
 
 PLACES, PER_ADDRESS, CONNECTIONS = 8, 3, 8
+NOFILE = 256  # the lab's descriptors (each of its processes'): ~10 used, so that a test can run out of them
 # app.connections' and app.workers' timeouts, written out: the tests must run (and fail) on
 # the lab before them too; test_the_timeouts_are_the_labs checks that they are the lab's.
 HANDSHAKE_TIMEOUT_S, PING_INTERVAL_S, PONG_TIMEOUT_S, BEAT_TIMEOUT_S = 5.0, 5.0, 10.0, 2.0
@@ -86,7 +88,8 @@ class LaunchedLab:
                "--max-sessions-per-address", str(PER_ADDRESS), "--max-connections-per-address", str(CONNECTIONS),
                "--instructor-token", B.TOKEN, "--lighting", "plain", *extra]
         self.launcher = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=self.err, text=True,
-                                         env=dict(os.environ, TMPDIR=str(self.tmp)))
+                                         env=dict(os.environ, TMPDIR=str(self.tmp)),
+                                         preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_NOFILE, (NOFILE, NOFILE)))
         self.port = None
         deadline = time.monotonic() + 120
         for line in self.launcher.stdout:
@@ -251,6 +254,26 @@ def test_a_stopped_worker_gets_no_new_connections_until_it_answers_again(lab, cl
         time.sleep(1.0)  # it answers its beats again
     lines = lab.stderr()
     assert lines.count("has not answered for") >= 2 and lines.count("answers again") >= 2, lines[-2000:]
+
+
+def test_workers_out_of_descriptors_say_it_in_a_line_and_serve_again(lab, clean):
+    before = lab.stderr().count("out of file descriptors")
+    socks = []
+    try:
+        # 2 x 256 descriptors; 8 connections from each of 80 addresses (their limit), half a request each
+        for k in range(80):
+            for _ in range(CONNECTIONS):
+                socks.append(B.half_request(lab.port, f"127.0.12.{k + 1}"))
+        assert wait_until(lambda: lab.stderr().count("out of file descriptors") > before, 10), lab.stderr()[-2000:]
+        probe = B.OpeningTab(lab.port, "127.0.13.1")  # while they are held: dropped or waiting, never a traceback
+        time.sleep(2.0)
+    finally:
+        for s in socks:
+            s.close()
+    probe.close()
+    assert B.served(lab.port, "127.0.13.2", timeout=30)
+    lines = [line for line in lab.stderr().splitlines() if "out of file descriptors" in line]
+    assert len(lines) - before <= 2, lines  # one a minute in each worker at most
 
 
 # --------------------------------------------------------------------------- item 8: deaths
