@@ -265,7 +265,7 @@ def test_workers_out_of_descriptors_say_it_in_a_line_and_serve_again(lab, clean)
             for _ in range(CONNECTIONS):
                 socks.append(B.half_request(lab.port, f"127.0.12.{k + 1}"))
         assert wait_until(lambda: lab.stderr().count("out of file descriptors") > before, 10), lab.stderr()[-2000:]
-        probe = B.OpeningTab(lab.port, "127.0.13.1")  # while they are held: dropped or waiting, never a traceback
+        probe = B.OpeningTab(lab.port, "127.0.13.1", open_timeout=15)  # while they are held: dropped or waiting
         time.sleep(2.0)
     finally:
         for s in socks:
