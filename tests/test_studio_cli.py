@@ -51,7 +51,8 @@ def test_out_writes_the_run_and_the_sheet(tmp_path):
     assert len(rows) == len(STANDARD_TESTS["disturbance"].specs) and rows[0]["controller"] == "lqr"
     data = json.loads((out / "runs.json").read_text())
     assert data["runs"][0]["design"]["elevation"] == "lqr" and data["runs"][0]["test"] == "disturbance"
-    assert (out / "trajectory.csv").read_text().startswith("t_s,travel_deg,elevation_deg")
+    header, columns = (out / "trajectory.csv").read_text().splitlines()[:2]  # the rig it flew on (uotcs identify)
+    assert header.startswith("# uotcs rig: ") and columns.startswith("t_s,travel_deg,elevation_deg")
     assert "| spec | limit | measured | result |" in (out / "specs.md").read_text()
 
 

@@ -242,23 +242,83 @@ def cmd_verdict(args) -> int:
     return 0
 
 
+def _identify_rig(args, run):
+    """(base Params, its source, bench Plant, its source, thrust limit, warnings) of ``uotcs identify``:
+    --params first, then the rig the run's header records, then the calibrated default rig
+    (and an ideal bench: no dead zone, exact encoders, no friction or lag)."""
+    from .model.bench import Plant, load_bench
+
+    notes, header = [], run.rig
+    if args.params is not None or args.second_model:
+        base, base_source = args.rig, f"--params {args.params}" if args.params is not None else "--second-model"
+    elif header is not None:
+        base, base_source = header.params, f"the run's header ({header.source or 'the rig it was flown on'})"
+    else:
+        base, base_source = args.rig, "the calibrated default rig"
+    plant, bench_source = None, ""
+    if args.params is not None:
+        try:
+            plant = load_bench(args.params)
+        except ValueError as exc:
+            raise UsageError("--params", args.params, str(exc)) from None
+        bench_source = f"--params {args.params} [bench]"
+    if plant is not None and header is not None:
+        mine, theirs = plant.as_table(), header.plant.as_table()
+        differ = [k for k in ("dead_zone_N", "counts_per_rev", "rate_filter_s", "thrust_curve", "full_scale_N")
+                  if mine[k] != theirs[k]]
+        if differ:
+            notes.append(f"--params' [bench] and the run's header differ in {', '.join(differ)}: "
+                         "--params is used")
+    if plant is None and header is not None:
+        plant, bench_source = header.plant, f"the run's header ({header.source or 'the rig it was flown on'})"
+    if plant is None:
+        plant, bench_source = Plant("ideal", ""), "none given (no [bench] in --params, no rig in the run's " \
+                                                  "header): an ideal bench"
+    if args.fmax is not None:
+        f_max = args.fmax
+    elif header is not None and header.f_max is not None:
+        f_max = header.f_max
+    else:
+        f_max = 0.5
+    return base, base_source, plant, bench_source, f_max, notes
+
+
 def cmd_identify(args) -> int:
-    from .experiments.identify import describe, identify, plot, read_run
+    from .experiments.identify import check_run, describe, identify, plot, read_run
+    from .experiments.identify_rig import write_identified
 
     source = input_file("RUN.csv", args.run)
+    other = input_file("--validate", args.validate) if args.validate is not None else None
     out = output_file("--out", args.out)
     png = output_file("--plot", args.plot if args.plot else out.with_suffix(".png"))
     try:
         run = read_run(source)
     except (ValueError, UnicodeDecodeError) as exc:
         raise UsageError("RUN.csv", args.run, str(exc)) from None
-    _say(f"identify: {len(run.t)} samples over {run.t[-1]:.1f} s; fitting (least squares, tens of seconds) …")
-    result = identify(run, base=_params(args), progress=_say, f_max=args.fmax)
-    from .model.bench import Actuators, Plant
-
-    save_params(result.params, out, bench=Plant("identified", "", Actuators(rotor_tau_s=result.rotor_tau_s),
-                                                friction=result.friction).as_table())
-    plot(run, result, png)
+    try:
+        validate = read_run(other) if other is not None else None
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise UsageError("--validate", args.validate, str(exc)) from None
+    base, base_source, plant, bench_source, f_max, notes = _identify_rig(args, run)
+    for flag, value, r in (("RUN.csv", args.run, run), ("--validate", args.validate, validate)):
+        if r is not None:
+            try:
+                check_run(r, f_max, plant.sensors.counts_per_rev)  # a refusal before any work
+            except ValueError as exc:
+                raise UsageError(flag, value, str(exc)) from None
+    for note in notes:
+        _say(f"identify: note: {note}")
+    _say(f"identify: {len(run.t)} samples over {run.t[-1]:.1f} s; base rig: {base_source}; bench fields: "
+         f"{bench_source}; thrust limit {f_max:g} N; fitting (least squares, seconds) …")
+    try:
+        result = identify(run, base=base, progress=_say, f_max=f_max, plant=plant, base_source=base_source,
+                          bench_source=bench_source, validate=validate, holdout=args.holdout)
+    except ValueError as exc:
+        raise UsageError("RUN.csv", args.run, str(exc)) from None
+    write_identified(out, result, command=f"uotcs identify {args.run}")
+    plot(run, result, png, validate=validate)
+    for warning in result.warnings:
+        _say(f"identify: warning: {warning}")
     for line in describe(result):
         print(line)
     print(f"wrote {out} and {png}")
@@ -408,7 +468,10 @@ def cmd_test(args) -> int:
     if out is not None:
         runs = RunList()
         runs.add(run)
-        run.trajectory.to_csv(out / "trajectory.csv")
+        from .experiments.identify_rig import rig_header_of_test
+
+        trajectory = run.trajectory.to_csv(out / "trajectory.csv")  # the rig it was flown on, for uotcs identify:
+        trajectory.write_text(rig_header_of_test(run.test) + trajectory.read_text(encoding="utf-8"), encoding="utf-8")
         runs.to_csv(out / "runs.csv")
         runs.to_json(out / "runs.json")
         used = run.results and [r.spec for r in run.results]
@@ -581,17 +644,25 @@ def build_parser() -> argparse.ArgumentParser:
                         "fairfight takes a few minutes)")
     plant_option(p)
 
-    p = command("identify", "fit the rig to a logged run: Lw, inertias, pendulum h, friction, rotor lag "
-                "(writes a parameter file and a plot of measured against simulated)", cmd_identify)
+    p = command("identify", "fit the rig to a logged run: Lw, inertias, pendulum h, friction, rotor lag, each with a "
+                "confidence interval and a verdict; predicts data it was not fitted to (writes the whole rig as a parameter "
+                "file and a plot of measured against predicted; docs/identification.md)", cmd_identify)
     p.add_argument("run", metavar="RUN.csv", help="a run: the lab's CSV or `uotcs run`'s, or any CSV with columns "
                    "t_s [s], elevation_deg, pitch_deg [deg] and Ff_cmd_N, Fb_cmd_N [N] (or Ff_N, Fb_N; then no "
-                   "rotor lag); travel_deg if present; evenly spaced, a whole multiple of 2 ms")
+                   "rotor lag); travel_deg if present; evenly spaced, a whole multiple of 2 ms up to 100 ms; a "
+                   "'# uotcs rig:' header line (the lab's CSV, `uotcs test --out`) gives the rig it was flown on")
     p.add_argument("--out", required=True, metavar="PARAMS.toml",
-                   help="the identified parameter file ([params] and [bench]; checked before fitting)")
+                   help="the identified parameter file: every [params] and [bench] field, each marked fitted or "
+                        "assumed (checked before fitting)")
     p.add_argument("--plot", metavar="PNG", help="measured against simulated (default: beside --out, .png)")
-    p.add_argument("--fmax", type=number(LIMITS["f_max"].lo, LIMITS["f_max"].hi, "N"), default=0.5, metavar="N",
+    p.add_argument("--fmax", type=number(LIMITS["f_max"].lo, LIMITS["f_max"].hi, "N"), default=None, metavar="N",
                    help=f"the motors' thrust limit the logged commands are clipped to, {LIMITS['f_max'].describe()} "
-                        "(default 0.5)")
+                        "(default: the run's header's, else 0.5)")
+    p.add_argument("--validate", metavar="RUN2.csv", help="a second run the fitted model predicts (then all of RUN.csv "
+                   "is fitted); its rms error is printed beside the fit's")
+    p.add_argument("--holdout", type=number(0.0, 0.5, ""), default=0.25, metavar="F",
+                   help="without --validate: the last fraction F of the run is predicted, not fitted, 0 to 0.5 "
+                        "(default 0.25)")
 
     def studio_options(p, *, spec: bool):
         p.add_argument("--controller", default="flc", metavar="KIND|FILE.py:Class",

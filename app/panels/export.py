@@ -1,5 +1,9 @@
 """Downloads: the session's recorded run as CSV, and a PNG of the current 3D view.
 
+The CSV starts with one comment line recording the rig the run was flown on (its parameters,
+bench, friction, thrust limit: ``uotcs_core.experiments.identify_rig.rig_header``), which
+``uotcs identify`` reads; the columns follow, as ``uotcs run`` writes them.
+
 The PNG is the view as the student sees it: the page's own camera, at the canvas's size
 on screen in device pixels (its CSS size times ``devicePixelRatio``, as the page reports
 it: :func:`canvas_size`). viser's camera message gives only the canvas's drawing buffer,
@@ -16,6 +20,8 @@ import time
 
 import numpy as np
 
+from uotcs_core.experiments.identify_rig import rig_header
+from uotcs_core.model.bench import PLANTS
 from uotcs_core.signals import AXES, CSV_COLUMNS, STATE_NAMES
 from uotcs_core.simulation import Trajectory, csv_text
 
@@ -25,7 +31,7 @@ from ..notify import NOT_APPLIED, notify
 from ..session import Session
 from .common import guarded
 
-__all__ = ["build_export_panel", "csv_bytes", "GHOST_COLUMNS"]
+__all__ = ["build_export_panel", "csv_bytes", "rig_line", "GHOST_COLUMNS"]
 
 # The ghost's CSV columns and the history columns they come from (angles in degrees).
 _GHOST = {"ghost_travel_deg": "ghost_travel", "ghost_elevation_deg": "ghost_elevation",
@@ -59,9 +65,21 @@ def trajectory(rows: np.ndarray) -> Trajectory:
                       stack(*(f"{a}_ref" for a in AXES)))
 
 
-def csv_bytes(rows: np.ndarray) -> bytes:
-    """The run as CSV: ``CSV_COLUMNS`` (as ``uotcs run`` writes them), then the ghost's
-    columns if compare mode was on at any time during the run (empty where it was off)."""
+def rig_line(values) -> str:
+    """The CSV's header line: the rig of a session's inputs (``StudentInputs.snapshot()``) --
+    what its plant flies (the model applied), the bench preset, the friction it flies with
+    (the sliders' plus the bench's), the thrust limit (none with saturation off), the noise."""
+    plant = PLANTS[values.plant]
+    sat = values.saturation
+    return rig_header(values.params, plant, friction=np.add(values.friction, plant.friction),
+                      f_max=sat.f_max if sat.enabled else None, noise_deg=math.degrees(values.noise_rad),
+                      source="uotcs-lab")
+
+
+def csv_bytes(rows: np.ndarray, rig: str = "") -> bytes:
+    """The run as CSV: ``rig`` (a ``rig_line``) first, then ``CSV_COLUMNS`` (as ``uotcs run``
+    writes them) and the ghost's columns if compare mode was on at any time during the run
+    (empty where it was off)."""
     cols = trajectory(rows).columns()
     names = CSV_COLUMNS
     ghost = rows[:, History.COLUMNS.index("ghost_elevation")]
@@ -70,7 +88,7 @@ def csv_bytes(rows: np.ndarray) -> bytes:
             values = rows[:, History.COLUMNS.index(column)]
             cols[name] = values if name.endswith("_N") else np.degrees(values)
         names = CSV_COLUMNS + GHOST_COLUMNS
-    return csv_text(cols, names).encode()
+    return (rig + csv_text(cols, names)).encode()
 
 
 def png_bytes(image: np.ndarray) -> bytes:
@@ -112,9 +130,10 @@ def build_export_panel(gui, session: Session) -> dict:
     png = gui.add_button("download PNG of the view")
 
     def send_csv() -> None:
+        rig = rig_line(session.inputs.snapshot())  # the rig at the download (a change mid-run is not recorded)
         rows = session.inputs.request_snapshot().wait()
         stamp = time.strftime("%Y%m%d-%H%M%S")
-        client.send_file_download(f"uotcs_run_{stamp}.csv", csv_bytes(rows), save_immediately=True)
+        client.send_file_download(f"uotcs_run_{stamp}.csv", csv_bytes(rows, rig), save_immediately=True)
 
     def render_png() -> None:
         # On the long-work pool: the wait for the browser's picture holds none of viser's

@@ -129,7 +129,7 @@ def elevation_series(page) -> np.ndarray:
     with page.expect_download(timeout=30_000) as info:
         page.get_by_role("button", name="download run as CSV").click()
     with open(info.value.path(), encoding="utf-8") as f:
-        rows = list(csv.reader(f))
+        rows = list(csv.reader(line for line in f if not line.startswith("#")))  # the rig line first
     col = rows[0].index("elevation_deg")
     return np.array([float(r[col]) for r in rows[1:]])
 

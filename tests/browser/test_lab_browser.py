@@ -78,7 +78,8 @@ def test_csv_download_arrives_and_parses(first):
     page.get_by_role("tab", name="View").click()
     with page.expect_download(timeout=20_000) as info:
         page.get_by_role("button", name="download run as CSV").click()
-    text = open(info.value.path(), encoding="utf-8").read()
+    rig, text = open(info.value.path(), encoding="utf-8").read().split("\n", 1)
+    assert rig.startswith("# uotcs rig: ") and '"source": "uotcs-lab"' in rig  # the rig it flew on (uotcs identify)
     rows = list(csv.reader(io.StringIO(text)))
     assert tuple(rows[0][:len(CSV_COLUMNS)]) == CSV_COLUMNS
     data = np.array([[float(v) if v else np.nan for v in r[:len(CSV_COLUMNS)]] for r in rows[1:]])

@@ -813,14 +813,10 @@ def read_log(path) -> RigLog:
     column or line). The monitor needs the commands Ff_cmd_N, Fb_cmd_N (else Ff_N, Fb_N
     are taken as the commands) and the travel too (a log without travel_deg is refused:
     its bearing and the travel's share of the motion would go unseen)."""
-    from pathlib import Path
-
     from .identify import read_run
 
     run = read_run(path)
-    with Path(path).open(encoding="utf-8") as fh:
-        header = [h.strip() for h in fh.readline().split(",")]
-    if "travel_deg" not in header:
+    if "travel_deg" not in run.columns:  # the header row (read_run skips the leading '#' lines)
         raise ValueError(f"{path}: no column 'travel_deg'; the monitor needs travel_deg, elevation_deg, pitch_deg")
     if len(run.t) < int(round(2 * WARMUP_S / float(run.t[1] - run.t[0]))):
         raise ValueError(f"{path}: {run.t[-1]:.2f} s of samples; the monitor needs at least {2 * WARMUP_S:g} s")

@@ -25,6 +25,7 @@ from ..model.equilibrium import counterweight_length, resting_elevation, trim_th
 from ..model.limits import LAB_STOPS, Saturation, Stops
 from ..model.params import Params
 from ..signals import AXES, DEFAULT_FMAX
+from . import identify_design
 from .studio_faults import (Disturbance, EncoderBias, EncoderStuck, ExtraFriction, Faults, ThrustLoss,
                             TorquePulse)
 from .studio_specs import Spec
@@ -301,6 +302,13 @@ _STANDARD = (
                             ("overshoot_pct", "pitch", 15.0), ("steady_state_error_deg", "elevation", 0.5),
                             ("max_deviation_deg", "elevation", 3.0), ("peak_thrust_N", "motors", 0.5),
                             ("time_on_stop_s", "any", 0.0))),
+    # The experiment `uotcs identify` is designed for (identify_design: what it excites, and why).
+    StudioTest("identification", f"Identification experiment ({identify_design.DURATION_S:g} s)",
+               "level flight held; 60 s of PRBS setpoint steps (elevation ±12° about −12°, 0°, 12°; pitch ±8°) "
+               "excite what `uotcs identify` fits, then 20 s of the verification's steps to predict; export the "
+               "run and fit it (docs/identification.md)", duration_s=identify_design.DURATION_S, **_HELD,
+               changes=tuple(SetpointChange(axis, t, deg) for axis, t, deg in identify_design.changes()),
+               specs=_specs(("time_on_stop_s", "any", 0.0), ("peak_thrust_N", "motors", 0.5))),
     StudioTest("fault_rotor_loss", "Fault: the front rotor loses 30 % at once",
                "level flight; at 5 s the front rotor's thrust drops to 70 % (a chipped propeller)", **_HELD,
                faults=(ThrustLoss("front", 0.3, 5.0),),
