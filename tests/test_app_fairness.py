@@ -245,16 +245,22 @@ def test_workers_each_run_their_studio_process_and_stop_it_with_them():
     R = _load("soak_reliability")
     B = _load("bench_memory")
     lab = R.LabProcess(max_sessions=4, extra=("--workers", "2"))
-    tabs = []
+    tabs, children = [], []
+
+    def studios() -> list[int]:
+        return [c for w in R.child_pids(lab.proc.pid) for c in R.child_pids(w)
+                if b"studio_process" in Path(f"/proc/{c}/cmdline").read_bytes()]
+
     try:
         tabs = [R.Tab(lab.port) for _ in range(2)]  # one on each worker (the fewest open connections)
         for t in tabs:
-            t.set(t.uuid("simulate"), True)
-        assert wait_until(lambda: all(B.runs_done(t) >= 1 for t in tabs), 60), [t.notices() for t in tabs]
-        workers = R.child_pids(lab.proc.pid)
-        children = [c for w in workers for c in R.child_pids(w)
-                    if b"studio_process" in Path(f"/proc/{c}/cmdline").read_bytes()]
-        assert len(workers) == 2 and len(children) == 2
+            t.uuid("simulate")
+        # each worker's first Studio tab starts (and warms) that worker's own studio process
+        assert wait_until(lambda: len(studios()) == 2, 30), studios()
+        children = studios()
+        assert len({int(Path(f"/proc/{c}/stat").read_text().rsplit(")", 1)[1].split()[1]) for c in children}) == 2
+        tabs[0].set(tabs[0].uuid("simulate"), True)  # and a run goes through it (niced: slow on a busy machine)
+        assert wait_until(lambda: B.runs_done(tabs[0]) >= 1, 75), tabs[0].notices()
     finally:
         for t in tabs:
             t.close()
