@@ -241,6 +241,32 @@ def test_a_flood_of_simulate_clicks_prepares_one_run_at_a_time_and_tells_busy_ra
     assert 1 <= len(busy) <= 4.0 / studio_jobs.BUSY_NOTICE_S + 1  # before: one notice per refused click
 
 
+def test_a_failed_studio_process_is_a_sentence_in_the_tab_and_the_whole_story_in_the_log(lab, no_tabs_left, raw_tab,
+                                                                                         monkeypatch, caplog):
+    class Failing:
+        def call(self, kind, *args, timeout):
+            raise StudioProcessError('a bug\nTraceback (most recent call last):\n  File "/srv/lab/x.py", line 1')
+
+    t, s = open_session(lab, raw_tab)
+    panel = s.view.handles["studio"]
+    jobs = studio_jobs.scheduler()
+    jobs.warm().result(60)
+    monkeypatch.setattr(jobs, "process", Failing())
+    with caplog.at_level("ERROR", logger="uotcs_lab"):
+        assert panel.start_run().result(30) is None
+        assert wait_until(lambda: not panel.job.busy)
+        assert panel.start_analysis().result(30) is None
+    said = "the studio's process failed (the lab's log says why); press the button again"
+
+    def bodies() -> list[str]:
+        return [m["props"]["body"] for m in list(t.messages) if m.get("type") == "NotificationShowMessage"]
+
+    assert wait_until(lambda: bodies().count(said) == 2), bodies()
+    assert not any("Traceback" in b or "/srv/lab" in b for b in bodies())
+    assert said in panel.status.content
+    assert sum("a bug" in r.getMessage() and "x.py" in r.getMessage() for r in caplog.records) == 2
+
+
 def test_workers_each_run_their_studio_process_and_stop_it_with_them():
     R = _load("soak_reliability")
     B = _load("bench_memory")

@@ -281,10 +281,12 @@ class StudioPanel:
             flown = self.own.current() if own else design  # the operator's file, loaded again if it changed
             run = compute("run", test, self.own.text if own else design, plant, specs, RUN_TIMEOUT_S,
                           self.own.label if own else None)
-        except (ValueError, TimeoutError, StudioProcessError) as exc:
-            # a diverged run, a timeout, a controller file's mistake, the studio's process gone
+        except (ValueError, TimeoutError) as exc:  # a diverged run, a timeout, a controller file's mistake
             self.status.content = f"*Not simulated:* {safe_markdown(exc)}"
             notify(self.client, "Not simulated", exc)
+            return None
+        except StudioProcessError as exc:
+            self.status.content = f"*Not simulated:* {self._process_failed(exc)}"
             return None
         if own:
             run.design = flown  # the class as the lab loaded it (the studio's process loads its own)
@@ -309,6 +311,14 @@ class StudioPanel:
         self._add_box(k, run)
         self.refresh()
         return k
+
+    def _process_failed(self, exc: StudioProcessError, title: str = "Not simulated") -> str:
+        """The studio's process failed (it stopped, or a bug): the whole story to the lab's
+        log (a traceback from the process included), a sentence to the tab; returns it."""
+        self.session.log.error("the studio's process failed: %s", exc)
+        words = "the studio's process failed (the lab's log says why); press the button again"
+        notify(self.client, title, words)
+        return words
 
     def _drop_oldest(self) -> list:
         """Drop the oldest runs beyond :data:`MAX_RUNS` (caller holds the lock); returns
@@ -511,8 +521,11 @@ class StudioPanel:
     def _analyze(self, compute, test, design, plant):
         try:
             a = compute("analyze", test, design, plant, 300)
-        except (ValueError, TimeoutError, StudioProcessError) as exc:
+        except (ValueError, TimeoutError) as exc:
             notify(self.client, "Not analysed", exc)
+            return None
+        except StudioProcessError as exc:
+            self._process_failed(exc, "Not analysed")
             return None
         if self.closed:
             return None
