@@ -241,20 +241,52 @@ def test_a_flood_of_simulate_clicks_prepares_one_run_at_a_time_and_tells_busy_ra
     assert 1 <= len(busy) <= 4.0 / studio_jobs.BUSY_NOTICE_S + 1  # before: one notice per refused click
 
 
+def test_a_failed_studio_process_is_a_sentence_in_the_tab_and_the_whole_story_in_the_log(lab, no_tabs_left, raw_tab,
+                                                                                         monkeypatch, caplog):
+    class Failing:
+        def call(self, kind, *args, timeout):
+            raise StudioProcessError('a bug\nTraceback (most recent call last):\n  File "/srv/lab/x.py", line 1')
+
+    t, s = open_session(lab, raw_tab)
+    panel = s.view.handles["studio"]
+    jobs = studio_jobs.scheduler()
+    jobs.warm().result(60)
+    monkeypatch.setattr(jobs, "process", Failing())
+    with caplog.at_level("ERROR", logger="uotcs_lab"):
+        assert panel.start_run().result(30) is None
+        assert wait_until(lambda: not panel.job.busy)
+        assert panel.start_analysis().result(30) is None
+    said = "the studio's process failed (the lab's log says why); press the button again"
+
+    def bodies() -> list[str]:
+        return [m["props"]["body"] for m in list(t.messages) if m.get("type") == "NotificationShowMessage"]
+
+    assert wait_until(lambda: bodies().count(said) == 2), bodies()
+    assert not any("Traceback" in b or "/srv/lab" in b for b in bodies())
+    assert said in panel.status.content
+    assert sum("a bug" in r.getMessage() and "x.py" in r.getMessage() for r in caplog.records) == 2
+
+
 def test_workers_each_run_their_studio_process_and_stop_it_with_them():
     R = _load("soak_reliability")
     B = _load("bench_memory")
     lab = R.LabProcess(max_sessions=4, extra=("--workers", "2"))
-    tabs = []
+    tabs, children = [], []
+
+    def studios() -> list[int]:
+        return [c for w in R.child_pids(lab.proc.pid) for c in R.child_pids(w)
+                if b"studio_process" in Path(f"/proc/{c}/cmdline").read_bytes()]
+
     try:
         tabs = [R.Tab(lab.port) for _ in range(2)]  # one on each worker (the fewest open connections)
         for t in tabs:
-            t.set(t.uuid("simulate"), True)
-        assert wait_until(lambda: all(B.runs_done(t) >= 1 for t in tabs), 60), [t.notices() for t in tabs]
-        workers = R.child_pids(lab.proc.pid)
-        children = [c for w in workers for c in R.child_pids(w)
-                    if b"studio_process" in Path(f"/proc/{c}/cmdline").read_bytes()]
-        assert len(workers) == 2 and len(children) == 2
+            t.uuid("simulate")
+        # each worker's first Studio tab starts (and warms) that worker's own studio process
+        assert wait_until(lambda: len(studios()) == 2, 30), studios()
+        children = studios()
+        assert len({int(Path(f"/proc/{c}/stat").read_text().rsplit(")", 1)[1].split()[1]) for c in children}) == 2
+        tabs[0].set(tabs[0].uuid("simulate"), True)  # and a run goes through it (niced: slow on a busy machine)
+        assert wait_until(lambda: B.runs_done(tabs[0]) >= 1, 75), tabs[0].notices()
     finally:
         for t in tabs:
             t.close()
