@@ -44,8 +44,13 @@ def expect(condition: bool, what: str) -> None:
 
 def serve_and_fetch(exe: Path, cwd: Path, *extra: str) -> None:
     """Start ``uotcs-lab --lesson fig11 --port 0 [extra]``, wait for its URL, fetch the page, stop it."""
-    proc = subprocess.Popen([str(exe), "--lesson", "fig11", "--port", "0", *extra], cwd=cwd, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.Popen(
+        [str(exe), "--lesson", "fig11", "--port", "0", *extra],
+        cwd=cwd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     lines: list[str] = []
     try:
         deadline = time.monotonic() + READY_TIMEOUT_S
@@ -93,8 +98,15 @@ def main() -> int:
         uotcs = str(bin_dir / "uotcs")
 
         # The installed package must not be able to see the checkout.
-        where = run([str(bin_dir / "python"), "-c", "import uotcs_core, uotcs_lab; print(uotcs_core.__file__); "
-                     "print(uotcs_lab.__file__)"], cwd=work, env=env).stdout
+        where = run(
+            [
+                str(bin_dir / "python"),
+                "-c",
+                "import uotcs_core, uotcs_lab; print(uotcs_core.__file__); print(uotcs_lab.__file__)",
+            ],
+            cwd=work,
+            env=env,
+        ).stdout
         expect(str(REPO) not in where and "site-packages" in where, f"imported from the checkout: {where}")
         bad = subprocess.run([str(bin_dir / "python"), "-c", "import app"], cwd=work, env=env, capture_output=True)
         expect(bad.returncode != 0, "the wheel installs a top-level package named 'app'")

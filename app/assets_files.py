@@ -32,7 +32,7 @@ def read_asset(name: str) -> str:
 @lru_cache(maxsize=None)
 def data_uri(name: str) -> str:
     """Asset ``name`` as a ``data:`` URI, for an ``<img src>`` (viser serves no files of ours)."""
-    suffix = name[name.rfind("."):].lower() if "." in name else ""
+    suffix = name[name.rfind(".") :].lower() if "." in name else ""
     if suffix not in _MIME:
         raise ValueError(f"asset {name!r}: allowed image types {', '.join(_MIME)}")
     return f"data:{_MIME[suffix]};base64," + base64.b64encode(_file(name).read_bytes()).decode("ascii")

@@ -39,63 +39,118 @@ def parse_args(argv=None) -> argparse.Namespace:
     from uotcs_core.cli_checks import number  # the uotcs command's own checks (no numpy: cheap)
 
     p = _Parser(prog="uotcs-lab", description="Browser lab for the UOTCS 3-DOF helicopter.")
-    p.add_argument("--host", default="127.0.0.1",
-                   help="address to bind (default 127.0.0.1; 0.0.0.0 opens the lab to the network)")
-    p.add_argument("--port", type=number(0, 65535, "(0 = any free port)", integer=True), default=8080,
-                   help="port (default 8080; if taken, the next free one is used and printed)")
-    p.add_argument("--max-sessions", type=number(1, 500, "", integer=True), default=None, metavar="N",
-                   help=f"concurrent tabs with a simulation (default {DEFAULT_MAX_SESSIONS} per worker process, "
-                        "what one core serves at 30 Hz); later tabs wait in a queue and start by themselves")
+    p.add_argument(
+        "--host", default="127.0.0.1", help="address to bind (default 127.0.0.1; 0.0.0.0 opens the lab to the network)"
+    )
+    p.add_argument(
+        "--port",
+        type=number(0, 65535, "(0 = any free port)", integer=True),
+        default=8080,
+        help="port (default 8080; if taken, the next free one is used and printed)",
+    )
+    p.add_argument(
+        "--max-sessions",
+        type=number(1, 500, "", integer=True),
+        default=None,
+        metavar="N",
+        help=f"concurrent tabs with a simulation (default {DEFAULT_MAX_SESSIONS} per worker process, "
+        "what one core serves at 30 Hz); later tabs wait in a queue and start by themselves",
+    )
     from .server.workers import MAX_WORKERS  # stdlib imports only
 
-    from .server.connections import CONNECTIONS_PER_PLACE, DEFAULT_CONNECTIONS_FLOOR, MAX_CONNECTIONS_PER_ADDRESS, MIN_CONNECTIONS_PER_ADDRESS
+    from .server.connections import (
+        CONNECTIONS_PER_PLACE,
+        DEFAULT_CONNECTIONS_FLOOR,
+        MAX_CONNECTIONS_PER_ADDRESS,
+        MIN_CONNECTIONS_PER_ADDRESS,
+    )
 
-    p.add_argument("--max-sessions-per-address", type=number(1, 500, "", integer=True), default=None, metavar="N",
-                   help="simulation places the tabs of one network address may hold together (default: all of "
-                        "--max-sessions); its further tabs wait as in a full lab while other addresses' tabs go "
-                        "ahead. Lower it only when every student has an address of their own: behind a NAT, a "
-                        "reverse proxy or JupyterHub (whose proxy connects from 127.0.0.1) the whole class is one "
-                        "address")
-    p.add_argument("--max-connections-per-address", type=number(MIN_CONNECTIONS_PER_ADDRESS,
-                                                               MAX_CONNECTIONS_PER_ADDRESS, "", integer=True),
-                   default=None, metavar="N",
-                   help=f"open connections one network address may have at once (default {CONNECTIONS_PER_PLACE} "
-                        f"per place of --max-sessions, at least {DEFAULT_CONNECTIONS_FLOOR}: a tab's websocket, its "
-                        "page, a reload, a queued tab); one "
-                        "more is answered 503 and closed, so that one machine cannot use up the lab's file "
-                        "descriptors. A class behind one NAT or proxy is one address: the default fits it")
-    p.add_argument("--workers", type=number(1, MAX_WORKERS, "", integer=True), default=1, metavar="N",
-                   help="lab processes behind the one port (default 1). One process uses about one core: "
-                        "for a classroom give one per core, e.g. --workers 2 on a 2-core laptop (app.workers)")
-    p.add_argument("--lessons", metavar="DIR", type=Path,
-                   help="a folder of your own lesson files (NAME.toml): the picker offers them and "
-                        "--lesson NAME looks there (default: the lessons shipped with the lab)")
-    p.add_argument("--lesson", metavar="NAME",
-                   help="start every session from this lesson (NAME in the lesson folder, or a path to a .toml file)")
-    p.add_argument("--instructor-token", metavar="TOKEN",
-                   help="the token that unlocks the instructor tools (default: a fresh random one, printed)")
-    p.add_argument("--controller", metavar="FILE.py:ClassName",
-                   help="your own controller class, offered as the kind 'own: ClassName' (loaded again when the "
-                        "file changes). The operator's flag only: a lab never runs code sent from a browser")
+    p.add_argument(
+        "--max-sessions-per-address",
+        type=number(1, 500, "", integer=True),
+        default=None,
+        metavar="N",
+        help="simulation places the tabs of one network address may hold together (default: all of "
+        "--max-sessions); its further tabs wait as in a full lab while other addresses' tabs go "
+        "ahead. Lower it only when every student has an address of their own: behind a NAT, a "
+        "reverse proxy or JupyterHub (whose proxy connects from 127.0.0.1) the whole class is one "
+        "address",
+    )
+    p.add_argument(
+        "--max-connections-per-address",
+        type=number(MIN_CONNECTIONS_PER_ADDRESS, MAX_CONNECTIONS_PER_ADDRESS, "", integer=True),
+        default=None,
+        metavar="N",
+        help=f"open connections one network address may have at once (default {CONNECTIONS_PER_PLACE} "
+        f"per place of --max-sessions, at least {DEFAULT_CONNECTIONS_FLOOR}: a tab's websocket, its "
+        "page, a reload, a queued tab); one "
+        "more is answered 503 and closed, so that one machine cannot use up the lab's file "
+        "descriptors. A class behind one NAT or proxy is one address: the default fits it",
+    )
+    p.add_argument(
+        "--workers",
+        type=number(1, MAX_WORKERS, "", integer=True),
+        default=1,
+        metavar="N",
+        help="lab processes behind the one port (default 1). One process uses about one core: "
+        "for a classroom give one per core, e.g. --workers 2 on a 2-core laptop (app.workers)",
+    )
+    p.add_argument(
+        "--lessons",
+        metavar="DIR",
+        type=Path,
+        help="a folder of your own lesson files (NAME.toml): the picker offers them and "
+        "--lesson NAME looks there (default: the lessons shipped with the lab)",
+    )
+    p.add_argument(
+        "--lesson",
+        metavar="NAME",
+        help="start every session from this lesson (NAME in the lesson folder, or a path to a .toml file)",
+    )
+    p.add_argument(
+        "--instructor-token",
+        metavar="TOKEN",
+        help="the token that unlocks the instructor tools (default: a fresh random one, printed)",
+    )
+    p.add_argument(
+        "--controller",
+        metavar="FILE.py:ClassName",
+        help="your own controller class, offered as the kind 'own: ClassName' (loaded again when the "
+        "file changes). The operator's flag only: a lab never runs code sent from a browser",
+    )
     # hardening: pages of other origins may open sessions only when named here
-    p.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN",
-                   help="also accept websockets from pages at ORIGIN (scheme://host[:port]; repeatable); by "
-                        "default only the lab's own page may open a session")
-    p.add_argument("--allow-host", action="append", default=[], metavar="NAME[:PORT]",
-                   help="also answer requests that name the lab NAME (their Host header; repeatable): a reverse "
-                        "proxy's public name, or an address a NAT forwards here. By default the lab answers to "
-                        "localhost, 127.0.0.1, [::1], --host (with 0.0.0.0 this machine's names and addresses) and "
-                        "the hosts of --allow-origin; any other name is refused (DNS rebinding)")
+    p.add_argument(
+        "--allow-origin",
+        action="append",
+        default=[],
+        metavar="ORIGIN",
+        help="also accept websockets from pages at ORIGIN (scheme://host[:port]; repeatable); by "
+        "default only the lab's own page may open a session",
+    )
+    p.add_argument(
+        "--allow-host",
+        action="append",
+        default=[],
+        metavar="NAME[:PORT]",
+        help="also answer requests that name the lab NAME (their Host header; repeatable): a reverse "
+        "proxy's public name, or an address a NAT forwards here. By default the lab answers to "
+        "localhost, 127.0.0.1, [::1], --host (with 0.0.0.0 this machine's names and addresses) and "
+        "the hosts of --allow-origin; any other name is refused (DNS rebinding)",
+    )
     # A hub's administrator sets it for every student's lab (jupyter-server-proxy starts
     # uotcs-lab with a fixed command line; see docs/jupyterhub.md).
     env_lighting = os.environ.get(LIGHTING_ENV)
     if env_lighting is not None and env_lighting not in LIGHTINGS:
         p.error(f"{LIGHTING_ENV}={env_lighting!r} is not allowed; allowed: {' or '.join(LIGHTINGS)}")
-    p.add_argument("--lighting", choices=LIGHTINGS, default=env_lighting or "full",
-                   help="full (default, or $UOTCS_LAB_LIGHTING): viser's image-based lighting (an HDRI "
-                        "environment map) and shadows; plain: shadows and lights without the environment "
-                        "map, for machines with no graphics card, where it costs each page seconds of CPU "
-                        "on opening and a fifth of its drawing")
+    p.add_argument(
+        "--lighting",
+        choices=LIGHTINGS,
+        default=env_lighting or "full",
+        help="full (default, or $UOTCS_LAB_LIGHTING): viser's image-based lighting (an HDRI "
+        "environment map) and shadows; plain: shadows and lights without the environment "
+        "map, for machines with no graphics card, where it costs each page seconds of CPU "
+        "on opening and a fifth of its drawing",
+    )
     args = p.parse_args(argv)
     if args.max_sessions is None:
         args.max_sessions = DEFAULT_MAX_SESSIONS * args.workers
@@ -109,14 +164,18 @@ def parse_args(argv=None) -> argparse.Namespace:
 
     for origin in args.allow_origin:
         if normal_origin(origin) is None:
-            p.error(f"--allow-origin {origin!r} is not an origin; allowed: http(s)://host[:port], e.g. "
-                    "http://lab.example.org:8080")
+            p.error(
+                f"--allow-origin {origin!r} is not an origin; allowed: http(s)://host[:port], e.g. "
+                "http://lab.example.org:8080"
+            )
     from .server.origins import normal_allowed_host
 
     for host in args.allow_host:
         if normal_allowed_host(host) is None:
-            p.error(f"--allow-host {host!r} is not a host name or address; allowed: NAME or NAME:PORT, e.g. "
-                    "lab.example.org or 192.168.1.20:8080 ([v6] in brackets)")
+            p.error(
+                f"--allow-host {host!r} is not a host name or address; allowed: NAME or NAME:PORT, e.g. "
+                "lab.example.org or 192.168.1.20:8080 ([v6] in brackets)"
+            )
     if args.controller is not None:
         from .live.own_controller import controller_flag_problem
 

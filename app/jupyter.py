@@ -29,10 +29,12 @@ __all__ = ["setup_uotcs_lab", "name_the_websocket"]
 
 # Runs before viser's own (deferred, module) script: name the websocket, slash kept, in the
 # ?websocket= parameter viser reads first, unless the page already names one.
-_SCRIPT = (b'<script>(function(){var u=new URL(location.href);if(!u.searchParams.has("websocket")){'
-           b'var p=u.pathname.endsWith("/")?u.pathname:u.pathname+"/";'
-           b'u.searchParams.set("websocket",(u.protocol==="https:"?"wss://":"ws://")+u.host+p);'
-           b'history.replaceState(null,"",u.toString());}})();</script>')
+_SCRIPT = (
+    b'<script>(function(){var u=new URL(location.href);if(!u.searchParams.has("websocket")){'
+    b'var p=u.pathname.endsWith("/")?u.pathname:u.pathname+"/";'
+    b'u.searchParams.set("websocket",(u.protocol==="https:"?"wss://":"ws://")+u.host+p);'
+    b'history.replaceState(null,"",u.toString());}})();</script>'
+)
 
 
 def name_the_websocket(response, path):

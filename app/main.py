@@ -37,34 +37,48 @@ from pathlib import Path
 
 from .command_line import DEFAULT_MAX_SESSIONS, LIGHTINGS, parse_args
 
-__all__ = ["Lab", "main", "parse_args", "warm_up", "announce", "FULL_MESSAGE", "ADDRESS_FULL_MESSAGE",
-           "PREPARING_MESSAGE", "DEFAULT_MAX_SESSIONS"]
+__all__ = [
+    "Lab",
+    "main",
+    "parse_args",
+    "warm_up",
+    "announce",
+    "FULL_MESSAGE",
+    "ADDRESS_FULL_MESSAGE",
+    "PREPARING_MESSAGE",
+    "DEFAULT_MAX_SESSIONS",
+]
 
 _T_START = time.perf_counter()
 PREPARING_AFTER_S = 0.5  # a warm-up longer than this is announced in the terminal
 
-FULL_MESSAGE = ("## The lab is full\n\nAll {n} simulation places are taken. This page is number "
-                "**{k}** in the queue and starts its session by itself as soon as a place frees (a "
-                "tab closes): no need to reload. Closing an unused tab of your own frees one; an "
-                "instructor can start the lab with a larger `--max-sessions`, or enter the instructor token "
-                "under **Instructor** below to take a place kept for the instructor.")
+FULL_MESSAGE = (
+    "## The lab is full\n\nAll {n} simulation places are taken. This page is number "
+    "**{k}** in the queue and starts its session by itself as soon as a place frees (a "
+    "tab closes): no need to reload. Closing an unused tab of your own frees one; an "
+    "instructor can start the lab with a larger `--max-sessions`, or enter the instructor token "
+    "under **Instructor** below to take a place kept for the instructor."
+)
 # A tab whose address holds its share of the places (uotcs-lab --max-sessions-per-address).
-ADDRESS_FULL_MESSAGE = ("## Your address holds its share of the lab\n\nTabs from this page's network address "
-                        "already hold **{n}** simulation places, the most one address may hold. This page starts "
-                        "its session by itself as soon as one of them closes (number **{k}** in the queue): no "
-                        "need to reload. Closing an unused tab of your own frees one. A class behind one shared "
-                        "address (a proxy, a NAT) needs the lab started with a larger "
-                        "`--max-sessions-per-address`; an instructor can enter the instructor token under "
-                        "**Instructor** below to take a place kept for the instructor.")
-PREPARING_MESSAGE = ("**Preparing the simulator, first run only — this page starts by itself in a few "
-                     "seconds.**\n\nIts numerical kernels are being compiled; later starts skip this.")
+ADDRESS_FULL_MESSAGE = (
+    "## Your address holds its share of the lab\n\nTabs from this page's network address "
+    "already hold **{n}** simulation places, the most one address may hold. This page starts "
+    "its session by itself as soon as one of them closes (number **{k}** in the queue): no "
+    "need to reload. Closing an unused tab of your own frees one. A class behind one shared "
+    "address (a proxy, a NAT) needs the lab started with a larger "
+    "`--max-sessions-per-address`; an instructor can enter the instructor token under "
+    "**Instructor** below to take a place kept for the instructor."
+)
+PREPARING_MESSAGE = (
+    "**Preparing the simulator, first run only — this page starts by itself in a few "
+    "seconds.**\n\nIts numerical kernels are being compiled; later starts skip this."
+)
 
 
 def _shipped_lessons() -> Path:
     from uotcs_core.experiments.lessons import LESSON_DIR
 
     return Path(LESSON_DIR)
-
 
 
 def is_loopback(host: str) -> bool:
@@ -90,8 +104,9 @@ def warm_up(dt: float) -> float:
     from .live.drivers import build_driver, default_config
 
     t0 = time.perf_counter()
-    step_batch(Params().as_array()[None, :], np.zeros((1, 6)), np.zeros((1, 2)), dt, 1,
-               np.zeros((1, 3)), stops=LAB_STOPS)
+    step_batch(
+        Params().as_array()[None, :], np.zeros((1, 6)), np.zeros((1, 2)), dt, 1, np.zeros((1, 3)), stops=LAB_STOPS
+    )
     build_driver(Params(), default_config()).update(0.0, np.zeros(6), np.zeros(3))
     return time.perf_counter() - t0
 
@@ -105,8 +120,12 @@ def _titlebar():
         return None
     from .assets_files import data_uri
 
-    return TitlebarConfig(buttons=None, image=TitlebarImage(image_url_light=data_uri("logo.svg"),
-                                                            image_url_dark=None, image_alt="UOTCS Lab", href=None))
+    return TitlebarConfig(
+        buttons=None,
+        image=TitlebarImage(
+            image_url_light=data_uri("logo.svg"), image_url_dark=None, image_alt="UOTCS Lab", href=None
+        ),
+    )
 
 
 class Lab:
@@ -158,12 +177,28 @@ class Lab:
         all). With ``hub`` the hub's own limit holds (the parent's).
     """
 
-    def __init__(self, host: str = "127.0.0.1", port: int = 8080, *, max_sessions: int = DEFAULT_MAX_SESSIONS,
-                 lesson=None, instructor_token: str | None = None, lesson_dir=None, warm: bool = True,
-                 verbose: bool = False, controller: str | None = None,
-                 allow_origins=(), allow_hosts=(), public_host: str | None = None, lighting: str = "full",
-                 hub=None, worker: int = 0, freeze: bool = False, connections_per_address: int | None = None,
-                 sessions_per_address: int | None = None):
+    def __init__(
+        self,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        *,
+        max_sessions: int = DEFAULT_MAX_SESSIONS,
+        lesson=None,
+        instructor_token: str | None = None,
+        lesson_dir=None,
+        warm: bool = True,
+        verbose: bool = False,
+        controller: str | None = None,
+        allow_origins=(),
+        allow_hosts=(),
+        public_host: str | None = None,
+        lighting: str = "full",
+        hub=None,
+        worker: int = 0,
+        freeze: bool = False,
+        connections_per_address: int | None = None,
+        sessions_per_address: int | None = None,
+    ):
         if lighting not in LIGHTINGS:
             raise ValueError(f"lighting {lighting!r} is not one of {', '.join(LIGHTINGS)}")
         import viser
@@ -179,26 +214,34 @@ class Lab:
         self.lesson = lesson
         self.lesson_dir = Path(lesson_dir) if lesson_dir is not None else _shipped_lessons()
         from .server.connections import default_connections_per_address
-        from .server.http_door import HttpDoor  # hardening: every HTTP request names the lab in its Host (DNS rebinding)
+        from .server.http_door import (
+            HttpDoor,
+        )  # hardening: every HTTP request names the lab in its Host (DNS rebinding)
         from .server.origins import served_hosts
 
         # Before viser starts its server: the door also makes its connections (per-address
         # limit, handshake and ping timeouts: app.connections).
-        self.http_door = HttpDoor(served_hosts(host if public_host is None else public_host, allow_origins,
-                                               allow_hosts),
-                                  connections_per_address=connections_per_address if connections_per_address
-                                  is not None else default_connections_per_address(self.max_sessions))
+        self.http_door = HttpDoor(
+            served_hosts(host if public_host is None else public_host, allow_origins, allow_hosts),
+            connections_per_address=connections_per_address
+            if connections_per_address is not None
+            else default_connections_per_address(self.max_sessions),
+        )
         # viser prints its own address box at once, before the lab is ready (and "localhost"
         # for 0.0.0.0); uotcs-lab prints the address when the page is served instead.
-        with contextlib.nullcontext() if verbose else contextlib.redirect_stdout(io.StringIO()), \
-                viser_compat.recording_servers(**self.http_door.serve_options()) as recorded:
+        with (
+            contextlib.nullcontext() if verbose else contextlib.redirect_stdout(io.StringIO()),
+            viser_compat.recording_servers(**self.http_door.serve_options()) as recorded,
+        ):
             self.server = viser.ViserServer(host=host, port=port, verbose=verbose)
         installed = bool(recorded) and self.http_door.install(getattr(recorded[-1], "server", None))
         if not installed and viser_compat.internals_usable():  # (on public viser alone its fallback line says so)
             logging.getLogger("uotcs_lab").warning(
                 "viser %s: no HTTP door -- requests naming another site in their Host header (DNS rebinding) "
                 "are not refused, connections not limited per address, idle ones closed only after "
-                "websockets' own timeouts", getattr(viser, "__version__", "?"))
+                "websockets' own timeouts",
+                getattr(viser, "__version__", "?"),
+            )
         self.server.gui.configure_theme(show_share_button=False, control_width="large", titlebar_content=_titlebar())
         viser_compat.refuse_share_requests(self.server)
         from .server.message_guard import GuardPolicy  # hardening: every frame a tab sends passes one door
@@ -235,9 +278,15 @@ class Lab:
         self._granted: set[int] = set()  # client_ids admitted by the instructor token: tools on when built
         self._waiting: dict[int, tuple] = {}  # client_id -> (client, notice) of tabs opened before
         self.ready = threading.Event()  # set once the kernels are warm and the loop runs
-        self.desk = InstructorDesk(instructor_token, sessions=self.live_sessions, clients=self.server.get_clients,
-                                   turned_away=lambda: self.turned_away, lesson_dir=self.lesson_dir,
-                                   hub=hub, worker=self.worker)
+        self.desk = InstructorDesk(
+            instructor_token,
+            sessions=self.live_sessions,
+            clients=self.server.get_clients,
+            turned_away=lambda: self.turned_away,
+            lesson_dir=self.lesson_dir,
+            hub=hub,
+            worker=self.worker,
+        )
         from .live.own_controller import OwnController
 
         # uotcs-lab --controller: the operator's class; a file that does not load is logged
@@ -404,9 +453,11 @@ class Lab:
                 if entry is None:
                     return "this tab is no longer waiting for a place"
                 if not self.hub.claim_instructor(self.worker, self._addresses.get(cid)):
-                    return (f"the lab is full, and its {INSTRUCTOR_PLACES} places kept for the instructor are taken "
-                            "too: close another tab that entered the token, or start the lab with a larger "
-                            "--max-sessions")
+                    return (
+                        f"the lab is full, and its {INSTRUCTOR_PLACES} places kept for the instructor are taken "
+                        "too: close another tab that entered the token, or start the lab with a larger "
+                        "--max-sessions"
+                    )
                 del self._queue[cid]
                 self.sessions[cid] = None  # the place is claimed: build it
                 self._granted.add(cid)
@@ -462,8 +513,12 @@ class Lab:
 
             if out_of_descriptors(exc):  # many connections at once: one line a minute, not a traceback a tab
                 log_out_of_descriptors("a new tab's session could not be built")
-                notify(client, "Could not start your session", "The lab is busy: reload this page in a moment.",
-                       seconds=None)
+                notify(
+                    client,
+                    "Could not start your session",
+                    "The lab is busy: reload this page in a moment.",
+                    seconds=None,
+                )
                 return
             session_log(client).exception("could not build the session of a new tab")
             notify(client, "Could not start your session", "See the server log.", seconds=None)
@@ -563,8 +618,11 @@ class Lab:
             if k == 0:  # admitted meanwhile
                 continue
             try:
-                notice.content = ADDRESS_FULL_MESSAGE.format(n=per_address, k=k) if own else \
-                    FULL_MESSAGE.format(n=self.max_sessions, k=k)
+                notice.content = (
+                    ADDRESS_FULL_MESSAGE.format(n=per_address, k=k)
+                    if own
+                    else FULL_MESSAGE.format(n=self.max_sessions, k=k)
+                )
             except Exception:  # closed meanwhile
                 pass
 
@@ -586,8 +644,12 @@ def announce(lab: Lab, args, out=None, workers: int = 1) -> bool:
 
     out = out or sys.stdout
     if workers > 1:  # starting Python processes takes seconds by itself: say that, not "compiling"
-        print(f"uotcs-lab: starting {workers} worker processes (on a first run they also compile the "
-              "simulator's kernels) …", file=out, flush=True)
+        print(
+            f"uotcs-lab: starting {workers} worker processes (on a first run they also compile the "
+            "simulator's kernels) …",
+            file=out,
+            flush=True,
+        )
     elif not lab.ready.wait(PREPARING_AFTER_S):
         print("uotcs-lab: preparing the simulator (compiling its kernels, first run only) …", file=out, flush=True)
     while not lab.ready.wait(0.5):
@@ -596,15 +658,22 @@ def announce(lab: Lab, args, out=None, workers: int = 1) -> bool:
         print(f"uotcs-lab: error: {lab.error}; start it with --workers 1", file=sys.stderr, flush=True)
         return False
     if not page_served(page_url(args.host, lab.port)):
-        print(f"uotcs-lab: error: the lab does not answer at {page_url(args.host, lab.port)}; "
-              "see the messages above", file=sys.stderr, flush=True)
+        print(
+            f"uotcs-lab: error: the lab does not answer at {page_url(args.host, lab.port)}; see the messages above",
+            file=sys.stderr,
+            flush=True,
+        )
         return False
     if args.port not in (0, lab.port):
         print(f"uotcs-lab: port {args.port} is taken; using {lab.port}", file=out, flush=True)
     lesson = f"lesson {_lesson_name(args.lesson)}; " if args.lesson is not None else ""
     processes = f" in {workers} worker processes" if workers > 1 else ""
-    print(f"UOTCS Lab ready in {time.perf_counter() - _T_START:.1f} s: open {shown_url(args.host, lab.port)} "
-          f"({lesson}up to {args.max_sessions} sessions{processes}; Ctrl+C stops)", file=out, flush=True)
+    print(
+        f"UOTCS Lab ready in {time.perf_counter() - _T_START:.1f} s: open {shown_url(args.host, lab.port)} "
+        f"({lesson}up to {args.max_sessions} sessions{processes}; Ctrl+C stops)",
+        file=out,
+        flush=True,
+    )
     if lab.own is not None:
         state = f"error: {lab.own.error}" if lab.own.error else f"loaded from {lab.own.path}"
         print(f"Controller kind '{lab.own.label}' ({state}; loaded again when the file changes)", file=out, flush=True)
@@ -653,9 +722,16 @@ def _main_with_workers(args, argv) -> int:
         from .live.own_controller import OwnController
 
         own = OwnController(args.controller)
-    pool = WorkerPool(list(sys.argv[1:] if argv is None else argv), args.host, args.port, workers=args.workers,
-                      max_sessions=args.max_sessions, token=token, sessions_per_address=args.max_sessions_per_address,
-                      connections_per_address=args.max_connections_per_address)
+    pool = WorkerPool(
+        list(sys.argv[1:] if argv is None else argv),
+        args.host,
+        args.port,
+        workers=args.workers,
+        max_sessions=args.max_sessions,
+        token=token,
+        sessions_per_address=args.max_sessions_per_address,
+        connections_per_address=args.max_connections_per_address,
+    )
     face = _PoolFace(pool, token, own)
 
     def _terminate(_signum, _frame):  # `kill`, a service manager, a test's terminate(): stop as Ctrl+C does
@@ -680,8 +756,11 @@ def main(argv=None) -> int:
 
     raise_descriptor_limit()  # the usual 1,024 is a few hundred tabs' page loads (app.connections)
     if not is_loopback(args.host):
-        print(f"WARNING: binding {args.host}: the lab has NO login. Anyone who can reach this "
-              "address can open a session. Use only on a network you trust.", file=sys.stderr)
+        print(
+            f"WARNING: binding {args.host}: the lab has NO login. Anyone who can reach this "
+            "address can open a session. Use only on a network you trust.",
+            file=sys.stderr,
+        )
     lesson = f" with lesson {_lesson_name(args.lesson)}" if args.lesson is not None else ""
     print(f"uotcs-lab: starting the server on {args.host}, port {args.port}{lesson} …", flush=True)
     # viser_compat's fallback notice and refused share requests go to the terminal.
@@ -696,11 +775,21 @@ def main(argv=None) -> int:
             logger.removeHandler(handler)
     lab = None
     try:
-        lab = Lab(args.host, args.port, max_sessions=args.max_sessions, lesson=args.lesson,
-                  instructor_token=args.instructor_token, lesson_dir=args.lesson_dir, controller=args.controller,
-                  allow_origins=args.allow_origin, allow_hosts=args.allow_host, lighting=args.lighting,
-                  freeze=True, sessions_per_address=args.max_sessions_per_address,
-                  connections_per_address=args.max_connections_per_address)
+        lab = Lab(
+            args.host,
+            args.port,
+            max_sessions=args.max_sessions,
+            lesson=args.lesson,
+            instructor_token=args.instructor_token,
+            lesson_dir=args.lesson_dir,
+            controller=args.controller,
+            allow_origins=args.allow_origin,
+            allow_hosts=args.allow_host,
+            lighting=args.lighting,
+            freeze=True,
+            sessions_per_address=args.max_sessions_per_address,
+            connections_per_address=args.max_connections_per_address,
+        )
         if not announce(lab, args):
             return 1
         _serve_until_interrupted()

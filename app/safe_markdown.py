@@ -54,7 +54,7 @@ def _links(text: str) -> str:
         dest = _DEST.match(text, m.end())
         if dest is not None and _allowed(dest.group(1)):
             continue
-        out.append(text[last:m.end()] + _JOIN)
+        out.append(text[last : m.end()] + _JOIN)
         last = m.end()
     out.append(text[last:])
     return "".join(out)

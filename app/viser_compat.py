@@ -49,14 +49,36 @@ from .server.message_guard import GuardPolicy, TabGuard
 from .notify import NOT_APPLIED, notify
 from .server.origins import origin_refusal
 
-__all__ = ["TESTED_VERSIONS", "internals_usable", "widget_uuid", "is_removed", "client_is_connected",
-           "client_address", "refuse_share_requests", "speed_up", "speed_ups_active", "install_gate",
-           "guard_messages", "isolate_callbacks", "sent_value", "SentEvent", "recording_servers",
-           "connection_adopter", "call_on_server_loop", "keep_widget_keys_from_the_camera",
-           "quiet_software_webgl_notice", "get_render_png",
-           # for tests and benchmarks
-           "input_widgets", "receive_value", "widget_callbacks", "share_tunnel_open", "scene_message_buffer",
-           "wire_markdown", "wire_tabs"]
+__all__ = [
+    "TESTED_VERSIONS",
+    "internals_usable",
+    "widget_uuid",
+    "is_removed",
+    "client_is_connected",
+    "client_address",
+    "refuse_share_requests",
+    "speed_up",
+    "speed_ups_active",
+    "install_gate",
+    "guard_messages",
+    "isolate_callbacks",
+    "sent_value",
+    "SentEvent",
+    "recording_servers",
+    "connection_adopter",
+    "call_on_server_loop",
+    "keep_widget_keys_from_the_camera",
+    "quiet_software_webgl_notice",
+    "get_render_png",
+    # for tests and benchmarks
+    "input_widgets",
+    "receive_value",
+    "widget_callbacks",
+    "share_tunnel_open",
+    "scene_message_buffer",
+    "wire_markdown",
+    "wire_tabs",
+]
 
 TESTED_VERSIONS = ("1.1.1",)
 
@@ -106,9 +128,12 @@ def _fallback(reason: str) -> None:
     """Log a fallback the first time it happens for this reason."""
     if reason not in _logged:
         _logged.add(reason)
-        log.warning("%s: running on public viser only -- no speed-ups, locked controls refused by the "
-                    "session (no message gate), share requests refused without a notice, the token field "
-                    "unmasked, keys on a focused widget move the 3D camera too", reason)
+        log.warning(
+            "%s: running on public viser only -- no speed-ups, locked controls refused by the "
+            "session (no message gate), share requests refused without a notice, the token field "
+            "unmasked, keys on a focused widget move the 3D camera too",
+            reason,
+        )
 
 
 def internals_usable() -> bool:
@@ -179,8 +204,12 @@ def refuse_share_requests(server) -> bool:
         pass  # nothing registered: nothing to take away
 
     def refuse(client_id, _msg) -> None:
-        notify(server.get_clients().get(client_id), "Sharing is disabled",
-               "This lab has no login, so public share links are turned off.", seconds=6.0)
+        notify(
+            server.get_clients().get(client_id),
+            "Sharing is disabled",
+            "This lab has no login, so public share links are turned off.",
+            seconds=6.0,
+        )
 
     ws.register_handler(_messages.ShareUrlRequest, refuse)
     return True
@@ -229,8 +258,11 @@ def speed_up() -> bool:
         current[:] = value_cast
         queue(make_message(value_cast))
 
-    casts = {npt.NDArray[np.float16]: np.float16, npt.NDArray[np.float32]: np.float32,
-             npt.NDArray[np.float64]: np.float64}
+    casts = {
+        npt.NDArray[np.float16]: np.float16,
+        npt.NDArray[np.float32]: np.float32,
+        npt.NDArray[np.float64]: np.float64,
+    }
     uint8 = npt.NDArray[np.uint8]
     original = props_api.AssignablePropsBase._cast_value_recursive
 
@@ -246,8 +278,13 @@ def speed_up() -> bool:
         if isinstance(value, np.ndarray):
             return value
         args = getattr(hint, "__args__", None)
-        if isinstance(value, tuple) and getattr(hint, "__origin__", None) is tuple \
-                and args is not None and len(args) == 2 and args[1] is ...:
+        if (
+            isinstance(value, tuple)
+            and getattr(hint, "__origin__", None) is tuple
+            and args is not None
+            and len(args) == 2
+            and args[1] is ...
+        ):
             return tuple(_cast_value_recursive(self, args[0], item, prop_name) for item in value)
         return value
 
@@ -385,9 +422,14 @@ def guard_messages(server, policy: GuardPolicy | None = None) -> bool:
                 conn.queue_message(_messages.GuiUpdateMessage(uuid, {"value": handle._impl.value}))
 
         address = live.remote_address[0] if live.remote_address else "?"
-        _guards[live] = TabGuard(policy, client=lambda: server._connected_clients.get(cid),
-                                 find_widget=lambda uuid: _owned_widget(server, cid, uuid), resync=resync,
-                                 address=address, log=SessionLog(log, {"session": cid}))
+        _guards[live] = TabGuard(
+            policy,
+            client=lambda: server._connected_clients.get(cid),
+            find_widget=lambda uuid: _owned_widget(server, cid, uuid),
+            resync=resync,
+            address=address,
+            log=SessionLog(log, {"session": cid}),
+        )
 
     ws._client_connect_cb.insert(0, admit_connection)  # before viser's own: a refused tab gets nothing
     return True
@@ -471,8 +513,10 @@ def get_render_png(client, width: int, height: int, *, timeout: float, check) ->
         _fallback(f"viser {viser.__version__}: the view's picture decoded before it is checked")
         image = client.get_render(height, width, transport_format="png", timeout=timeout)
         if image.shape[:2] != (height, width):
-            raise PictureRefused(f"a picture of {image.shape[1]}x{image.shape[0]} pixels; allowed: the "
-                                 f"{width}x{height} pixels that were asked")
+            raise PictureRefused(
+                f"a picture of {image.shape[1]}x{image.shape[0]} pixels; allowed: the "
+                f"{width}x{height} pixels that were asked"
+            )
         return iio.imwrite("<bytes>", image, extension=".png")
     import threading
     import uuid
@@ -507,9 +551,18 @@ def get_render_png(client, width: int, height: int, *, timeout: float, check) ->
     connection.register_handler(messages.GetRenderResponseMessage, got)
     server.flush()  # scene updates made before the click go out before the request
     camera = client.camera
-    connection.queue_message(messages.GetRenderRequestMessage(
-        format="image/png", height=height, width=width, quality=80, wxyz=cast_vector(camera.wxyz, 4),
-        position=cast_vector(camera.position, 3), fov=camera.fov, render_uuid=render_uuid))
+    connection.queue_message(
+        messages.GetRenderRequestMessage(
+            format="image/png",
+            height=height,
+            width=width,
+            quality=80,
+            wxyz=cast_vector(camera.wxyz, 4),
+            position=cast_vector(camera.position, 3),
+            fov=camera.fov,
+            render_uuid=render_uuid,
+        )
+    )
     client.flush()
     deadline = time.monotonic() + timeout
     while not arrived.wait(0.1):
@@ -597,7 +650,8 @@ def keep_widget_keys_from_the_camera(client) -> bool:
 # ``_WEBGL_NOTE_MS`` and closes itself; after that (localStorage) it is closed as it
 # appears. Found by its title; its close button is Mantine's, as a student would click.
 _WEBGL_NOTE_MS = 8000
-_WEBGL_NOTE_JS = """(() => {
+_WEBGL_NOTE_JS = (
+    """(() => {
   if (window.__uotcsWebglNote) return;
   window.__uotcsWebglNote = true;
   const KEY = "uotcs-lab.software-webgl-noted", TITLE = "Software WebGL rendering detected";
@@ -618,7 +672,9 @@ _WEBGL_NOTE_JS = """(() => {
   };
   new MutationObserver(check).observe(document.body, {childList: true, subtree: true});
   check();
-})();""" % _WEBGL_NOTE_MS
+})();"""
+    % _WEBGL_NOTE_MS
+)
 
 
 def quiet_software_webgl_notice(client) -> bool:
@@ -652,9 +708,12 @@ def recording_servers(**serve_options):
     unknown = sorted(set(serve_options) - set(known))
     if unknown and ("serve", tuple(unknown)) not in _logged:  # an older websockets: the lab runs without them
         _logged.add(("serve", tuple(unknown)))
-        log.warning("websockets %s: its serve() takes no %s: no per-address connection limit, idle connections "
-                    "closed only after websockets' own timeouts",
-                    getattr(importlib.import_module("websockets"), "__version__", "?"), ", ".join(unknown))
+        log.warning(
+            "websockets %s: its serve() takes no %s: no per-address connection limit, idle connections "
+            "closed only after websockets' own timeouts",
+            getattr(importlib.import_module("websockets"), "__version__", "?"),
+            ", ".join(unknown),
+        )
     given = {k: v for k, v in serve_options.items() if k in known}
 
     class _Recorded(original):  # viser calls websockets.asyncio.server.serve(...) by attribute
@@ -788,8 +847,13 @@ def wire_markdown(message: dict) -> str | None:
     """The text a decoded wire message gives a markdown widget: a new one's
     (``GuiMarkdownMessage``) or a change's (``GuiUpdateMessage``); None for any other."""
     kind = message.get("type")
-    fields = message.get("props") if kind == "GuiMarkdownMessage" else \
-        message.get("updates") if kind == "GuiUpdateMessage" else None
+    fields = (
+        message.get("props")
+        if kind == "GuiMarkdownMessage"
+        else message.get("updates")
+        if kind == "GuiUpdateMessage"
+        else None
+    )
     text = fields.get(_MARKDOWN_FIELD) if isinstance(fields, dict) else None
     return text if isinstance(text, str) else None
 

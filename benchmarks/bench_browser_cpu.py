@@ -40,7 +40,7 @@ def chromium_processes() -> dict[int, tuple[str, float]]:
             continue
         # Chromium rewrites its children's argv into one space-separated title
         found = re.search(r"--type=(\S+)", cmd.replace("\0", " "))
-        fields = stat[stat.rindex(")") + 2:].split()
+        fields = stat[stat.rindex(")") + 2 :].split()
         out[int(pid)] = (found.group(1) if found else "browser", (int(fields[11]) + int(fields[12])) / tick)
     return out
 
@@ -60,15 +60,28 @@ def main(argv=None) -> None:
     ap.add_argument("--scene-every", type=int, default=None, help="push the scene every N loop ticks (40 Hz ticks)")
     ap.add_argument("--quiet", action="store_true", help="no scene, plot, lesson or Inside pushes at all")
     ap.add_argument("--fps", type=float, default=0.0, help="throttle the page's requestAnimationFrame to this rate")
-    ap.add_argument("--as-tests", action="store_true",
-                    help="the page as the browser tests draw it: their frame rate and resolution of the 3D view "
-                         "(tests/browser/conftest.py: spare_the_software_gpu) and their lighting (lab_page.TEST_LIGHTING)")
-    ap.add_argument("--scene-fps", type=float, default=None, help="draw only the 3D view at this rate (as the tests do)")
+    ap.add_argument(
+        "--as-tests",
+        action="store_true",
+        help="the page as the browser tests draw it: their frame rate and resolution of the 3D view "
+        "(tests/browser/conftest.py: spare_the_software_gpu) and their lighting (lab_page.TEST_LIGHTING)",
+    )
+    ap.add_argument(
+        "--scene-fps", type=float, default=None, help="draw only the 3D view at this rate (as the tests do)"
+    )
     ap.add_argument("--dpr", type=float, default=None, help="the 3D view's pixels per CSS pixel (viser's ?fixedDpr=)")
     ap.add_argument("--no-shadows", action="store_true", help="viser's default lights without shadow maps")
-    ap.add_argument("--no-environment", action="store_true", help="no environment map (viser's default HDRI): uotcs-lab --lighting plain")
-    ap.add_argument("--flag", action="append", default=[],
-                    help="one more Chromium switch beside the tests' own (repeatable), e.g. --flag=--disable-gpu-compositing")
+    ap.add_argument(
+        "--no-environment",
+        action="store_true",
+        help="no environment map (viser's default HDRI): uotcs-lab --lighting plain",
+    )
+    ap.add_argument(
+        "--flag",
+        action="append",
+        default=[],
+        help="one more Chromium switch beside the tests' own (repeatable), e.g. --flag=--disable-gpu-compositing",
+    )
     args = ap.parse_args(argv)
     width, height = (int(v) for v in args.size.lower().split("x"))
 
@@ -103,7 +116,7 @@ def main(argv=None) -> None:
             page.get_by_text("elevation setpoint (deg)").first.wait_for(timeout=60_000)
             time.sleep(3.0)
             loaded, load_wall = _chromium_cpu(), time.monotonic() - t_load
-            never = 10 ** 9
+            never = 10**9
             if args.quiet:
                 lab.loop.scene_every = lab.loop.plot_every = lab.loop.lesson_every = lab.loop.inside_every = never
             elif args.scene_every:
@@ -120,14 +133,19 @@ def main(argv=None) -> None:
     cores = {k: (after[k] - before.get(k, 0.0)) / wall for k in after}
     load_cost = sum(loaded.values()) - sum(launched.values())
     print(f"load average: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
-    print(f"viewport {width}x{height}, scene every {args.scene_every or 1} tick(s), quiet={args.quiet}, "
-          f"rAF {args.fps or 'free'} fps, 3D view at {fps or 'free'} fps and dpr {dpr or 'as the page'}"
-          f"{', no shadows' if args.no_shadows else ''}{', no environment map' if args.no_environment else ''}"
-          f"{''.join(', ' + f for f in args.flag)}")
+    print(
+        f"viewport {width}x{height}, scene every {args.scene_every or 1} tick(s), quiet={args.quiet}, "
+        f"rAF {args.fps or 'free'} fps, 3D view at {fps or 'free'} fps and dpr {dpr or 'as the page'}"
+        f"{', no shadows' if args.no_shadows else ''}{', no environment map' if args.no_environment else ''}"
+        f"{''.join(', ' + f for f in args.flag)}"
+    )
     if fps:
         print(f"  3D frames through the throttle: {throttled}")
-    print(f"  opening the page and 3 s of it: {load_cost:.1f} core-s in {load_wall:.1f} s ("
-          + ", ".join(f"{k} {loaded[k] - launched.get(k, 0.0):.1f}" for k in sorted(loaded)) + ")")
+    print(
+        f"  opening the page and 3 s of it: {load_cost:.1f} core-s in {load_wall:.1f} s ("
+        + ", ".join(f"{k} {loaded[k] - launched.get(k, 0.0):.1f}" for k in sorted(loaded))
+        + ")"
+    )
     for kind, c in sorted(cores.items(), key=lambda kv: -kv[1]):
         print(f"  {kind:>10}: {c:5.2f} cores")
     print(f"  {'all':>10}: {sum(cores.values()):5.2f} cores")

@@ -63,8 +63,13 @@ def main(argv=None) -> None:
     print(f"load average {os.getloadavg()[0]:.2f}", flush=True)
     try:
         with sync_playwright() as p:
-            ctx = p.chromium.launch_persistent_context(tempfile.mkdtemp(prefix="uotcs-cold-"), executable_path=CHROMIUM,
-                                                       headless=True, args=FLAGS, viewport={"width": 1280, "height": 720})
+            ctx = p.chromium.launch_persistent_context(
+                tempfile.mkdtemp(prefix="uotcs-cold-"),
+                executable_path=CHROMIUM,
+                headless=True,
+                args=FLAGS,
+                viewport={"width": 1280, "height": 720},
+            )
             ctx.add_init_script(_PROBE)
             page = ctx.pages[0]
             t0 = time.monotonic()
@@ -100,15 +105,22 @@ def main(argv=None) -> None:
         print(f"  {ms / 1000:6.2f} s  canvas opacity {inline or '(none)':6} computed {computed:5}  label {label}")
     loading = [ms / 1000 for ms, inline, _, _ in said if inline not in ("", "1")]
     pale = [i for i, (_, _, computed, _) in enumerate(said) if computed not in ("", "1")]
-    print(json.dumps({
-        "lighting": args.lighting if args.port is None else "?", "load_average": round(os.getloadavg()[0], 2),
-        "pale_from_s": said[pale[0]][0] / 1000 if pale else None,
-        "pale_until_s": said[pale[-1] + 1][0] / 1000 if pale and pale[-1] + 1 < len(said) else None,
-        "loading_from_s": loading[0] if loading else None,
-        "map_in_s": next((ms / 1000 for ms, inline, _, _ in said if inline == "1"), None),
-        "label_from_s": next((ms / 1000 for ms, _, _, label in said if label), None),
-        "pixels_stable_from_s": next((t for t, _, _ in rows if t > max(changed)), None) if changed else rows[0][0],
-    }))
+    print(
+        json.dumps(
+            {
+                "lighting": args.lighting if args.port is None else "?",
+                "load_average": round(os.getloadavg()[0], 2),
+                "pale_from_s": said[pale[0]][0] / 1000 if pale else None,
+                "pale_until_s": said[pale[-1] + 1][0] / 1000 if pale and pale[-1] + 1 < len(said) else None,
+                "loading_from_s": loading[0] if loading else None,
+                "map_in_s": next((ms / 1000 for ms, inline, _, _ in said if inline == "1"), None),
+                "label_from_s": next((ms / 1000 for ms, _, _, label in said if label), None),
+                "pixels_stable_from_s": next((t for t, _, _ in rows if t > max(changed)), None)
+                if changed
+                else rows[0][0],
+            }
+        )
+    )
 
 
 if __name__ == "__main__":

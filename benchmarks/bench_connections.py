@@ -92,9 +92,13 @@ def deaf_tab(port: int, source: str) -> socket.socket:
     s.bind((source, 0))
     s.connect(("127.0.0.1", port))
     key = base64.b64encode(os.urandom(16)).decode()
-    s.sendall((f"GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
-               f"Sec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n"
-               f"Sec-WebSocket-Protocol: viser-v{viser.__version__}\r\nOrigin: http://127.0.0.1:{port}\r\n\r\n").encode())
+    s.sendall(
+        (
+            f"GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+            f"Sec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n"
+            f"Sec-WebSocket-Protocol: viser-v{viser.__version__}\r\nOrigin: http://127.0.0.1:{port}\r\n\r\n"
+        ).encode()
+    )
     head = b""
     while b"\r\n\r\n" not in head:  # byte by byte: nothing of the first frames is read
         byte = s.recv(1)
@@ -133,8 +137,14 @@ class TabFrom(R.Tab):
         import zstandard
         from websockets.sync.client import connect
 
-        self.ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"], max_size=None,
-                          compression=None, open_timeout=open_timeout, source_address=(source, 0))
+        self.ws = connect(
+            f"ws://127.0.0.1:{port}",
+            subprotocols=[f"viser-v{viser.__version__}"],
+            max_size=None,
+            compression=None,
+            open_timeout=open_timeout,
+            source_address=(source, 0),
+        )
         self.messages, self.pose_times = [], []
         self.lock = threading.Lock()
         self.close_code = None
@@ -143,8 +153,10 @@ class TabFrom(R.Tab):
         self.send(R.camera_message())
 
     def has_session(self, timeout: float) -> bool:
-        return self.wait_for(lambda m: m.get("type") == "GuiSliderMessage" and m["props"].get("label") == R.SPEED,
-                             timeout) is not None
+        return (
+            self.wait_for(lambda m: m.get("type") == "GuiSliderMessage" and m["props"].get("label") == R.SPEED, timeout)
+            is not None
+        )
 
 
 def served(port: int, source: str, timeout: float = 20.0) -> bool:
@@ -164,8 +176,9 @@ class Lab(R.LabProcess):
     """``uotcs-lab`` as ``soak_reliability.LabProcess`` starts it, with a descriptor limit
     and a temporary folder of its own if asked."""
 
-    def __init__(self, max_sessions: int = 8, extra=(), nofile: int | None = None, tmpdir: str | None = None,
-                 launcher=None):
+    def __init__(
+        self, max_sessions: int = 8, extra=(), nofile: int | None = None, tmpdir: str | None = None, launcher=None
+    ):
         self.err = tempfile.NamedTemporaryFile("w+", prefix="uotcs-lab-stderr-", suffix=".txt", delete=False)
         env = dict(os.environ, **({"TMPDIR": tmpdir} if tmpdir else {}))
 
@@ -173,10 +186,26 @@ class Lab(R.LabProcess):
             if nofile is not None:
                 resource.setrlimit(resource.RLIMIT_NOFILE, (nofile, nofile))
 
-        cmd = [sys.executable, "-u", "-m", "uotcs_lab.main", "--host", "127.0.0.1", "--port", "0", "--max-sessions",
-               str(max_sessions), "--instructor-token", TOKEN, "--lighting", "plain", *extra]
-        self.proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=self.err, text=True,
-                                     preexec_fn=limit, env=env)
+        cmd = [
+            sys.executable,
+            "-u",
+            "-m",
+            "uotcs_lab.main",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            "0",
+            "--max-sessions",
+            str(max_sessions),
+            "--instructor-token",
+            TOKEN,
+            "--lighting",
+            "plain",
+            *extra,
+        ]
+        self.proc = subprocess.Popen(
+            cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=self.err, text=True, preexec_fn=limit, env=env
+        )
         deadline = time.monotonic() + 120
         for line in self.proc.stdout:
             found = re.search(r"http://127\.0\.0\.1:(\d+)/", line)
@@ -214,8 +243,9 @@ def load() -> str:
 
 
 # --------------------------------------------------------------------------- scenarios
-def fd_attack(addresses: int = 1, hold: int = 1100, seconds: float = 40.0, nofile: int = 1024,
-              workers: int = 1) -> dict:
+def fd_attack(
+    addresses: int = 1, hold: int = 1100, seconds: float = 40.0, nofile: int = 1024, workers: int = 1
+) -> dict:
     lab = Lab(max_sessions=8, nofile=nofile, extra=("--workers", str(workers)) if workers > 1 else ())
     socks: list[socket.socket] = []
     sources = [f"127.0.1.{10 + k}" for k in range(addresses)]
@@ -264,10 +294,17 @@ def fd_attack(addresses: int = 1, hold: int = 1100, seconds: float = 40.0, nofil
         t1 = time.monotonic()
         after = served(lab.port, "127.0.2.2", timeout=30.0)
         err = lab.stderr()
-        return {**counts, "held_at_end": held, "probes": probes, "served_after": after,
-                "served_after_s": time.monotonic() - t1, "log_bytes": lab.log_bytes() - log0,
-                "tracebacks": err.count("Traceback"), "lines": len(err.splitlines()),
-                "first_lines": err.splitlines()[:3]}
+        return {
+            **counts,
+            "held_at_end": held,
+            "probes": probes,
+            "served_after": after,
+            "served_after_s": time.monotonic() - t1,
+            "log_bytes": lab.log_bytes() - log0,
+            "tracebacks": err.count("Traceback"),
+            "lines": len(err.splitlines()),
+            "first_lines": err.splitlines()[:3],
+        }
     finally:
         stop.set()
         with lock:
@@ -335,8 +372,9 @@ class OpeningTab:
 def stopped_worker(tabs: int = 20, every: float = 0.5, wait: float = 8.0) -> dict:
     from uotcs_lab.server.workers import WorkerPool
 
-    pool = WorkerPool(["--max-sessions", "40", "--lighting", "plain"], "127.0.0.1", 0, workers=2, max_sessions=40,
-                      token=TOKEN)
+    pool = WorkerPool(
+        ["--max-sessions", "40", "--lighting", "plain"], "127.0.0.1", 0, workers=2, max_sessions=40, token=TOKEN
+    )
     opened = []
     try:
         assert pool.wait_ready(120)
@@ -358,9 +396,14 @@ def stopped_worker(tabs: int = 20, every: float = 0.5, wait: float = 8.0) -> dic
         for t in later:
             t.has_session(30.0)
         after = dict(pool.hub.status()["per_worker"])
-        return {"tabs": tabs, "over_s": round(time.monotonic() - t0, 1), "handed_to_stopped": len(waiting),
-                "places_while_stopped": per_stopped, "served_after_sigcont": resumed_served,
-                "next_6_tabs_per_worker": {w: after.get(w, 0) - before.get(w, 0) for w in after}}
+        return {
+            "tabs": tabs,
+            "over_s": round(time.monotonic() - t0, 1),
+            "handed_to_stopped": len(waiting),
+            "places_while_stopped": per_stopped,
+            "served_after_sigcont": resumed_served,
+            "next_6_tabs_per_worker": {w: after.get(w, 0) - before.get(w, 0) for w in after},
+        }
     finally:
         try:
             os.kill(pool.workers[1].proc.pid, signal.SIGCONT)
@@ -413,9 +456,17 @@ def parent_crash() -> dict:
                 time.sleep(0.05)
             time.sleep(0.5)
             err = lab.stderr()
-            out.update(workers=len(workers), exits=list(exits.values()), tracebacks=err.count("Traceback"),
-                       left_in_tmp={d: os.listdir(os.path.join(tmp, d)) if os.path.isdir(os.path.join(tmp, d)) else []
-                                    for d in os.listdir(tmp)}, made_in_tmp=made, tail=err[-800:])
+            out.update(
+                workers=len(workers),
+                exits=list(exits.values()),
+                tracebacks=err.count("Traceback"),
+                left_in_tmp={
+                    d: os.listdir(os.path.join(tmp, d)) if os.path.isdir(os.path.join(tmp, d)) else []
+                    for d in os.listdir(tmp)
+                },
+                made_in_tmp=made,
+                tail=err[-800:],
+            )
         finally:
             for t in tabs:
                 t.close()
@@ -428,8 +479,10 @@ def parent_crash() -> dict:
             victim = child_pids(lab.proc.pid)[0]
             os.kill(victim, signal.SIGKILL)
             time.sleep(3.0)
-            out.update(killed_worker_state=_state(victim),
-                       parent_said=[line for line in lab.stderr().splitlines() if "worker" in line][-2:])
+            out.update(
+                killed_worker_state=_state(victim),
+                parent_said=[line for line in lab.stderr().splitlines() if "worker" in line][-2:],
+            )
         finally:
             lab.stop()
     return out
@@ -438,8 +491,14 @@ def parent_crash() -> dict:
 def mass_closes(rounds: int = 5, places: int = 12, tabs: int = 20) -> dict:
     from uotcs_lab.server.workers import WorkerPool
 
-    pool = WorkerPool(["--max-sessions", str(places), "--lighting", "plain"], "127.0.0.1", 0, workers=2,
-                      max_sessions=places, token=TOKEN)
+    pool = WorkerPool(
+        ["--max-sessions", str(places), "--lighting", "plain"],
+        "127.0.0.1",
+        0,
+        workers=2,
+        max_sessions=places,
+        token=TOKEN,
+    )
     results = []
     try:
         assert pool.wait_ready(120)
@@ -479,8 +538,13 @@ def tab_bytes(seconds: float = 10.0) -> dict:
 
     lab = Lab(max_sessions=4)
     try:
-        tab = connect(f"ws://127.0.0.1:{lab.port}", subprotocols=[f"viser-v{viser.__version__}"], max_size=None,
-                      compression=None, source_address=("127.0.11.1", 0))
+        tab = connect(
+            f"ws://127.0.0.1:{lab.port}",
+            subprotocols=[f"viser-v{viser.__version__}"],
+            max_size=None,
+            compression=None,
+            source_address=("127.0.11.1", 0),
+        )
         tab.send(msgspec.msgpack.encode(R.camera_message()))
         t0, got, marks = time.monotonic(), 0, {}
         while (now := time.monotonic() - t0) < seconds:
@@ -507,36 +571,48 @@ def main(argv=None) -> int:
     print(f"load average {load()}")
     if "fd" in only:
         f = fd_attack(addresses=args.addresses, workers=args.workers)
-        print(f"fd: --workers {args.workers}, ~1,100 half-open connections from {args.addresses} address(es) for 40 s "
-              "under a limit of 1024 "
-              f"descriptors: {f['opened']} opened, {f['closed_by_lab']} closed by the lab, {f['held_at_end']} open at "
-              f"the end; a tab from another address served (every 5 s): {''.join('y' if x else 'n' for x in f['probes'])}; log {f['log_bytes'] / 1024:.0f} kB, "
-              f"{f['lines']} lines, {f['tracebacks']} tracebacks; served after they closed: {f['served_after']} "
-              f"({f['served_after_s']:.1f} s); the log began {f['first_lines']}")
+        print(
+            f"fd: --workers {args.workers}, ~1,100 half-open connections from {args.addresses} address(es) for 40 s "
+            "under a limit of 1024 "
+            f"descriptors: {f['opened']} opened, {f['closed_by_lab']} closed by the lab, {f['held_at_end']} open at "
+            f"the end; a tab from another address served (every 5 s): {''.join('y' if x else 'n' for x in f['probes'])}; log {f['log_bytes'] / 1024:.0f} kB, "
+            f"{f['lines']} lines, {f['tracebacks']} tracebacks; served after they closed: {f['served_after']} "
+            f"({f['served_after_s']:.1f} s); the log began {f['first_lines']}"
+        )
     if "deaf" in only:
         d = deaf_places()
-        print(f"deaf: {d['deaf']} websockets that never read held {d['peak_places']} places; freed after "
-              f"{d['freed_after_s'] if d['freed_after_s'] is None else round(d['freed_after_s'], 1)} s "
-              f"(t, places: {d['trace']})")
+        print(
+            f"deaf: {d['deaf']} websockets that never read held {d['peak_places']} places; freed after "
+            f"{d['freed_after_s'] if d['freed_after_s'] is None else round(d['freed_after_s'], 1)} s "
+            f"(t, places: {d['trace']})"
+        )
     if "stopped" in only:
         s = stopped_worker()
-        print(f"stopped: worker 1 stopped, {s['tabs']} tabs over {s['over_s']} s: {s['handed_to_stopped']} handed to it "
-              f"(no session in 8 s; places {s['places_while_stopped']}), {s['served_after_sigcont']} served after "
-              f"SIGCONT; the next 6 tabs per worker {s['next_6_tabs_per_worker']}")
+        print(
+            f"stopped: worker 1 stopped, {s['tabs']} tabs over {s['over_s']} s: {s['handed_to_stopped']} handed to it "
+            f"(no session in 8 s; places {s['places_while_stopped']}), {s['served_after_sigcont']} served after "
+            f"SIGCONT; the next 6 tabs per worker {s['next_6_tabs_per_worker']}"
+        )
     if "crash" in only:
         c = parent_crash()
-        print(f"crash: parent killed (SIGKILL): {c['workers']} workers exited (code, s) {c['exits']}, "
-              f"{c['tracebacks']} tracebacks; left in the lab's temporary folder {c['left_in_tmp']} (made "
-              f"{c['made_in_tmp']}); a worker killed: its state 3 s later {c['killed_worker_state']!r}, the parent "
-              f"said {c['parent_said']}")
+        print(
+            f"crash: parent killed (SIGKILL): {c['workers']} workers exited (code, s) {c['exits']}, "
+            f"{c['tracebacks']} tracebacks; left in the lab's temporary folder {c['left_in_tmp']} (made "
+            f"{c['made_in_tmp']}); a worker killed: its state 3 s later {c['killed_worker_state']!r}, the parent "
+            f"said {c['parent_said']}"
+        )
     if "closes" in only:
         m = mass_closes()
-        print(f"closes: 20 tabs (12 places, 8 queued) closed at once, per round (s until empty, places left, queued "
-              f"left): {m['rounds']}")
+        print(
+            f"closes: 20 tabs (12 places, 8 queued) closed at once, per round (s until empty, places left, queued "
+            f"left): {m['rounds']}"
+        )
     if "bytes" in only:
         b = tab_bytes()
-        print(f"bytes: a tab received {', '.join(f'{v / 1000:.0f} kB in {k:g} s' for k, v in b['bytes'].items())} "
-              f"({b['steady_kB_s']:.0f} kB/s after its first 5 s)")
+        print(
+            f"bytes: a tab received {', '.join(f'{v / 1000:.0f} kB in {k:g} s' for k, v in b['bytes'].items())} "
+            f"({b['steady_kB_s']:.0f} kB/s after its first 5 s)"
+        )
     print(f"load average {load()}")
     return 0
 

@@ -35,8 +35,10 @@ def main() -> None:
     q1, qd1, u1 = np.array([0.1, -0.3, 0.2]), np.array([0.1, 0.2, -0.1]), np.array([0.05, 0.06])
     n_single = 2000
     t = _median_time(lambda: [dynamics.accelerations(params, q1, qd1, u1) for _ in range(n_single)], 3)
-    print(f"accelerations(), one helicopter per call: {t / n_single * 1e6:8.2f} us/call "
-          f"({n_single / t:,.0f} /s, public checked API)")
+    print(
+        f"accelerations(), one helicopter per call: {t / n_single * 1e6:8.2f} us/call "
+        f"({n_single / t:,.0f} /s, public checked API)"
+    )
 
     n = 10_000
     Q = rng.uniform(-1, 1, (n, 3))
@@ -55,8 +57,10 @@ def main() -> None:
     X = np.column_stack([Q, QD])
     steps = 20
     t = _median_time(lambda: step_batch(params, X, U, n_steps=steps))
-    print(f"step_batch RK4, batch of {n:,} x {steps} steps: {4 * n * steps / t / 1e6:8.2f} million "
-          f"helicopter-accelerations/s ({n * steps / t / 1e6:.2f} million RK4 steps/s)")
+    print(
+        f"step_batch RK4, batch of {n:,} x {steps} steps: {4 * n * steps / t / 1e6:8.2f} million "
+        f"helicopter-accelerations/s ({n * steps / t / 1e6:.2f} million RK4 steps/s)"
+    )
 
     # The lane kernel (blocks of LANES rigs side by side) on one core and on both; per rig and
     # 5 RK4 steps, what one Gymnasium env step at the default 10 ms period costs.
@@ -70,8 +74,9 @@ def main() -> None:
     x0 = [0.0, -0.5, 0.2, 0.0, 0.0, 0.0]
     t = _median_time(lambda: simulate(params, x0, 20.0, inputs=(0.05, 0.06)))
     print(f"20 s open-loop run, constant thrust:        {t * 1e3:8.2f} ms (real-time factor {20.0 / t:,.0f}x)")
-    t = _median_time(lambda: simulate(params, x0, 20.0, inputs=lambda s: (0.05 + 0.01 * np.sin(s), 0.06),
-                                      input_period=0.01))
+    t = _median_time(
+        lambda: simulate(params, x0, 20.0, inputs=lambda s: (0.05 + 0.01 * np.sin(s), 0.06), input_period=0.01)
+    )
     print(f"20 s open-loop run, thrust sampled at 100 Hz: {t * 1e3:6.2f} ms (real-time factor {20.0 / t:,.0f}x)")
 
 

@@ -35,16 +35,21 @@ import time
 
 import numpy as np
 
-from uotcs_core.experiments.diagnosis import (Model, Thresholds, calibrate, diagnose, expected_faults, fly,
-                                              score)
+from uotcs_core.experiments.diagnosis import Model, Thresholds, calibrate, diagnose, expected_faults, fly, score
 from uotcs_core.experiments.studio.tests import get_test
 
-FAULT_TESTS = ("fault_rotor_loss", "fault_rotor_fade", "fault_travel_friction", "fault_encoder_bias",
-               "fault_encoder_stuck")
+FAULT_TESTS = (
+    "fault_rotor_loss",
+    "fault_rotor_fade",
+    "fault_travel_friction",
+    "fault_encoder_bias",
+    "fault_encoder_stuck",
+)
 CLEAN_TESTS = ("takeoff", "step_m30_0", "step_m15_20", "travel90", "ramp", "disturbance", "verification")
 CONTROLLERS = ("flc", "pid")
-CLEAN_RUNS = tuple((t, c, 1) for t in CLEAN_TESTS for c in CONTROLLERS) + \
-    tuple((t, c, 2) for t in ("step_m30_0", "step_m15_20", "disturbance") for c in CONTROLLERS)
+CLEAN_RUNS = tuple((t, c, 1) for t in CLEAN_TESTS for c in CONTROLLERS) + tuple(
+    (t, c, 2) for t in ("step_m30_0", "step_m15_20", "disturbance") for c in CONTROLLERS
+)
 PUSH_TAIL_S = 5.0
 CALIBRATION_RUNS = tuple((t, c, 100) for t in ("step_m30_0", "travel90", "ramp") for c in CONTROLLERS)
 
@@ -60,9 +65,11 @@ def _num(x, fmt="{:+.2f}"):
 
 
 def fault_table(noise, thresholds, progress=print):
-    lines = ["| test | controller | injected | reported | alarm delay | isolated after | isolation | onset error "
-             "| size error | false alarms |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| test | controller | injected | reported | alarm delay | isolated after | isolation | onset error "
+        "| size error | false alarms |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     ok = 0
     for name in FAULT_TESTS:
         for c in CONTROLLERS:
@@ -82,14 +89,17 @@ def fault_table(noise, thresholds, progress=print):
                     f"| {'; '.join(x.removeprefix('fault: ') for x in row['reported']) or 'no fault detected'}{jump} "
                     f"| {_num(row.get('alarm_delay_s'), '{:.2f} s')} | {_num(row.get('isolation_delay_s'), '{:.2f} s')} "
                     f"| {'correct' if found else 'WRONG'} | {_num(row.get('onset_error_s'), '{:+.2f} s')} "
-                    f"| {_num(row.get('size_error'), '{:+.3g} ' + unit)} | {len(sc['false_alarms'])} |")
+                    f"| {_num(row.get('size_error'), '{:+.3g} ' + unit)} | {len(sc['false_alarms'])} |"
+                )
             progress(f"  {name} {c}: {'; '.join(rep.lines())}")
     return lines, ok
 
 
 def clean_table(noise, thresholds, progress=print):
-    lines = ["| test | controller | seed | simulated | reported | alarms rejected (pushes, noise) | largest \\|rf\\|/σ |",
-             "|---|---|---|---|---|---|---|"]
+    lines = [
+        "| test | controller | seed | simulated | reported | alarms rejected (pushes, noise) | largest \\|rf\\|/σ |",
+        "|---|---|---|---|---|---|---|",
+    ]
     false, seconds, logs = 0, 0.0, []
     for name, c, seed in CLEAN_RUNS:
         test, traj, log, model = _fly(name, c, seed, noise)
@@ -100,8 +110,9 @@ def clean_table(noise, thresholds, progress=print):
         # a push and its residual's tail (5 s) are not noise: left out of the alarm rates
         logs.append((log, model, [(pl.t_s, pl.t_s + pl.duration_s + PUSH_TAIL_S) for pl in test.pulses]))
         rejected = "; ".join(f"{a} at {t:.1f} s ({v:+.2g} N m)" for a, t, v in rep.disturbances) or "none"
-        lines.append(f"| {name} | {c} | {seed} | {test.duration_s:g} s | {'; '.join(rep.lines())} | {rejected} "
-                     f"| {z.max():.1f} |")
+        lines.append(
+            f"| {name} | {c} | {seed} | {test.duration_s:g} s | {'; '.join(rep.lines())} | {rejected} | {z.max():.1f} |"
+        )
         progress(f"  {name} {c} seed {seed}: {'; '.join(rep.lines())}")
     return lines, false, seconds, logs
 
@@ -128,28 +139,45 @@ def soak(hours, noise, thresholds, progress=print):
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--noise-counts", type=float, default=0.5,
-                        help="angle noise before the encoders, standard deviation in counts (default 0.5)")
-    parser.add_argument("--calibrate", action="store_true",
-                        help="first compute the thresholds' sigma from the calibration runs and use them")
-    parser.add_argument("--soak-hours", type=float, default=0.0,
-                        help="also fly this many hours of fault-free runs (new seeds) for the false-alarm rate "
-                             "(default 0; 1 h is about 150 runs)")
+    parser.add_argument(
+        "--noise-counts",
+        type=float,
+        default=0.5,
+        help="angle noise before the encoders, standard deviation in counts (default 0.5)",
+    )
+    parser.add_argument(
+        "--calibrate",
+        action="store_true",
+        help="first compute the thresholds' sigma from the calibration runs and use them",
+    )
+    parser.add_argument(
+        "--soak-hours",
+        type=float,
+        default=0.0,
+        help="also fly this many hours of fault-free runs (new seeds) for the false-alarm rate "
+        "(default 0; 1 h is about 150 runs)",
+    )
     parser.add_argument("--out", help="also write the tables to this markdown file")
     args = parser.parse_args(argv)
     t0 = time.perf_counter()
     load0 = os.getloadavg()
-    out = [f"bench_diagnosis: bench plant, angle noise {args.noise_counts:g} counts (σ) before the encoders; "
-           f"{os.cpu_count()} cores, load {load0[0]:.1f} at the start"]
+    out = [
+        f"bench_diagnosis: bench plant, angle noise {args.noise_counts:g} counts (σ) before the encoders; "
+        f"{os.cpu_count()} cores, load {load0[0]:.1f} at the start"
+    ]
     thresholds = Thresholds()
     if args.calibrate:
         logs = [_fly(*run, args.noise_counts)[2:] for run in CALIBRATION_RUNS]
         thresholds, stats = calibrate(logs, h=thresholds.h)
-        out.append(f"calibrated sigma [N m] (travel, elevation, pitch): "
-                   f"{', '.join(f'{s:.3g}' for s in thresholds.sigma)} from {len(logs)} runs "
-                   f"({stats.hours * 60:.1f} min monitored); Rice nu0 [1/s]: {', '.join(f'{v:.2f}' for v in stats.nu0)}")
-    out.append(f"thresholds: |rf_j| > {thresholds.h:g} σ_j, σ = ({', '.join(f'{s:.3g}' for s in thresholds.sigma)}) "
-               f"N m; encoder jump > {thresholds.jump_counts:g} counts")
+        out.append(
+            f"calibrated sigma [N m] (travel, elevation, pitch): "
+            f"{', '.join(f'{s:.3g}' for s in thresholds.sigma)} from {len(logs)} runs "
+            f"({stats.hours * 60:.1f} min monitored); Rice nu0 [1/s]: {', '.join(f'{v:.2f}' for v in stats.nu0)}"
+        )
+    out.append(
+        f"thresholds: |rf_j| > {thresholds.h:g} σ_j, σ = ({', '.join(f'{s:.3g}' for s in thresholds.sigma)}) "
+        f"N m; encoder jump > {thresholds.jump_counts:g} counts"
+    )
     print("\n".join(out), flush=True)
     print("fault runs:", flush=True)
     ftab, ok = fault_table(args.noise_counts, thresholds)
@@ -159,33 +187,60 @@ def main(argv=None) -> None:
     hours = stats.hours
     rates = ["| level | alarms counted | measured per hour | Rice's formula per hour |", "|---|---|---|---|"]
     for level in sorted(stats.crossings):
-        rates.append(f"| {level:g} σ | {stats.crossings[level]} | {stats.crossings[level] / hours:.3g} "
-                     f"| {stats.designed_rate(level):.3g} |")
+        rates.append(
+            f"| {level:g} σ | {stats.crossings[level]} | {stats.crossings[level] / hours:.3g} "
+            f"| {stats.designed_rate(level):.3g} |"
+        )
     soak_lines = []
     if args.soak_hours > 0:
         print(f"soak: {args.soak_hours:g} h of fault-free runs", flush=True)
         s_false, s_runs, s_logs = soak(args.soak_hours, args.noise_counts, thresholds)
         _, s_stats = calibrate(s_logs, h=thresholds.h, sigma=thresholds.sigma)
-        soak_lines = ["", "### Soak: fault-free runs on new seeds", "",
-                      f"{s_runs} runs ({', '.join(CLEAN_TESTS)}; flc and pid in turn; seeds 1000 to {999 + s_runs}), "
-                      f"{s_stats.hours:.2f} h monitored: **{s_false} fault(s) reported**; upcrossings of "
-                      + ", ".join(f"{lv:g} σ: {s_stats.crossings[lv]} (Rice {s_stats.designed_rate(lv) * s_stats.hours:.3g})"
-                                  for lv in sorted(s_stats.crossings))
-                      + f"; the largest residual {s_stats.peak:.1f} σ outside the pushes; the largest encoder second "
-                        f"difference {s_stats.jump_peak_counts:g} counts (a jump is > {thresholds.jump_counts:g})."]
+        soak_lines = [
+            "",
+            "### Soak: fault-free runs on new seeds",
+            "",
+            f"{s_runs} runs ({', '.join(CLEAN_TESTS)}; flc and pid in turn; seeds 1000 to {999 + s_runs}), "
+            f"{s_stats.hours:.2f} h monitored: **{s_false} fault(s) reported**; upcrossings of "
+            + ", ".join(
+                f"{lv:g} σ: {s_stats.crossings[lv]} (Rice {s_stats.designed_rate(lv) * s_stats.hours:.3g})"
+                for lv in sorted(s_stats.crossings)
+            )
+            + f"; the largest residual {s_stats.peak:.1f} σ outside the pushes; the largest encoder second "
+            f"difference {s_stats.jump_peak_counts:g} counts (a jump is > {thresholds.jump_counts:g}).",
+        ]
     n_fault = len(FAULT_TESTS) * len(CONTROLLERS)
-    summary = [f"fault runs: {ok} of {n_fault} detected and isolated right, without a false alarm",
-               f"fault-free runs: {false} false alarm(s) in {len(CLEAN_RUNS)} runs ({seconds / 60:.1f} min simulated, "
-               f"{hours * 60:.1f} min monitored; the largest residual {stats.peak:.1f} σ); "
-               f"design: {stats.designed_rate(thresholds.h):.2g} alarms per hour at {thresholds.h:g} σ "
-               "before the isolation's checks",
-               f"wall time {time.perf_counter() - t0:.0f} s; load {load0[0]:.1f} -> {os.getloadavg()[0]:.1f}"]
-    text = "\n".join(["", "### Fault runs", "", *ftab, "", "### Fault-free runs", "", *ctab, "",
-                      "### Alarm rates of the fault-free runs", "",
-                      "Upcrossings of max_j \\|rf_j\\| / σ_j over the monitored samples of the 20 runs (pushes and "
-                      f"{PUSH_TAIL_S:g} s after them left out), against Rice's formula for a Gaussian residual "
-                      "(2 ν0_j exp(−h²/2) per joint, ν0 the measured zero upcrossings).", "",
-                      *rates, *soak_lines, "", *summary])
+    summary = [
+        f"fault runs: {ok} of {n_fault} detected and isolated right, without a false alarm",
+        f"fault-free runs: {false} false alarm(s) in {len(CLEAN_RUNS)} runs ({seconds / 60:.1f} min simulated, "
+        f"{hours * 60:.1f} min monitored; the largest residual {stats.peak:.1f} σ); "
+        f"design: {stats.designed_rate(thresholds.h):.2g} alarms per hour at {thresholds.h:g} σ "
+        "before the isolation's checks",
+        f"wall time {time.perf_counter() - t0:.0f} s; load {load0[0]:.1f} -> {os.getloadavg()[0]:.1f}",
+    ]
+    text = "\n".join(
+        [
+            "",
+            "### Fault runs",
+            "",
+            *ftab,
+            "",
+            "### Fault-free runs",
+            "",
+            *ctab,
+            "",
+            "### Alarm rates of the fault-free runs",
+            "",
+            "Upcrossings of max_j \\|rf_j\\| / σ_j over the monitored samples of the 20 runs (pushes and "
+            f"{PUSH_TAIL_S:g} s after them left out), against Rice's formula for a Gaussian residual "
+            "(2 ν0_j exp(−h²/2) per joint, ν0 the measured zero upcrossings).",
+            "",
+            *rates,
+            *soak_lines,
+            "",
+            *summary,
+        ]
+    )
     print(text)
     if args.out:
         with open(args.out, "w", encoding="utf-8") as fh:

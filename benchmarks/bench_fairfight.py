@@ -28,8 +28,15 @@ def rate(kind: str, n: int, threads: int) -> float:
     best = np.inf
     for _ in range(REPEATS):
         t0 = time.perf_counter()
-        ff.batch_closed_loop(rows, ControllerConfig(kind, kind), x0, ref, duration,
-                             saturation=Saturation(f_max=DEFAULT_FMAX), threads=threads)
+        ff.batch_closed_loop(
+            rows,
+            ControllerConfig(kind, kind),
+            x0,
+            ref,
+            duration,
+            saturation=Saturation(f_max=DEFAULT_FMAX),
+            threads=threads,
+        )
         best = min(best, time.perf_counter() - t0)
     return n / best
 
@@ -40,16 +47,24 @@ def scalar_rate(kind: str) -> float:
     best = np.inf
     for _ in range(REPEATS):
         t0 = time.perf_counter()
-        simulate(params, x0, duration, controller=build_controller(params, ControllerConfig(kind, kind),
-                                                                   saturation=sat), reference=ref, saturation=sat)
+        simulate(
+            params,
+            x0,
+            duration,
+            controller=build_controller(params, ControllerConfig(kind, kind), saturation=sat),
+            reference=ref,
+            saturation=sat,
+        )
         best = min(best, time.perf_counter() - t0)
     return 1.0 / best
 
 
 def main() -> None:
     ff.run_manoeuvre(ControllerConfig())  # compile / load the numba caches outside the timing
-    print(f"{os.cpu_count()} CPUs, numba {numba.__version__} ({numba.config.NUMBA_NUM_THREADS} threads), "
-          f"load average {os.getloadavg()[0]:.2f}")
+    print(
+        f"{os.cpu_count()} CPUs, numba {numba.__version__} ({numba.config.NUMBA_NUM_THREADS} threads), "
+        f"load average {os.getloadavg()[0]:.2f}"
+    )
     for kind in ("flc", "pid"):
         print(f"{kind}: scalar simulate {scalar_rate(kind):6.1f} evaluations/s")
         for n in (64, 256):

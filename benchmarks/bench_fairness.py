@@ -58,8 +58,15 @@ def echo_time(tab: Tab, step: str, slider: str, target: str, timeout: float = EC
     """Seconds from a click on the step button ``target`` until the slider says so (inf: never)."""
     t0 = time.monotonic()
     tab.set(step, target)
-    found = tab.wait_for(lambda m: m.get("type") == "GuiUpdateMessage" and m.get("uuid") == slider
-                         and m.get("updates", {}).get("value") == float(target), timeout, since=t0)
+    found = tab.wait_for(
+        lambda m: (
+            m.get("type") == "GuiUpdateMessage"
+            and m.get("uuid") == slider
+            and m.get("updates", {}).get("value") == float(target)
+        ),
+        timeout,
+        since=t0,
+    )
     return math.inf if found is None else found[0] - t0
 
 
@@ -96,8 +103,9 @@ def echo_words(echoes: list[float]) -> str:
     lost = len(echoes) - len(done)
     if not done:
         return f"none of {len(echoes)} came back within {ECHO_TIMEOUT_S:g} s"
-    return (f"median {statistics.median(done):.3f} s, max {max(done):.3f} s of {len(echoes)}"
-            + (f", {lost} not within {ECHO_TIMEOUT_S:g} s" if lost else ""))
+    return f"median {statistics.median(done):.3f} s, max {max(done):.3f} s of {len(echoes)}" + (
+        f", {lost} not within {ECHO_TIMEOUT_S:g} s" if lost else ""
+    )
 
 
 def flood(tab: Tab, uuid: str, rate: float, seconds: float, stop: threading.Event) -> int:
@@ -130,8 +138,10 @@ def lab_cpu(lab: LabProcess, workers: int) -> list[tuple[int, float, float]]:
 def cpu_words(before, after, seconds: float) -> str:
     """Cores of each lab process over a window, and of its studio process in brackets."""
     then = {pid: (own, kids) for pid, own, kids in before}
-    return ", ".join(f"{(own - then.get(pid, (0, 0))[0]) / seconds:.2f} ({(kids - then.get(pid, (0, 0))[1]) / seconds:.2f})"
-                     for pid, own, kids in after)
+    return ", ".join(
+        f"{(own - then.get(pid, (0, 0))[0]) / seconds:.2f} ({(kids - then.get(pid, (0, 0))[1]) / seconds:.2f})"
+        for pid, own, kids in after
+    )
 
 
 def scenario(flooders: int, workers: int, seconds: float, rate: float) -> dict:
@@ -166,8 +176,10 @@ def scenario(flooders: int, workers: int, seconds: float, rate: float) -> dict:
         idle_cpu = cpu_words(cpu0, lab_cpu(lab, workers), time.monotonic() - w0)
         before = {t: runs_done(t) for t in first[1:]}
         stop, sent = threading.Event(), {}
-        threads = [threading.Thread(target=lambda t=t, u=u: sent.setdefault(t, flood(t, u, rate, seconds + 1.5, stop)))
-                   for t, u in zip(first[1:], simulate[1:])]
+        threads = [
+            threading.Thread(target=lambda t=t, u=u: sent.setdefault(t, flood(t, u, rate, seconds + 1.5, stop)))
+            for t, u in zip(first[1:], simulate[1:])
+        ]
         cpu0, w0 = lab_cpu(lab, workers), time.monotonic()
         for th in threads:
             th.start()
@@ -180,10 +192,18 @@ def scenario(flooders: int, workers: int, seconds: float, rate: float) -> dict:
         time.sleep(1.0)
         runs = [runs_done(t) - before[t] for t in first[1:]]
         busy = sum(len(t.notices("busy")) for t in first[1:])
-        return {"idle": idle, "cold": cold, "cold_run_s": cold_run_s, "during": during, "runs": runs,
-                "clicks": sum(sent.values()), "busy_notices": busy,
-                "idle_cpu": idle_cpu, "flood_cpu": flood_cpu,
-                "tracebacks": lab.tracebacks()}
+        return {
+            "idle": idle,
+            "cold": cold,
+            "cold_run_s": cold_run_s,
+            "during": during,
+            "runs": runs,
+            "clicks": sum(sent.values()),
+            "busy_notices": busy,
+            "idle_cpu": idle_cpu,
+            "flood_cpu": flood_cpu,
+            "tracebacks": lab.tracebacks(),
+        }
     finally:
         for t in tabs:
             t.close()
@@ -211,19 +231,31 @@ def main(argv=None) -> int:
         worst = max(during["echoes"]) if during["echoes"] else math.inf
         met = ratio >= 0.8 and worst < 0.3
         ok &= met
-        print(f"--- {n} flooding tab(s), --workers {args.workers}, {args.rate:g} clicks/s each; "
-              f"load average before {load0}, after {loadavg()}")
-        print(f"first run (cold)      longest scene gap {cold['gap']:.3f} s; echo {echo_words(cold['echoes'])}; "
-              f"the run took {r['cold_run_s']:.2f} s")
-        print(f"watcher idle          scene {idle['hz']:.1f} Hz; setpoint echo {echo_words(idle['echoes'])}; "
-              f"lab CPU {r['idle_cpu']} cores")
-        print(f"watcher during flood  scene {during['hz']:.1f} Hz ({100 * ratio:.0f} % of idle), longest gap "
-              f"{during['gap']:.3f} s; setpoint echo {echo_words(during['echoes'])}")
-        print(f"flooders              {r['clicks']} clicks, runs completed {r['runs']}, 'busy' notices "
-              f"{r['busy_notices']}; lab CPU {r['flood_cpu']} cores; "
-              f"tracebacks {r['tracebacks']}")
-        print(f"target (>= 80 % of idle rate, every echo < 0.3 s): {'MET' if met else 'NOT MET'}"
-              + ("" if done else " (no echo came back)"))
+        print(
+            f"--- {n} flooding tab(s), --workers {args.workers}, {args.rate:g} clicks/s each; "
+            f"load average before {load0}, after {loadavg()}"
+        )
+        print(
+            f"first run (cold)      longest scene gap {cold['gap']:.3f} s; echo {echo_words(cold['echoes'])}; "
+            f"the run took {r['cold_run_s']:.2f} s"
+        )
+        print(
+            f"watcher idle          scene {idle['hz']:.1f} Hz; setpoint echo {echo_words(idle['echoes'])}; "
+            f"lab CPU {r['idle_cpu']} cores"
+        )
+        print(
+            f"watcher during flood  scene {during['hz']:.1f} Hz ({100 * ratio:.0f} % of idle), longest gap "
+            f"{during['gap']:.3f} s; setpoint echo {echo_words(during['echoes'])}"
+        )
+        print(
+            f"flooders              {r['clicks']} clicks, runs completed {r['runs']}, 'busy' notices "
+            f"{r['busy_notices']}; lab CPU {r['flood_cpu']} cores; "
+            f"tracebacks {r['tracebacks']}"
+        )
+        print(
+            f"target (>= 80 % of idle rate, every echo < 0.3 s): {'MET' if met else 'NOT MET'}"
+            + ("" if done else " (no echo came back)")
+        )
     return 0 if ok else 1
 
 

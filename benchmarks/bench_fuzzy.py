@@ -33,9 +33,11 @@ def bench(name: str, rb: RuleBase, rng: np.random.Generator) -> None:
         rb.evaluate(e, de)
         best = min(best, time.perf_counter() - t0)
 
-    print(f"{name:18s} single: median {np.median(times) / 1e3:6.2f} us "
-          f"(p99 {np.percentile(times, 99) / 1e3:6.2f} us)   "
-          f"batch 1e6: {BATCH / best / 1e6:6.2f} M evaluations/s ({best * 1e3:.1f} ms)")
+    print(
+        f"{name:18s} single: median {np.median(times) / 1e3:6.2f} us "
+        f"(p99 {np.percentile(times, 99) / 1e3:6.2f} us)   "
+        f"batch 1e6: {BATCH / best / 1e6:6.2f} M evaluations/s ({best * 1e3:.1f} ms)"
+    )
 
 
 def main() -> None:

@@ -56,8 +56,9 @@ def main(argv=None) -> None:
             if args.no_sync:
                 sync_text, ratio = "-", "-"
             else:
-                sync = _rate(SyncVectorEnv([lambda: HelicopterEnv(period=period, task="random")] * n),
-                             n, args.seconds, rng)
+                sync = _rate(
+                    SyncVectorEnv([lambda: HelicopterEnv(period=period, task="random")] * n), n, args.seconds, rng
+                )
                 sync_text, ratio = f"{sync:,.0f}", f"{native / sync:.0f}x"
             print(f"{period * 1e3:6.0f}ms {n:6d} {native:20,.0f} {sync_text:>16} {ratio:>7}", flush=True)
     print(f"load average after: {' '.join(f'{v:.2f}' for v in os.getloadavg())} (1, 5, 15 min)")

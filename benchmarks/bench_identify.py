@@ -49,7 +49,7 @@ def cases(quick: bool) -> list[Case]:
     out = []
     for exp in ("identification", "verification"):
         for noise in NOISES:
-            for seed in (SEEDS[:1] if quick or noise == 0.0 else SEEDS):
+            for seed in SEEDS[:1] if quick or noise == 0.0 else SEEDS:
                 out.append(Case(exp, noise, seed=seed))
         if not quick:
             out.append(Case(exp, 0.02, counts=1024))
@@ -61,29 +61,44 @@ def coverage_line(rows) -> str:
     from collections import Counter
 
     def count(exp, noisy=None):
-        det = [p for r in rows for p in r["params"].values() if r["case"].experiment == exp
-               and p["status"] == "determined" and (noisy is None or (r["case"].noise_deg > 0) == noisy)]
+        det = [
+            p
+            for r in rows
+            for p in r["params"].values()
+            if r["case"].experiment == exp
+            and p["status"] == "determined"
+            and (noisy is None or (r["case"].noise_deg > 0) == noisy)
+        ]
         return f"{sum(p['covered'] for p in det)} of {len(det)}"
 
     def misses(exp):
-        missed = Counter(n for r in rows if r["case"].experiment == exp for n, p in r["params"].items()
-                         if p["status"] == "determined" and not p["covered"])
+        missed = Counter(
+            n
+            for r in rows
+            if r["case"].experiment == exp
+            for n, p in r["params"].items()
+            if p["status"] == "determined" and not p["covered"]
+        )
         return ", ".join(f"{n} {k}×" for n, k in missed.most_common()) or "none"
 
-    return (f"The truth lay inside the 95 % interval of {count('identification')} determined parameters of the "
-            f"identification runs (outside: {misses('identification')}) and {count('verification')} of the "
-            f"verification runs (outside: {misses('verification')}; {count('verification', False)} with the "
-            "encoders' quantisation alone).")
+    return (
+        f"The truth lay inside the 95 % interval of {count('identification')} determined parameters of the "
+        f"identification runs (outside: {misses('identification')}) and {count('verification')} of the "
+        f"verification runs (outside: {misses('verification')}; {count('verification', False)} with the "
+        "encoders' quantisation alone)."
+    )
 
 
 def design_markdown(progress) -> str:
     from uotcs_core.experiments.studio.tests import get_test
 
     ident = get_test("identification")
-    variants = [("verification", None, "verification (60 s; 45 s fitted)"),
-                ("identification", None, "identification (80 s; 60 s fitted)"),
-                ("identification", with_excitation(ident, 0.5), "identification, setpoints × 0.5"),
-                ("identification", with_excitation(ident, 1.5), "identification, setpoints × 1.5")]
+    variants = [
+        ("verification", None, "verification (60 s; 45 s fitted)"),
+        ("identification", None, "identification (80 s; 60 s fitted)"),
+        ("identification", with_excitation(ident, 0.5), "identification, setpoints × 0.5"),
+        ("identification", with_excitation(ident, 1.5), "identification, setpoints × 1.5"),
+    ]
     head = ["experiment", "encoders, noise"] + list(NAMES) + ["elevation range", "|pitch| ≤", "saturated"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     effect_rows = []
@@ -91,18 +106,23 @@ def design_markdown(progress) -> str:
         for counts, noise in ((4096, 0.0), (4096, 0.1), (1024, 0.0)):
             f = fisher(Case(exp, noise, counts=counts), test=test)
             lo, hi, pitch = f["range_deg"]
-            lines.append(f"| {label} | {counts}, {noise:g}° | " + " | ".join(f"±{1.96 * f['sd_pct'][n]:.2g}"
-                                                                          for n in NAMES)
-                         + f" | {lo:.0f}° … {hi:.0f}° | {pitch:.0f}° | {100 * f['saturated']:.0f} % |")
+            lines.append(
+                f"| {label} | {counts}, {noise:g}° | "
+                + " | ".join(f"±{1.96 * f['sd_pct'][n]:.2g}" for n in NAMES)
+                + f" | {lo:.0f}° … {hi:.0f}° | {pitch:.0f}° | {100 * f['saturated']:.0f} % |"
+            )
             if counts == 4096 and noise == 0.0 and test is None:
                 effect_rows.append((label, f))
             progress(f"design: {label}, {counts} counts, {noise:g}°")
     eff = ["| experiment | " + " | ".join(NAMES) + " |", "|" + "---|" * (len(NAMES) + 1)]
     for label, f in effect_rows:
         eff.append(f"| {label} | " + " | ".join(f"{f['effect_deg'][n]:.3g}" for n in NAMES) + " |")
-    return ("95 % Cramér–Rao half-widths [% of the value] (white noise of q/√12 plus the noise given):\n\n"
-            + "\n".join(lines) + "\n\nThe rms change of the predicted angles [°] for a 10 % change of each "
-            "parameter (encoder quantisation: 0.025° rms at 4096 counts):\n\n" + "\n".join(eff))
+    return (
+        "95 % Cramér–Rao half-widths [% of the value] (white noise of q/√12 plus the noise given):\n\n"
+        + "\n".join(lines)
+        + "\n\nThe rms change of the predicted angles [°] for a 10 % change of each "
+        "parameter (encoder quantisation: 0.025° rms at 4096 counts):\n\n" + "\n".join(eff)
+    )
 
 
 def _encoder_log(src: Path, dst: Path, noise_deg: float = 0.02, seed: int = 0) -> None:
@@ -133,7 +153,10 @@ def timing_markdown(n: int, progress) -> str:
 
     with tempfile.TemporaryDirectory() as tmp, contextlib.redirect_stdout(io.StringIO()):
         tmp = Path(tmp)
-        assert main(["test", "verification", "--controller", "pid", "--plant", "bench", "--out", str(tmp / "v")]) in (0, 1)
+        assert main(["test", "verification", "--controller", "pid", "--plant", "bench", "--out", str(tmp / "v")]) in (
+            0,
+            1,
+        )
         _encoder_log(tmp / "v" / "trajectory.csv", tmp / "run.csv")
         times, loads = [], []
         for k in range(n):
@@ -144,11 +167,13 @@ def timing_markdown(n: int, progress) -> str:
             assert code == 0
             progress(f"timing: run {k + 1}: {times[-1]:.1f} s (load {loads[-1]:.1f})")
     times.sort()
-    return (f"`uotcs identify` on a 60 s run: `uotcs test verification --controller pid --plant bench --out`'s "
-            f"trajectory.csv (30001 samples of 2 ms) as the bench's encoders log it (0.02° of noise, 4096 counts); "
-            f"45 s fitted in 14 windows, 15 s held out; reading, fitting, writing and plotting, {n} runs in one "
-            f"process: {times[0]:.1f} s fastest, {times[len(times) // 2]:.1f} s median, {times[-1]:.1f} s slowest, "
-            f"on {os.cpu_count()} cores at load average {min(loads):.1f}–{max(loads):.1f} (other work on the machine).")
+    return (
+        f"`uotcs identify` on a 60 s run: `uotcs test verification --controller pid --plant bench --out`'s "
+        f"trajectory.csv (30001 samples of 2 ms) as the bench's encoders log it (0.02° of noise, 4096 counts); "
+        f"45 s fitted in 14 windows, 15 s held out; reading, fitting, writing and plotting, {n} runs in one "
+        f"process: {times[0]:.1f} s fastest, {times[len(times) // 2]:.1f} s median, {times[-1]:.1f} s slowest, "
+        f"on {os.cpu_count()} cores at load average {min(loads):.1f}–{max(loads):.1f} (other work on the machine)."
+    )
 
 
 def _replace_block(text: str, name: str, body: str) -> str:
@@ -177,14 +202,18 @@ def main(argv=None) -> None:
     if not args.no_study:
         rows = study(cases(args.quick), progress)
         seconds = sorted(r["seconds"] for r in rows)
-        blocks["identify-study"] = (study_markdown(rows) + "\n\n" + coverage_line(rows) + " Fit times "
-                                    f"{seconds[0]:.1f}–{seconds[-1]:.1f} s per run.")
+        blocks["identify-study"] = (
+            study_markdown(rows) + "\n\n" + coverage_line(rows) + " Fit times "
+            f"{seconds[0]:.1f}–{seconds[-1]:.1f} s per run."
+        )
     if args.design:
         blocks["identify-design"] = design_markdown(progress)
     if args.timing:
         blocks["identify-timing"] = timing_markdown(args.timing, progress)
-    stamp = (f"*`{command.strip()}`, {time.strftime('%Y-%m-%d')}, {time.perf_counter() - t0:.0f} s on "
-             f"{os.cpu_count()} cores, load average {load0:.1f} → {os.getloadavg()[0]:.1f}.*")
+    stamp = (
+        f"*`{command.strip()}`, {time.strftime('%Y-%m-%d')}, {time.perf_counter() - t0:.0f} s on "
+        f"{os.cpu_count()} cores, load average {load0:.1f} → {os.getloadavg()[0]:.1f}.*"
+    )
     for name, body in blocks.items():
         print(f"\n## {name}\n\n{body}\n\n{stamp}")
     if args.update_docs:

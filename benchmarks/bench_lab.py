@@ -47,17 +47,27 @@ _STATUS = re.compile(r"t = \s*([0-9.]+) s")
 
 def camera_message(width: int = 1280, height: int = 720) -> bytes:
     """A tab's first camera report, as viser's frontend sends it (plain msgpack)."""
-    return msgspec.msgpack.encode({
-        "type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [1.0, -1.5, 0.5],
-        "fov": 0.9, "near": 0.01, "far": 100.0, "image_height": height, "image_width": width,
-        "look_at": [0.0, 0.0, 0.0], "up_direction": [0.0, 0.0, 1.0]})
+    return msgspec.msgpack.encode(
+        {
+            "type": "ViewerCameraMessage",
+            "wxyz": [1.0, 0.0, 0.0, 0.0],
+            "position": [1.0, -1.5, 0.5],
+            "fov": 0.9,
+            "near": 0.01,
+            "far": 100.0,
+            "image_height": height,
+            "image_width": width,
+            "look_at": [0.0, 0.0, 0.0],
+            "up_direction": [0.0, 0.0, 1.0],
+        }
+    )
 
 
 def decode_frame(raw: bytes, dctx: zstandard.ZstdDecompressor) -> list[dict]:
     """The messages of one server->client frame (viser's hybrid zstd + msgpack format)."""
     n_inner = int.from_bytes(raw[0:8], "little")
     n_compressed = int.from_bytes(raw[8:16], "little")
-    inner = dctx.decompress(raw[16:16 + n_compressed], max_output_size=n_inner)
+    inner = dctx.decompress(raw[16 : 16 + n_compressed], max_output_size=n_inner)
     return msgspec.msgpack.decode(inner)["messages"]
 
 
@@ -83,8 +93,7 @@ def gui_update(uuid: str, value) -> bytes:
     return msgspec.msgpack.encode({"type": "GuiUpdateMessage", "uuid": uuid, "updates": {"value": value}})
 
 
-def _note(messages: list[dict], stats: ClientStats, now: float, scene_prefix: str,
-          sliders: dict | None = None) -> None:
+def _note(messages: list[dict], stats: ClientStats, now: float, scene_prefix: str, sliders: dict | None = None) -> None:
     pose = False
     for m in messages:
         kind = m.get("type")
@@ -102,8 +111,9 @@ def _note(messages: list[dict], stats: ClientStats, now: float, scene_prefix: st
         stats.pose_frames += 1
 
 
-async def run_client(url: str, version: str, stats: ClientStats, t_start: float, t_end: float,
-                     scene_prefix: str = "/heli/travel") -> None:
+async def run_client(
+    url: str, version: str, stats: ClientStats, t_start: float, t_end: float, scene_prefix: str = "/heli/travel"
+) -> None:
     """One fake tab: connect, announce a camera, count what arrives inside [t_start, t_end]."""
     import websockets
 
@@ -111,8 +121,9 @@ async def run_client(url: str, version: str, stats: ClientStats, t_start: float,
     sliders: dict[str, str] = {}
     next_step, n_steps, throttles = 0.0, 0, False
     try:
-        async with websockets.connect(url, subprotocols=[f"viser-v{version}"], max_size=None,
-                                      compression=None, open_timeout=20) as ws:
+        async with websockets.connect(
+            url, subprotocols=[f"viser-v{version}"], max_size=None, compression=None, open_timeout=20
+        ) as ws:
             await ws.send(camera_message())
             while True:
                 now = time.perf_counter()
@@ -127,8 +138,7 @@ async def run_client(url: str, version: str, stats: ClientStats, t_start: float,
                 if counting:
                     stats.frames += 1
                     stats.bytes += len(raw)
-                _note(decode_frame(raw, dctx), stats if counting else ClientStats(), now,
-                      scene_prefix, sliders)
+                _note(decode_frame(raw, dctx), stats if counting else ClientStats(), now, scene_prefix, sliders)
                 if not throttles and all(k in sliders for k in THRUST_SLIDERS):
                     for label in THRUST_SLIDERS:
                         await ws.send(gui_update(sliders[label], 0.12))
@@ -146,9 +156,24 @@ def start_lab(max_sessions: int, extra_args=()) -> tuple[subprocess.Popen, int, 
     """Start ``uotcs-lab`` on a free port; return (process, port, seconds until it printed ready)."""
     t0 = time.perf_counter()
     proc = subprocess.Popen(
-        [sys.executable, "-u", "-m", "uotcs_lab.main", "--host", "127.0.0.1", "--port", "0",
-         "--max-sessions", str(max_sessions), *extra_args],
-        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        [
+            sys.executable,
+            "-u",
+            "-m",
+            "uotcs_lab.main",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            "0",
+            "--max-sessions",
+            str(max_sessions),
+            *extra_args,
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     for line in proc.stdout:
         found = re.search(r"http://127\.0\.0\.1:(\d+)/", line)
         if found and "ready" in line:
@@ -200,13 +225,18 @@ async def measure(port: int, pid: int, n: int, seconds: float, warmup: float) ->
             (wa, ta), (wb, tb) = s.sim_t[0], s.sim_t[-1]
             if wb > wa:
                 rtfs.append((tb - ta) / (wb - wa))
-    return {"sessions": n, "seconds": seconds, "errors": [s.error for s in stats if s.error],
-            "update_hz_min": min(rates), "update_hz_mean": sum(rates) / n,
-            "rtf_min": min(rtfs) if rtfs else float("nan"),
-            "rtf_mean": sum(rtfs) / len(rtfs) if rtfs else float("nan"),
-            "server_cpu_cores": (cpu1 - cpu0) / (w1 - w0),
-            "mbit_s_per_client": sum(s.bytes for s in stats) * 8 / seconds / n / 1e6,
-            "mbit_s_max": max(s.bytes for s in stats) * 8 / seconds / 1e6}
+    return {
+        "sessions": n,
+        "seconds": seconds,
+        "errors": [s.error for s in stats if s.error],
+        "update_hz_min": min(rates),
+        "update_hz_mean": sum(rates) / n,
+        "rtf_min": min(rtfs) if rtfs else float("nan"),
+        "rtf_mean": sum(rtfs) / len(rtfs) if rtfs else float("nan"),
+        "server_cpu_cores": (cpu1 - cpu0) / (w1 - w0),
+        "mbit_s_per_client": sum(s.bytes for s in stats) * 8 / seconds / n / 1e6,
+        "mbit_s_max": max(s.bytes for s in stats) * 8 / seconds / 1e6,
+    }
 
 
 def main(argv=None) -> int:
@@ -215,8 +245,12 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=20.0, help="measurement window, s")
     ap.add_argument("--warmup", type=float, default=8.0, help="time for all tabs to connect, s")
     ap.add_argument("--workers", type=int, default=1, help="uotcs-lab --workers (lab processes behind the port)")
-    ap.add_argument("--max-sessions", type=int, default=None,
-                    help="uotcs-lab --max-sessions (default: --sessions, so that every tab gets a place)")
+    ap.add_argument(
+        "--max-sessions",
+        type=int,
+        default=None,
+        help="uotcs-lab --max-sessions (default: --sessions, so that every tab gets a place)",
+    )
     args = ap.parse_args(argv)
     if not 1 <= args.sessions <= 200:
         ap.error(f"--sessions {args.sessions} is out of range; allowed 1 to 200")
@@ -229,18 +263,26 @@ def main(argv=None) -> int:
         proc.terminate()
         proc.wait(10)
     print(f"lab ready after            {t_ready:.2f} s (process start to printed URL)")
-    print(f"sessions                   {result['sessions']} (errors: {len(result['errors'])}; "
-          f"{args.workers} worker process(es); load average before {load_before})")
+    print(
+        f"sessions                   {result['sessions']} (errors: {len(result['errors'])}; "
+        f"{args.workers} worker process(es); load average before {load_before})"
+    )
     for e in result["errors"][:3]:
         print(f"  client error: {e}")
     print(f"scene updates per client   min {result['update_hz_min']:.1f} Hz, mean {result['update_hz_mean']:.1f} Hz")
     print(f"real-time factor           min {result['rtf_min']:.3f}, mean {result['rtf_mean']:.3f}")
     print(f"server CPU                 {result['server_cpu_cores']:.2f} cores (of {os.cpu_count()}; all its processes)")
     print(f"load average after         {' '.join(Path('/proc/loadavg').read_text().split()[:3])}")
-    print(f"traffic per client         mean {result['mbit_s_per_client']:.3f} Mbit/s, "
-          f"max {result['mbit_s_max']:.3f} Mbit/s (wire bytes of every frame)")
-    ok = (not result["errors"] and result["update_hz_min"] >= 30.0 and result["rtf_min"] >= 0.95
-          and result["mbit_s_max"] <= 0.5)
+    print(
+        f"traffic per client         mean {result['mbit_s_per_client']:.3f} Mbit/s, "
+        f"max {result['mbit_s_max']:.3f} Mbit/s (wire bytes of every frame)"
+    )
+    ok = (
+        not result["errors"]
+        and result["update_hz_min"] >= 30.0
+        and result["rtf_min"] >= 0.95
+        and result["mbit_s_max"] <= 0.5
+    )
     print("target (>= 30 Hz, real time, <= 0.5 Mbit/s, every session):", "MET" if ok else "NOT MET")
     return 0 if ok else 1
 

@@ -27,8 +27,10 @@ def main() -> None:
             t0 = time.perf_counter()
             parse_lesson(text, "<lesson>", "x")
             times.append(time.perf_counter() - t0)
-        print(f"{n:>6} schedule entries ({len(text) / 1e6:.1f} MB): {statistics.median(times):.2f} s "
-              f"(min {min(times):.2f}, max {max(times):.2f})")
+        print(
+            f"{n:>6} schedule entries ({len(text) / 1e6:.1f} MB): {statistics.median(times):.2f} s "
+            f"(min {min(times):.2f}, max {max(times):.2f})"
+        )
 
 
 if __name__ == "__main__":

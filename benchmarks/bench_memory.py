@@ -86,8 +86,7 @@ def press_flood(lab: LabProcess, rate: float, seconds: float) -> dict:
     finally:
         tab.close()
     time.sleep(5.0)
-    return {"presses": n, "runs": done, "rss0": rss0, "rss1": rss1, "rss_closed": lab.rss_mb(),
-            "drop_notices": dropped}
+    return {"presses": n, "runs": done, "rss0": rss0, "rss1": rss1, "rss_closed": lab.rss_mb(), "drop_notices": dropped}
 
 
 def slope(xs, ys) -> float:
@@ -108,8 +107,10 @@ def main(argv=None) -> int:
     p.add_argument("--workers", type=int, default=1, help="uotcs-lab --workers")
     args = p.parse_args(argv)
     lab = LabProcess(max_sessions=8, extra=("--workers", str(args.workers)))
-    print(f"uotcs-lab --workers {args.workers}; load average {' '.join(open('/proc/loadavg').read().split()[:3])}",
-          flush=True)
+    print(
+        f"uotcs-lab --workers {args.workers}; load average {' '.join(open('/proc/loadavg').read().split()[:3])}",
+        flush=True,
+    )
     try:
         time.sleep(2.0)
         start = lab.rss_mb()
@@ -124,14 +125,20 @@ def main(argv=None) -> int:
         settled = lab.rss_mb()
         total = (settled - start) / max(1, args.tabs)
         later = slope(list(range(2, args.tabs + 1)), after[1:])
-        print(f"after {args.tabs} Studio tabs x {args.runs} runs, closed: RSS {start:.0f} -> {settled:.0f} MB "
-              f"(after a 5 s settle); growth per closed tab {total:.1f} MB over all, {later:.1f} MB from the "
-              "second tab on", flush=True)
+        print(
+            f"after {args.tabs} Studio tabs x {args.runs} runs, closed: RSS {start:.0f} -> {settled:.0f} MB "
+            f"(after a 5 s settle); growth per closed tab {total:.1f} MB over all, {later:.1f} MB from the "
+            "second tab on",
+            flush=True,
+        )
         if args.flood_seconds > 0:
             f = press_flood(lab, args.rate, args.flood_seconds)
-            print(f'"simulate" pressed {f["presses"]} times in {args.flood_seconds:g} s ({args.rate:g}/s): '
-                  f'{f["runs"]} runs; RSS {f["rss0"]:.0f} -> {f["rss1"]:.0f} MB, {f["rss_closed"]:.0f} MB after '
-                  f'it closed; {f["drop_notices"]} "oldest run dropped" notice(s)', flush=True)
+            print(
+                f'"simulate" pressed {f["presses"]} times in {args.flood_seconds:g} s ({args.rate:g}/s): '
+                f"{f['runs']} runs; RSS {f['rss0']:.0f} -> {f['rss1']:.0f} MB, {f['rss_closed']:.0f} MB after "
+                f'it closed; {f["drop_notices"]} "oldest run dropped" notice(s)',
+                flush=True,
+            )
         print(f"server log: {lab.log_bytes() / 1024:.0f} kB, {lab.tracebacks()} tracebacks", flush=True)
     finally:
         lab.stop()

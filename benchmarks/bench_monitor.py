@@ -43,8 +43,13 @@ from uotcs_core.experiments.studio.flights import flight_lesson
 from uotcs_core.experiments.studio.tests import get_test
 from uotcs_core.model.bench import PLANTS
 
-FAULT_TESTS = ("fault_rotor_loss", "fault_rotor_fade", "fault_travel_friction", "fault_encoder_bias",
-               "fault_encoder_stuck")
+FAULT_TESTS = (
+    "fault_rotor_loss",
+    "fault_rotor_fade",
+    "fault_travel_friction",
+    "fault_encoder_bias",
+    "fault_encoder_stuck",
+)
 PID = ControllerConfig("pid", "pid")
 
 
@@ -69,8 +74,10 @@ def _fly_live(lesson, seconds: float, hidden=()):
 
 
 def live_vs_headless() -> list[str]:
-    out = ["| test | log rows | log = headless rig log | seconds compared | live verdict = diagnose | final verdict |",
-           "|---|---|---|---|---|---|"]
+    out = [
+        "| test | log rows | log = headless rig log | seconds compared | live verdict = diagnose | final verdict |",
+        "|---|---|---|---|---|---|",
+    ]
     for name in FAULT_TESTS:
         test = get_test(name)
         test = dataclasses.replace(test, plant=PLANTS["bench"])
@@ -83,7 +90,7 @@ def live_vs_headless() -> list[str]:
         m = LiveMonitor(segment)
         compared = agree = 0
         for k in range(100, n + 1, 100):
-            m.feed(rows[k - 100:k])
+            m.feed(rows[k - 100 : k])
             if m.due():
                 m.run(log_of(segment, rows[:k]))
             if not m.lines():
@@ -92,8 +99,10 @@ def live_vs_headless() -> list[str]:
             truth = dg.diagnose(dg.RigLog(head.t[:upto], head.q[:upto], head.u_cmd[:upto]), segment.model).lines()
             compared += 1
             agree += m.lines() == truth
-        out.append(f"| {name} | {n} | {'yes' if same_log else 'NO'} | {compared} | {agree} of {compared} | "
-                   f"{'; '.join(m.lines())} |")
+        out.append(
+            f"| {name} | {n} | {'yes' if same_log else 'NO'} | {compared} | {agree} of {compared} | "
+            f"{'; '.join(m.lines())} |"
+        )
     return out
 
 
@@ -122,8 +131,10 @@ def round_study(n: int) -> list[str]:
         report = m.run(log_of(segment, rows))
         sc = score(draw, _as_answer(report))
         right += sc.correct
-        out.append(f"| {f'bench {k}' if k < n else 'control'} | {draw.words()} | {'; '.join(report.lines())} | "
-                   f"{'correct' if sc.correct else 'not correct'} ({sc.words()}) |")
+        out.append(
+            f"| {f'bench {k}' if k < n else 'control'} | {draw.words()} | {'; '.join(report.lines())} | "
+            f"{'correct' if sc.correct else 'not correct'} ({sc.words()}) |"
+        )
     out.append(f"\n{right} of {n + 1} diagnosed right by the monitor.")
     return out
 
@@ -136,12 +147,29 @@ class _Tab:
         import viser
         from websockets.sync.client import connect
 
-        self.ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"], max_size=None,
-                          compression=None, open_timeout=10)
-        self.ws.send(msgspec.msgpack.encode({
-            "type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [1.0, -1.5, 0.5], "fov": 0.9,
-            "near": 0.01, "far": 100.0, "image_height": 720, "image_width": 1280, "look_at": [0.0, 0.0, 0.0],
-            "up_direction": [0.0, 0.0, 1.0]}))
+        self.ws = connect(
+            f"ws://127.0.0.1:{port}",
+            subprotocols=[f"viser-v{viser.__version__}"],
+            max_size=None,
+            compression=None,
+            open_timeout=10,
+        )
+        self.ws.send(
+            msgspec.msgpack.encode(
+                {
+                    "type": "ViewerCameraMessage",
+                    "wxyz": [1.0, 0.0, 0.0, 0.0],
+                    "position": [1.0, -1.5, 0.5],
+                    "fov": 0.9,
+                    "near": 0.01,
+                    "far": 100.0,
+                    "image_height": 720,
+                    "image_width": 1280,
+                    "look_at": [0.0, 0.0, 0.0],
+                    "up_direction": [0.0, 0.0, 1.0],
+                }
+            )
+        )
         threading.Thread(target=self._read, daemon=True).start()
 
     def _read(self) -> None:
@@ -182,8 +210,10 @@ def cost(tabs: int, seconds: float) -> list[str]:
             cpu, jobs = np.mean([p.cpu_s for p in ps]), np.mean([p.jobs for p in ps])
             runs = np.mean([p.monitor.runs for p in ps])
             verdicts = sorted({"; ".join(p.monitor.lines()) for p in ps})
-            rows.append(f"| {label} | {100.0 * cpu / wall:.2f} % ({1e3 * cpu / wall:.1f} ms a second) | "
-                        f"{jobs / wall:.2f} | {runs:.0f} | {', '.join(verdicts)} |")
+            rows.append(
+                f"| {label} | {100.0 * cpu / wall:.2f} % ({1e3 * cpu / wall:.1f} ms a second) | "
+                f"{jobs / wall:.2f} | {runs:.0f} | {', '.join(verdicts)} |"
+            )
         run_s = np.mean([s.run.t for s in sessions])
         loop_cpu = lab.loop.stats["cpu_step_s"] + lab.loop.stats["cpu_push_s"] - loop_cpu0
     finally:
@@ -198,13 +228,18 @@ def cost(tabs: int, seconds: float) -> list[str]:
     for k in range(20000):
         rec.append(k * 0.01, q, u)
     append_us = (time.thread_time() - c0) / 20000 * 1e6
-    return [f"{tabs} tabs flying for {wall:.0f} s of wall time ({run_s:.0f} s of run each) with the monitor on; half "
-            "of them with a front rotor losing 30 % from 3 s:", "",
-            "| tabs | the monitor's CPU per tab (long-work pool) | jobs a second | diagnoses | verdict |",
-            "|---|---|---|---|---|", *rows, "",
-            f"The loop thread's part: one log row a controller sample, {append_us:.2f} µs "
-            f"({100 * append_us * 100 / 1e6:.3f} % of a core at 100 Hz); the loop thread in all (stepping, every "
-            f"view) took {100.0 * loop_cpu / wall / tabs:.2f} % of a core per tab."]
+    return [
+        f"{tabs} tabs flying for {wall:.0f} s of wall time ({run_s:.0f} s of run each) with the monitor on; half "
+        "of them with a front rotor losing 30 % from 3 s:",
+        "",
+        "| tabs | the monitor's CPU per tab (long-work pool) | jobs a second | diagnoses | verdict |",
+        "|---|---|---|---|---|",
+        *rows,
+        "",
+        f"The loop thread's part: one log row a controller sample, {append_us:.2f} µs "
+        f"({100 * append_us * 100 / 1e6:.3f} % of a core at 100 Hz); the loop thread in all (stepping, every "
+        f"view) took {100.0 * loop_cpu / wall / tabs:.2f} % of a core per tab.",
+    ]
 
 
 def main(argv=None) -> int:

@@ -56,8 +56,14 @@ def answer_canvas(tab: Tab, since: float, size=CANVAS, timeout: float = 10.0) ->
     found = tab.wait_for(lambda m: m.get("type") == "LocalStorageGetItemRequestMessage", timeout, since=since)
     if found is None:
         return False
-    tab.send({"type": "LocalStorageGetItemResponseMessage", "value": json.dumps([size[0], size[1], 1]), "error": None,
-              "request_uuid": found[1]["request_uuid"]})
+    tab.send(
+        {
+            "type": "LocalStorageGetItemResponseMessage",
+            "value": json.dumps([size[0], size[1], 1]),
+            "error": None,
+            "request_uuid": found[1]["request_uuid"],
+        }
+    )
     return True
 
 
@@ -110,9 +116,15 @@ def scenario(tabs: int, side: int, workers: int) -> dict:
         time.sleep(6.0)
         stop.set()
         sampler.join()
-        return {"bytes": len(bomb), "rss0": rss0, "peak": peak[0], "after": lab.rss_mb(),
-                "notices": [n for t in opened for n in t.notices("", since=t0)],
-                "downloads": sum(len(downloads(t, t0)) for t in opened), "tracebacks": lab.tracebacks()}
+        return {
+            "bytes": len(bomb),
+            "rss0": rss0,
+            "peak": peak[0],
+            "after": lab.rss_mb(),
+            "notices": [n for t in opened for n in t.notices("", since=t0)],
+            "downloads": sum(len(downloads(t, t0)) for t in opened),
+            "tracebacks": lab.tracebacks(),
+        }
     finally:
         for t in opened:
             t.close()
@@ -125,17 +137,24 @@ def main(argv=None) -> int:
     p.add_argument("--side", type=int, nargs="+", default=[6000, 9000], help="the bomb's side per --tabs entry, px")
     p.add_argument("--workers", type=int, default=1)
     args = p.parse_args(argv)
-    if len(args.tabs) != len(args.side) or not all(1 <= n <= 8 for n in args.tabs) or \
-            not all(16 <= s <= 12000 for s in args.side):
+    if (
+        len(args.tabs) != len(args.side)
+        or not all(1 <= n <= 8 for n in args.tabs)
+        or not all(16 <= s <= 12000 for s in args.side)
+    ):
         p.error("give one --side (16 to 12000 px) for each --tabs (1 to 8)")
     for n, side in zip(args.tabs, args.side):
         load = " ".join(Path("/proc/loadavg").read_text().split()[:3])
         r = scenario(n, side, args.workers)
-        print(f"--- {n} tab(s) answering with a {side}x{side} RGBA PNG of {r['bytes'] / 1024:.0f} kB "
-              f"({side * side * 4 / 1e6:.0f} MB decoded); --workers {args.workers}; load average {load}")
+        print(
+            f"--- {n} tab(s) answering with a {side}x{side} RGBA PNG of {r['bytes'] / 1024:.0f} kB "
+            f"({side * side * 4 / 1e6:.0f} MB decoded); --workers {args.workers}; load average {load}"
+        )
         print(f"lab RSS   before {r['rss0']:.0f} MB, peak {r['peak']:.0f} MB, 6 s after {r['after']:.0f} MB")
-        print(f"tabs      {r['downloads']} download(s); notices: {sorted(set(r['notices']))[:2]}; "
-              f"tracebacks {r['tracebacks']}")
+        print(
+            f"tabs      {r['downloads']} download(s); notices: {sorted(set(r['notices']))[:2]}; "
+            f"tracebacks {r['tracebacks']}"
+        )
     return 0
 
 

@@ -92,8 +92,10 @@ def main() -> None:
             heli.show_frames(frames_shown)
             counter.count = 0
             run(100)
-            print(f"messages per set_state, DH frames {'shown ' if frames_shown else 'hidden'}:  "
-                  f"{counter.count / 100:7.1f}")
+            print(
+                f"messages per set_state, DH frames {'shown ' if frames_shown else 'hidden'}:  "
+                f"{counter.count / 100:7.1f}"
+            )
         heli.show_frames(False)
 
         def run_same(n):
@@ -113,8 +115,9 @@ def main() -> None:
         t = _median_us_per_call(run)
         print(f"set_state in atomic(), motors off:            {t:7.1f} us/call")
         thrusts[:] = rng.uniform(0.05, 0.9, size=(N_CALLS, 2))
-        ghost = HelicopterScene(server.scene, params, prefix="/ghost", opacity=0.35,
-                                color_scheme="ghost", show_fixed=False)
+        ghost = HelicopterScene(
+            server.scene, params, prefix="/ghost", opacity=0.35, color_scheme="ghost", show_fixed=False
+        )
         t = _median_us_per_call(lambda n: run(n, (heli, ghost)))
         print(f"main + ghost, one atomic():                   {t:7.1f} us/tick")
 

@@ -22,8 +22,13 @@ import time
 
 def _run(env: dict) -> dict[str, float]:
     t0 = time.perf_counter()
-    proc = subprocess.Popen([sys.executable, "-u", "-m", "uotcs_lab.main", "--port", "0"], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-u", "-m", "uotcs_lab.main", "--port", "0"],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
     times = {}
     try:
         for line in proc.stdout:
@@ -56,8 +61,9 @@ def main() -> None:
         for what in ("first line", "preparing", "ready"):
             values = [r[what] for r in runs if what in r]
             if values:
-                print(f"{kind:5s} {what:11s} median {statistics.median(values):5.2f} s "
-                      f"({len(values)}/{len(runs)} runs)")
+                print(
+                    f"{kind:5s} {what:11s} median {statistics.median(values):5.2f} s ({len(values)}/{len(runs)} runs)"
+                )
 
 
 if __name__ == "__main__":

@@ -46,8 +46,10 @@ def main(argv=None) -> None:
         for kind in args.kinds.split(","):
             wall, sim, cpu, best = median_time(kind, plant, args.repeats)
             verdict = "ok" if wall <= TARGET_S else "over"
-            print(f"  {plant:5s} {kind:10s} {wall:6.3f} s per 60 s ({60 / wall:5.0f}x real time; simulation "
-                  f"{sim:.3f} s, metrics and specs {wall - sim:.3f} s; CPU {cpu:.3f} s; best {best:.3f} s) {verdict}")
+            print(
+                f"  {plant:5s} {kind:10s} {wall:6.3f} s per 60 s ({60 / wall:5.0f}x real time; simulation "
+                f"{sim:.3f} s, metrics and specs {wall - sim:.3f} s; CPU {cpu:.3f} s; best {best:.3f} s) {verdict}"
+            )
     print(f"load average after: {' '.join(f'{v:.2f}' for v in os.getloadavg())} (1, 5, 15 min)")
 
 

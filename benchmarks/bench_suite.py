@@ -46,8 +46,9 @@ def one_run(extra: list[str]) -> dict:
     b0, t0 = busy_ticks(), time.monotonic()
     before = _chromium_seconds()  # Chromium already running is not the suite's
     seen: dict[int, float] = {}
-    proc = subprocess.Popen(README_PYTEST + extra, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True)
+    proc = subprocess.Popen(
+        README_PYTEST + extra, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
     lines: list[str] = []
 
     def sample() -> None:
@@ -63,8 +64,16 @@ def one_run(extra: list[str]) -> dict:
     wall, busy = time.monotonic() - t0, (busy_ticks() - b0) / tick
     summary = next((ln.strip() for ln in reversed(lines) if re.search(r"\d+ (passed|failed)", ln)), "(no summary)")
     failed = [ln.rstrip() for ln in lines if ln.startswith(("FAILED ", "ERROR "))]
-    return {"wall_s": wall, "busy_core_s": busy, "chromium_core_s": sum(seen.values()), "load_before": load0,
-            "load_after": os.getloadavg(), "summary": summary, "code": proc.returncode, "failed": failed}
+    return {
+        "wall_s": wall,
+        "busy_core_s": busy,
+        "chromium_core_s": sum(seen.values()),
+        "load_before": load0,
+        "load_after": os.getloadavg(),
+        "summary": summary,
+        "code": proc.returncode,
+        "failed": failed,
+    }
 
 
 def main(argv=None) -> int:
@@ -78,15 +87,20 @@ def main(argv=None) -> int:
     for i in range(args.runs):
         r = one_run(args.pytest_args)
         walls.append(r["wall_s"])
-        print(f"run {i + 1}: {r['wall_s']:.1f} s wall ({int(r['wall_s'] // 60)}:{r['wall_s'] % 60:04.1f}), "
-              f"machine busy {r['busy_core_s']:.0f} core-s = {r['busy_core_s'] / r['wall_s']:.2f} cores on average, "
-              f"Chromium {r['chromium_core_s']:.0f} core-s; load average "
-              f"{r['load_before'][0]:.2f} before, {r['load_after'][0]:.2f} after; pytest: {r['summary']}", flush=True)
+        print(
+            f"run {i + 1}: {r['wall_s']:.1f} s wall ({int(r['wall_s'] // 60)}:{r['wall_s'] % 60:04.1f}), "
+            f"machine busy {r['busy_core_s']:.0f} core-s = {r['busy_core_s'] / r['wall_s']:.2f} cores on average, "
+            f"Chromium {r['chromium_core_s']:.0f} core-s; load average "
+            f"{r['load_before'][0]:.2f} before, {r['load_after'][0]:.2f} after; pytest: {r['summary']}",
+            flush=True,
+        )
         if r["code"] != 0:
             print(f"pytest exited with {r['code']}", *r["failed"], sep="\n", file=sys.stderr)
             return 1
     if args.runs > 1:
-        print(f"wall over {args.runs} runs: {min(walls):.1f}-{max(walls):.1f} s (median {sorted(walls)[len(walls) // 2]:.1f})")
+        print(
+            f"wall over {args.runs} runs: {min(walls):.1f}-{max(walls):.1f} s (median {sorted(walls)[len(walls) // 2]:.1f})"
+        )
     return 0
 
 

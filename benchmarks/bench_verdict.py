@@ -29,7 +29,9 @@ OUT = ROOT / "docs" / "verdict"
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--publish", action="store_true", help="write the docs' generated parts from the JSON")
-    ap.add_argument("--render-only", action="store_true", help="do not run the study; publish docs/verdict/verdict.json")
+    ap.add_argument(
+        "--render-only", action="store_true", help="do not run the study; publish docs/verdict/verdict.json"
+    )
     ap.add_argument("--quick", action="store_true", help="the quick form (into /tmp, never published)")
     args = ap.parse_args()
     if not args.render_only:
@@ -40,8 +42,10 @@ def main() -> int:
         seconds = time.perf_counter() - t0
         for path in vd.write_verdict(result, out).values():
             print(f"wrote {path}")
-        print(f"uotcs verdict{' --quick' if args.quick else ''}: {seconds:.0f} s wall on {os.cpu_count()} CPUs; "
-              f"load average before {load0[0]:.2f}, after {os.getloadavg()[0]:.2f}")
+        print(
+            f"uotcs verdict{' --quick' if args.quick else ''}: {seconds:.0f} s wall on {os.cpu_count()} CPUs; "
+            f"load average before {load0[0]:.2f}, after {os.getloadavg()[0]:.2f}"
+        )
         if args.quick:
             return 0
     if args.publish or args.render_only:

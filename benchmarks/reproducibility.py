@@ -43,11 +43,25 @@ import uotcs_core.control.lqr as lqr
 from uotcs_core.control import ControllerConfig
 from uotcs_core.experiments import fairfight as ff
 
-CORES = ("Haswell", "Zen", "Sandybridge", "Nehalem", "Core2", "Prescott", "Atom", "Barcelona", "Bulldozer",
-         "Piledriver", "Excavator", "Penryn")
-_K_CODE = ("import json; from uotcs_core.experiments import fairfight as ff; from uotcs_core.control.lqr import "
-           "lqr_gain; P, _, ref, _ = ff.manoeuvre(); print(json.dumps(lqr_gain(P, float(ref[1]), {}, "
-           "travel=False)[0].tolist()))")
+CORES = (
+    "Haswell",
+    "Zen",
+    "Sandybridge",
+    "Nehalem",
+    "Core2",
+    "Prescott",
+    "Atom",
+    "Barcelona",
+    "Bulldozer",
+    "Piledriver",
+    "Excavator",
+    "Penryn",
+)
+_K_CODE = (
+    "import json; from uotcs_core.experiments import fairfight as ff; from uotcs_core.control.lqr import "
+    "lqr_gain; P, _, ref, _ = ff.manoeuvre(); print(json.dumps(lqr_gain(P, float(ref[1]), {}, "
+    "travel=False)[0].tolist()))"
+)
 
 
 def _gain() -> np.ndarray:
@@ -59,8 +73,12 @@ def core_spread(cores) -> float:
     K0 = _gain()
     worst = 0.0
     for core in cores:
-        res = subprocess.run([sys.executable, "-c", _K_CODE], capture_output=True, text=True,
-                             env={**os.environ, "OPENBLAS_CORETYPE": core})
+        res = subprocess.run(
+            [sys.executable, "-c", _K_CODE],
+            capture_output=True,
+            text=True,
+            env={**os.environ, "OPENBLAS_CORETYPE": core},
+        )
         if res.returncode != 0:
             print(f"  {core:12s} did not run here")
             continue
@@ -117,8 +135,11 @@ def lqr_numbers(scale=None) -> dict[str, float]:
     try:
         cfg = ControllerConfig("lqr", "lqr")
         run = ff.run_manoeuvre(cfg)
-        nominal = {"objective": float(ff.objective(run)[0]), "metrics": ff._step_metrics(run, 0),
-                   "thrust_rate": float(ff.manoeuvre_metrics(run)["thrust_rate"][0])}
+        nominal = {
+            "objective": float(ff.objective(run)[0]),
+            "metrics": ff._step_metrics(run, 0),
+            "thrust_rate": float(ff.manoeuvre_metrics(run)["thrust_rate"][0]),
+        }
         robust = ff.robustness({"LQR": cfg}, 4, 0.2, 0)["LQR"]
     finally:
         lqr.lqr_gain = original
@@ -166,8 +187,7 @@ def study(under: list[str], fastmath: bool) -> int:
     lqr_moved = {k: r for k, r in moved.items() if ".LQR." in k}
     other = {k: r for k, r in moved.items() if ".LQR." not in k}
     label = " ".join(under + (["fast-math"] if fastmath else [])) or "as installed"
-    print(f"{label}: {len(moved)} of {len(keys)} values moved "
-          f"against {CHECKED_IN.relative_to(ROOT)}")
+    print(f"{label}: {len(moved)} of {len(keys)} values moved against {CHECKED_IN.relative_to(ROOT)}")
     for name, group in (("under LQR", lqr_moved), ("elsewhere", other)):
         worst = max(group, key=group.get, default=None)
         print(f"  {name}: {len(group)}" + (f", at most {group[worst]:.2e} relative ({worst})" if worst else ""))
@@ -196,8 +216,10 @@ def tolerance(cores: int, delta: float, budget: float) -> int:
         print(f"   {rel[k]:.2e}  {k} (= {base[k]!r})")
     worst = order[0]
     measured = _rel(lqr_numbers(signs[worst] * budget), base)
-    print(f"   at {budget:g}: {rel[worst] * budget / delta:.2e} linearised, "
-          f"{measured[worst]:.2e} measured with those signs ({worst})")
+    print(
+        f"   at {budget:g}: {rel[worst] * budget / delta:.2e} linearised, "
+        f"{measured[worst]:.2e} measured with those signs ({worst})"
+    )
     return 0
 
 

@@ -42,9 +42,15 @@ ROOT = Path(__file__).resolve().parents[1]
 TOKEN = "reliability-token-0123456789"
 FRIEND = "http://friend.example:8000"  # given to the lab with --allow-origin
 SPEED = "speed (x real time)"
-INPUT_KINDS = {"GuiSliderMessage": "number", "GuiNumberMessage": "number", "GuiDropdownMessage": "choice",
-               "GuiButtonGroupMessage": "choice", "GuiCheckboxMessage": "bool", "GuiTextMessage": "text",
-               "GuiButtonMessage": "button"}
+INPUT_KINDS = {
+    "GuiSliderMessage": "number",
+    "GuiNumberMessage": "number",
+    "GuiDropdownMessage": "choice",
+    "GuiButtonGroupMessage": "choice",
+    "GuiCheckboxMessage": "bool",
+    "GuiTextMessage": "text",
+    "GuiButtonMessage": "button",
+}
 # Values no widget of the kind can send (so every one of them must be refused).
 HOSTILE = {
     "number": ["abc", None, [1, 2], {"k": 1}, True, 1e308, -1e308, float("nan"), float("inf"), "x" * 20000],
@@ -56,9 +62,18 @@ HOSTILE = {
 
 
 def camera_message() -> dict:
-    return {"type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [1.0, -1.5, 0.5],
-            "fov": 0.9, "near": 0.01, "far": 100.0, "image_height": 720, "image_width": 1280,
-            "look_at": [0.0, 0.0, 0.0], "up_direction": [0.0, 0.0, 1.0]}
+    return {
+        "type": "ViewerCameraMessage",
+        "wxyz": [1.0, 0.0, 0.0, 0.0],
+        "position": [1.0, -1.5, 0.5],
+        "fov": 0.9,
+        "near": 0.01,
+        "far": 100.0,
+        "image_height": 720,
+        "image_width": 1280,
+        "look_at": [0.0, 0.0, 0.0],
+        "up_direction": [0.0, 0.0, 1.0],
+    }
 
 
 # --------------------------------------------------------------------------- the lab
@@ -68,9 +83,28 @@ class LabProcess:
     def __init__(self, max_sessions: int = 8, extra=()):
         self.err = tempfile.NamedTemporaryFile("w+", prefix="uotcs-lab-stderr-", suffix=".txt", delete=False)
         self.proc = subprocess.Popen(
-            [sys.executable, "-u", "-m", "uotcs_lab.main", "--host", "127.0.0.1", "--port", "0",
-             "--max-sessions", str(max_sessions), "--instructor-token", TOKEN, "--allow-origin", FRIEND, *extra],
-            cwd=ROOT, stdout=subprocess.PIPE, stderr=self.err, text=True)
+            [
+                sys.executable,
+                "-u",
+                "-m",
+                "uotcs_lab.main",
+                "--host",
+                "127.0.0.1",
+                "--port",
+                "0",
+                "--max-sessions",
+                str(max_sessions),
+                "--instructor-token",
+                TOKEN,
+                "--allow-origin",
+                FRIEND,
+                *extra,
+            ],
+            cwd=ROOT,
+            stdout=subprocess.PIPE,
+            stderr=self.err,
+            text=True,
+        )
         deadline = time.monotonic() + 120
         for line in self.proc.stdout:
             found = re.search(r"http://127\.0\.0\.1:(\d+)/", line)
@@ -122,8 +156,14 @@ class Tab:
         import viser
         from websockets.sync.client import connect
 
-        self.ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"], origin=origin,
-                          max_size=None, compression=None, open_timeout=15)
+        self.ws = connect(
+            f"ws://127.0.0.1:{port}",
+            subprotocols=[f"viser-v{viser.__version__}"],
+            origin=origin,
+            max_size=None,
+            compression=None,
+            open_timeout=15,
+        )
         self.messages: list[tuple[float, dict]] = []
         self.pose_times: list[float] = []
         self.lock = threading.Lock()
@@ -141,9 +181,11 @@ class Tab:
             for raw in self.ws:
                 now = time.monotonic()
                 n_inner, n_comp = int.from_bytes(raw[0:8], "little"), int.from_bytes(raw[8:16], "little")
-                batch = msgspec.msgpack.decode(self._dctx.decompress(raw[16:16 + n_comp], max_output_size=n_inner))
-                pose = any(m.get("type") == "SetOrientationMessage" and m.get("name", "").startswith("/heli")
-                           for m in batch["messages"])
+                batch = msgspec.msgpack.decode(self._dctx.decompress(raw[16 : 16 + n_comp], max_output_size=n_inner))
+                pose = any(
+                    m.get("type") == "SetOrientationMessage" and m.get("name", "").startswith("/heli")
+                    for m in batch["messages"]
+                )
                 with self.lock:
                     self.messages.extend((now, m) for m in batch["messages"])
                     if pose:
@@ -187,14 +229,23 @@ class Tab:
         "preparing" notice, nothing at all, a closed connection)."""
         got = self.find(lambda m: True)
         texts = [wire_markdown(m) or "" for _, m in got]
-        return (f"{len(got)} messages, {sum(1 for _, m in got if m.get('type') in INPUT_KINDS)} input widgets, "
-                f"queued: {any('in the queue' in t for t in texts)}, preparing: "
-                f"{any('Preparing the simulator' in t for t in texts)}, closed: {self.close_code}")
+        return (
+            f"{len(got)} messages, {sum(1 for _, m in got if m.get('type') in INPUT_KINDS)} input widgets, "
+            f"queued: {any('in the queue' in t for t in texts)}, preparing: "
+            f"{any('Preparing the simulator' in t for t in texts)}, closed: {self.close_code}"
+        )
 
     def notices(self, text: str = "", since: float = 0.0) -> list[str]:
-        return [m["props"]["title"] + ": " + m["props"]["body"] for _, m in self.find(
-            lambda m: m.get("type") == "NotificationShowMessage"
-            and (text in m["props"]["body"] or text in m["props"]["title"]), since)]
+        return [
+            m["props"]["title"] + ": " + m["props"]["body"]
+            for _, m in self.find(
+                lambda m: (
+                    m.get("type") == "NotificationShowMessage"
+                    and (text in m["props"]["body"] or text in m["props"]["title"])
+                ),
+                since,
+            )
+        ]
 
     def scene_rate(self, t0: float, t1: float) -> float:
         with self.lock:
@@ -239,8 +290,12 @@ def widget_battery(tab: Tab, pace_s: float = 0.04) -> dict:
     for uuid, m in widgets.items():
         if m["type"] in ("GuiButtonMessage", "GuiButtonGroupMessage"):
             continue  # a click holds no value to send back
-        echoes = tab.find(lambda x, u=uuid: x.get("type") == "GuiUpdateMessage" and x.get("uuid") == u
-                          and "value" in x.get("updates", {}), since=t0)
+        echoes = tab.find(
+            lambda x, u=uuid: (
+                x.get("type") == "GuiUpdateMessage" and x.get("uuid") == u and "value" in x.get("updates", {})
+            ),
+            since=t0,
+        )
         sent_values = HOSTILE[INPUT_KINDS[m["type"]]]
         # Changed: a hostile value came back as the widget's value, or no refusal sent the value
         # back. (Some widgets also move by themselves meanwhile, e.g. a replay's clock.)
@@ -257,8 +312,9 @@ def _same(a, b) -> bool:
 
 def flood(tab: Tab, uuid: str, options, rate: float, seconds: float) -> int:
     """Alternate ``uuid`` between ``options`` at ``rate`` messages a second (bounded)."""
-    frames = [msgspec.msgpack.encode({"type": "GuiUpdateMessage", "uuid": uuid, "updates": {"value": o}})
-              for o in options]
+    frames = [
+        msgspec.msgpack.encode({"type": "GuiUpdateMessage", "uuid": uuid, "updates": {"value": o}}) for o in options
+    ]
     t0, n, chunk = time.monotonic(), 0, max(1, int(rate / 100))
     while (now := time.monotonic()) - t0 < seconds:
         due = int((now - t0) * rate)
@@ -295,8 +351,14 @@ def flood_figures(lab: LabProcess, *, rate: float, seconds: float, changes: int 
             time.sleep(max(0.0, (seconds - 1.0) / len(values) - answers[-1]) if math.isfinite(answers[-1]) else 0)
         flooder.join()
         during = a.scene_rate(t1, time.monotonic())
-        return {"base_hz": base, "during_hz": during, "base_answers_s": base_answers, "answers_s": answers,
-                "sent": sent.get("n", 0), "flood_notices": len(b.notices("Too many messages"))}
+        return {
+            "base_hz": base,
+            "during_hz": during,
+            "base_answers_s": base_answers,
+            "answers_s": answers,
+            "sent": sent.get("n", 0),
+            "flood_notices": len(b.notices("Too many messages")),
+        }
     finally:
         a.close()
         b.close()
@@ -309,6 +371,7 @@ def sessions_now(lab: LabProcess) -> int:
         field, unlock = tab.uuid("instructor token"), tab.uuid("unlock instructor tools")
         tab.set(field, TOKEN)
         tab.set(unlock, True)
+
         def counts() -> list[int]:
             texts = (wire_markdown(m) or "" for _, m in tab.find(lambda m: True))
             return [int(c.group(1)) for t in texts if (c := re.search(r"(\d+) session\(s\) connected", t))]
@@ -337,13 +400,28 @@ def churn(lab: LabProcess, cycles: int, seconds: float = 120.0) -> int:
 
 def upload(tab: Tab, target: str, parts: int, part_bytes: int) -> None:
     transfer = "t-" + os.urandom(4).hex()
-    tab.send({"type": "FileTransferStartUpload", "source_component_uuid": target, "transfer_uuid": transfer,
-              "filename": "x.bin", "mime_type": "application/octet-stream", "part_count": parts,
-              "size_bytes": parts * part_bytes})
+    tab.send(
+        {
+            "type": "FileTransferStartUpload",
+            "source_component_uuid": target,
+            "transfer_uuid": transfer,
+            "filename": "x.bin",
+            "mime_type": "application/octet-stream",
+            "part_count": parts,
+            "size_bytes": parts * part_bytes,
+        }
+    )
     chunk = os.urandom(part_bytes)
     for i in range(parts):
-        tab.send({"type": "FileTransferPart", "source_component_uuid": target, "transfer_uuid": transfer,
-                  "part_index": i, "content": chunk})
+        tab.send(
+            {
+                "type": "FileTransferPart",
+                "source_component_uuid": target,
+                "transfer_uuid": transfer,
+                "part_index": i,
+                "content": chunk,
+            }
+        )
         time.sleep(0.01)
 
 
@@ -378,25 +456,33 @@ def main(argv=None) -> int:
         tab = Tab(lab.port)
         battery = widget_battery(tab)
         tab.close()
-        print(f"hostile values: {battery['sent']} to {battery['widgets']} widgets, {battery['notices']} notices, "
-              f"state changed on {len(battery['changed'])} {battery['changed']}")
+        print(
+            f"hostile values: {battery['sent']} to {battery['widgets']} widgets, {battery['notices']} notices, "
+            f"state changed on {len(battery['changed'])} {battery['changed']}"
+        )
         f = flood_figures(lab, rate=args.rate, seconds=args.flood_seconds)
-        print(f"flood: {f['sent']} messages in {args.flood_seconds:g} s from one tab; the other tab's scene "
-              f"{f['base_hz']:.1f} -> {f['during_hz']:.1f} Hz ({100 * f['during_hz'] / max(f['base_hz'], 1e-9):.0f} %), "
-              f"answers {', '.join(f'{a:.2f}' for a in f['answers_s'])} s (before it "
-              f"{', '.join(f'{a:.2f}' for a in f['base_answers_s'])}), lost changes "
-              f"{sum(1 for a in f['answers_s'] if not math.isfinite(a))}, flood notices {f['flood_notices']}")
+        print(
+            f"flood: {f['sent']} messages in {args.flood_seconds:g} s from one tab; the other tab's scene "
+            f"{f['base_hz']:.1f} -> {f['during_hz']:.1f} Hz ({100 * f['during_hz'] / max(f['base_hz'], 1e-9):.0f} %), "
+            f"answers {', '.join(f'{a:.2f}' for a in f['answers_s'])} s (before it "
+            f"{', '.join(f'{a:.2f}' for a in f['base_answers_s'])}), lost changes "
+            f"{sum(1 for a in f['answers_s'] if not math.isfinite(a))}, flood notices {f['flood_notices']}"
+        )
         tab = Tab(lab.port)
         slider = tab.uuid(SPEED)
         rss0 = lab.rss_mb()
         upload(tab, slider, 100, 1 << 20)
         time.sleep(1.0)
-        print(f"uploads: 100 x 1 MB at a slider: RSS {rss0:.0f} -> {lab.rss_mb():.0f} MB, "
-              f"{len(tab.notices('Uploads are refused'))} notice(s)")
+        print(
+            f"uploads: 100 x 1 MB at a slider: RSS {rss0:.0f} -> {lab.rss_mb():.0f} MB, "
+            f"{len(tab.notices('Uploads are refused'))} notice(s)"
+        )
         tab.close()
         notes = guess_tokens(lab, 12)
-        print(f"token guesses by reconnecting: {sum(n.startswith('wrong instructor token;') for n in notes)} compared, "
-              f"{sum('too many' in n for n in notes)} refused of {len(notes)}")
+        print(
+            f"token guesses by reconnecting: {sum(n.startswith('wrong instructor token;') for n in notes)} compared, "
+            f"{sum('too many' in n for n in notes)} refused of {len(notes)}"
+        )
         foreign = Tab(lab.port, origin="http://evil.example")
         time.sleep(1.0)
         print(f"foreign origin: closed with code {foreign.close_code}, {len(foreign.messages)} messages received")

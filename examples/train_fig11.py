@@ -48,7 +48,7 @@ def to_motors(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     Ff = collective − differential, Fb = collective + differential (Fb > Ff pitches up).
     """
     c0, d0 = theta[:, 0], theta[:, 1]
-    kc, kd = theta[:, 2:2 + N_OBS], theta[:, 2 + N_OBS:]
+    kc, kd = theta[:, 2 : 2 + N_OBS], theta[:, 2 + N_OBS :]
     W = np.stack([kc - kd, kc + kd], axis=1)
     b = np.stack([c0 - d0, c0 + d0], axis=1)
     return W, b
@@ -87,7 +87,9 @@ def train(iterations: int, population: int, seed: int, log=print) -> tuple[np.nd
             best, best_return = theta[np.argmax(R)].copy(), float(R.max())
         # extra noise that fades keeps the search from collapsing on its first elite
         mean, std = elite.mean(axis=0), elite.std(axis=0) + 0.02 * (1.0 - i / max(1, iterations))
-        log(f"iteration {i + 1:3d}/{iterations}: best return {R.max():9.4f}, elite mean {np.sort(R)[-n_elite:].mean():9.4f}")
+        log(
+            f"iteration {i + 1:3d}/{iterations}: best return {R.max():9.4f}, elite mean {np.sort(R)[-n_elite:].mean():9.4f}"
+        )
     return best, best_return
 
 
@@ -126,23 +128,30 @@ def compare(W, b) -> list[tuple[str, object, float]]:
     x0 = [0.0, math.radians(scenario.start_elevation), 0.0]
     ref = (math.nan, math.radians(scenario.elevation_ref), math.radians(scenario.pitch_ref))
     rows = []
-    for name, make in (("FLC (flc, flc)", lambda: build_controller(params, ControllerConfig("flc", "flc"))),
-                       ("PID (pid, pid)", lambda: build_controller(params, ControllerConfig("pid", "pid"))),
-                       ("linear policy (CEM)", lambda: LinearPolicy(W, b))):
-        run = simulate(params, x0, scenario.duration, controller=make(), reference=ref, saturation=Saturation(),
-                       stops=LAB_STOPS)
+    for name, make in (
+        ("FLC (flc, flc)", lambda: build_controller(params, ControllerConfig("flc", "flc"))),
+        ("PID (pid, pid)", lambda: build_controller(params, ControllerConfig("pid", "pid"))),
+        ("linear policy (CEM)", lambda: LinearPolicy(W, b)),
+    ):
+        run = simulate(
+            params, x0, scenario.duration, controller=make(), reference=ref, saturation=Saturation(), stops=LAB_STOPS
+        )
         m = step_metrics(run.t, np.degrees(run.x[:, 1]), t_step=0.0, y_final_ref=scenario.elevation_ref, u=run.u)
         rows.append((name, m, env_return(make())))
     return rows
 
 
 def table(rows) -> str:
-    head = f"{'controller':<22}{'overshoot %':>12}{'settling s':>12}{'rise s':>9}{'IAE deg s':>11}" \
-           f"{'effort N2 s':>13}{'return':>10}"
+    head = (
+        f"{'controller':<22}{'overshoot %':>12}{'settling s':>12}{'rise s':>9}{'IAE deg s':>11}"
+        f"{'effort N2 s':>13}{'return':>10}"
+    )
     lines = [head, "-" * len(head)]
     for name, m, ret in rows:
-        lines.append(f"{name:<22}{m.overshoot_pct:12.1f}{m.settling_time_s:12.2f}{m.rise_time_s:9.2f}{m.iae:11.1f}"
-                     f"{m.effort:13.3f}{ret:10.3f}")
+        lines.append(
+            f"{name:<22}{m.overshoot_pct:12.1f}{m.settling_time_s:12.2f}{m.rise_time_s:9.2f}{m.iae:11.1f}"
+            f"{m.effort:13.3f}{ret:10.3f}"
+        )
     return "\n".join(lines)
 
 
@@ -159,21 +168,42 @@ def main(argv=None) -> int:
     theta, best = train(args.iterations, args.population, args.seed)
     seconds = time.perf_counter() - t0
     W, b = (a[0] for a in to_motors(theta[None]))
-    print(f"trained in {seconds:.1f} s ({args.iterations} iterations x {args.population} candidates, "
-          f"{TRAIN_TIME_S:g} s episodes): best training return {best:.4f}\n")
+    print(
+        f"trained in {seconds:.1f} s ({args.iterations} iterations x {args.population} candidates, "
+        f"{TRAIN_TIME_S:g} s episodes): best training return {best:.4f}\n"
+    )
     rows = compare(W, b)
     print("fig. 11, elevation -30 deg -> 0 deg, 25 s, paper plant, 0.5 N saturation, the lab's stops")
     print(table(rows))
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({
-        "policy": "(Ff, Fb) = clip(W @ obs + b, 0, f_max) [N]; obs as uotcs_core.envs.OBSERVATION_NAMES",
-        "observation": list(OBSERVATION_NAMES), "action": ["Ff_N", "Fb_N"],
-        "W": W.round(12).tolist(), "b": b.round(12).tolist(),
-        "period_s": PERIOD, "f_max_N": 0.5, "task": "fig11", "plant": "paper",
-        "training": {"method": "cross-entropy", "iterations": args.iterations, "population": args.population,
-                     "seed": args.seed, "episode_s": TRAIN_TIME_S, "best_return": best, "seconds": round(seconds, 1)},
-        "fig11": {name: {**m.as_dict(), "return": ret} for name, m, ret in rows},
-    }, indent=2) + "\n", encoding="utf-8")
+    args.out.write_text(
+        json.dumps(
+            {
+                "policy": "(Ff, Fb) = clip(W @ obs + b, 0, f_max) [N]; obs as uotcs_core.envs.OBSERVATION_NAMES",
+                "observation": list(OBSERVATION_NAMES),
+                "action": ["Ff_N", "Fb_N"],
+                "W": W.round(12).tolist(),
+                "b": b.round(12).tolist(),
+                "period_s": PERIOD,
+                "f_max_N": 0.5,
+                "task": "fig11",
+                "plant": "paper",
+                "training": {
+                    "method": "cross-entropy",
+                    "iterations": args.iterations,
+                    "population": args.population,
+                    "seed": args.seed,
+                    "episode_s": TRAIN_TIME_S,
+                    "best_return": best,
+                    "seconds": round(seconds, 1),
+                },
+                "fig11": {name: {**m.as_dict(), "return": ret} for name, m, ret in rows},
+            },
+            indent=2,
+        )
+        + "\n",
+        encoding="utf-8",
+    )
     print(f"\nweights written to {args.out}")
     return 0
 

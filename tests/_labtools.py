@@ -20,14 +20,20 @@ def open_session(lab, raw_tab, *, built=lambda s: s.view is not None):
     (default: its view exists, so every widget has been sent)."""
     before = set(lab.sessions)
     t = raw_tab(lab.port)
-    assert wait_until(lambda: any(c not in before and s is not None and built(s) for c, s in list(lab.sessions.items())))
+    assert wait_until(
+        lambda: any(c not in before and s is not None and built(s) for c, s in list(lab.sessions.items()))
+    )
     return t, lab.sessions[next(c for c in lab.sessions if c not in before)]
 
 
 def notified(tab, text: str, timeout: float = 10.0) -> dict:
     """The first notification the tab got whose title or body holds ``text``."""
-    return tab.wait_for(lambda m: m.get("type") == "NotificationShowMessage"
-                        and (text in m["props"]["body"] or text in m["props"]["title"]), timeout)
+    return tab.wait_for(
+        lambda m: (
+            m.get("type") == "NotificationShowMessage" and (text in m["props"]["body"] or text in m["props"]["title"])
+        ),
+        timeout,
+    )
 
 
 def markdowns(tab, text: str) -> list[str]:
@@ -43,6 +49,15 @@ def markdowns(tab, text: str) -> list[str]:
 
 
 def camera_message() -> dict:
-    return {"type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [1.0, -1.5, 0.5],
-            "fov": 0.9, "near": 0.01, "far": 100.0, "image_height": 720, "image_width": 1280,
-            "look_at": [0.0, 0.0, 0.0], "up_direction": [0.0, 0.0, 1.0]}
+    return {
+        "type": "ViewerCameraMessage",
+        "wxyz": [1.0, 0.0, 0.0, 0.0],
+        "position": [1.0, -1.5, 0.5],
+        "fov": 0.9,
+        "near": 0.01,
+        "far": 100.0,
+        "image_height": 720,
+        "image_width": 1280,
+        "look_at": [0.0, 0.0, 0.0],
+        "up_direction": [0.0, 0.0, 1.0],
+    }

@@ -37,8 +37,13 @@ class RawTab:
         import viser
         from websockets.sync.client import connect
 
-        self.ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"],
-                          max_size=None, compression=None, open_timeout=10)
+        self.ws = connect(
+            f"ws://127.0.0.1:{port}",
+            subprotocols=[f"viser-v{viser.__version__}"],
+            max_size=None,
+            compression=None,
+            open_timeout=10,
+        )
         self.messages: list[dict] = []
         self._lock = threading.Lock()
         self._dctx = zstandard.ZstdDecompressor()
@@ -51,7 +56,7 @@ class RawTab:
             for raw in self.ws:
                 n_inner = int.from_bytes(raw[0:8], "little")
                 n_comp = int.from_bytes(raw[8:16], "little")
-                inner = self._dctx.decompress(raw[16:16 + n_comp], max_output_size=n_inner)
+                inner = self._dctx.decompress(raw[16 : 16 + n_comp], max_output_size=n_inner)
                 with self._lock:
                     self.messages.extend(msgspec.msgpack.decode(inner)["messages"])
         except Exception:  # closed: the test decides whether that matters
@@ -159,7 +164,8 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         module = item.module.__name__.rsplit(".", 1)[-1]
         if item.get_closest_marker("browser") is not None or (
-                item.get_closest_marker("timing") is not None and item.get_closest_marker("xdist_group") is None):
+            item.get_closest_marker("timing") is not None and item.get_closest_marker("xdist_group") is None
+        ):
             item.add_marker(pytest.mark.xdist_group("browser"))
         elif module == "test_packaging":
             item.add_marker(pytest.mark.xdist_group("packaging"))

@@ -61,8 +61,9 @@ def test_tabs_take_turns_rather_than_clicks_first_come_first_served():
 
     futures = [jobs.submit("A", "a run", job, "A1")]
     assert wait_until(lambda: jobs.stats["started"] == 1)  # A1 runs; the rest wait behind it
-    futures += [jobs.submit(owner, "a run", job, name) for owner, name in
-                (("A", "A2"), ("B", "B1"), ("B", "B2"), ("C", "C1"))]
+    futures += [
+        jobs.submit(owner, "a run", job, name) for owner, name in (("A", "A2"), ("B", "B1"), ("B", "B2"), ("C", "C1"))
+    ]
     gate.set()
     for f in futures:
         f.result(10)
@@ -188,15 +189,21 @@ def test_a_killed_lab_leaves_no_studio_process_behind():
         print(p.pid, flush=True)
         sys.stdin.read()
     """)
-    parent = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                              text=True)
+    parent = subprocess.Popen(
+        [sys.executable, "-c", code], cwd=ROOT, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+    )
     try:
         child = int(parent.stdout.readline())
         assert Path(f"/proc/{child}").exists()
         parent.send_signal(signal.SIGKILL)  # no clean-up runs: the child sees its stdin close
         parent.wait(10)
-        assert wait_until(lambda: not Path(f"/proc/{child}").exists() or
-                          Path(f"/proc/{child}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z", 10)
+        assert wait_until(
+            lambda: (
+                not Path(f"/proc/{child}").exists()
+                or Path(f"/proc/{child}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
+            ),
+            10,
+        )
     finally:
         if parent.poll() is None:
             parent.kill()
@@ -209,8 +216,9 @@ def lab_options() -> dict:
     return {"max_sessions": 3}
 
 
-def test_a_flood_of_simulate_clicks_prepares_one_run_at_a_time_and_tells_busy_rarely(lab, no_tabs_left, raw_tab,
-                                                                                     monkeypatch):
+def test_a_flood_of_simulate_clicks_prepares_one_run_at_a_time_and_tells_busy_rarely(
+    lab, no_tabs_left, raw_tab, monkeypatch
+):
     prepared = []
     chosen = StudioPanel.chosen_test
 
@@ -241,8 +249,9 @@ def test_a_flood_of_simulate_clicks_prepares_one_run_at_a_time_and_tells_busy_ra
     assert 1 <= len(busy) <= 4.0 / studio_jobs.BUSY_NOTICE_S + 1  # before: one notice per refused click
 
 
-def test_a_failed_studio_process_is_a_sentence_in_the_tab_and_the_whole_story_in_the_log(lab, no_tabs_left, raw_tab,
-                                                                                         monkeypatch, caplog):
+def test_a_failed_studio_process_is_a_sentence_in_the_tab_and_the_whole_story_in_the_log(
+    lab, no_tabs_left, raw_tab, monkeypatch, caplog
+):
     class Failing:
         def call(self, kind, *args, timeout):
             raise StudioProcessError('a bug\nTraceback (most recent call last):\n  File "/srv/lab/x.py", line 1')
@@ -274,8 +283,12 @@ def test_workers_each_run_their_studio_process_and_stop_it_with_them():
     tabs, children = [], []
 
     def studios() -> list[int]:
-        return [c for w in R.child_pids(lab.proc.pid) for c in R.child_pids(w)
-                if b"studio_process" in Path(f"/proc/{c}/cmdline").read_bytes()]
+        return [
+            c
+            for w in R.child_pids(lab.proc.pid)
+            for c in R.child_pids(w)
+            if b"studio_process" in Path(f"/proc/{c}/cmdline").read_bytes()
+        ]
 
     try:
         tabs = [R.Tab(lab.port) for _ in range(2)]  # one on each worker (the fewest open connections)

@@ -21,9 +21,16 @@ from uotcs_lab.live.session import Session
 from uotcs_lab.studio.flight import check_flight
 
 # (test, how much of it) -- long enough for each ramp, pulse and fault to act and settle
-HOOKED = {"ramp": 24.0, "disturbance": 17.0, "verification": 54.0, "fault_rotor_loss": 9.0,
-          "fault_rotor_fade": 12.0, "fault_travel_friction": 8.0, "fault_encoder_bias": 9.0,
-          "fault_encoder_stuck": 11.0}
+HOOKED = {
+    "ramp": 24.0,
+    "disturbance": 17.0,
+    "verification": 54.0,
+    "fault_rotor_loss": 9.0,
+    "fault_rotor_fade": 12.0,
+    "fault_travel_friction": 8.0,
+    "fault_encoder_bias": 9.0,
+    "fault_encoder_stuck": 11.0,
+}
 PID = ControllerConfig("pid", "pid")
 
 
@@ -58,8 +65,9 @@ def test_a_hooked_test_flies_live_as_its_instant_run(name, plant):
     assert [r.value for r in check.flight.results] == [r.value for r in check.instant.results]
     assert s.run.main.hooks is not None
     # the hook acted: the run differs from the same test without its ramps, pulses and faults
-    plain = dataclasses.replace(test, pulses=(), faults=(), specs=(),
-                                changes=tuple(dataclasses.replace(c, ramp_s=0.0) for c in test.changes))
+    plain = dataclasses.replace(
+        test, pulses=(), faults=(), specs=(), changes=tuple(dataclasses.replace(c, ramp_s=0.0) for c in test.changes)
+    )
     assert not np.array_equal(studio.run_test(plain, PID).trajectory.x, inst.trajectory.x)
 
 

@@ -26,8 +26,12 @@ FOV = math.radians(75.0)  # viser's default vertical field of view
 # panel collapsed) and a narrow one.
 CANVASES = {"1280x720": (498, 672), "1600x1000": (818, 953), "wide": (1206, 672), "narrow": (318, 712)}
 RNG = np.random.default_rng(3)
-STATES = [np.zeros(3), np.radians([0.0, -45.0, 0.0]), np.radians([30.0, 45.0, 60.0]),
-          *RNG.uniform(np.radians([-180, -45, -60]), np.radians([180, 45, 60]), size=(4, 3))]
+STATES = [
+    np.zeros(3),
+    np.radians([0.0, -45.0, 0.0]),
+    np.radians([30.0, 45.0, 60.0]),
+    *RNG.uniform(np.radians([-180, -45, -60]), np.radians([180, 45, 60]), size=(4, 3)),
+]
 
 
 def pixels(points, pose: framing.CameraPose, width: int, height: int) -> np.ndarray:
@@ -36,16 +40,18 @@ def pixels(points, pose: framing.CameraPose, width: int, height: int) -> np.ndar
     R = vtf.SO3(np.asarray(pose.wxyz())).as_matrix()
     cam = (np.asarray(points) - np.asarray(pose.position)) @ R  # = R^T (p - t), row by row
     f = (height / 2.0) / math.tan(FOV / 2.0)
-    return np.column_stack([width / 2.0 + f * cam[:, 0] / cam[:, 2], height / 2.0 + f * cam[:, 1] / cam[:, 2],
-                            cam[:, 2]])
+    return np.column_stack(
+        [width / 2.0 + f * cam[:, 0] / cam[:, 2], height / 2.0 + f * cam[:, 1] / cam[:, 2], cam[:, 2]]
+    )
 
 
 def assert_inside(points, pose, width, height, margin_px=4.0, what="the rig"):
     px = pixels(points, pose, width, height)
     assert np.all(px[:, 2] > 0.05), f"{what} is behind the camera"
     lo, hi = px[:, :2].min(axis=0), px[:, :2].max(axis=0)
-    assert lo[0] >= margin_px and lo[1] >= margin_px and hi[0] <= width - margin_px and hi[1] <= height - margin_px, \
+    assert lo[0] >= margin_px and lo[1] >= margin_px and hi[0] <= width - margin_px and hi[1] <= height - margin_px, (
         f"{what} spans x {lo[0]:.0f}..{hi[0]:.0f}, y {lo[1]:.0f}..{hi[1]:.0f} on a {width}x{height} canvas"
+    )
     return lo, hi
 
 
@@ -99,8 +105,9 @@ def test_rig_points_hold_every_part_and_follow_the_joints():
 def test_sweep_covers_every_state_between_the_stops():
     sweep = framing.sweep_points(P, 0.3)
     lo, hi = sweep.min(axis=0), sweep.max(axis=0)
-    for q in RNG.uniform(np.radians([0.3 * 180 / math.pi, -45, -60]), np.radians([0.3 * 180 / math.pi, 45, 60]),
-                         size=(20, 3)):
+    for q in RNG.uniform(
+        np.radians([0.3 * 180 / math.pi, -45, -60]), np.radians([0.3 * 180 / math.pi, 45, 60]), size=(20, 3)
+    ):
         q[0] = 0.3
         pts = framing.rig_points(P, q)
         assert np.all(pts >= lo - 0.02) and np.all(pts <= hi + 0.02)
@@ -119,8 +126,9 @@ def test_every_preset_frames_the_rig_and_the_ghost(name, canvas):
         travel = None if name == "top" else main[0]
         assert_inside(framing.sweep_points(P, travel), pose, width, height, what=f"the sweep ({name})")
         # Not lost in the middle either: what was framed fills most of the canvas one way.
-        everything = np.vstack([framing.sweep_points(P, travel), framing.rig_points(P, main),
-                                framing.rig_points(P, ghost)])
+        everything = np.vstack(
+            [framing.sweep_points(P, travel), framing.rig_points(P, main), framing.rig_points(P, ghost)]
+        )
         lo, hi = assert_inside(everything, pose, width, height)
         assert max((hi[0] - lo[0]) / width, (hi[1] - lo[1]) / height) > 0.8
 
@@ -147,8 +155,9 @@ def test_export_keeps_a_view_that_shows_everything_and_pulls_back_a_clipped_one(
     assert framing.export_pose(good, pts, fov=FOV, aspect=width / height) == good
     # Zoomed in on the rotors: half the rig is off the picture, the export shows it all.
     d = good.direction
-    close = framing.CameraPose(tuple(np.add(good.look_at, -0.25 * d) + (0.3, 0, 0)),
-                               tuple(np.add(good.look_at, (0.3, 0, 0))), good.up)
+    close = framing.CameraPose(
+        tuple(np.add(good.look_at, -0.25 * d) + (0.3, 0, 0)), tuple(np.add(good.look_at, (0.3, 0, 0))), good.up
+    )
     with pytest.raises(AssertionError):
         assert_inside(pts, close, 1280, 720)
     for w, h in ((1280, 720), (width, height), (640, 900)):
@@ -166,8 +175,9 @@ def test_the_surface_sits_beside_the_rig_never_over_it(name, canvas):
     rig = np.vstack([framing.sweep_points(P, None if name == "top" else q[0]), framing.rig_points(P, q)])
     d, up = framing.view_direction(name, q[0])
     everywhere = framing.sweep_points(P, None)  # the rig at every travel angle
-    centre, axes, pose = framing.surface_layout(rig, SURFACE_HALF_EXTENTS, d, up, fov=FOV, aspect=width / height,
-                                                clear_of=everywhere)
+    centre, axes, pose = framing.surface_layout(
+        rig, SURFACE_HALF_EXTENTS, d, up, fov=FOV, aspect=width / height, clear_of=everywhere
+    )
     np.testing.assert_allclose(axes.T @ axes, np.eye(3), atol=1e-9)
     assert np.linalg.det(axes) > 0.99
     hx, hy, hz = SURFACE_HALF_EXTENTS
@@ -190,7 +200,9 @@ def test_dh_labels_never_share_a_place_on_the_canvas(name, canvas):
     for q in STATES[:4]:
         pose = framing.preset_pose(name, P, [q], fov=FOV, aspect=width / height)
         F = frames(P, q)
-        at = {n: F[n][:3, 3] + F[n][:3, DH_LABEL_AXIS.get(n, 2)] * DH_LABEL_REACH * _DH_FRAMES[n][1] for n in _DH_FRAMES}
+        at = {
+            n: F[n][:3, 3] + F[n][:3, DH_LABEL_AXIS.get(n, 2)] * DH_LABEL_REACH * _DH_FRAMES[n][1] for n in _DH_FRAMES
+        }
         px = dict(zip(at, pixels(np.array(list(at.values())), pose, width, height)[:, :2]))
         for a, b in combinations(px, 2):
             dx, dy = np.abs(px[a] - px[b])
@@ -213,8 +225,10 @@ def test_a_motor_asked_below_zero_is_at_its_limit_with_the_reason():
 def test_a_motor_asked_beyond_fmax_and_a_beam_on_its_stop():
     f = limit_facts([0.2, 0.9], [0.2, 0.5], SAT, np.radians([0.0, 45.0, 0.0]))
     assert f.motors == (None, "high") and f.stops == (0, 1, 0)
-    assert f.reasons() == ["back motor at its maximum 0.5 N: cannot push any harder",
-                           "beam on its upper stop (+45°): elevation cannot go higher"]
+    assert f.reasons() == [
+        "back motor at its maximum 0.5 N: cannot push any harder",
+        "beam on its upper stop (+45°): elevation cannot go higher",
+    ]
     f = limit_facts([0.1, 0.1], [0.1, 0.1], SAT, np.radians([0.0, -45.0, -60.0]))
     assert f.stops == (0, -1, -1) and "lower stop (-45°)" in f.line() and "pitch" in f.line()
 
@@ -247,12 +261,15 @@ def test_the_status_line_gives_the_reason_on_one_line_of_its_own():
     from uotcs_lab.panels.run import status_text
 
     values = types.SimpleNamespace(playing=True, speed=1.0, model="first")
-    session = types.SimpleNamespace(inputs=types.SimpleNamespace(snapshot=lambda: values),
-                                    run=types.SimpleNamespace(t=12.34), realtime_note="")
+    session = types.SimpleNamespace(
+        inputs=types.SimpleNamespace(snapshot=lambda: values), run=types.SimpleNamespace(t=12.34), realtime_note=""
+    )
     assert status_text(session) == "t =   12.3 s · running at 1× · first model"  # bench_lab reads "t = "
     facts = limit_facts([-0.2, 0.1], [0.0, 0.1], SAT, np.radians([0.0, -45.0, 0.0]))
     first, second = status_text(session, facts).split("  \n")
     assert first.startswith("t =   12.3 s")
-    assert second == ("**At a limit:** front motor at 0 N: cannot pull the beam down; "
-                      "beam on its lower stop (−45°): elevation cannot go lower")
+    assert second == (
+        "**At a limit:** front motor at 0 N: cannot pull the beam down; "
+        "beam on its lower stop (−45°): elevation cannot go lower"
+    )
     assert status_text(session, FREE) == status_text(session)

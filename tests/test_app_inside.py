@@ -45,8 +45,9 @@ def test_the_tab_shows_the_applied_table_and_is_refreshed(tab):
     assert "MacVicar-Whelan" in panel.status.content
 
 
-@pytest.mark.parametrize("label, name, table", [("Paper table", "paper", PAPER_TABLE),
-                                                ("MacVicar-Whelan", "mvw", MACVICAR_WHELAN)])
+@pytest.mark.parametrize(
+    "label, name, table", [("Paper table", "paper", PAPER_TABLE), ("MacVicar-Whelan", "mvw", MACVICAR_WHELAN)]
+)
 def test_preset_buttons_set_the_49_cells_and_the_session(tab, label, name, table):
     t, s, panel = tab
     if name == "mvw":  # start from the other table, so that the click changes something
@@ -73,9 +74,13 @@ def test_an_edited_cell_is_applied_to_the_fuzzy_controller(tab):
     assert "custom (1 cell differs from MacVicar-Whelan)" in panel.status.content
 
 
-@pytest.mark.parametrize("text, message", [
-    ("NB NM NS PX PS PM PB", "row e = ZR, column ė = ZR: 'PX' is not a set"),
-    ("NB NM NS ZR PS PM", "row e = ZR has 6 entries; it needs 7")])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("NB NM NS PX PS PM PB", "row e = ZR, column ė = ZR: 'PX' is not a set"),
+        ("NB NM NS ZR PS PM", "row e = ZR has 6 entries; it needs 7"),
+    ],
+)
 def test_an_invalid_edit_is_refused_and_nothing_changes(tab, text, message):
     t, s, panel = tab
     before, applied = s.inputs.snapshot().config, panel.applied.copy()
@@ -117,6 +122,7 @@ def test_the_surface_mesh_is_the_rule_base_on_its_grid(tab):
     v = panel.surface_vertices
     np.testing.assert_array_equal(v[:, :2], np.column_stack([E.ravel(), DE.ravel()]))
     np.testing.assert_array_equal(v[:, 2], RuleBase(MACVICAR_WHELAN, ELEVATION_CENTERS).evaluate(E, DE).ravel())
+
     def is_mesh(m):
         return m.get("type") == "GlbMessage" and m.get("name") == "/inside_surface/mesh"
 
@@ -149,8 +155,9 @@ def _value(cell: str) -> float:
 
 def _matrix(html: str, cls: str) -> np.ndarray:
     body = re.search(rf'<mtable class="{cls}"[^>]*>(.*?)</mtable>', html).group(1)
-    return np.array([[_value(c) for c in re.findall(r"<mtd>(.*?)</mtd>", r)]
-                     for r in re.findall(r"<mtr>(.*?)</mtr>", body)])
+    return np.array(
+        [[_value(c) for c in re.findall(r"<mtd>(.*?)</mtd>", r)] for r in re.findall(r"<mtr>(.*?)</mtr>", body)]
+    )
 
 
 def _printed(html: str, channel: str, name: str) -> float:
@@ -197,7 +204,9 @@ def test_the_mathml_prints_D_and_g_at_the_session_state(held):
 def test_the_transfer_functions_match_channels_at_the_operating_point(held):
     s, html = held
     elevation = s.run.main.x[1]
-    op = operating_point(s.inputs.snapshot().params, elevation, trim_thrust(s.inputs.snapshot().params, elevation), balance=False)
+    op = operating_point(
+        s.inputs.snapshot().params, elevation, trim_thrust(s.inputs.snapshot().params, elevation), balance=False
+    )
     want = channels(*linearize(*op))
     for channel in ("elevation", "pitch"):
         assert _as_printed(_printed(html, channel, "K"), want[channel].K)
@@ -221,7 +230,7 @@ def test_format_number_and_a_point_without_trim():
     assert format_number(3e-17) == "0"
     eq = compute(Params(), np.array([0.0, math.radians(89.5), 0.0, 0.0, 0.0, 0.0]))  # beyond eq. 8's ±89°
     assert eq.channels is None and "No operating point" in eq.note
-    assert "<mtable class=\"D\"" in live_mathml(eq)
+    assert '<mtable class="D"' in live_mathml(eq)
 
 
 def test_a_closed_tab_drops_out_of_the_refresh(lab, tab, monkeypatch):
@@ -241,9 +250,14 @@ def test_a_closed_tab_drops_out_of_the_refresh(lab, tab, monkeypatch):
 def _camera(position, look_at, width=1280, height=720, fov=0.9) -> dict:
     from _labtools import camera_message  # not `from conftest`: tests/browser has a conftest too
 
-    return {**camera_message(), "position": [float(v) for v in position], "look_at": [float(v) for v in look_at],
-            "image_width": width,
-            "image_height": height, "fov": fov}
+    return {
+        **camera_message(),
+        "position": [float(v) for v in position],
+        "look_at": [float(v) for v in look_at],
+        "image_width": width,
+        "image_height": height,
+        "fov": fov,
+    }
 
 
 def test_a_preset_frames_the_tabs_canvas_and_follows_its_shape_until_the_student_orbits(tab):
@@ -251,8 +265,9 @@ def test_a_preset_frames_the_tabs_canvas_and_follows_its_shape_until_the_student
     t.click(t.widget_uuid("viewpoint"), "top")
     assert _wait(lambda: s.view._framed is not None and s.view._framed[0] == "top")
     pose = s.view.camera_pose
-    sent = t.wait_for(lambda m: m.get("type") == "SetCameraPositionMessage"
-                      and np.allclose(m["position"], pose.position, atol=1e-6))
+    sent = t.wait_for(
+        lambda m: m.get("type") == "SetCameraPositionMessage" and np.allclose(m["position"], pose.position, atol=1e-6)
+    )
     assert sent and abs(s.view._framed[1] - 1280 / 720) < 1e-6
     t.send(_camera(pose.position, pose.look_at))  # the page reports the pose it was given
     t.send(_camera(pose.position, pose.look_at, width=600))  # ... then its canvas narrows

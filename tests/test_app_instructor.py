@@ -14,7 +14,19 @@ import msgspec
 import pytest
 
 import uotcs_lab.classroom.instructor as instructor
-from uotcs_lab.classroom.instructor import ATTEMPT_WINDOW_S, BROADCAST_LABEL, LOCK_LABEL, MAX_ATTEMPTS, MAX_MESSAGE, PUSH_LABEL, TOKEN_FIELD, UNLOCK_LABEL, InstructorDesk, NotInstructor, check_token_format
+from uotcs_lab.classroom.instructor import (
+    ATTEMPT_WINDOW_S,
+    BROADCAST_LABEL,
+    LOCK_LABEL,
+    MAX_ATTEMPTS,
+    MAX_MESSAGE,
+    PUSH_LABEL,
+    TOKEN_FIELD,
+    UNLOCK_LABEL,
+    InstructorDesk,
+    NotInstructor,
+    check_token_format,
+)
 from uotcs_core.controls import CONTROL_LABELS
 from uotcs_lab.live.limits import RefusedChange
 from uotcs_lab.main import parse_args
@@ -35,8 +47,7 @@ class Clock:
 
 
 def desk_with(sessions=(), clients=None, clock=None):
-    return InstructorDesk(TOKEN, sessions=lambda: list(sessions), clients=lambda: clients or {},
-                          clock=clock or Clock())
+    return InstructorDesk(TOKEN, sessions=lambda: list(sessions), clients=lambda: clients or {}, clock=clock or Clock())
 
 
 # --------------------------------------------------------------------------- token
@@ -86,8 +97,13 @@ def test_a_bad_instructor_token_on_the_command_line_exits_2(token, capsys):
 
 def test_uotcs_lab_prints_a_fresh_token_or_the_given_one():
     for extra, want in (([], None), (["--instructor-token", TOKEN], TOKEN)):
-        proc = subprocess.Popen([sys.executable, "-u", "-m", "uotcs_lab.main", "--port", "0", *extra], cwd=ROOT,
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        proc = subprocess.Popen(
+            [sys.executable, "-u", "-m", "uotcs_lab.main", "--port", "0", *extra],
+            cwd=ROOT,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         try:
             line = ""
             while not line.startswith("Instructor token:"):
@@ -203,14 +219,23 @@ def test_the_instructor_pushes_locks_and_broadcasts_to_every_tab(lab, raw_tab):
     push = a.widget_uuid(PUSH_LABEL)
     assert sa.instructor and not sb.instructor
     assert PUSH_LABEL not in _labels(b)
-    count = a.wait_for(lambda m: "2 session(s) connected" in str(m.get("props", {}).get("_markdown", ""))
-                       or "2 session(s) connected" in str(m.get("updates", {}).get("_markdown", "")))
+    count = a.wait_for(
+        lambda m: (
+            "2 session(s) connected" in str(m.get("props", {}).get("_markdown", ""))
+            or "2 session(s) connected" in str(m.get("updates", {}).get("_markdown", ""))
+        )
+    )
     assert count
     # Push: every session starts fig11, the other tab shows it and is told.
     a.set_widget(a.widget_uuid("lesson to push"), "fig11")
     time.sleep(0.1)
     a.click(push)
-    assert _wait(lambda: all(s.inputs.snapshot().lesson is not None and s.inputs.snapshot().lesson.name == "fig11" for s in (sa, sb)), 15)
+    assert _wait(
+        lambda: all(
+            s.inputs.snapshot().lesson is not None and s.inputs.snapshot().lesson.name == "fig11" for s in (sa, sb)
+        ),
+        15,
+    )
     _note(b, "Your instructor started")
     assert _wait(lambda: "Fig. 11" in sb.view.lesson.title.content)
     assert _wait(lambda: sb.view.handles["setpoints"]["elevation"].disabled)

@@ -38,12 +38,18 @@ def test_every_metric_has_words_and_no_outcome_or_spec_shows_an_identifier():
         for o in load_lesson(path).outcomes:
             assert not identifiers.search(o.describe()), (path.name, o.describe())
     assert Outcome("elevation", "overshoot_pct", "<=", 5.0).describe() == "elevation overshoot ≤ 5 % (step 1)"
-    assert Outcome("elevation", "settling_time_s", "<=", 10.0, of="compare").describe() == \
-        "ghost's elevation settling time ≤ 10 s (step 1)"
-    assert Outcome("pitch", "steady_state_error", "between", (-0.5, 0.5)).describe() == \
-        "pitch steady-state error between -0.5° and 0.5° (step 1)"
-    assert Outcome("motors", "saturated_pct", ">=", 5.0, after_step=0).describe() == \
-        "time at a thrust limit ≥ 5 % (from the start)"
+    assert (
+        Outcome("elevation", "settling_time_s", "<=", 10.0, of="compare").describe()
+        == "ghost's elevation settling time ≤ 10 s (step 1)"
+    )
+    assert (
+        Outcome("pitch", "steady_state_error", "between", (-0.5, 0.5)).describe()
+        == "pitch steady-state error between -0.5° and 0.5° (step 1)"
+    )
+    assert (
+        Outcome("motors", "saturated_pct", ">=", 5.0, after_step=0).describe()
+        == "time at a thrust limit ≥ 5 % (from the start)"
+    )
     for metric in SPEC_METRICS:
         axis = {"peak_thrust_N": "motors", "time_on_stop_s": "any"}.get(metric, "elevation")
         assert not identifiers.search(Spec(metric, axis, 1.0).words())
@@ -72,15 +78,25 @@ def gui_tree(tab) -> dict:
         while parent is not None and parent != "root":
             if parent in tabs:
                 path.insert(0, f"{tabs[parent]} tab")
-                parent = next((nodes[u]["parent"] for u, x in nodes.items()
-                               if parent in (c for _, c in viser_compat.wire_tabs(x["props"]))), None)
+                parent = next(
+                    (
+                        nodes[u]["parent"]
+                        for u, x in nodes.items()
+                        if parent in (c for _, c in viser_compat.wire_tabs(x["props"]))
+                    ),
+                    None,
+                )
             elif parent in nodes:
                 path.insert(0, nodes[parent]["props"].get("label") or "")
                 parent = nodes[parent]["parent"]
             else:
                 break
-        out[uuid] = {"type": n["type"], "label": n["props"].get("label"), "path": path,
-                     "options": tuple(n["props"].get("options") or ())}
+        out[uuid] = {
+            "type": n["type"],
+            "label": n["props"].get("label"),
+            "path": path,
+            "options": tuple(n["props"].get("options") or ()),
+        }
     return out
 
 
@@ -100,9 +116,16 @@ def real_tab_labels(lab):
     before = set(lab.sessions)
     t = RawTab(lab.port)
     try:
+
         def mine():  # this tab's session (the shared lab may hold other tests' tabs), once its view is built
-            return next((s for cid, s in list(lab.sessions.items())
-                         if cid not in before and s is not None and s.view is not None), None)
+            return next(
+                (
+                    s
+                    for cid, s in list(lab.sessions.items())
+                    if cid not in before and s is not None and s.view is not None
+                ),
+                None,
+            )
 
         assert wait_until(lambda: mine() is not None, 90)
         session = mine()
@@ -115,8 +138,10 @@ def real_tab_labels(lab):
         t.set_widget(t.widget_uuid("travel controller"), "PID cascade")
         time.sleep(0.5)
         tree = gui_tree(t)
-        handles = {name: [viser_compat.widget_uuid(h) for h in widgets_of(session.view.handles, name)]
-                   for name in CONTROL_NAMES}
+        handles = {
+            name: [viser_compat.widget_uuid(h) for h in widgets_of(session.view.handles, name)]
+            for name in CONTROL_NAMES
+        }
     finally:
         t.close()
     assert wait_until(lambda: not lab.sessions, 10)
@@ -131,8 +156,11 @@ def _words(text: str) -> set[str]:
 
 
 def _found(word: str, pool: set[str]) -> bool:
-    return any(w in pool for w in (word, word[:-1] if word.endswith("s") else None,
-                                   word[:-2] if word.endswith("es") else None) if w)
+    return any(
+        w in pool
+        for w in (word, word[:-1] if word.endswith("s") else None, word[:-2] if word.endswith("es") else None)
+        if w
+    )
 
 
 def test_every_control_is_named_by_the_words_of_its_widgets(real_tab_labels):
@@ -169,9 +197,8 @@ def test_lesson_tasks_name_controls_as_the_gui_labels_them_and_where(path, real_
             if q not in labels:
                 continue
             # It says where: the tab, and every folder on the way (e.g. the collapsed "options").
-            assert any(all(part in t for part in p) for p in labels[q]), \
+            assert any(all(part in t for part in p) for p in labels[q]), (
                 f"{path.name}: {q!r} sits in {' > '.join(labels[q][0])}; the task does not say so: {t!r}"
+            )
         # A control named without quotes, in words that are no label: the trial's "gain (share per motor)".
         assert "share per motor" not in t and "ke2" not in t, t
-
-

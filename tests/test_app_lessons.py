@@ -30,7 +30,7 @@ from _labtools import markdowns as _markdowns
 from _labtools import wait_until as _wait
 
 # A short lesson: rests at -30 deg, steps to -20 deg at 0.5 s and to -25 deg at 1.5 s.
-SHORT = '''
+SHORT = """
 title = "Short steps"
 balance_at_deg = -30
 duration_s = 4
@@ -64,7 +64,7 @@ op = "<="
 value = 0.05
 after_step = 2
 label = "settles within 50 ms (it cannot: this one fails)"
-'''
+"""
 
 
 def short_lesson(tmp_path=None):
@@ -100,7 +100,9 @@ def test_a_step_moves_only_the_axes_it_names():
     t = run(loop, 1.0)
     s.inputs.set_setpoint("pitch", 4.0)  # free in this lesson; the next step names elevation only
     run(loop, 1.0, t0=t)
-    assert math.degrees(s.inputs.snapshot().ref[1]) == pytest.approx(-25.0) and math.degrees(s.inputs.snapshot().ref[2]) == pytest.approx(4.0)
+    assert math.degrees(s.inputs.snapshot().ref[1]) == pytest.approx(-25.0) and math.degrees(
+        s.inputs.snapshot().ref[2]
+    ) == pytest.approx(4.0)
 
 
 def test_speed_changes_the_wall_time_not_the_lesson_time():
@@ -264,7 +266,12 @@ def test_free_lab_clears_the_lesson_and_its_locks():
     s = Session(0.002, seed=1)
     s.inputs.apply_lesson(load_lesson("fig11"))
     s.inputs.clear_lesson()
-    assert s.inputs.snapshot().lesson is None and not s.inputs.snapshot().locked and not s.inputs.snapshot().compare_on and s.inputs.snapshot().params.Lw == pytest.approx(0.2235)
+    assert (
+        s.inputs.snapshot().lesson is None
+        and not s.inputs.snapshot().locked
+        and not s.inputs.snapshot().compare_on
+        and s.inputs.snapshot().params.Lw == pytest.approx(0.2235)
+    )
 
 
 # --------------------------------------------------------------------------- in a served tab
@@ -297,8 +304,12 @@ def test_a_lesson_tab_shows_the_panel_and_ticks_the_outcomes(lesson_tab):
 def test_locked_and_hidden_widgets_are_greyed_hidden_and_refused(lesson_tab):
     t, s = lesson_tab
     uuid = t.widget_uuid("elevation setpoint (deg)")
-    t.wait_for(lambda m: m.get("uuid") == uuid and (m.get("updates", {}).get("disabled") is True
-                                                   or m.get("props", {}).get("disabled") is True))
+    t.wait_for(
+        lambda m: (
+            m.get("uuid") == uuid
+            and (m.get("updates", {}).get("disabled") is True or m.get("props", {}).get("disabled") is True)
+        )
+    )
     assert not s.view.handles["setpoints"]["elevation_steps"].visible  # a button group cannot be greyed
     assert not s.view.handles["rig"]["noise"].visible
     before = s.inputs.snapshot().ref.copy()
@@ -310,7 +321,10 @@ def test_locked_and_hidden_widgets_are_greyed_hidden_and_refused(lesson_tab):
     t.set_widget(t.widget_uuid("show DH frames O0–O7"), True)  # no session state: only the gate stops it
     time.sleep(0.4)
     assert s.inputs.snapshot().noise_rad == 0.0 and not s.view._frames and not s.view.handles["display"]["frames"].value
-    assert abs(math.degrees(s.inputs.snapshot().ref[1]) - 10.0) > 1.0 and abs(math.degrees(s.inputs.snapshot().ref[1]) - 20.0) > 1.0
+    assert (
+        abs(math.degrees(s.inputs.snapshot().ref[1]) - 10.0) > 1.0
+        and abs(math.degrees(s.inputs.snapshot().ref[1]) - 20.0) > 1.0
+    )
     assert s.inputs.snapshot().ref[1] in (before[1], *np.radians([-30.0, -20.0, -25.0]))  # only the schedule moved it
     t.set_widget(t.widget_uuid("pitch setpoint (deg)"), 4.0)  # not locked
     assert _wait(lambda: math.isclose(math.degrees(s.inputs.snapshot().ref[2]), 4.0))
@@ -321,11 +335,17 @@ def test_sliders_follow_the_schedule_without_counting_as_input(lesson_tab):
     slider = s.view.handles["setpoints"]["elevation"]
     uuid = viser_compat.widget_uuid(slider)
     assert _wait(lambda: slider.value == -20.0 or slider.value == -25.0, 5)
-    assert _wait(lambda: any(m.get("type") == "GuiUpdateMessage" and m["uuid"] == uuid
-                             and m["updates"].get("value") in (-20.0, -25.0) for m in list(t.messages)), 5)
+    assert _wait(
+        lambda: any(
+            m.get("type") == "GuiUpdateMessage" and m["uuid"] == uuid and m["updates"].get("value") in (-20.0, -25.0)
+            for m in list(t.messages)
+        ),
+        5,
+    )
     time.sleep(0.3)
-    assert not [m for m in list(t.messages) if m.get("type") == "NotificationShowMessage"
-                and "locked" in m["props"]["body"]]  # the follower never posed as the student
+    assert not [
+        m for m in list(t.messages) if m.get("type") == "NotificationShowMessage" and "locked" in m["props"]["body"]
+    ]  # the follower never posed as the student
 
 
 def test_the_follower_leaves_a_widget_the_student_just_moved(lesson_tab):
@@ -377,7 +397,9 @@ def test_picker_loads_a_lesson_and_a_broken_file_only_shows_its_card(lesson_tab,
     t.set_widget(viser_compat.widget_uuid(panel.picker.group), FREE_GROUP)
     assert _wait(lambda: panel.picker.lesson.value == FREE_LAB)
     t.click(viser_compat.widget_uuid(panel.load))
-    assert _wait(lambda: s.inputs.snapshot().lesson is None and not s.inputs.snapshot().locked and not panel.error.visible)
+    assert _wait(
+        lambda: s.inputs.snapshot().lesson is None and not s.inputs.snapshot().locked and not panel.error.visible
+    )
     assert _wait(lambda: not s.view.handles["setpoints"]["elevation"].disabled)
 
 
@@ -400,6 +422,7 @@ def test_the_outcome_icons_need_no_emoji_font():
     if shutil.which("fc-list") is None:
         pytest.skip("fontconfig's fc-list is not installed")
     for name, icon in ICONS.items():
-        fonts = subprocess.run(["fc-list", f":charset={ord(icon):x}", "family"], capture_output=True,
-                               text=True, check=True).stdout
+        fonts = subprocess.run(
+            ["fc-list", f":charset={ord(icon):x}", "family"], capture_output=True, text=True, check=True
+        ).stdout
         assert "DejaVu Sans" in fonts, f"{name} icon {icon!r} (U+{ord(icon):04X}) is not in DejaVu Sans"

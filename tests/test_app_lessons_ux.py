@@ -91,8 +91,12 @@ def test_which_changes_freeze_which_rig():
     s.inputs.set_friction(travel=0.1)
     s.inputs.set_plant("bench")
     reasons = dict(input_changes(old, s.inputs.snapshot()))
-    assert reasons == {"saturation change": ("main", "ghost"), "sensor noise change": ("main", "ghost"),
-                       "friction change": ("main", "ghost"), "rig change": ("main", "ghost")}
+    assert reasons == {
+        "saturation change": ("main", "ghost"),
+        "sensor noise change": ("main", "ghost"),
+        "friction change": ("main", "ghost"),
+        "rig change": ("main", "ghost"),
+    }
     ev = StepEvent(1.0, -30.0, 0.0).freeze(("main",), 2.0, "controller change")
     assert ev.frozen("ghost") is None and ev.freeze(("main", "ghost"), 3.0, "push").frozen("main").t == 2.0
 
@@ -101,7 +105,10 @@ def test_pushes_both_ways_on_every_axis_kick_the_rates():
     from uotcs_lab.panels.rig import PUSHES
 
     assert {a: sorted(k.values()) for a, k in PUSHES.items()} == {
-        "elevation": [-30.0, 30.0], "pitch": [-60.0, 60.0], "travel": [-30.0, 30.0]}
+        "elevation": [-30.0, 30.0],
+        "pitch": [-60.0, 60.0],
+        "travel": [-30.0, 30.0],
+    }
     loop = LabLoop()
     s = _flc_session(loop)
     t = run(loop, 0.1)
@@ -116,19 +123,40 @@ def test_pushes_both_ways_on_every_axis_kick_the_rates():
 
 
 # --------------------------------------------------------------------------- typed numbers
-@pytest.mark.parametrize("text, value", [("1e6", 1e6), ("0.5", 0.5), ("5e-1", 0.5), ("-2", -2.0), ("−2", -2.0),
-                                         (" .25 ", 0.25), ("1E3", 1000.0), ("+3", 3.0)])
+@pytest.mark.parametrize(
+    "text, value",
+    [
+        ("1e6", 1e6),
+        ("0.5", 0.5),
+        ("5e-1", 0.5),
+        ("-2", -2.0),
+        ("−2", -2.0),
+        (" .25 ", 0.25),
+        ("1E3", 1000.0),
+        ("+3", 3.0),
+    ],
+)
 def test_typed_numbers_are_read_as_written(text, value):
     from uotcs_lab.live.typed_numbers import parse_number
 
     assert parse_number(text, "kp", -1e7, 1e7, "N/rad") == value
 
 
-@pytest.mark.parametrize("text, why", [("abc", "is not a number"), ("1,5", "decimal point as '.'"),
-                                       ("1_000", "is not a number"), ("0x10", "is not a number"),
-                                       ("nan", "is not a number"), ("inf", "is not a number"), ("1e", "is not a number"),
-                                       ("", "is not a number"), ("1e6", "out of range; allowed 0 to 100 1/rad"),
-                                       ("1e400", "out of range")])
+@pytest.mark.parametrize(
+    "text, why",
+    [
+        ("abc", "is not a number"),
+        ("1,5", "decimal point as '.'"),
+        ("1_000", "is not a number"),
+        ("0x10", "is not a number"),
+        ("nan", "is not a number"),
+        ("inf", "is not a number"),
+        ("1e", "is not a number"),
+        ("", "is not a number"),
+        ("1e6", "out of range; allowed 0 to 100 1/rad"),
+        ("1e400", "out of range"),
+    ],
+)
 def test_anything_else_is_refused_naming_the_text_and_the_range(text, why):
     from uotcs_lab.live.limits import RefusedChange
     from uotcs_lab.live.typed_numbers import parse_number
@@ -165,8 +193,9 @@ def _own_folder(tmp_path):
     from test_app_lessons import SHORT
 
     (tmp_path / "mine.toml").write_text(SHORT.replace("Short steps", "My lesson"), encoding="utf-8")
-    (tmp_path / "course.toml").write_text(SHORT.replace('title = "Short steps"', 'title = "Week 2"\ngroup = "My course"'),
-                                          encoding="utf-8")
+    (tmp_path / "course.toml").write_text(
+        SHORT.replace('title = "Short steps"', 'title = "Week 2"\ngroup = "My course"'), encoding="utf-8"
+    )
     (tmp_path / "fig11.toml").write_text(SHORT.replace("Short steps", "Our fig. 11"), encoding="utf-8")
     (tmp_path / "broken.toml").write_text('title = "x"\nduration_s = -1\n', encoding="utf-8")
 
@@ -205,8 +234,10 @@ def test_the_startup_line_names_the_lesson(monkeypatch, capsys):
     monkeypatch.setattr(lab_main, "Lab", no_server)
     assert lab_main.main(["--port", "0", "--lesson", "fig11"]) == 0
     first = capsys.readouterr().out.splitlines()[0]
-    assert first.startswith("uotcs-lab: starting the server") and \
-        "with lesson fig11 “Fig. 11: elevation −30° → 0°, FLC against PID”" in first, first
+    assert (
+        first.startswith("uotcs-lab: starting the server")
+        and "with lesson fig11 “Fig. 11: elevation −30° → 0°, FLC against PID”" in first
+    ), first
 
 
 # --------------------------------------------------------------------------- the instructor's desk
@@ -236,8 +267,11 @@ def test_the_class_overview_and_its_csv_follow_each_tabs_progress():
     x[:, 1] = np.radians(-30.0 * np.exp(-t))  # a quick, clean rise to 0 deg: no overshoot, settled
     u = np.full((t.size, 2), 0.2)
     done = evaluate_outcomes(lesson, t, x, u, compare=(x, u), t_now=25.0)  # the ghost flew the same
-    rows = [Row("tab 1", Progress.now(lesson, 1, 1, 25.0, done), you=True), Row("tab 2", None),
-            Row("tab 3", Progress.now(lesson, 1, 1, 3.0, evaluate_outcomes(lesson, t[:151], x[:151], t_now=3.0)))]
+    rows = [
+        Row("tab 1", Progress.now(lesson, 1, 1, 25.0, done), you=True),
+        Row("tab 2", None),
+        Row("tab 3", Progress.now(lesson, 1, 1, 3.0, evaluate_outcomes(lesson, t[:151], x[:151], t_now=3.0))),
+    ]
     md = overview_markdown(rows)
     lines = md.splitlines()
     assert lines[2].startswith("| — | tab 1 (you) | `fig11` Fig. 11") and "finished (25 s)" in lines[2]  # no name

@@ -184,7 +184,11 @@ def test_a_failing_controller_pauses_only_its_session():
     loop = LabLoop()
     bad, good = session_with(loop, Broken()), session_with(loop)
     run(loop, 0.5)
-    assert not bad.inputs.snapshot().playing and good.inputs.snapshot().playing and good.run.t == pytest.approx(0.5, abs=0.011)
+    assert (
+        not bad.inputs.snapshot().playing
+        and good.inputs.snapshot().playing
+        and good.run.t == pytest.approx(0.5, abs=0.011)
+    )
 
 
 def test_a_diverging_session_is_reset_and_paused_alone():

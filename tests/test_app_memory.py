@@ -33,8 +33,9 @@ def _simulate(tab, panel, times: int) -> None:
     first = len(panel.runs.ids()) and panel.runs.ids()[-1]
     for k in range(1, times + 1):
         tab.click(button)
-        assert wait_until(lambda: (panel.runs.ids() or [0])[-1] == first + k and not panel.job.busy, 60), \
+        assert wait_until(lambda: (panel.runs.ids() or [0])[-1] == first + k and not panel.job.busy, 60), (
             f"run {first + k} never came"
+        )
 
 
 @pytest.fixture
@@ -64,16 +65,19 @@ def test_closed_studio_tabs_leave_no_session_or_run_behind(lab, raw_tab, no_tabs
         tab.close()
     assert wait_until(lambda: not lab.sessions, 10)
     # The runs (~1.4 MB each) go with the close itself, before any collection.
-    assert wait_until(lambda: all(r() is None for r in runs), 5), \
+    assert wait_until(lambda: all(r() is None for r in runs), 5), (
         f"{sum(r() is not None for r in runs)} of 9 runs of closed tabs still alive"
+    )
     # The sessions, their histories and panels: the lab collects them within seconds.
-    assert wait_until(lambda: all(r() is None for r in sessions + held), 10), \
+    assert wait_until(lambda: all(r() is None for r in sessions + held), 10), (
         f"{sum(r() is not None for r in sessions)} of 3 closed sessions still alive"
+    )
     assert wait_until(lambda: lab.reaper.alive() == 0 and lab.reaper.stats["released"] >= 3, 5), lab.reaper.stats
 
 
-def test_the_run_list_keeps_the_newest_runs_and_says_so(lab, raw_tab, no_tabs_left, monkeypatch,
-                                                        no_automatic_collection):
+def test_the_run_list_keeps_the_newest_runs_and_says_so(
+    lab, raw_tab, no_tabs_left, monkeypatch, no_automatic_collection
+):
     from uotcs_lab.panels import studio as studio_panel
 
     monkeypatch.setattr(studio_panel, "MAX_RUNS", 3)  # the lab keeps 20; 3 shows the same in 5 runs
@@ -91,8 +95,13 @@ def test_the_run_list_keeps_the_newest_runs_and_says_so(lab, raw_tab, no_tabs_le
     assert "keeps the newest 3 runs: run 1 went" in note["props"]["body"]
     time.sleep(0.5)
     # Told once (at most once a minute), not at every run.
-    assert sum(m.get("type") == "NotificationShowMessage" and m["props"]["title"] == studio_panel.DROPPED_TITLE
-               for m in list(tab.messages)) == 1
+    assert (
+        sum(
+            m.get("type") == "NotificationShowMessage" and m["props"]["title"] == studio_panel.DROPPED_TITLE
+            for m in list(tab.messages)
+        )
+        == 1
+    )
     tab.close()
 
 

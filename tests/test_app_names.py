@@ -14,7 +14,15 @@ import pytest
 
 from uotcs_core.experiments.lessons import load_lesson
 from uotcs_lab.classroom.overview import CSV_COLUMNS, Progress, Row, overview_markdown, results_csv
-from uotcs_lab.classroom.instructor import CONTROL_FIELD, LOCK_LABEL, REASON_FIELD, REQUIRE_NAME_LABEL, TOKEN_FIELD, UNLOCK_LABEL, InstructorDesk
+from uotcs_lab.classroom.instructor import (
+    CONTROL_FIELD,
+    LOCK_LABEL,
+    REASON_FIELD,
+    REQUIRE_NAME_LABEL,
+    TOKEN_FIELD,
+    UNLOCK_LABEL,
+    InstructorDesk,
+)
 from uotcs_core.controls import CONTROL_LABELS
 from uotcs_lab.live.limits import RefusedChange
 from uotcs_lab.classroom.names import MAX_NAME, NO_NAME, check_name, csv_cell, name_markdown
@@ -26,15 +34,33 @@ TOKEN = "names-test-token-0123456789"
 
 
 # --------------------------------------------------------------------------- names, no server
-@pytest.mark.parametrize("typed, kept", [("  Ann   Lee ", "Ann Lee"), ("Zoë Ñ 李", "Zoë Ñ 李"), ("", ""),
-                                         ("   ", ""), ("Bob\n", "Bob"), ("x" * MAX_NAME, "x" * MAX_NAME)])
+@pytest.mark.parametrize(
+    "typed, kept",
+    [
+        ("  Ann   Lee ", "Ann Lee"),
+        ("Zoë Ñ 李", "Zoë Ñ 李"),
+        ("", ""),
+        ("   ", ""),
+        ("Bob\n", "Bob"),
+        ("x" * MAX_NAME, "x" * MAX_NAME),
+    ],
+)
 def test_a_name_is_trimmed_and_kept(typed, kept):
     assert check_name(typed) == kept
 
 
-@pytest.mark.parametrize("typed, why", [("x" * (MAX_NAME + 1), "41 characters"), ("a\u200bb", "U+200B"),
-                                        ("a\nb", "U+000A"), ("tab\there", "U+0009"), ("\x1b[31mred", "U+001B"),
-                                        (42, "must be text"), ("y" * 5000, "5000 characters")])
+@pytest.mark.parametrize(
+    "typed, why",
+    [
+        ("x" * (MAX_NAME + 1), "41 characters"),
+        ("a\u200bb", "U+200B"),
+        ("a\nb", "U+000A"),
+        ("tab\there", "U+0009"),
+        ("\x1b[31mred", "U+001B"),
+        (42, "must be text"),
+        ("y" * 5000, "5000 characters"),
+    ],
+)
 def test_a_name_that_is_not_printable_or_too_long_is_refused(typed, why):
     with pytest.raises(RefusedChange, match=re.escape(why)):
         check_name(typed)
@@ -43,8 +69,10 @@ def test_a_name_that_is_not_printable_or_too_long_is_refused(typed, why):
 def test_a_name_shows_as_typed_never_as_markup():
     shown = name_markdown("**Bob** | <img src=x onerror=alert(1)> & [x](http://e.vil) `c`")
     assert "<" not in shown and "&lt;img" in shown and "&amp;" in shown
-    assert "\\*\\*Bob\\*\\*" in shown and "\\|" in shown and "\\[x\\]\\(http://e\\.vil\\)" in shown and "\\`c\\`" in shown
-    for formula in ("=HYPERLINK(\"http://e.vil\")", "+1", "-1+2", "@SUM(A1)", "\tx"):
+    assert (
+        "\\*\\*Bob\\*\\*" in shown and "\\|" in shown and "\\[x\\]\\(http://e\\.vil\\)" in shown and "\\`c\\`" in shown
+    )
+    for formula in ('=HYPERLINK("http://e.vil")', "+1", "-1+2", "@SUM(A1)", "\tx"):
         assert csv_cell(formula) == "'" + formula
     assert csv_cell("Ann") == "Ann" and csv_cell("O'Brien") == "O'Brien"
 
@@ -52,8 +80,13 @@ def test_a_name_shows_as_typed_never_as_markup():
 def test_the_overview_and_its_csv_show_names_beside_the_tab_ids():
     lesson = load_lesson("fig11")
     p = Progress.start(lesson, 1)
-    rows = [Row("tab 0", p, you=True, name="Ann"), Row("tab 1", p, name="Ann"), Row("tab 2", None),
-            Row("tab 3", p, name="=cmd|' /C calc'!A0"), Row("tab 4", None, name="<b>x</b> | y")]
+    rows = [
+        Row("tab 0", p, you=True, name="Ann"),
+        Row("tab 1", p, name="Ann"),
+        Row("tab 2", None),
+        Row("tab 3", p, name="=cmd|' /C calc'!A0"),
+        Row("tab 4", None, name="<b>x</b> | y"),
+    ]
     md = overview_markdown(rows)
     lines = md.splitlines()
     assert lines[0] == "| name | tab | lesson | progress | outcomes |"
@@ -65,8 +98,13 @@ def test_the_overview_and_its_csv_show_names_beside_the_tab_ids():
     table = list(csv.reader(io.StringIO(results_csv(rows, name_required=True).decode("utf-8"))))
     assert table[0][:3] == ["tab", "name", "lesson"] and tuple(table[0]) == CSV_COLUMNS
     by_tab = {r[0]: r[1] for r in table[1:]}
-    assert by_tab == {"tab 0": "Ann", "tab 1": "Ann", "tab 2": NO_NAME, "tab 3": "'=cmd|' /C calc'!A0",
-                      "tab 4": "<b>x</b> | y"}  # a CSV cell is text: quoted by the writer, formulas neutralised
+    assert by_tab == {
+        "tab 0": "Ann",
+        "tab 1": "Ann",
+        "tab 2": NO_NAME,
+        "tab 3": "'=cmd|' /C calc'!A0",
+        "tab 4": "<b>x</b> | y",
+    }  # a CSV cell is text: quoted by the writer, formulas neutralised
 
 
 def test_the_instructor_lists_controls_by_their_words():
@@ -79,7 +117,6 @@ def test_the_instructor_lists_controls_by_their_words():
     assert not re.search(r"\w+_\w+|`frames`", text)
     with pytest.raises(RefusedChange, match="at most 120"):
         desk.set_control(s, "run", "locked", "x" * 121)
-
 
 
 # --------------------------------------------------------------------------- in served tabs
@@ -153,15 +190,25 @@ def test_a_lock_carries_its_reason_to_every_tab_also_one_opened_later(lab, raw_t
         assert wait_until(lambda: markdowns(b, want), 10)  # sent to the page (a loaded machine: not at once)
         # A lesson's own locks say so too, beside the instructor's.
         sb.view.lesson.load_named("fig11")
-        assert wait_until(lambda: "*Locked by the lesson:* pitch setpoint, travel setpoint" in sb.view.lesson.title.content
-                          and want in sb.view.lesson.title.content, 5)
+        assert wait_until(
+            lambda: (
+                "*Locked by the lesson:* pitch setpoint, travel setpoint" in sb.view.lesson.title.content
+                and want in sb.view.lesson.title.content
+            ),
+            5,
+        )
         assert sb.view.handles["setpoints"]["pitch"].hint == "Locked by the lesson"
         sb.view.lesson.install(None)
     finally:
         a.click(a.widget_uuid(LOCK_LABEL), "as the lesson says")
     assert wait_until(lambda: sb.view.lesson.title.content == NO_LESSON, 5)
-    assert wait_until(lambda: sb.view.handles["setpoints"]["elevation"].hint is None
-                      and not sb.view.handles["setpoints"]["elevation"].disabled, 5)  # its own hint back
+    assert wait_until(
+        lambda: (
+            sb.view.handles["setpoints"]["elevation"].hint is None
+            and not sb.view.handles["setpoints"]["elevation"].disabled
+        ),
+        5,
+    )  # its own hint back
 
 
 def test_names_the_requirement_and_lock_reasons_cross_the_worker_processes(raw_tab):
@@ -177,8 +224,9 @@ def test_names_the_requirement_and_lock_reasons_cross_the_worker_processes(raw_t
         (_ta, sa), (tb, sb) = open_session(labs[0], raw_tab), open_session(labs[1], raw_tab)
         assert labs[0].desk.check_token(sa, TOKEN)
         _type_name(tb, "Bea")  # in worker 1; the instructor's tab is in worker 0
-        assert wait_until(lambda: [(r.tab, r.name) for r in labs[0].desk.class_rows(sa)]
-                          == [("tab 0.0", ""), ("tab 1.0", "Bea")], 10)
+        assert wait_until(
+            lambda: [(r.tab, r.name) for r in labs[0].desk.class_rows(sa)] == [("tab 0.0", ""), ("tab 1.0", "Bea")], 10
+        )
         labs[0].desk.set_name_required(sa, True)
         assert wait_until(lambda: labs[1].desk.name_required(), 5)
         assert f"| *{NO_NAME}* | tab 0.0 (you) |" in labs[0].desk.overview_text(sa)

@@ -93,7 +93,7 @@ def test_the_rig_dropdown_flies_the_bench_and_refuses_a_doctored_rig(tab):
 
 
 def test_typing_through_an_out_of_range_prefix_into_a_sliders_box_is_not_refused(tab):
-    """"0.3" typed into the Lw box (range 0.05 to 0.5) sends "0" first: the door waits
+    """ "0.3" typed into the Lw box (range 0.05 to 0.5) sends "0" first: the door waits
     for the typing to pause before it refuses, and the valid value that follows wins."""
     t, s = tab
     lw = t.widget_uuid("counterweight Lw (m)")
@@ -101,8 +101,11 @@ def test_typing_through_an_out_of_range_prefix_into_a_sliders_box_is_not_refused
     t.set_widget(lw, 0.3)
     assert _wait(lambda: abs(s.inputs.snapshot().base_params.Lw - 0.3) < 1e-12)
     time.sleep(1.2)  # past the pause: the refusal of 0.0 was cancelled
-    assert not [m for m in list(t.messages) if m.get("type") == "NotificationShowMessage"
-                and "counterweight" in m["props"]["body"]]
+    assert not [
+        m
+        for m in list(t.messages)
+        if m.get("type") == "NotificationShowMessage" and "counterweight" in m["props"]["body"]
+    ]
     t.set_widget(lw, 0.0)  # ... and a value left out of range is refused once typing stops
     assert "out of range" in _notified(t, "counterweight", timeout=5.0)["props"]["body"]
     assert abs(s.inputs.snapshot().base_params.Lw - 0.3) < 1e-12
@@ -131,4 +134,3 @@ def test_text_a_setpoint_box_refuses_is_named_with_the_range_as_a_doctored_numbe
     doctored = _notified(t, "for “elevation setpoint (deg)”", timeout=5.0)["props"]["body"]
     assert "is out of range; allowed -45 to 45" in doctored
     assert (s.inputs.snapshot().ref == before).all()
-

@@ -24,9 +24,19 @@ COL = {name: i for i, name in enumerate(History.COLUMNS)}
 
 
 # ------------------------------------------------------------------ ticks
-@pytest.mark.parametrize("lo, hi, min_span", [(-30.0, 20.0, 10.0), (0.0, 0.0, 10.0), (-0.0004966, 0.0, 10.0),
-                                              (0.0, 0.4, 0.2), (-2000.0, 1500.0, 20.0), (3.85e-17, 3.85e-17, 0.2),
-                                              (-1.0, 179.0, 20.0), (0.11, 0.13, 0.2)])
+@pytest.mark.parametrize(
+    "lo, hi, min_span",
+    [
+        (-30.0, 20.0, 10.0),
+        (0.0, 0.0, 10.0),
+        (-0.0004966, 0.0, 10.0),
+        (0.0, 0.4, 0.2),
+        (-2000.0, 1500.0, 20.0),
+        (3.85e-17, 3.85e-17, 0.2),
+        (-1.0, 179.0, 20.0),
+        (0.11, 0.13, 0.2),
+    ],
+)
 def test_every_range_gets_three_to_six_nice_ticks_that_hold_the_data(lo, hi, min_span):
     bottom, top, ticks = nice_ticks(lo, hi, min_span)
     assert 3 <= len(ticks) <= 6
@@ -178,8 +188,13 @@ def test_switching_compare_on_never_hands_a_chart_a_nan(lab, raw_tab, no_tabs_le
     tab, s = open_session(lab, raw_tab)
     assert wait_until(lambda: s.run.t > 3.0, 10.0)
     s.inputs.set_compare(True)
-    assert wait_until(lambda: s.view.plots.charts["elevation"].layout[0] == "ghost"
-                      and s.view.plots.charts["thrust"].layout[0] == "ghost Ff", 5.0)
+    assert wait_until(
+        lambda: (
+            s.view.plots.charts["elevation"].layout[0] == "ghost"
+            and s.view.plots.charts["thrust"].layout[0] == "ghost Ff"
+        ),
+        5.0,
+    )
     t = s.run.t
     assert wait_until(lambda: s.run.t > t + 1.0, 5.0)
     for axis, chart in s.view.plots.charts.items():
@@ -261,7 +276,8 @@ def test_playing_the_run_or_resetting_ends_the_replay():
 
 
 def test_back_to_live_plays_on_the_run_the_replay_paused_and_the_status_says_why_it_is_paused(
-        lab, raw_tab, no_tabs_left):
+    lab, raw_tab, no_tabs_left
+):
     """Issue 24: after "play replay" and "back to live" the status said "paused at 1×" and
     nothing more. A replay that paused a playing run says so (a notice, the status line)
     and "back to live" plays the run on; a run the student had paused stays paused."""

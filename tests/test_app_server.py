@@ -51,7 +51,9 @@ def test_tabs_get_isolated_sessions_and_the_third_is_turned_away(lab, raw_tab):
     assert not math.isclose(math.degrees(sb.inputs.snapshot().ref[1]), 10.0)
     b.set_widget(uuid_a, 30.0)  # tab b using tab a's widget id: nothing happens
     time.sleep(0.3)
-    assert math.isclose(math.degrees(sa.inputs.snapshot().ref[1]), 10.0) and not math.isclose(math.degrees(sb.inputs.snapshot().ref[1]), 30.0)
+    assert math.isclose(math.degrees(sa.inputs.snapshot().ref[1]), 10.0) and not math.isclose(
+        math.degrees(sb.inputs.snapshot().ref[1]), 30.0
+    )
 
     c = raw_tab(lab.port)
     _markdown(c, "The lab is full")
@@ -153,13 +155,19 @@ def test_the_environment_sets_the_default_lighting(monkeypatch, capsys):
         parse_args([])
     assert stop.value.code == 2
     assert capsys.readouterr().err.strip().splitlines() == [
-        "uotcs-lab: error: UOTCS_LAB_LIGHTING='dim' is not allowed; allowed: full or plain"]
+        "uotcs-lab: error: UOTCS_LAB_LIGHTING='dim' is not allowed; allowed: full or plain"
+    ]
 
 
-@pytest.mark.parametrize("argv, message", [(["--max-sessions", "0"], "out of range"),
-                                           (["--lighting", "dark"], "invalid choice: 'dark'"),
-                                           (["--port", "70000"], "out of range"),
-                                           (["--lesson", "no-such-lesson"], "unknown lesson")])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--max-sessions", "0"], "out of range"),
+        (["--lighting", "dark"], "invalid choice: 'dark'"),
+        (["--port", "70000"], "out of range"),
+        (["--lesson", "no-such-lesson"], "unknown lesson"),
+    ],
+)
 def test_command_line_errors_name_the_problem(argv, message, capsys):
     with pytest.raises(SystemExit):
         parse_args(argv)
@@ -172,9 +180,13 @@ def test_uotcs_lab_says_ready_only_when_its_page_is_served():
     import re
     import urllib.request
 
-    proc = subprocess.Popen([sys.executable, "-u", "-m", "uotcs_lab.main", "--port", "0", "--host", "0.0.0.0",
-                             "--lesson", "fig11"],
-                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-u", "-m", "uotcs_lab.main", "--port", "0", "--host", "0.0.0.0", "--lesson", "fig11"],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     lines = []
     try:
         while not lines or "ready" not in lines[-1]:

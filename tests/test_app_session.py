@@ -40,8 +40,17 @@ def manual():
     return loop, s
 
 
-@pytest.mark.parametrize("axis, value", [("elevation", 46.0), ("elevation", -90), ("pitch", 45.5),
-                                         ("travel", 181.0), ("elevation", float("nan")), ("pitch", "x")])
+@pytest.mark.parametrize(
+    "axis, value",
+    [
+        ("elevation", 46.0),
+        ("elevation", -90),
+        ("pitch", 45.5),
+        ("travel", 181.0),
+        ("elevation", float("nan")),
+        ("pitch", "x"),
+    ],
+)
 def test_setpoint_out_of_range_is_refused_and_nothing_changes(axis, value):
     s = Session(DEFAULT_DT, config=None)
     before, version = s.inputs.snapshot().ref.copy(), s.inputs.snapshot().version
@@ -118,8 +127,15 @@ def test_sessions_are_isolated():
     a.inputs.set_params(Lw=0.23)  # a lighter rotor end: climbs faster
     run(loop, 1.0)
     assert a.run.main.x[1] > rest[1] + 0.05  # a climbs on its thrust
-    assert np.allclose(b.run.main.x, rest) and b.inputs.snapshot().ref[2] == 0.0 and b.inputs.snapshot().params.Lw == Params().Lw and a.inputs.snapshot().params.Lw == 0.23
-    shared = [n for n in ("ref", "friction", "manual_u") if getattr(a.inputs.snapshot(), n) is getattr(b.inputs.snapshot(), n)]
+    assert (
+        np.allclose(b.run.main.x, rest)
+        and b.inputs.snapshot().ref[2] == 0.0
+        and b.inputs.snapshot().params.Lw == Params().Lw
+        and a.inputs.snapshot().params.Lw == 0.23
+    )
+    shared = [
+        n for n in ("ref", "friction", "manual_u") if getattr(a.inputs.snapshot(), n) is getattr(b.inputs.snapshot(), n)
+    ]
     assert not shared and a.run.history is not b.run.history and a.run.main is not b.run.main
 
 

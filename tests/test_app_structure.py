@@ -66,7 +66,7 @@ def _cycle(graph: dict[str, set[str]]) -> list[str] | None:
         stack.append(m)
         for n in sorted(graph.get(m, ())):
             if state.get(n) == 1:
-                return stack[stack.index(n):] + [n]
+                return stack[stack.index(n) :] + [n]
             if state.get(n) is None and (found := visit(n)):
                 return found
         stack.pop()
@@ -88,7 +88,11 @@ def test_no_import_circle_in_app():
 
 def test_the_cycle_finder_would_see_one():
     assert _cycle({"loop": {"session"}, "session": {"inputs"}, "inputs": {"loop"}}) == [
-        "inputs", "loop", "session", "inputs"]
+        "inputs",
+        "loop",
+        "session",
+        "inputs",
+    ]
     assert _cycle({"a": {"b"}, "b": set()}) is None
 
 
@@ -97,8 +101,13 @@ def test_session_and_limits_reexport_nothing():
     for name in ("live/session", "live/limits"):
         tree = ast.parse((APP / f"{name}.py").read_text(encoding="utf-8"))
         defined = {n.name for n in tree.body if isinstance(n, (ast.ClassDef, ast.FunctionDef))}
-        defined |= {t.id for n in tree.body if isinstance(n, (ast.Assign, ast.AnnAssign))
-                    for t in (n.targets if isinstance(n, ast.Assign) else [n.target]) if isinstance(t, ast.Name)}
+        defined |= {
+            t.id
+            for n in tree.body
+            if isinstance(n, (ast.Assign, ast.AnnAssign))
+            for t in (n.targets if isinstance(n, ast.Assign) else [n.target])
+            if isinstance(t, ast.Name)
+        }
         exported = next(n.value for n in tree.body if isinstance(n, ast.Assign) and n.targets[0].id == "__all__")
         names = {e.value for e in exported.elts}
         assert names <= defined, f"app/{name}.py re-exports {sorted(names - defined)}"
@@ -113,8 +122,7 @@ def test_no_copies_of_the_cores_constants():
 
 def test_one_scheduler_the_loop():
     # The loop is the only thread that runs periodically; others are one-shot workers.
-    starts = {p.relative_to(APP).as_posix(): p.read_text(encoding="utf-8").count("threading.Thread(")
-              for p in SOURCES}
+    starts = {p.relative_to(APP).as_posix(): p.read_text(encoding="utf-8").count("threading.Thread(") for p in SOURCES}
     assert {k: v for k, v in starts.items() if v} == {
         "live/loop.py": 1,  # the loop
         # the one-off warm-up; with --workers, a worker's class beat (its hub calls are IPC, kept
@@ -127,7 +135,9 @@ def test_one_scheduler_the_loop():
         "studio/process.py": 1,  # in the studio's own process: the reader of its jobs (exits with the lab)
         # the parent's acceptor, its reader per worker and its health beat (a process with no
         # loop: it steps nothing, it checks that each worker answers); the hub's server
-        "server/workers.py": 3, "server/class_hub.py": 1}
+        "server/workers.py": 3,
+        "server/class_hub.py": 1,
+    }
     assert "REFRESHER" not in "\n".join(p.read_text(encoding="utf-8") for p in SOURCES)
 
 
@@ -138,8 +148,11 @@ def test_the_tab_view_is_the_loops_view_interface():
 
 
 def test_no_printed_tracebacks_in_app():
-    offenders = [p.name for p in SOURCES if "print_exc" in p.read_text(encoding="utf-8")
-                 or "import traceback" in p.read_text(encoding="utf-8")]
+    offenders = [
+        p.name
+        for p in SOURCES
+        if "print_exc" in p.read_text(encoding="utf-8") or "import traceback" in p.read_text(encoding="utf-8")
+    ]
     assert offenders == []
 
 

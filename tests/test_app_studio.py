@@ -160,8 +160,14 @@ def _downloaded(t, filename: str) -> str:
     start = t.wait_for(lambda m: m.get("type") == "FileTransferStartDownload" and m["filename"] == filename)
 
     def parts():
-        return sorted((m for m in list(t.messages) if m.get("type") == "FileTransferPart"
-                       and m["transfer_uuid"] == start["transfer_uuid"]), key=lambda m: m["part_index"])
+        return sorted(
+            (
+                m
+                for m in list(t.messages)
+                if m.get("type") == "FileTransferPart" and m["transfer_uuid"] == start["transfer_uuid"]
+            ),
+            key=lambda m: m["part_index"],
+        )
 
     assert wait_until(lambda: len(parts()) == start["part_count"], 5)
     return b"".join(m["content"] for m in parts()).decode()
@@ -200,10 +206,12 @@ def test_fly_it_gives_the_instant_runs_numbers(lab, no_tabs_left, tab):
 
 def test_flight_lessons_fly_headless_as_the_instant_run():
     """The conversion itself, without the loop: run_lesson = run_test, bit for bit."""
-    for name, cfg, plant, T in (("travel90", ControllerConfig("pid", "pid"), "paper", 8.0),
-                                ("step_m15_20", ControllerConfig("flc", "pd"), "bench", 8.0),
-                                ("ramp", ControllerConfig("flc", "pd"), "paper", 24.0),
-                                ("fault_encoder_stuck", ControllerConfig("pid", "pid"), "bench", 10.0)):
+    for name, cfg, plant, T in (
+        ("travel90", ControllerConfig("pid", "pid"), "paper", 8.0),
+        ("step_m15_20", ControllerConfig("flc", "pd"), "bench", 8.0),
+        ("ramp", ControllerConfig("flc", "pd"), "paper", 24.0),
+        ("fault_encoder_stuck", ControllerConfig("pid", "pid"), "bench", 10.0),
+    ):
         test = dataclasses.replace(studio.get_test(name), plant=PLANTS[plant], duration_s=T)
         a = studio.run_test(test, cfg).trajectory
         b = run_lesson(flight_lesson(test, cfg)).trajectory
@@ -218,7 +226,10 @@ def test_flight_lessons_fly_headless_as_the_instant_run():
 def test_a_lessons_test_has_its_outcomes_as_specs():
     lesson = load_lesson("trained_policy")
     test = lesson_as_test(lesson)
-    assert [(s.metric, s.max, s.event) for s in test.specs] == [("overshoot_pct", 15.0, 1), ("settling_time_s", 10.0, 1)]
+    assert [(s.metric, s.max, s.event) for s in test.specs] == [
+        ("overshoot_pct", 15.0, 1),
+        ("settling_time_s", 10.0, 1),
+    ]
     run = studio.run_test(test, lesson.controller)
     headless = run_lesson(lesson)
     assert np.array_equal(run.trajectory.x, headless.trajectory.x)  # the same rig, start and steps
@@ -348,7 +359,17 @@ def test_the_policy_class_is_the_trained_policy():
     mine = TrainedPolicy()
     theirs = LinearPolicy(mine.W, mine.b)
     a = studio.run_test("step_m30_0", TrainedPolicy).trajectory
-    b = studio.run_test("step_m30_0", type("Trained", (), {"period": 0.01, "__init__": lambda self: None,
-                                                      "reset": lambda self: None,
-                                                      "update": lambda self, t, x, ref: theirs.update(t, x, ref)})).trajectory
+    b = studio.run_test(
+        "step_m30_0",
+        type(
+            "Trained",
+            (),
+            {
+                "period": 0.01,
+                "__init__": lambda self: None,
+                "reset": lambda self: None,
+                "update": lambda self, t, x, ref: theirs.update(t, x, ref),
+            },
+        ),
+    ).trajectory
     assert np.array_equal(a.x, b.x) and math.isfinite(a.x[-1, 1])

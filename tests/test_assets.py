@@ -31,8 +31,12 @@ def _referenced() -> dict[str, str]:
     out = {}
     for path in sorted((ROOT / "app").rglob("*.py")):
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-            if isinstance(node, ast.Constant) and isinstance(node.value, str) and ASSET_NAME.match(node.value) \
-                    and not node.value.startswith(DOWNLOAD_PREFIX):
+            if (
+                isinstance(node, ast.Constant)
+                and isinstance(node.value, str)
+                and ASSET_NAME.match(node.value)
+                and not node.value.startswith(DOWNLOAD_PREFIX)
+            ):
                 out.setdefault(node.value, str(path.relative_to(ROOT)))
     return out
 
@@ -92,9 +96,13 @@ def _blocks() -> dict[str, str]:
     edited = [row_text(r) for r in table]
     edited[0] = "NB NB zz -- NB NM NS"  # a bad cell, a no-rule cell and a changed one
     x = np.array([0.1, -0.2, 0.05, 0.0, 0.0, 0.0])
-    return {"grid": grid_html(edited, table), "membership legend": membership_legend(),
-            "live equations": live_mathml(compute(Params(), x)), "static equations": STATIC_MATHML,
-            "plots legend": read_asset("plots_legend.html")}
+    return {
+        "grid": grid_html(edited, table),
+        "membership legend": membership_legend(),
+        "live equations": live_mathml(compute(Params(), x)),
+        "static equations": STATIC_MATHML,
+        "plots legend": read_asset("plots_legend.html"),
+    }
 
 
 def test_the_blocks_use_the_stylesheet_classes_not_inline_styles():
@@ -139,8 +147,18 @@ def test_a_tab_gets_the_stylesheet_and_the_logo(raw_tab):
         image = theme["titlebar_content"]["image"]
         assert image["image_url_light"] == data_uri("logo.svg") and image["image_alt"] == "UOTCS Lab"
         # One stylesheet per panel (controls and plots): each keeps its look alone.
-        assert _wait(lambda: len([m for m in list(tab.messages) if m.get("type") == "GuiHtmlMessage"
-                                  and m["props"]["content"] == style_tag()]) == 2)
+        assert _wait(
+            lambda: (
+                len(
+                    [
+                        m
+                        for m in list(tab.messages)
+                        if m.get("type") == "GuiHtmlMessage" and m["props"]["content"] == style_tag()
+                    ]
+                )
+                == 2
+            )
+        )
         tab.wait_for(lambda m: m.get("type") == "GuiHtmlMessage" and "lab-c-main" in m["props"]["content"])
     finally:
         lab.stop()

@@ -59,8 +59,16 @@ def test_bad_sensors_are_refused():
 def test_the_paper_plant_is_the_ideal_rig_bit_for_bit():
     p, sat = Params(), Saturation()
     a = simulate(p, X0, 5.0, controller=build_controller(p), reference=REF, saturation=sat)
-    b = simulate(p, X0, 5.0, controller=build_controller(p), reference=REF, saturation=sat,
-                 actuators=PLANTS["paper"].actuators, sensors=PLANTS["paper"].sensors)
+    b = simulate(
+        p,
+        X0,
+        5.0,
+        controller=build_controller(p),
+        reference=REF,
+        saturation=sat,
+        actuators=PLANTS["paper"].actuators,
+        sensors=PLANTS["paper"].sensors,
+    )
     assert np.array_equal(a.x, b.x)
 
 
@@ -68,11 +76,21 @@ def test_the_bench_changes_the_run_and_a_batch_equals_single_runs():
     bench, p, sat = PLANTS["bench"], Params(), Saturation()
     configs = [ControllerConfig("flc", "flc"), ControllerConfig("pid", "pid")]
     T = 5.0
-    batch = [ff.batch_closed_loop(p, c, np.array([*X0, 0, 0, 0]), np.array(REF), T, saturation=sat, plant=bench)
-             for c in configs]
+    batch = [
+        ff.batch_closed_loop(p, c, np.array([*X0, 0, 0, 0]), np.array(REF), T, saturation=sat, plant=bench)
+        for c in configs
+    ]
     for c, run in zip(configs, batch):
-        single = simulate(p, X0, T, controller=build_controller(p, c, saturation=sat), reference=REF,
-                          saturation=sat, actuators=bench.actuators, sensors=bench.sensors)
+        single = simulate(
+            p,
+            X0,
+            T,
+            controller=build_controller(p, c, saturation=sat),
+            reference=REF,
+            saturation=sat,
+            actuators=bench.actuators,
+            sensors=bench.sensors,
+        )
         assert np.array_equal(run.x[0], single.x[::5])
         ideal = simulate(p, X0, T, controller=build_controller(p, c, saturation=sat), reference=REF, saturation=sat)
         assert np.max(np.abs(single.x[:, 1] - ideal.x[:, 1])) > math.radians(0.05)
@@ -99,8 +117,14 @@ def test_a_rig_with_the_map_flies_what_the_map_gives_and_the_integral_makes_up_f
     run = simulate(p, X0, 25.0, controller=ctrl, reference=LEVEL, saturation=sat, actuators=a)
     commanded = sat.apply(run.u_cmd)
     np.testing.assert_array_equal(run.u[:-1], a.target(commanded)[:-1])  # the plant held the map's thrust
-    ideal = simulate(p, X0, 25.0, controller=build_controller(p, ControllerConfig("pid", "pid"), saturation=sat),
-                     reference=LEVEL, saturation=sat)
+    ideal = simulate(
+        p,
+        X0,
+        25.0,
+        controller=build_controller(p, ControllerConfig("pid", "pid"), saturation=sat),
+        reference=LEVEL,
+        saturation=sat,
+    )
     assert np.max(np.abs(run.x[:, 1] - ideal.x[:, 1])) > math.radians(0.5)  # the map changes the flight
     assert abs(run.x[-1, 1]) < math.radians(0.05)  # ... and the integral still takes it home:
     assert run.u_cmd[-1, 0] > 3 * run.u[-1, 0]  # it commands 3x the thrust the calibration promises
@@ -171,14 +195,25 @@ def test_a_thrust_asymmetry_reaches_every_loop_through_the_stepper():
     cfg = ControllerConfig()
     batch = ff.run_manoeuvre(cfg, plant=skew)
     params, x0, ref, duration = ff.manoeuvre()
-    single = simulate(params, x0, duration, controller=build_controller(params, cfg), reference=ref,
-                      saturation=Saturation(f_max=0.5), actuators=a)
+    single = simulate(
+        params,
+        x0,
+        duration,
+        controller=build_controller(params, cfg),
+        reference=ref,
+        saturation=Saturation(f_max=0.5),
+        actuators=a,
+    )
     np.testing.assert_array_equal(batch.x[0], single.x[::5])
     # a parameter file's [bench] table and a test's [rig] carry it
     assert bench_of({"thrust_asymmetry": -0.05}).actuators.thrust_asymmetry == -0.05
-    test = studio_files.parse_test('title = "a skewed rig"\nduration_s = 8.0\ninitial = {elevation_deg = -30.0}\n'
-                                   '[[reference]]\naxis = "elevation"\nt_s = 0.0\nto_deg = 0.0\n'
-                                   '[rig]\nthrust_asymmetry = 0.1\n', "skew.toml", "skew")
+    test = studio_files.parse_test(
+        'title = "a skewed rig"\nduration_s = 8.0\ninitial = {elevation_deg = -30.0}\n'
+        '[[reference]]\naxis = "elevation"\nt_s = 0.0\nto_deg = 0.0\n'
+        "[rig]\nthrust_asymmetry = 0.1\n",
+        "skew.toml",
+        "skew",
+    )
     assert test.plant.actuators.thrust_asymmetry == 0.1
     run = studio_run.run_test(test, cfg)
     assert run.trajectory.u[-1, 0] != pytest.approx(run.trajectory.u[-1, 1], rel=1e-3)

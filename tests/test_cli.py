@@ -28,8 +28,14 @@ def paths(tmp_path):
     unknown_key.write_text("Lwx = 0.2\n")
     empty = tmp_path / "empty"
     empty.mkdir()
-    return {"tmp": tmp_path, "afile": afile, "bad_toml": bad_toml, "bad_value": bad_value,
-            "unknown_key": unknown_key, "empty": empty}
+    return {
+        "tmp": tmp_path,
+        "afile": afile,
+        "bad_toml": bad_toml,
+        "bad_value": bad_value,
+        "unknown_key": unknown_key,
+        "empty": empty,
+    }
 
 
 # (arguments with {placeholders}, the words the one line must contain)
@@ -92,7 +98,10 @@ BATTERY = [
     ("test {tmp}/none.toml", ["TEST", "none.toml", "no such test file"]),
     ("test {bad_toml}", ["bad.toml: line", "not valid TOML"]),
     ("test {unknown_key}", ["unknown.toml: Lwx = 0.2", "unknown key"]),
-    ("test step_m30_0 --controller fuzzy", ["--controller fuzzy", "allowed: a kind (flc, flc-linear, pid", "FILE.py:ClassName"]),
+    (
+        "test step_m30_0 --controller fuzzy",
+        ["--controller fuzzy", "allowed: a kind (flc, flc-linear, pid", "FILE.py:ClassName"],
+    ),
     ("test step_m30_0 --controller pid,pd,flc", ["--controller pid,pd,flc", "ELEVATION,PITCH"]),
     ("test step_m30_0 --controller pid,lqr", ["--controller pid,lqr", "LQR is a multivariable controller"]),
     ("test step_m30_0 --controller {tmp}/none.py:C", ["--controller", "none.py: no such file"]),
@@ -150,8 +159,23 @@ def test_linearize_says_when_there_is_no_oscillation():
     assert "T ≤ 0: no oscillation here" in res.stdout
 
 
-@pytest.mark.parametrize("command", ["list", "run", "linearize", "calibrate", "tune", "report", "lesson",
-                                     "lesson list", "lesson check", "lesson gains", "test", "analyze"])
+@pytest.mark.parametrize(
+    "command",
+    [
+        "list",
+        "run",
+        "linearize",
+        "calibrate",
+        "tune",
+        "report",
+        "lesson",
+        "lesson list",
+        "lesson check",
+        "lesson gains",
+        "test",
+        "analyze",
+    ],
+)
 def test_every_option_has_a_help_text(command):
     res = run_uotcs(*command.split(), "--help")
     assert res.returncode == 0
@@ -190,7 +214,8 @@ def test_out_of_memory_is_one_line(monkeypatch, tmp_path):
     monkeypatch.setattr("uotcs_core.experiments.scenarios.run_scenario", hungry)
     res = run_uotcs("run", "fig11", "--out", str(tmp_path / "o"))
     assert res.returncode == 2 and res.stderr.strip().splitlines()[-1].endswith(
-        "not enough memory for this run (try a shorter --duration or fewer --rigs)")
+        "not enough memory for this run (try a shorter --duration or fewer --rigs)"
+    )
 
 
 def test_a_full_disk_while_writing_is_one_line(monkeypatch, tmp_path):
@@ -205,11 +230,13 @@ def test_a_full_disk_while_writing_is_one_line(monkeypatch, tmp_path):
 
 def test_the_installed_command_prints_no_traceback(tmp_path):
     """Once through the real console script: what a user's shell runs."""
-    exe = subprocess.run([sys.executable, "-c", "import shutil; print(shutil.which('uotcs') or '')"],
-                         capture_output=True, text=True).stdout.strip()
+    exe = subprocess.run(
+        [sys.executable, "-c", "import shutil; print(shutil.which('uotcs') or '')"], capture_output=True, text=True
+    ).stdout.strip()
     argv = [exe] if exe else [sys.executable, "-m", "uotcs_core.cli"]
-    proc = subprocess.run([*argv, "run", "fig11", "--out", str(tmp_path), "--duration", "1e9"],
-                          capture_output=True, text=True, timeout=60)
+    proc = subprocess.run(
+        [*argv, "run", "fig11", "--out", str(tmp_path), "--duration", "1e9"], capture_output=True, text=True, timeout=60
+    )
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
 

@@ -83,13 +83,42 @@ class LaunchedLab:
         self.tmp.mkdir()
         self.exits_file = folder / "exits.jsonl"
         self.err = open(folder / "stderr.txt", "w+")
-        cmd = [sys.executable, "-c", LAUNCHER, str(self.exits_file), sys.executable, "-u", "-m", "uotcs_lab.main",
-               "--host", "127.0.0.1", "--port", "0", "--workers", "2", "--max-sessions", str(PLACES),
-               "--max-sessions-per-address", str(PER_ADDRESS), "--max-connections-per-address", str(CONNECTIONS),
-               "--instructor-token", B.TOKEN, "--lighting", "plain", *extra]
-        self.launcher = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=self.err, text=True,
-                                         env=dict(os.environ, TMPDIR=str(self.tmp)),
-                                         preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_NOFILE, (NOFILE, NOFILE)))
+        cmd = [
+            sys.executable,
+            "-c",
+            LAUNCHER,
+            str(self.exits_file),
+            sys.executable,
+            "-u",
+            "-m",
+            "uotcs_lab.main",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            "0",
+            "--workers",
+            "2",
+            "--max-sessions",
+            str(PLACES),
+            "--max-sessions-per-address",
+            str(PER_ADDRESS),
+            "--max-connections-per-address",
+            str(CONNECTIONS),
+            "--instructor-token",
+            B.TOKEN,
+            "--lighting",
+            "plain",
+            *extra,
+        ]
+        self.launcher = subprocess.Popen(
+            cmd,
+            cwd=ROOT,
+            stdout=subprocess.PIPE,
+            stderr=self.err,
+            text=True,
+            env=dict(os.environ, TMPDIR=str(self.tmp)),
+            preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_NOFILE, (NOFILE, NOFILE)),
+        )
         self.port = None
         deadline = time.monotonic() + 120
         for line in self.launcher.stdout:
@@ -281,8 +310,9 @@ def test_a_killed_worker_is_reaped_and_said_with_its_signal(lab, clean):
     victim = lab.workers[1]
     os.kill(victim, signal.SIGKILL)
     assert wait_until(lambda: not os.path.exists(f"/proc/{victim}"), 10), B._state(victim)  # reaped: no zombie
-    assert wait_until(lambda: re.search(r"worker \d stopped \(killed by SIGKILL\)", lab.stderr()), 10), \
-        lab.stderr()[-1000:]
+    assert wait_until(lambda: re.search(r"worker \d stopped \(killed by SIGKILL\)", lab.stderr()), 10), lab.stderr()[
+        -1000:
+    ]
     assert B.served(lab.port, "127.0.8.7", timeout=30)  # the other serves on
 
 
@@ -329,8 +359,12 @@ def test_out_of_descriptors_is_one_line_and_the_lab_serves_again():
 def test_the_timeouts_are_the_labs():
     from uotcs_lab.server import connections, workers
 
-    assert (connections.HANDSHAKE_TIMEOUT_S, connections.PING_INTERVAL_S, connections.PONG_TIMEOUT_S,
-            workers.BEAT_TIMEOUT_S) == (HANDSHAKE_TIMEOUT_S, PING_INTERVAL_S, PONG_TIMEOUT_S, BEAT_TIMEOUT_S)
+    assert (
+        connections.HANDSHAKE_TIMEOUT_S,
+        connections.PING_INTERVAL_S,
+        connections.PONG_TIMEOUT_S,
+        workers.BEAT_TIMEOUT_S,
+    ) == (HANDSHAKE_TIMEOUT_S, PING_INTERVAL_S, PONG_TIMEOUT_S, BEAT_TIMEOUT_S)
 
 
 def test_a_tab_closing_while_a_place_frees_for_it_leaves_no_place_taken(raw_tab):
@@ -445,14 +479,17 @@ def test_the_limits_are_options_with_defaults_that_fit_a_class_behind_one_addres
     assert parse_args(["--max-sessions", "4"]).max_connections_per_address == 64  # the floor
     set_ = parse_args(["--max-sessions-per-address", "2", "--max-connections-per-address", "16"])
     assert (set_.max_sessions_per_address, set_.max_connections_per_address) == (2, 16)
-    for option, bad, why in (("--max-sessions-per-address", "0", "0 is out of range; allowed 1 to 500"),
-                             ("--max-connections-per-address", "3", "3 is out of range; allowed 4 to 65536"),
-                             ("--max-connections-per-address", "many", "'many' is not a whole number")):
+    for option, bad, why in (
+        ("--max-sessions-per-address", "0", "0 is out of range; allowed 1 to 500"),
+        ("--max-connections-per-address", "3", "3 is out of range; allowed 4 to 65536"),
+        ("--max-connections-per-address", "many", "'many' is not a whole number"),
+    ):
         with pytest.raises(SystemExit) as info:
             parse_args([option, bad])
         assert info.value.code == 2 and why in capsys.readouterr().err
-    helped = subprocess.run([sys.executable, "-m", "uotcs_lab.main", "--help"], capture_output=True, text=True,
-                            timeout=60, cwd=ROOT).stdout
+    helped = subprocess.run(
+        [sys.executable, "-m", "uotcs_lab.main", "--help"], capture_output=True, text=True, timeout=60, cwd=ROOT
+    ).stdout
     assert "JupyterHub (whose proxy connects from 127.0.0.1)" in " ".join(helped.split())
 
 

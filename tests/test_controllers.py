@@ -16,7 +16,23 @@ import pytest
 control = pytest.importorskip("control")  # test-only dependency (python-control)
 
 from uotcs_core import Params  # noqa: E402
-from uotcs_core.control import ACTUATOR_SCALE, AXIS_KINDS, PAPER_GAINS, PID, PID2DOF, TRAVEL_KINDS, ControllerConfig, FuzzyAxis, HelicopterController, LQRController, ManualAxis, Mixer, TravelCascade, build_controller, gain_specs
+from uotcs_core.control import (
+    ACTUATOR_SCALE,
+    AXIS_KINDS,
+    PAPER_GAINS,
+    PID,
+    PID2DOF,
+    TRAVEL_KINDS,
+    ControllerConfig,
+    FuzzyAxis,
+    HelicopterController,
+    LQRController,
+    ManualAxis,
+    Mixer,
+    TravelCascade,
+    build_controller,
+    gain_specs,
+)
 from uotcs_core.control.flc import rule_base  # noqa: E402
 from uotcs_core.control.lqr import LQR_SPECS, lqr_gain  # noqa: E402
 from uotcs_core.control.tuning import DEFAULT_OMEGA, pole_placement_pd, pole_placement_pid  # noqa: E402
@@ -106,8 +122,10 @@ def _pid_climb(anti_windup: bool, f_max: float = 0.102):
     """−30° → 0° on the fig. 11 rig with a motor limit just above the 0° trim (0.098 N):
     the climb saturates for a long time."""
     sat = Saturation(f_max=f_max)
-    ctrl = _Recorder(build_controller(P30, ControllerConfig("pid", "pid", anti_windup=anti_windup), saturation=sat),
-                     lambda c: c.elevation.integral)
+    ctrl = _Recorder(
+        build_controller(P30, ControllerConfig("pid", "pid", anti_windup=anti_windup), saturation=sat),
+        lambda c: c.elevation.integral,
+    )
     traj = simulate(P30, [0.0, E30, 0.0], 40.0, controller=ctrl, reference=(NO_REF, 0.0, 0.0), saturation=sat)
     m = step_metrics(traj.t, np.degrees(traj.x[:, 1]), t_step=0.0, y_final_ref=0.0)
     saturated = np.mean(traj.u[:, 0] >= f_max - 1e-12)
@@ -324,8 +342,10 @@ def _augmented(params, elevation, g, travel):
 
 
 @pytest.mark.parametrize("params", [P, P30], ids=["default_Lw", "balanced_at_-30"])
-@pytest.mark.parametrize("elevation_deg, overrides", [(0.0, {}), (-10.0, {"q_angle": 200.0, "r": 10.0}),
-                                                      (15.0, {"q_rate": 5.0, "q_int": 1.0})])
+@pytest.mark.parametrize(
+    "elevation_deg, overrides",
+    [(0.0, {}), (-10.0, {"q_angle": 200.0, "r": 10.0}), (15.0, {"q_rate": 5.0, "q_int": 1.0})],
+)
 def test_lqr_gain_matches_python_control_and_is_stabilising(params, elevation_deg, overrides):
     g = {k: s.default for k, s in LQR_SPECS.items()} | overrides
     e = DEG(elevation_deg)
@@ -411,8 +431,9 @@ def test_travel_cascade_sign_on_the_plant():
 
 def test_travel_step_reaches_the_setpoint():
     F0 = trim_thrust(P, 0.0)
-    ctrl = _Recorder(build_controller(P, ControllerConfig("pid", "pid", travel="pid"), initial_thrust=F0),
-                     lambda c: c.pitch_ref)
+    ctrl = _Recorder(
+        build_controller(P, ControllerConfig("pid", "pid", travel="pid"), initial_thrust=F0), lambda c: c.pitch_ref
+    )
     traj = simulate(P, [0.0, 0.0, 0.0], 40.0, controller=ctrl, reference=(DEG(30.0), 0.0, NO_REF))
     m = step_metrics(traj.t, np.degrees(traj.x[:, 0]), t_step=0.0, y_final_ref=30.0)
     assert m.settling_time_s < 30.0
@@ -481,8 +502,10 @@ def test_lqr_only_for_both_axes(elevation, pitch):
         ControllerConfig("pid", "pid", travel="lqr")
 
 
-@pytest.mark.parametrize("value, why", [(math.nan, "finite"), (math.inf, "finite"), (-1.0, "out of range"),
-                                        (1e6, "out of range"), ("3", "number")])
+@pytest.mark.parametrize(
+    "value, why",
+    [(math.nan, "finite"), (math.inf, "finite"), (-1.0, "out of range"), (1e6, "out of range"), ("3", "number")],
+)
 def test_bad_gain_value_names_the_gain(value, why):
     with pytest.raises(ValueError, match=f"elevation pid gain kp.*{why}"):
         build_controller(P, ControllerConfig("pid", "pid", gains={"elevation": {"kp": value}}))
@@ -490,8 +513,11 @@ def test_bad_gain_value_names_the_gain(value, why):
 
 @pytest.mark.parametrize("kind, axis, gain", [("flc", "pitch", "ko"), ("pd", "pitch", "kd"), ("pid", "travel", "kd")])
 def test_bad_gain_value_names_axis_kind_and_gain(kind, axis, gain):
-    cfg = {"flc": ControllerConfig("flc", "flc"), "pd": ControllerConfig("pid", "pd"),
-           "pid": ControllerConfig("flc", "flc", travel="pid")}[kind]
+    cfg = {
+        "flc": ControllerConfig("flc", "flc"),
+        "pd": ControllerConfig("pid", "pd"),
+        "pid": ControllerConfig("flc", "flc", travel="pid"),
+    }[kind]
     cfg = ControllerConfig(cfg.elevation, cfg.pitch, travel=cfg.travel, gains={axis: {gain: math.nan}})
     with pytest.raises(ValueError, match=f"{axis} {kind} gain {gain} must be finite"):
         build_controller(P, cfg)
@@ -522,8 +548,7 @@ def test_gain_specs_are_copies_with_consistent_ranges():
 
 
 def test_overrides_reach_the_controller():
-    ctrl = build_controller(P, ControllerConfig("pid", "flc", gains={"elevation": {"kp": 3.0},
-                                                                     "pitch": {"ko": 5.0}}))
+    ctrl = build_controller(P, ControllerConfig("pid", "flc", gains={"elevation": {"kp": 3.0}, "pitch": {"ko": 5.0}}))
     assert ctrl.elevation.kp == 3.0 and ctrl.pitch.ko == 5.0
     assert ctrl.pitch.ke == PAPER_GAINS["pitch"]["ke"]
 
@@ -556,8 +581,16 @@ def test_unstable_controller_on_the_linear_model_ends_with_simulation_diverged()
     A, B = linearize(P30, _rest(E30), np.zeros(2))
     ctrl = HelicopterController(_PositiveFeedback(), _PositiveFeedback(), saturation=Saturation(enabled=False))
     with pytest.raises(SimulationDiverged, match="diverged at t = "):
-        simulate_linear(A, B, _rest(E30), np.zeros(2), _rest(E30) + [0, 0.01, 0, 0, 0, 0], 60.0,
-                        controller=ctrl, reference=(NO_REF, E30, 0.0))
+        simulate_linear(
+            A,
+            B,
+            _rest(E30),
+            np.zeros(2),
+            _rest(E30) + [0, 0.01, 0, 0, 0, 0],
+            60.0,
+            controller=ctrl,
+            reference=(NO_REF, E30, 0.0),
+        )
 
 
 def test_huge_negative_gains_are_refused_before_running():
@@ -579,12 +612,21 @@ def test_config_accepts_a_custom_rule_table_and_refuses_a_bad_one():
         ControllerConfig(rule_table=((0,) * 7,) * 6)
 
 
-@pytest.mark.parametrize("config", [
-    ControllerConfig("flc", "flc"), ControllerConfig("pid", "pd"), ControllerConfig("pd", "flc", share=1.0),
-    ControllerConfig("flc", "flc", travel="flc", feedforward=True), ControllerConfig("pid", "pid", travel="pid"),
-    ControllerConfig("lqr", "lqr"), ControllerConfig("lqr", "lqr", travel="lqr"),
-    ControllerConfig("flc-linear", "pid2dof"), ControllerConfig("pid2dof", "flc-linear", travel="pid"),
-], ids=lambda c: f"{c.elevation}-{c.pitch}-{c.travel}{'-ff' if c.feedforward else ''}")
+@pytest.mark.parametrize(
+    "config",
+    [
+        ControllerConfig("flc", "flc"),
+        ControllerConfig("pid", "pd"),
+        ControllerConfig("pd", "flc", share=1.0),
+        ControllerConfig("flc", "flc", travel="flc", feedforward=True),
+        ControllerConfig("pid", "pid", travel="pid"),
+        ControllerConfig("lqr", "lqr"),
+        ControllerConfig("lqr", "lqr", travel="lqr"),
+        ControllerConfig("flc-linear", "pid2dof"),
+        ControllerConfig("pid2dof", "flc-linear", travel="pid"),
+    ],
+    ids=lambda c: f"{c.elevation}-{c.pitch}-{c.travel}{'-ff' if c.feedforward else ''}",
+)
 def test_n_rows_equal_n_single_controllers_bit_for_bit(config):
     """One law, written once: the rows of a batch controller are the scalar controllers."""
     import dataclasses
@@ -595,9 +637,13 @@ def test_n_rows_equal_n_single_controllers_bit_for_bit(config):
         gains = [{"lqr": {"r": r}} for r in (30.0, 10.0, 60.0)]
     else:
         scale = {"flc": "ke", "flc-linear": "ke", "pid": "kp", "pd": "kp", "pid2dof": "kp"}
-        gains = [{axis: {scale[kind]: v * gain_specs(kind, axis)[scale[kind]].default}
-                  for axis, kind in (("elevation", config.elevation), ("pitch", config.pitch))}
-                 for v in (1.0, 0.7, 1.3)]
+        gains = [
+            {
+                axis: {scale[kind]: v * gain_specs(kind, axis)[scale[kind]].default}
+                for axis, kind in (("elevation", config.elevation), ("pitch", config.pitch))
+            }
+            for v in (1.0, 0.7, 1.3)
+        ]
     configs = [dataclasses.replace(config, gains=g, anti_windup=k != 1) for k, g in enumerate(gains)]
     held = np.array([0.0, 0.12, 0.2])
     batch = build_controller(rigs, configs, initial_thrust=held)
@@ -613,6 +659,7 @@ def test_n_rows_equal_n_single_controllers_bit_for_bit(config):
 
 
 # -- the FLC's linear twins (issue 10): flc-linear and the 2-DOF PID ---------------------------
+
 
 def test_the_linear_twin_is_the_fuzzy_surfaces_slope_at_the_origin():
     from uotcs_core.control import LinearSurface

@@ -14,18 +14,19 @@ from uotcs_core import controls
 from uotcs_core.controls import CONTROL_LABELS, CONTROL_NAMES, Control
 from uotcs_core.experiments.lessons import LessonError, parse_lesson
 
-LESSON = '''
+LESSON = """
 title = "With a beacon"
 duration_s = 2
 [controls]
 locked = ["beacon", "frames"]
-'''
+"""
 
 
 @pytest.fixture
 def beacon():
-    entry = controls.register(Control("beacon", "beacon light", "a light on the beam", "speed",
-                                      (("speed", "beacon change"),)))
+    entry = controls.register(
+        Control("beacon", "beacon light", "a light on the beam", "speed", (("speed", "beacon change"),))
+    )
     try:
         yield entry
     finally:
@@ -71,5 +72,6 @@ def test_a_new_control_reaches_the_refusals_step_events_desk_and_tab(beacon):
     states = control_states(parse_lesson(LESSON, name="beacon"), {})
     assert states["beacon"] == (True, True)
     marker = object()
-    assert widgets_of({"controls": {"beacon": [marker]}, "setpoints": {}, "controller": None, "rig": {},
-                       "run": {}}, "beacon") == [marker]
+    assert widgets_of(
+        {"controls": {"beacon": [marker]}, "setpoints": {}, "controller": None, "rig": {}, "run": {}}, "beacon"
+    ) == [marker]

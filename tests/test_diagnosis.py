@@ -41,16 +41,15 @@ def flown(name, controller, duration=None, noise=NOISE, seed=1):
 # ---------------------------------------------------------------------------- every Studio fault
 # (test, controller, duration [s], alarm within [s after onset], onset error [s], size tolerance)
 FAULTS = [
-    ("fault_rotor_loss", "flc", 12.0, 0.5, 0.1, 2.0),        # %
-    ("fault_rotor_fade", "pid", 14.0, 1.5, 0.3, 2.0),        # % (the 45 % reached at 14 s)
+    ("fault_rotor_loss", "flc", 12.0, 0.5, 0.1, 2.0),  # %
+    ("fault_rotor_fade", "pid", 14.0, 1.5, 0.3, 2.0),  # % (the 45 % reached at 14 s)
     ("fault_travel_friction", "pid", 12.0, 5.0, None, 0.005),  # N m s/rad; on from 0 s, the travel moves at 1 s
-    ("fault_encoder_bias", "flc", 10.0, 1.0, 0.02, 0.1),     # deg
-    ("fault_encoder_stuck", "pid", 14.0, 4.0, 0.2, 0.15),    # deg; seen once the setpoint steps at 8 s
+    ("fault_encoder_bias", "flc", 10.0, 1.0, 0.02, 0.1),  # deg
+    ("fault_encoder_stuck", "pid", 14.0, 4.0, 0.2, 0.15),  # deg; seen once the setpoint steps at 8 s
 ]
 
 
-@pytest.mark.parametrize("name, controller, duration, alarm_s, onset_s, size_tol", FAULTS,
-                         ids=[f[0] for f in FAULTS])
+@pytest.mark.parametrize("name, controller, duration, alarm_s, onset_s, size_tol", FAULTS, ids=[f[0] for f in FAULTS])
 def test_every_studio_fault_is_detected_isolated_and_sized(name, controller, duration, alarm_s, onset_s, size_tol):
     traj, log = flown(name, controller, duration)
     test = get_test(name)
@@ -127,8 +126,12 @@ def _exact(name, controller, plant):
     run = run_test(name, controller, plant=plant)
     model = dg.Model.of_test(name, plant)
     log = dg.trajectory_log(run.trajectory)
-    return run.trajectory, model, dg.residuals(model, log.t, log.q, log.u_cmd), dg._stop_valid(model, log.t, log.q,
-                                                                                               log.t[1] - log.t[0])
+    return (
+        run.trajectory,
+        model,
+        dg.residuals(model, log.t, log.q, log.u_cmd),
+        dg._stop_valid(model, log.t, log.q, log.t[1] - log.t[0]),
+    )
 
 
 @pytest.mark.parametrize("name, controller, plant", [("takeoff", "pid", "paper"), ("step_m30_0", "pid", "bench")])
@@ -164,7 +167,7 @@ def test_on_the_bench_log_the_pulse_is_found_within_the_noise():
     every = int(round((log.t[1] - log.t[0]) / (traj.t[1] - traj.t[0])))
     tau = disturbance_torques(get_test("disturbance").disturbance(), traj.t[:-1]).reshape(-1, every, 3).mean(axis=1)
     torque = np.zeros((len(log.t), 3))
-    torque[1:] = tau[:len(log.t) - 1]
+    torque[1:] = tau[: len(log.t) - 1]
     expected = res.filtered(torque)
     sigma = np.array(dg.Thresholds().sigma)
     tol = 6 * sigma + 0.02 * np.abs(expected).max(axis=0)

@@ -33,8 +33,9 @@ EVIL = "evil.example"
 
 @pytest.fixture(scope="module", params=[1, 2], ids=["workers1", "workers2"])
 def lab(request):
-    lab = R.LabProcess(max_sessions=4, extra=("--workers", str(request.param), "--allow-host", PROXY,
-                                              "--lighting", "plain"))
+    lab = R.LabProcess(
+        max_sessions=4, extra=("--workers", str(request.param), "--allow-host", PROXY, "--lighting", "plain")
+    )
     lab.workers = request.param
     yield lab
     lab.stop()
@@ -43,7 +44,9 @@ def lab(request):
 def _http(port: int, path: str, host: str | None) -> tuple[int, bytes]:
     """(status, body) of a GET of ``path`` sent to 127.0.0.1:port naming ``host``."""
     with socket.create_connection(("127.0.0.1", port), timeout=10) as c:
-        head = f"GET {path} HTTP/1.1\r\n" + (f"Host: {host}\r\n" if host is not None else "") + "Connection: close\r\n\r\n"
+        head = (
+            f"GET {path} HTTP/1.1\r\n" + (f"Host: {host}\r\n" if host is not None else "") + "Connection: close\r\n\r\n"
+        )
         c.sendall(head.encode())
         data = b""
         while chunk := c.recv(65536):
@@ -61,8 +64,15 @@ def _websocket(port: int, host: str, origin: str | None, seconds: float = 15.0):
 
     sock = socket.create_connection(("127.0.0.1", port), timeout=10)
     try:
-        ws = connect(f"ws://{host}/", sock=sock, origin=origin, subprotocols=[f"viser-v{viser.__version__}"],
-                     max_size=None, compression=None, open_timeout=10)
+        ws = connect(
+            f"ws://{host}/",
+            sock=sock,
+            origin=origin,
+            subprotocols=[f"viser-v{viser.__version__}"],
+            max_size=None,
+            compression=None,
+            open_timeout=10,
+        )
     except InvalidStatus as exc:
         sock.close()
         return "refused", exc.response.status_code
@@ -78,7 +88,7 @@ def _websocket(port: int, host: str, origin: str | None, seconds: float = 15.0):
             except Exception:  # closed by the lab: whatever arrived so far counts
                 break
             n_inner, n_comp = int.from_bytes(raw[0:8], "little"), int.from_bytes(raw[8:16], "little")
-            batch = msgspec.msgpack.decode(dctx.decompress(raw[16:16 + n_comp], max_output_size=n_inner))
+            batch = msgspec.msgpack.decode(dctx.decompress(raw[16 : 16 + n_comp], max_output_size=n_inner))
             widgets += sum(1 for m in batch["messages"] if m.get("type") in R.INPUT_KINDS)
     finally:
         ws.close()
@@ -97,8 +107,11 @@ def test_a_foreign_name_in_host_and_origin_gets_no_page_and_no_session(lab):
     assert _websocket(port, evil, f"http://{evil}") == ("refused", 403)
     assert _websocket(port, evil, None) == ("refused", 403)  # no Origin changes nothing: the Host decides
     # The same page at the lab's own address is served, its assets too, and gets its session.
-    assert [_http(port, path, f"127.0.0.1:{port}")[0] for path in ("/", "/index.html", "/assets/index.js")] == \
-        [200, 200, 404]
+    assert [_http(port, path, f"127.0.0.1:{port}")[0] for path in ("/", "/index.html", "/assets/index.js")] == [
+        200,
+        200,
+        404,
+    ]
     kind, widgets = _websocket(port, f"127.0.0.1:{port}", f"http://127.0.0.1:{port}")
     assert kind == "session" and widgets >= 5
     time.sleep(0.5)
@@ -111,11 +124,18 @@ def test_a_foreign_name_in_host_and_origin_gets_no_page_and_no_session(lab):
 
 def test_the_labs_own_names_loopback_tunnels_and_allowed_hosts_are_served(lab):
     port = lab.port
-    for host in (f"127.0.0.1:{port}", f"localhost:{port}", f"LOCALHOST:{port}", f"[::1]:{port}",
-                 "127.0.0.1:9000", "localhost:9000",  # ssh -L 9000:localhost:PORT
-                 PROXY, f"{PROXY}:443",  # --allow-host, behind a reverse proxy on the default port
-                 "friend.example:8000",  # the host of --allow-origin
-                 None):  # no Host header: no browser
+    for host in (
+        f"127.0.0.1:{port}",
+        f"localhost:{port}",
+        f"LOCALHOST:{port}",
+        f"[::1]:{port}",
+        "127.0.0.1:9000",
+        "localhost:9000",  # ssh -L 9000:localhost:PORT
+        PROXY,
+        f"{PROXY}:443",  # --allow-host, behind a reverse proxy on the default port
+        "friend.example:8000",  # the host of --allow-origin
+        None,
+    ):  # no Host header: no browser
         assert _http(port, "/", host)[0] == 200, host
     kind, widgets = _websocket(port, PROXY, f"https://{PROXY}")
     assert (kind, widgets >= 5) == ("session", True)
@@ -130,8 +150,17 @@ def test_host_names_are_parsed_and_compared_as_a_browser_sends_them():
     for bad in ("", " ", "a b", "::1", "[::1", "[::1]x", "x:", "x:abc", "x:0", "x:70000", "u@x", "x/y"):
         assert split_host(bad) is None, bad
     served = served_hosts("127.0.0.1", ["https://friend.example"], ["nat.example:9000", "proxy.example"])
-    ok = ("127.0.0.1:8080", "127.0.0.5:1", "localhost", "localhost.:8080", "[::1]:8080", "friend.example:443",
-          "proxy.example:8443", "nat.example:9000", None)
+    ok = (
+        "127.0.0.1:8080",
+        "127.0.0.5:1",
+        "localhost",
+        "localhost.:8080",
+        "[::1]:8080",
+        "friend.example:443",
+        "proxy.example:8443",
+        "nat.example:9000",
+        None,
+    )
     for host in ok:
         assert host_refusal(host, served) is None, host
     for host in ("evil.example:8080", "nat.example:9001", "10.0.0.1:8080", "localhost.evil.example", "[::2]:8080"):
@@ -159,8 +188,10 @@ def test_every_address_of_this_machine_is_served_when_the_lab_binds_them_all():
 def test_allow_host_is_checked_on_the_command_line(capsys):
     from uotcs_lab.main import parse_args
 
-    assert parse_args(["--allow-host", "lab.example.org", "--allow-host", "[::1]:80"]).allow_host == \
-        ["lab.example.org", "[::1]:80"]
+    assert parse_args(["--allow-host", "lab.example.org", "--allow-host", "[::1]:80"]).allow_host == [
+        "lab.example.org",
+        "[::1]:80",
+    ]
     for bad in ("a b", "x:abc", "http://x"):
         with pytest.raises(SystemExit) as info:
             parse_args(["--allow-host", bad])

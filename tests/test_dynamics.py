@@ -61,8 +61,9 @@ def test_gravity_is_gradient_of_potential_from_frames():
     """g(q) = ∂V/∂q, i.e. the generalised gravity force is −∂V/∂q = −g(q)."""
     rng = np.random.default_rng(2)
     for q in _random_q(rng, 8):
-        grad = [(_potential_from_frames(P, q + H * e) - _potential_from_frames(P, q - H * e)) / (2 * H)
-                for e in np.eye(3)]
+        grad = [
+            (_potential_from_frames(P, q + H * e) - _potential_from_frames(P, q - H * e)) / (2 * H) for e in np.eye(3)
+        ]
         np.testing.assert_allclose(dyn.gravity(P, q), grad, atol=1e-8)
         assert dyn.potential_energy(P, q) == pytest.approx(_potential_from_frames(P, q), abs=1e-12)
 
@@ -87,8 +88,11 @@ def test_gravity_and_thrust_match_spec_closed_forms(model):
     lam, eps, th = q.T
     Ff, Fb = u.T
     M = 2 * p.mp + p.mh
-    g_eps = p.g * (M * (p.Laf * np.cos(eps) + p.h * np.sin(eps) * np.cos(th)) + p.ma * p.Lc * np.cos(eps)
-                   - p.mc * p.Lw * np.cos(eps))
+    g_eps = p.g * (
+        M * (p.Laf * np.cos(eps) + p.h * np.sin(eps) * np.cos(th))
+        + p.ma * p.Lc * np.cos(eps)
+        - p.mc * p.Lw * np.cos(eps)
+    )
     g_th = p.g * p.h * M * np.cos(eps) * np.sin(th)
     np.testing.assert_allclose(dyn.gravity(p, q), np.column_stack([0 * lam, g_eps, g_th]), atol=1e-13)
     Q_lam = -p.Laf * np.cos(eps) * np.sin(th) * (Ff + Fb) + p.Lh * np.sin(eps) * (Fb - Ff)
@@ -153,8 +157,9 @@ def test_batch_axes_match_single_calls_and_numpy_path():
         for j in range(5):
             np.testing.assert_allclose(a[i, j], dyn.accelerations(P, q[i, j], qd[i, j], u[j]), rtol=1e-13)
     fr = np.zeros((4, 5, 3))
-    np.testing.assert_allclose(a, dyn._accelerations_numpy(P, q, qd, np.broadcast_to(u, (4, 5, 2)), fr),
-                               rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(
+        a, dyn._accelerations_numpy(P, q, qd, np.broadcast_to(u, (4, 5, 2)), fr), rtol=1e-10, atol=1e-12
+    )
     # many parameter sets at once (Monte Carlo)
     rows = np.stack([P.as_array(), P.second_model().as_array()])
     a2 = dyn.accelerations(rows, q[0, :2], qd[0, :2], u[:2])

@@ -23,18 +23,39 @@ def _scalar(cfg, params=PARAMS, F0=0.0, t_final=T):
     return simulate(params, X0, t_final, controller=controller, reference=REF, saturation=SAT)
 
 
-@pytest.mark.parametrize("configs, F0", [
-    ([ControllerConfig("flc", "flc"), ControllerConfig("flc", "flc", anti_windup=False, share=1.0),
-      ControllerConfig("flc", "flc", gains={"elevation": {"ke": 1.2, "ki": 0.0}, "pitch": {"ko": 40.0}})], 0.0),
-    ([ControllerConfig("pid", "pid"), ControllerConfig("pid", "pid", anti_windup=False),
-      ControllerConfig("pid", "pid", gains={"elevation": {"kp": 3.0, "tf": 0.0}, "pitch": {"ki": 0.0}})], 0.0),
-    ([ControllerConfig("pid", "pd"), ControllerConfig("pid", "pd", gains={"pitch": {"kd": 2.0}})], 0.0),
-    ([ControllerConfig("flc", "flc"), ControllerConfig("flc", "flc", gains={"elevation": {"ki": 0.0}})], 0.3),
-    ([ControllerConfig("pid", "pid"), ControllerConfig("pid", "pid", anti_windup=False, share=1.0)], 0.3),
-    ([ControllerConfig("pid", "pid", feedforward=True), ControllerConfig("pid", "pid", feedforward=True, share=1.0)],
-     0.3),
-    ([ControllerConfig("lqr", "lqr"), ControllerConfig("lqr", "lqr", gains={"lqr": {"q_angle": 30.0}})], 0.0),
-], ids=["flc", "pid", "pd", "flc-held", "pid-held", "pid-feedforward-held", "lqr"])
+@pytest.mark.parametrize(
+    "configs, F0",
+    [
+        (
+            [
+                ControllerConfig("flc", "flc"),
+                ControllerConfig("flc", "flc", anti_windup=False, share=1.0),
+                ControllerConfig("flc", "flc", gains={"elevation": {"ke": 1.2, "ki": 0.0}, "pitch": {"ko": 40.0}}),
+            ],
+            0.0,
+        ),
+        (
+            [
+                ControllerConfig("pid", "pid"),
+                ControllerConfig("pid", "pid", anti_windup=False),
+                ControllerConfig("pid", "pid", gains={"elevation": {"kp": 3.0, "tf": 0.0}, "pitch": {"ki": 0.0}}),
+            ],
+            0.0,
+        ),
+        ([ControllerConfig("pid", "pd"), ControllerConfig("pid", "pd", gains={"pitch": {"kd": 2.0}})], 0.0),
+        ([ControllerConfig("flc", "flc"), ControllerConfig("flc", "flc", gains={"elevation": {"ki": 0.0}})], 0.3),
+        ([ControllerConfig("pid", "pid"), ControllerConfig("pid", "pid", anti_windup=False, share=1.0)], 0.3),
+        (
+            [
+                ControllerConfig("pid", "pid", feedforward=True),
+                ControllerConfig("pid", "pid", feedforward=True, share=1.0),
+            ],
+            0.3,
+        ),
+        ([ControllerConfig("lqr", "lqr"), ControllerConfig("lqr", "lqr", gains={"lqr": {"q_angle": 30.0}})], 0.0),
+    ],
+    ids=["flc", "pid", "pd", "flc-held", "pid-held", "pid-feedforward-held", "lqr"],
+)
 def test_each_batch_row_equals_the_scalar_simulation(configs, F0):
     run = ff.batch_closed_loop(PARAMS, configs, X0, REF, T, saturation=SAT, initial_thrust=F0)
     assert run.x.shape == (len(configs), int(T / 0.01) + 1, 6) and not run.diverged.any()
@@ -54,8 +75,9 @@ def test_rows_may_be_different_rigs():
 
 
 def test_gain_arrays_override_configs_per_row():
-    run = ff.batch_closed_loop(PARAMS, ControllerConfig("pid", "pid"), X0, REF, 5.0, saturation=SAT,
-                               gains={"elevation": {"kp": [1.0, 2.0]}})
+    run = ff.batch_closed_loop(
+        PARAMS, ControllerConfig("pid", "pid"), X0, REF, 5.0, saturation=SAT, gains={"elevation": {"kp": [1.0, 2.0]}}
+    )
     tr = _scalar(ControllerConfig("pid", "pid", gains={"elevation": {"kp": 2.0}}), t_final=5.0)
     assert np.max(np.abs(run.x[1] - tr.x[::HOLD])) < 1e-9
 
@@ -73,8 +95,9 @@ def test_vectorised_metrics_equal_step_metrics():
     shoot = sum(m[f"{a}_{k}_pct"][0] ** 2 for a in ("elevation", "pitch") for k in ("overshoot", "undershoot"))
     rate = np.mean(np.abs(np.diff(run.u[0, :-1], axis=0))) / 0.01  # N/s, both motors
     assert m["thrust_rate"][0] == pytest.approx(rate, rel=1e-12)
-    assert J[0] == pytest.approx(m["elevation_itae"][0] + m["pitch_itae"][0] + ff.OVERSHOOT_WEIGHT * shoot
-                                 + ff.EFFORT_WEIGHT * rate)
+    assert J[0] == pytest.approx(
+        m["elevation_itae"][0] + m["pitch_itae"][0] + ff.OVERSHOOT_WEIGHT * shoot + ff.EFFORT_WEIGHT * rate
+    )
     assert m["pitch_undershoot_pct"][0] > 10  # the paper's FLC dips the wrong way first: now it costs
 
 
@@ -108,8 +131,12 @@ def test_robustness_shapes_and_the_nominal_case_equals_a_single_run():
     configs = {"FLC": ControllerConfig("flc", "flc"), "LQR": ControllerConfig("lqr", "lqr")}
     out = ff.robustness(configs, n_rigs=8, spread=0.2)
     for r in out.values():
-        assert set(r["percentiles"]) == {"elevation_overshoot_pct", "elevation_settling_time_s",
-                                         "pitch_overshoot_pct", "pitch_settling_time_s"}
+        assert set(r["percentiles"]) == {
+            "elevation_overshoot_pct",
+            "elevation_settling_time_s",
+            "pitch_overshoot_pct",
+            "pitch_settling_time_s",
+        }
         assert all(len(p) == 3 and p[0] <= p[1] <= p[2] for p in r["percentiles"].values())
         assert all(len(v) == 8 for v in r["values"].values()) and isinstance(r["failures"], int)
     nominal = ff.robustness({"FLC": configs["FLC"]}, n_rigs=2, spread=0.0)["FLC"]
@@ -121,22 +148,41 @@ def test_robustness_shapes_and_the_nominal_case_equals_a_single_run():
         assert nominal["percentiles"][f"{axis}_settling_time_s"] == pytest.approx([m.settling_time_s] * 3)
 
 
-@pytest.mark.parametrize("call, match", [
-    (lambda: ff.robustness({"FLC": ControllerConfig()}, n_rigs=4, spread=1.0), "1.0"),
-    (lambda: ff.robustness({"FLC": ControllerConfig()}, n_rigs=4, spread=-0.1), "-0.1"),
-    (lambda: ff.robustness({"FLC": ControllerConfig()}, n_rigs=0), "n_rigs.*0"),
-    (lambda: ff.perturbed_rigs(2.5), "2.5"),
-    (lambda: ff.tune("lqr"), "'lqr'"),
-    (lambda: ff.fair_fight(("pid", "pd")), "'pd'"),
-    (lambda: ff.tune("pid", members=2), "members=2"),
-    (lambda: ff.batch_closed_loop(PARAMS, ControllerConfig(travel="flc"), X0, REF, 1.0, saturation=SAT),
-     "travel 'flc'"),
-    (lambda: ff.batch_closed_loop(PARAMS, ControllerConfig("pid", "pid"), X0, REF, 1.0, saturation=SAT,
-                                  gains={"elevation": {"kp": [1.0, 99.0]}}), "kp = 99.0"),
-    (lambda: ff.batch_closed_loop(PARAMS, ControllerConfig(), X0, REF, 1.005, saturation=SAT), "t_final=1.005"),
-    (lambda: ff.batch_closed_loop(PARAMS, [ControllerConfig(), ControllerConfig("pid", "pid")], X0, REF, 1.0,
-                                  saturation=SAT), "same elevation"),
-])
+@pytest.mark.parametrize(
+    "call, match",
+    [
+        (lambda: ff.robustness({"FLC": ControllerConfig()}, n_rigs=4, spread=1.0), "1.0"),
+        (lambda: ff.robustness({"FLC": ControllerConfig()}, n_rigs=4, spread=-0.1), "-0.1"),
+        (lambda: ff.robustness({"FLC": ControllerConfig()}, n_rigs=0), "n_rigs.*0"),
+        (lambda: ff.perturbed_rigs(2.5), "2.5"),
+        (lambda: ff.tune("lqr"), "'lqr'"),
+        (lambda: ff.fair_fight(("pid", "pd")), "'pd'"),
+        (lambda: ff.tune("pid", members=2), "members=2"),
+        (
+            lambda: ff.batch_closed_loop(PARAMS, ControllerConfig(travel="flc"), X0, REF, 1.0, saturation=SAT),
+            "travel 'flc'",
+        ),
+        (
+            lambda: ff.batch_closed_loop(
+                PARAMS,
+                ControllerConfig("pid", "pid"),
+                X0,
+                REF,
+                1.0,
+                saturation=SAT,
+                gains={"elevation": {"kp": [1.0, 99.0]}},
+            ),
+            "kp = 99.0",
+        ),
+        (lambda: ff.batch_closed_loop(PARAMS, ControllerConfig(), X0, REF, 1.005, saturation=SAT), "t_final=1.005"),
+        (
+            lambda: ff.batch_closed_loop(
+                PARAMS, [ControllerConfig(), ControllerConfig("pid", "pid")], X0, REF, 1.0, saturation=SAT
+            ),
+            "same elevation",
+        ),
+    ],
+)
 def test_bad_inputs_raise_value_errors_naming_the_value(call, match):
     with pytest.raises(ValueError, match=match):
         call()

@@ -74,8 +74,9 @@ def test_a_tab_closed_while_preparing_gets_no_session(cold, raw_tab):
         assert lab.ready.wait(30)
         other = raw_tab(lab.port)  # after it, tabs get their session straight away
         other.widget_uuid("pitch setpoint (deg)")
-        assert not [m for m in list(other.messages) if m.get("type") == "GuiMarkdownMessage"
-                    and NOTICE in wire_markdown(m)]
+        assert not [
+            m for m in list(other.messages) if m.get("type") == "GuiMarkdownMessage" and NOTICE in wire_markdown(m)
+        ]
         assert _wait(lambda: len(lab.live_sessions()) == 1)
     finally:
         lab.stop()
@@ -157,9 +158,10 @@ def test_other_command_line_errors_are_one_line_too(capsys):
             parse_args(argv)
         assert info.value.code == 2
         assert len(capsys.readouterr().err.strip().splitlines()) == 1, argv
-    for argv, line in ((["--port", "abc"], "argument --port: 'abc' is not a whole number; allowed 0 to 65535"),
-                       (["--max-sessions", "2.5"], "argument --max-sessions: '2.5' is not a whole number; "
-                                                   "allowed 1 to 500")):
+    for argv, line in (
+        (["--port", "abc"], "argument --port: 'abc' is not a whole number; allowed 0 to 65535"),
+        (["--max-sessions", "2.5"], "argument --max-sessions: '2.5' is not a whole number; allowed 1 to 500"),
+    ):
         with pytest.raises(SystemExit):
             parse_args(argv)
         assert line in capsys.readouterr().err, argv
@@ -185,7 +187,9 @@ def test_lessons_folder_feeds_lesson_and_picker(tmp_path, raw_tab, capsys):
         lab.stop()
 
 
-@pytest.mark.parametrize("make", [lambda p: p / "missing", lambda p: (p / "file.toml").write_text("x") and p / "file.toml"])
+@pytest.mark.parametrize(
+    "make", [lambda p: p / "missing", lambda p: (p / "file.toml").write_text("x") and p / "file.toml"]
+)
 def test_a_missing_lessons_folder_is_one_line_and_status_2(make, tmp_path, capsys):
     folder = make(tmp_path)
     with pytest.raises(SystemExit) as info:

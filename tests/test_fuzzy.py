@@ -7,7 +7,17 @@ import pytest
 
 from _fuzzy_oracle import evaluate_reference
 
-from uotcs_core.control.fuzzy import ELEVATION_CENTERS, MACVICAR_WHELAN, PAPER_TABLE, PITCH_CENTERS, SET_NAMES, RuleBase, membership, output_membership, table_to_text
+from uotcs_core.control.fuzzy import (
+    ELEVATION_CENTERS,
+    MACVICAR_WHELAN,
+    PAPER_TABLE,
+    PITCH_CENTERS,
+    SET_NAMES,
+    RuleBase,
+    membership,
+    output_membership,
+    table_to_text,
+)
 
 fuzz = pytest.importorskip("skfuzzy")  # test-only dependency
 from skfuzzy.defuzzify.exceptions import EmptyMembershipError  # noqa: E402
@@ -24,8 +34,7 @@ TOL = 2e-3
 def _trimfs(centers):
     """The seven sets as scikit-fuzzy triangles: feet at the neighbouring centres."""
     c = list(centers)
-    return np.array([fuzz.trimf(UNIVERSE, [c[max(i - 1, 0)], c[i], c[min(i + 1, 6)]])
-                     for i in range(7)])
+    return np.array([fuzz.trimf(UNIVERSE, [c[max(i - 1, 0)], c[i], c[min(i + 1, 6)]]) for i in range(7)])
 
 
 def _skfuzzy_system(table, centers, e, de):
@@ -78,8 +87,11 @@ def test_agrees_with_skfuzzy_control_engine(table_name, layout):
     u_var = ctrl.Consequent(UNIVERSE, "u")  # default: centroid, min/max
     for name, mi, mo in zip(SET_NAMES, _trimfs(np.linspace(-1, 1, 7)), _trimfs(centers)):
         e_var[name], de_var[name], u_var[name] = mi, mi, mo
-    rules = [ctrl.Rule(e_var[SET_NAMES[i]] & de_var[SET_NAMES[j]], u_var[SET_NAMES[o]])
-             for (i, j), o in np.ndenumerate(table) if o >= 0]
+    rules = [
+        ctrl.Rule(e_var[SET_NAMES[i]] & de_var[SET_NAMES[j]], u_var[SET_NAMES[o]])
+        for (i, j), o in np.ndenumerate(table)
+        if o >= 0
+    ]
     sim = ctrl.ControlSystemSimulation(ctrl.ControlSystem(rules))
     rb = RuleBase(table, centers)
     for e, de in [(0.21, -0.47), (-0.8, 0.05), (1.3, 0.4), (0.5, -1.6), (-0.02, 0.01)]:
@@ -154,8 +166,7 @@ def test_facts_the_controller_designer_relies_on():
     # PAPER_TABLE: no action for a large error at rest, a relay in de at zero error
     paper = RuleBase(PAPER_TABLE, ELEVATION_CENTERS)
     np.testing.assert_allclose(paper.evaluate(np.array([2 / 3, 1.0, -1.0]), 0.0), 0.0, atol=1e-12)
-    np.testing.assert_allclose(paper.evaluate(0.0, np.array([-0.9, -0.2, 0.2, 0.9])),
-                               [-1 / 3, -1 / 3, 1 / 3, 1 / 3])
+    np.testing.assert_allclose(paper.evaluate(0.0, np.array([-0.9, -0.2, 0.2, 0.9])), [-1 / 3, -1 / 3, 1 / 3, 1 / 3])
 
 
 def test_rule_base_copies_its_inputs():
@@ -194,13 +205,16 @@ def test_membership_functions():
     assert out[4, 6] == 1.0
 
 
-@pytest.mark.parametrize("table, match", [
-    (np.zeros((7, 6), int), r"shape \(7, 7\).*\(7, 6\)"),
-    (np.full((7, 7), 7), r"= 7 is not allowed.*0\.\.6"),
-    (np.full((7, 7), -2), r"-2 is not allowed"),
-    (np.full((7, 7), 2.5), r"2\.5 is not allowed"),
-    (np.full((7, 7), "PS"), r"integers"),
-])
+@pytest.mark.parametrize(
+    "table, match",
+    [
+        (np.zeros((7, 6), int), r"shape \(7, 7\).*\(7, 6\)"),
+        (np.full((7, 7), 7), r"= 7 is not allowed.*0\.\.6"),
+        (np.full((7, 7), -2), r"-2 is not allowed"),
+        (np.full((7, 7), 2.5), r"2\.5 is not allowed"),
+        (np.full((7, 7), "PS"), r"integers"),
+    ],
+)
 def test_table_validation(table, match):
     with pytest.raises(ValueError, match=match):
         RuleBase(table, ELEVATION_CENTERS)
@@ -214,14 +228,17 @@ def test_table_validation_names_the_cell():
     assert RuleBase(np.array(MACVICAR_WHELAN, dtype=float), ELEVATION_CENTERS).table.dtype == np.int64
 
 
-@pytest.mark.parametrize("centers, match", [
-    ((-1, 0, 1), "7 values"),
-    ((-1, -0.4, -0.1, 0, 0.1, 0.4, 0.9), "end at 1"),
-    ((-0.9, -0.4, -0.1, 0, 0.1, 0.4, 1), "start at -1"),
-    ((-1, -0.4, -0.1, 0, 0.1, 0.1, 1), "strictly increasing.*PS = 0.1 >= PM = 0.1"),
-    ((-1, -0.4, np.nan, 0, 0.1, 0.4, 1), "finite"),
-    (("a",) * 7, "7 numbers"),
-])
+@pytest.mark.parametrize(
+    "centers, match",
+    [
+        ((-1, 0, 1), "7 values"),
+        ((-1, -0.4, -0.1, 0, 0.1, 0.4, 0.9), "end at 1"),
+        ((-0.9, -0.4, -0.1, 0, 0.1, 0.4, 1), "start at -1"),
+        ((-1, -0.4, -0.1, 0, 0.1, 0.1, 1), "strictly increasing.*PS = 0.1 >= PM = 0.1"),
+        ((-1, -0.4, np.nan, 0, 0.1, 0.4, 1), "finite"),
+        (("a",) * 7, "7 numbers"),
+    ],
+)
 def test_centre_validation(centers, match):
     with pytest.raises(ValueError, match=match):
         RuleBase(MACVICAR_WHELAN, centers)
@@ -251,17 +268,24 @@ def test_text_syntax_is_forgiving():
     assert rb.evaluate(1 / 3, 0.0) == pytest.approx(1 / 3)
 
 
-@pytest.mark.parametrize("text, match", [
-    ("IF e IS PS AND de IS ZR THEN u IS PS\nIF e IS PS de IS ZR THEN u IS PS",
-     r"line 2: expected 'IF e IS <set> AND de IS <set> THEN u IS <set>'"),
-    ("\n# c\nIF e IS PX AND de IS ZR THEN u IS PS", r"line 3: unknown set 'PX' for e; expected one of NB, NM"),
-    ("IF e IS PS AND de IS ZR THEN u IS big", r"line 1: unknown set 'big' for u.*or none"),
-    ("IF e IS PS AND x IS ZR THEN u IS PS", r"line 1: premises must be about e and de"),
-    ("IF e IS PS AND de IS ZR THEN y IS PS", r"line 1: the consequent must be about u"),
-    ("IF e IS PS AND de IS ZR THEN u IS PS\n\nIF e IS PS AND de IS ZR THEN u IS PM",
-     r"line 3: e IS PS AND de IS ZR already has output PS \(line 1\)"),
-    ("# nothing here\n", r"no rule"),
-])
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        (
+            "IF e IS PS AND de IS ZR THEN u IS PS\nIF e IS PS de IS ZR THEN u IS PS",
+            r"line 2: expected 'IF e IS <set> AND de IS <set> THEN u IS <set>'",
+        ),
+        ("\n# c\nIF e IS PX AND de IS ZR THEN u IS PS", r"line 3: unknown set 'PX' for e; expected one of NB, NM"),
+        ("IF e IS PS AND de IS ZR THEN u IS big", r"line 1: unknown set 'big' for u.*or none"),
+        ("IF e IS PS AND x IS ZR THEN u IS PS", r"line 1: premises must be about e and de"),
+        ("IF e IS PS AND de IS ZR THEN y IS PS", r"line 1: the consequent must be about u"),
+        (
+            "IF e IS PS AND de IS ZR THEN u IS PS\n\nIF e IS PS AND de IS ZR THEN u IS PM",
+            r"line 3: e IS PS AND de IS ZR already has output PS \(line 1\)",
+        ),
+        ("# nothing here\n", r"no rule"),
+    ],
+)
 def test_text_errors_name_the_line(text, match):
     with pytest.raises(ValueError, match=match):
         RuleBase.from_text(text, ELEVATION_CENTERS)

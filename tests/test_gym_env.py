@@ -59,24 +59,29 @@ def test_the_installed_entry_point_registers_the_id_in_a_fresh_interpreter():
         "(ep,) = [e for e in entry_points(group='gymnasium.envs') if e.name == 'UOTCS']\n"
         "ep.load()()\n"
         "env = gym.make('UOTCS/Helicopter-v0', plant='bench')\n"
-        "print(type(env.unwrapped).__name__, env.unwrapped.config.plant.name)\n")
+        "print(type(env.unwrapped).__name__, env.unwrapped.config.plant.name)\n"
+    )
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.split() == ["HelicopterEnv", "bench"]
 
 
 def test_make_with_the_module_prefix_needs_no_import():
-    proc = _python("import gymnasium as gym\n"
-                   "env = gym.make('uotcs_core.envs:UOTCS/Helicopter-v0')\n"
-                   "vec = gym.make_vec('UOTCS/Helicopter-v0', num_envs=3, task='random', autoreset_mode='SameStep')\n"
-                   "print(type(vec).__name__, vec.num_envs, vec.metadata['autoreset_mode'].value, vec.config.task.name)\n")
+    proc = _python(
+        "import gymnasium as gym\n"
+        "env = gym.make('uotcs_core.envs:UOTCS/Helicopter-v0')\n"
+        "vec = gym.make_vec('UOTCS/Helicopter-v0', num_envs=3, task='random', autoreset_mode='SameStep')\n"
+        "print(type(vec).__name__, vec.num_envs, vec.metadata['autoreset_mode'].value, vec.config.task.name)\n"
+    )
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.split() == ["HelicopterVectorEnv", "3", "SameStep", "random"]
 
 
 def test_without_gymnasium_the_import_says_what_to_install():
-    proc = _python("import sys; sys.modules['gymnasium'] = None\n"
-                   "import uotcs_core, uotcs_core.simulation  # the lab's core imports fine\n"
-                   "import uotcs_core.envs\n")
+    proc = _python(
+        "import sys; sys.modules['gymnasium'] = None\n"
+        "import uotcs_core, uotcs_core.simulation  # the lab's core imports fine\n"
+        "import uotcs_core.envs\n"
+    )
     assert proc.returncode != 0
     assert "ImportError: uotcs_core.envs needs Gymnasium" in proc.stderr
     assert "pip install 'uotcs-lab[gym]'" in proc.stderr
@@ -98,8 +103,10 @@ def test_nothing_in_the_lab_imports_the_envs_or_gymnasium():
                 if any(n.split(".")[0] == "gymnasium" or "envs" in n.split(".") for n in names):
                     offenders.append(str(path.relative_to(ROOT)))
     assert not offenders, offenders
-    proc = _python("import sys, uotcs_core, uotcs_core.cli, uotcs_core.experiments.fairfight\n"
-                   "print(sorted(m for m in sys.modules if m.startswith('gymnasium') or m == 'uotcs_core.envs'))")
+    proc = _python(
+        "import sys, uotcs_core, uotcs_core.cli, uotcs_core.experiments.fairfight\n"
+        "print(sorted(m for m in sys.modules if m.startswith('gymnasium') or m == 'uotcs_core.envs'))"
+    )
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "[]"
 
@@ -107,8 +114,9 @@ def test_nothing_in_the_lab_imports_the_envs_or_gymnasium():
 # --- the single environment ----------------------------------------------------------------
 
 
-@pytest.mark.parametrize("options", [{}, {"plant": "bench"}, {"task": "random"},
-                                     {"task": "random", "plant": "bench", "period": 0.002}])
+@pytest.mark.parametrize(
+    "options", [{}, {"plant": "bench"}, {"task": "random"}, {"task": "random", "plant": "bench", "period": 0.002}]
+)
 def test_passes_gymnasiums_env_checker(options):
     env = gym.make("UOTCS/Helicopter-v0", **options)
     with warnings.catch_warnings(record=True) as caught:
@@ -148,7 +156,7 @@ def test_reward_is_the_documented_cost_with_its_weights():
     # a command beyond the saturation is clipped before it costs or acts
     a, b = HelicopterEnv(), HelicopterEnv()
     a.reset(seed=0), b.reset(seed=0)
-    assert a.step([0.9, -1.0])[1:] [0] == b.step([0.5, 0.0])[1]
+    assert a.step([0.9, -1.0])[1:][0] == b.step([0.5, 0.0])[1]
 
 
 def test_a_mechanical_stop_terminates_with_the_cost_of_the_time_lost():
@@ -231,9 +239,18 @@ def test_flying_the_flc_through_the_env_is_simulate_bit_for_bit(plant, period):
     params, T = rig(get_scenario("fig11")), 4.0
     cfg = ControllerConfig("flc", "flc", period=period)
     bench = PLANTS[plant]
-    run = simulate(params, [0.0, E30, 0.0], T, controller=build_controller(params, cfg),
-                   reference=(math.nan, 0.0, 0.0), saturation=Saturation(), stops=LAB_STOPS,
-                   actuators=bench.actuators, sensors=bench.sensors, friction=bench.friction)
+    run = simulate(
+        params,
+        [0.0, E30, 0.0],
+        T,
+        controller=build_controller(params, cfg),
+        reference=(math.nan, 0.0, 0.0),
+        saturation=Saturation(),
+        stops=LAB_STOPS,
+        actuators=bench.actuators,
+        sensors=bench.sensors,
+        friction=bench.friction,
+    )
     env = HelicopterEnv(plant=plant, period=period, time_limit=T)
     flc = build_controller(params, cfg)
     flc.reset()
@@ -248,10 +265,18 @@ def test_flying_the_flc_through_the_env_is_simulate_bit_for_bit(plant, period):
     assert np.array_equal(np.array(states), run.x[::n_hold])
 
 
-@pytest.mark.parametrize("bad, match", [({"period": 0.003}, "whole multiple"), ({"plant": "lab"}, "unknown plant"),
-                                        ({"task": "fig12"}, "unknown task"), ({"weights": {"rate": 1}}, "rate"),
-                                        ({"weights": {"effort": -1}}, "effort"), ({"f_max": 5.0}, "f_max"),
-                                        ({"time_limit": 0}, "time_limit")])
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        ({"period": 0.003}, "whole multiple"),
+        ({"plant": "lab"}, "unknown plant"),
+        ({"task": "fig12"}, "unknown task"),
+        ({"weights": {"rate": 1}}, "rate"),
+        ({"weights": {"effort": -1}}, "effort"),
+        ({"f_max": 5.0}, "f_max"),
+        ({"time_limit": 0}, "time_limit"),
+    ],
+)
 def test_bad_options_are_refused_by_name(bad, match):
     with pytest.raises(ValueError, match=match):
         HelicopterEnv(**bad)
@@ -289,8 +314,9 @@ def _compare_with_sync(n, steps, mode, options, seed=3):
     n_term = n_trunc = 0
     for _ in range(steps):
         if mode == AutoresetMode.DISABLED and ended.any():
-            for x, y in zip(sync.reset(options={"reset_mask": ended.copy()}),
-                            vec.reset(options={"reset_mask": ended.copy()})):
+            for x, y in zip(
+                sync.reset(options={"reset_mask": ended.copy()}), vec.reset(options={"reset_mask": ended.copy()})
+            ):
                 _same(x, y)
         actions = base + rng.uniform(-0.05, 0.05, (n, 2))
         a, b = sync.step(actions), vec.step(actions)
@@ -302,8 +328,9 @@ def _compare_with_sync(n, steps, mode, options, seed=3):
 
 
 @pytest.mark.parametrize("mode", list(AutoresetMode))
-@pytest.mark.parametrize("options", [{"time_limit": 3.0},
-                                     {"task": "random", "plant": "bench", "time_limit": 3.0, "period": 0.004}])
+@pytest.mark.parametrize(
+    "options", [{"time_limit": 3.0}, {"task": "random", "plant": "bench", "time_limit": 3.0, "period": 0.004}]
+)
 def test_the_vector_env_is_n_single_envs_step_for_step(mode, options):
     n_term, n_trunc = _compare_with_sync(6, round(4.0 / options.get("period", 0.01)), mode, options)  # 4 s
     assert n_term > 0 and n_trunc > 0  # both ends of an episode, and the resets after them, were compared
@@ -399,8 +426,24 @@ def test_the_compiled_bookkeeping_is_the_numpy_arithmetic_it_replaced():
     obs_w[:, 6:8] = sp - xw[:, 1:3]
 
     reward, terminated, truncated = np.empty(n), np.empty(n, dtype=bool), np.empty(n, dtype=bool)
-    rigs._score(x, x_before, u, sp, steps, max_steps, period, w["elevation"], w["pitch"], w["effort"], w["stop"],
-                lo, hi, reward, terminated, truncated)
+    rigs._score(
+        x,
+        x_before,
+        u,
+        sp,
+        steps,
+        max_steps,
+        period,
+        w["elevation"],
+        w["pitch"],
+        w["effort"],
+        w["stop"],
+        lo,
+        hi,
+        reward,
+        terminated,
+        truncated,
+    )
     np.testing.assert_array_equal(x, xw)
     np.testing.assert_array_equal(steps, steps_w)
     np.testing.assert_array_equal(reward, reward_w)

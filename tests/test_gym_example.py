@@ -31,7 +31,7 @@ def test_the_example_trains_compares_and_writes_the_weights(tmp_path):
     head = next(i for i, line in enumerate(lines) if line.startswith("controller"))
     for word in ("overshoot %", "settling s", "rise s", "IAE deg s", "effort N2 s", "return"):
         assert word in lines[head]
-    rows = {line[:22].strip(): line[22:].split() for line in lines[head + 2:head + 5]}
+    rows = {line[:22].strip(): line[22:].split() for line in lines[head + 2 : head + 5]}
     assert set(rows) == {"FLC (flc, flc)", "PID (pid, pid)", "linear policy (CEM)"}
     assert all(len(v) == 6 for v in rows.values())
     # the FLC and PID rows are fig. 11 as the lab flies it (stops, anti-windup on): fixed numbers

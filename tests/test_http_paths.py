@@ -60,8 +60,18 @@ def test_long_paths_are_414_with_one_log_line(lab):
     statuses["segments"] = _get(port, "/" + "/".join(["b" * 200] * 20))  # 4,020 characters in short segments
     statuses["encoded"] = _get(port, "/" + "%61" * 100)  # 301 characters, a 100-byte name
     statuses["query"] = _get(port, "/?" + "q=" + "x" * 4000)  # the query is no path: the page
-    assert statuses == {255: 404, 256: 404, 257: 414, 300: 414, 1000: 414, 4000: 414, 8000: 414,
-                        "segments": 414, "encoded": 414, "query": 200}, statuses
+    assert statuses == {
+        255: 404,
+        256: 404,
+        257: 414,
+        300: 414,
+        1000: 414,
+        4000: 414,
+        8000: 414,
+        "segments": 414,
+        "encoded": 414,
+        "query": 200,
+    }, statuses
     assert MAX_PATH == 256 and _get(port, "/" + "a" * (MAX_PATH - 1)) == 404
     reply = _raw(port, f"GET /{'a' * 3000} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n\r\n".encode())
     assert b"URI Too Long: a path of 3001 characters" in reply

@@ -31,18 +31,41 @@ pytestmark = pytest.mark.xdist_group("identify")  # one worker: the module's fit
 
 CASE = Case("identification", 0.1)
 #: |error| [%] up to 0.1° that docs/identification.md states, per experiment
-BOUNDS = {"identification": {"Lw": 0.05, "Ixa": 1, "h": 0.05, "Izh": 0.5, "friction_elevation": 5,
-                             "friction_pitch": 0.5, "rotor_tau_s": 0.5},
-          "verification": {"Lw": 0.05, "Ixa": 2, "h": 0.1, "Izh": 4, "friction_elevation": 8,
-                           "friction_pitch": 7, "rotor_tau_s": 3.5}}
+BOUNDS = {
+    "identification": {
+        "Lw": 0.05,
+        "Ixa": 1,
+        "h": 0.05,
+        "Izh": 0.5,
+        "friction_elevation": 5,
+        "friction_pitch": 0.5,
+        "rotor_tau_s": 0.5,
+    },
+    "verification": {
+        "Lw": 0.05,
+        "Ixa": 2,
+        "h": 0.1,
+        "Izh": 4,
+        "friction_elevation": 8,
+        "friction_pitch": 7,
+        "rotor_tau_s": 3.5,
+    },
+}
 CHANNELS = {"identification": 0.2, "verification": 1.5}  # |error| [%] of Table 2's K and T
 COLUMNS = ("t_s", "travel_deg", "elevation_deg", "pitch_deg", "Ff_N", "Fb_N", "Ff_cmd_N", "Fb_cmd_N")
 
 
 def _write(path, run, header: str = "") -> None:
-    cols = {"t_s": run.t, "travel_deg": np.degrees(run.q[:, 0]), "elevation_deg": np.degrees(run.q[:, 1]),
-            "pitch_deg": np.degrees(run.q[:, 2]), "Ff_N": run.thrust[:, 0], "Fb_N": run.thrust[:, 1],
-            "Ff_cmd_N": run.u[:, 0], "Fb_cmd_N": run.u[:, 1]}
+    cols = {
+        "t_s": run.t,
+        "travel_deg": np.degrees(run.q[:, 0]),
+        "elevation_deg": np.degrees(run.q[:, 1]),
+        "pitch_deg": np.degrees(run.q[:, 2]),
+        "Ff_N": run.thrust[:, 0],
+        "Fb_N": run.thrust[:, 1],
+        "Ff_cmd_N": run.u[:, 0],
+        "Fb_cmd_N": run.u[:, 1],
+    }
     path.write_text(header + csv_text(cols, COLUMNS), encoding="utf-8")
 
 
@@ -92,8 +115,9 @@ def test_the_designed_run_determines_every_parameter_within_the_stated_bounds(id
         assert result.heldout_rms_deg[axis] < 1.1 * result.rms_deg[axis]
         assert result.base_heldout_rms_deg[axis] > 10 * result.heldout_rms_deg[axis]
     assert result.heldout_what == "the last 20 s of the run (60–80 s)" and result.heldout_windows == 6
-    assert result.verdict[0] == ("verdict: this run determines Lw, Ixa = Iya, h, Izh = Ixh, friction_elevation, "
-                                 "friction_pitch, rotor_tau_s")
+    assert result.verdict[0] == (
+        "verdict: this run determines Lw, Ixa = Iya, h, Izh = Ixh, friction_elevation, friction_pitch, rotor_tau_s"
+    )
 
 
 def test_the_verification_run_holds_its_wider_bounds_and_names_the_push(verification):
@@ -139,8 +163,10 @@ def test_a_run_that_shows_little_keeps_the_base_rig_and_says_so(tmp_path):
     base = Params()
     assert result.params.Ixa == base.Ixa and result.params.h == base.h and result.friction[1] == 0.0
     assert result.rotor_tau_s == 0.0
-    assert "it does not determine Ixa = Iya, friction_elevation, rotor_tau_s: they keep the base rig's values" \
+    assert (
+        "it does not determine Ixa = Iya, friction_elevation, rotor_tau_s: they keep the base rig's values"
         in result.verdict[0]
+    )
     assert "not fitted (nothing in the run shows them): h, Izh = Ixh, friction_pitch" in result.verdict[0]
     assert any("the pitch never moves" in w for w in result.warnings)
     # Table 2 is the base rig's, and its intervals say how little this run knows of it
@@ -265,13 +291,22 @@ _T = np.arange(0, 20, 0.01)
 _MOVE = 10 * np.sin(0.5 * _T), 5 * np.sin(2 * _T), 0.1 + 0.02 * np.sin(_T), 0.1 + 0.02 * np.cos(_T)
 
 
-@pytest.mark.parametrize("text, words", [
-    (_rows(_T, np.radians(_MOVE[0]), np.radians(_MOVE[1]), *_MOVE[2:]), "these look like radians"),
-    (_rows(_T * 1000, *_MOVE), "t_s steps by 10 s; identify needs samples every 2 ms to 100 ms; if t_s is in "
-                               "milliseconds, this is a 10 ms run: divide t_s by 1000"),
-    (_rows(_T, _MOVE[0], _MOVE[1], 1000 * _MOVE[2], 1000 * _MOVE[3]), "not newtons (grams, millinewtons, percent?)"),
-    (_rows(_T, 0 * _T + 5, 0 * _T, *_MOVE[2:]), "neither the elevation (range 0°) nor the pitch (range 0°) moves"),
-])
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        (_rows(_T, np.radians(_MOVE[0]), np.radians(_MOVE[1]), *_MOVE[2:]), "these look like radians"),
+        (
+            _rows(_T * 1000, *_MOVE),
+            "t_s steps by 10 s; identify needs samples every 2 ms to 100 ms; if t_s is in "
+            "milliseconds, this is a 10 ms run: divide t_s by 1000",
+        ),
+        (
+            _rows(_T, _MOVE[0], _MOVE[1], 1000 * _MOVE[2], 1000 * _MOVE[3]),
+            "not newtons (grams, millinewtons, percent?)",
+        ),
+        (_rows(_T, 0 * _T + 5, 0 * _T, *_MOVE[2:]), "neither the elevation (range 0°) nor the pitch (range 0°) moves"),
+    ],
+)
 def test_units_that_look_wrong_are_refused_with_the_reason(tmp_path, text, words):
     path = tmp_path / "run.csv"
     path.write_text(text)
@@ -283,20 +318,27 @@ def test_units_that_look_wrong_are_refused_with_the_reason(tmp_path, text, words
 def test_thrust_beyond_the_limit_is_warned_about(tmp_path):
     path = tmp_path / "run.csv"
     t = _T
-    path.write_text("t_s,elevation_deg,pitch_deg,Ff_cmd_N,Fb_cmd_N,Ff_N,Fb_N\n" + "".join(
-        f"{a:.6g},{b:.6g},{c:.6g},{d:.6g},{d:.6g},{f:.6g},{f:.6g}\n"
-        for a, b, c, d, f in zip(t, _MOVE[0], _MOVE[1], 0.6 + 0 * t, 0.8 + 0 * t)))
+    path.write_text(
+        "t_s,elevation_deg,pitch_deg,Ff_cmd_N,Fb_cmd_N,Ff_N,Fb_N\n"
+        + "".join(
+            f"{a:.6g},{b:.6g},{c:.6g},{d:.6g},{d:.6g},{f:.6g},{f:.6g}\n"
+            for a, b, c, d, f in zip(t, _MOVE[0], _MOVE[1], 0.6 + 0 * t, 0.8 + 0 * t)
+        )
+    )
     warnings, frozen = check_run(read_run(path), 0.5)
     assert any("Ff_N/Fb_N (the thrust applied) reach 0.8 N, beyond the limit 0.5 N" in w for w in warnings)
     assert any("outside the motors' range 0…0.5 N in 100 % of the samples" in w for w in warnings)
     assert "rotors" in frozen  # constant commands: no lag to see
 
 
-@pytest.mark.parametrize("text, words", [
-    ("t_s,elevation_deg\n0,1\n0.01,2\n", "no column(s) ['pitch_deg', 'Ff_N', 'Fb_N']"),
-    ("t_s,elevation_deg,pitch_deg,Ff_N,Fb_N\n0,1,0,0,0\n0.01,x,0,0,0\n", "line 3, column elevation_deg: 'x'"),
-    ("t_s,elevation_deg,pitch_deg,Ff_N,Fb_N\n0,1,0,0,0\n0.003,1,0,0,0\n0.006,1,0,0,0\n", "whole multiple of 2 ms"),
-])
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ("t_s,elevation_deg\n0,1\n0.01,2\n", "no column(s) ['pitch_deg', 'Ff_N', 'Fb_N']"),
+        ("t_s,elevation_deg,pitch_deg,Ff_N,Fb_N\n0,1,0,0,0\n0.01,x,0,0,0\n", "line 3, column elevation_deg: 'x'"),
+        ("t_s,elevation_deg,pitch_deg,Ff_N,Fb_N\n0,1,0,0,0\n0.003,1,0,0,0\n0.006,1,0,0,0\n", "whole multiple of 2 ms"),
+    ],
+)
 def test_a_bad_run_is_one_line(tmp_path, text, words):
     path = tmp_path / "bad.csv"
     path.write_text(text)
@@ -314,9 +356,12 @@ def test_the_experiment_is_one_design_in_the_studio_and_the_lesson():
     assert [(c.axis, c.t_s, c.to_deg) for c in test.changes] == list(identify_design.changes())
     assert test.duration_s == identify_design.DURATION_S and test.held and test.start_deg() == (0.0, 0.0, 0.0)
     lesson = load_lesson("identification")
-    flat = [(axis, e.t_s, deg) for e in lesson.schedule
-            for axis, deg in zip(("travel", "elevation", "pitch"), (e.travel_deg, e.elevation_deg, e.pitch_deg))
-            if deg is not None]
+    flat = [
+        (axis, e.t_s, deg)
+        for e in lesson.schedule
+        for axis, deg in zip(("travel", "elevation", "pitch"), (e.travel_deg, e.elevation_deg, e.pitch_deg))
+        if deg is not None
+    ]
     assert sorted(flat, key=lambda c: (c[1], c[0])) == list(identify_design.changes())
     assert lesson.plant == "bench" and lesson.duration_s == test.duration_s
     # within the rig's stops and limits: the setpoints stay ±30° from level, the pitch ±10°

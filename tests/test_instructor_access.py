@@ -59,8 +59,14 @@ class TabFrom(R.Tab):
         import viser
         from websockets.sync.client import connect
 
-        self.ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"], max_size=None,
-                          compression=None, open_timeout=30, source_address=(source, 0))
+        self.ws = connect(
+            f"ws://127.0.0.1:{port}",
+            subprotocols=[f"viser-v{viser.__version__}"],
+            max_size=None,
+            compression=None,
+            open_timeout=30,
+            source_address=(source, 0),
+        )
         self.messages, self.pose_times = [], []
         self.lock = threading.Lock()
         self.close_code = None
@@ -72,14 +78,15 @@ class TabFrom(R.Tab):
 
     def button(self, timeout: float = 30.0) -> str:
         """The uuid of the tab's unlock button: its Instructor tab's, or its queue notice's."""
-        found = self.wait_for(lambda m: m.get("type") == "GuiButtonMessage"
-                              and m["props"].get("label") in (UNLOCK, QUEUED_UNLOCK), timeout)
+        found = self.wait_for(
+            lambda m: m.get("type") == "GuiButtonMessage" and m["props"].get("label") in (UNLOCK, QUEUED_UNLOCK),
+            timeout,
+        )
         assert found is not None, "no instructor button (neither a session's nor a queued tab's)"
         return found[1]["uuid"]
 
     def field(self, timeout: float = 30.0) -> str:
-        found = self.wait_for(lambda m: m.get("type") == "GuiTextMessage" and m["props"].get("label") == FIELD,
-                              timeout)
+        found = self.wait_for(lambda m: m.get("type") == "GuiTextMessage" and m["props"].get("label") == FIELD, timeout)
         assert found is not None, f"no widget {FIELD!r}"
         return found[1]["uuid"]
 
@@ -89,17 +96,29 @@ class TabFrom(R.Tab):
         t0 = time.monotonic()
         self.set(field, token)
         self.set(button, True)
-        found = self.wait_for(lambda m: m.get("type") == "NotificationShowMessage"
-                              and m["props"]["title"] != "Controls changed", timeout, since=t0)
+        found = self.wait_for(
+            lambda m: m.get("type") == "NotificationShowMessage" and m["props"]["title"] != "Controls changed",
+            timeout,
+            since=t0,
+        )
         return "" if found is None else f"{found[1]['props']['title']}: {found[1]['props']['body']}"
 
     def has_session(self, timeout: float = 60.0) -> bool:
-        return self.wait_for(lambda m: m.get("type") == "GuiSliderMessage" and m["props"].get("label") == R.SPEED,
-                             timeout) is not None
+        return (
+            self.wait_for(lambda m: m.get("type") == "GuiSliderMessage" and m["props"].get("label") == R.SPEED, timeout)
+            is not None
+        )
 
     def has_tools(self, timeout: float = 30.0) -> bool:
-        return self.wait_for(lambda m: m.get("type") == "GuiButtonMessage"
-                             and m["props"].get("label") == "push lesson to every session", timeout) is not None
+        return (
+            self.wait_for(
+                lambda m: (
+                    m.get("type") == "GuiButtonMessage" and m["props"].get("label") == "push lesson to every session"
+                ),
+                timeout,
+            )
+            is not None
+        )
 
 
 def guesses(tab: TabFrom, n: int, tag: str) -> list[str]:

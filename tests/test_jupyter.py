@@ -86,14 +86,34 @@ def test_a_hub_with_its_own_name_reaches_the_lab_through_a_real_proxy(tmp_path):
     from _labtools import camera_message
 
     port, token = _free_port(), secrets.token_hex(16)
-    env = {**os.environ, "UOTCS_LAB_LIGHTING": "plain", "JUPYTER_CONFIG_DIR": str(tmp_path / "config"),
-           "JUPYTER_DATA_DIR": str(tmp_path / "data"), "JUPYTER_RUNTIME_DIR": str(tmp_path / "runtime"),
-           "HOME": str(tmp_path)}
-    proc = subprocess.Popen([sys.executable, "-m", "jupyter_server", "--no-browser", "--ServerApp.ip=127.0.0.1",
-                             f"--ServerApp.port={port}", f"--IdentityProvider.token={token}", "--allow-root",
-                             "--ServerApp.port_retries=0", f"--ServerApp.root_dir={tmp_path}",
-                             "--ServerApp.allow_remote_access=True"],  # a hub's server answers to its name
-                            cwd=tmp_path, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    env = {
+        **os.environ,
+        "UOTCS_LAB_LIGHTING": "plain",
+        "JUPYTER_CONFIG_DIR": str(tmp_path / "config"),
+        "JUPYTER_DATA_DIR": str(tmp_path / "data"),
+        "JUPYTER_RUNTIME_DIR": str(tmp_path / "runtime"),
+        "HOME": str(tmp_path),
+    }
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "jupyter_server",
+            "--no-browser",
+            "--ServerApp.ip=127.0.0.1",
+            f"--ServerApp.port={port}",
+            f"--IdentityProvider.token={token}",
+            "--allow-root",
+            "--ServerApp.port_retries=0",
+            f"--ServerApp.root_dir={tmp_path}",
+            "--ServerApp.allow_remote_access=True",
+        ],  # a hub's server answers to its name
+        cwd=tmp_path,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     hub = f"hub.example:{port}"
 
     def get(path: str) -> tuple[int, bytes]:
@@ -117,8 +137,15 @@ def test_a_hub_with_its_own_name_reaches_the_lab_through_a_real_proxy(tmp_path):
         status, body = get(f"/uotcs-lab/?token={token}")  # the proxy starts the lab first
         assert status == 200 and b"<html" in body.lower(), (status, body[:300])
         sock = socket.create_connection(("127.0.0.1", port), timeout=30)
-        ws = connect(f"ws://{hub}/uotcs-lab/?token={token}", sock=sock, origin=f"http://{hub}",
-                     subprotocols=[f"viser-v{viser.__version__}"], max_size=None, compression=None, open_timeout=30)
+        ws = connect(
+            f"ws://{hub}/uotcs-lab/?token={token}",
+            sock=sock,
+            origin=f"http://{hub}",
+            subprotocols=[f"viser-v{viser.__version__}"],
+            max_size=None,
+            compression=None,
+            open_timeout=30,
+        )
         try:
             ws.send(msgspec.msgpack.encode(camera_message()))
             sliders, dctx = 0, zstandard.ZstdDecompressor()
@@ -126,7 +153,7 @@ def test_a_hub_with_its_own_name_reaches_the_lab_through_a_real_proxy(tmp_path):
             while sliders < 3 and time.monotonic() < deadline:
                 raw = ws.recv(timeout=30)
                 n_inner, n_comp = int.from_bytes(raw[0:8], "little"), int.from_bytes(raw[8:16], "little")
-                batch = msgspec.msgpack.decode(dctx.decompress(raw[16:16 + n_comp], max_output_size=n_inner))
+                batch = msgspec.msgpack.decode(dctx.decompress(raw[16 : 16 + n_comp], max_output_size=n_inner))
                 sliders += sum(1 for m in batch["messages"] if m.get("type") == "GuiSliderMessage")
             assert sliders >= 3  # the lab's controls: a session, through the proxy
         finally:

@@ -9,7 +9,15 @@ import contextlib
 import numpy as np
 import pytest
 
-from uotcs_core.control import AXIS_KINDS, KIND_TITLES, AxisKind, ControllerConfig, build_controller, gain_specs, register
+from uotcs_core.control import (
+    AXIS_KINDS,
+    KIND_TITLES,
+    AxisKind,
+    ControllerConfig,
+    build_controller,
+    gain_specs,
+    register,
+)
 from uotcs_core.control.kinds import unregister
 from uotcs_core.control.pid import PID, pid_linear_block, pid_specs
 
@@ -19,9 +27,13 @@ TITLE = "PD, stiff (a test's kind)"
 @contextlib.contextmanager
 def throwaway_kind():
     """A PD with its own default gains: one register() call, nothing else edited."""
-    entry = AxisKind("pdstiff", TITLE, lambda axis: pid_specs(3.0, 0.0, 2.5, with_integral=False),
-                     lambda g, anti, axis, rule_table, rows: PID(g["kp"], 0.0, g["kd"], g["tf"], name=f"{axis} pdstiff"),
-                     pid_linear_block)
+    entry = AxisKind(
+        "pdstiff",
+        TITLE,
+        lambda axis: pid_specs(3.0, 0.0, 2.5, with_integral=False),
+        lambda g, anti, axis, rule_table, rows: PID(g["kp"], 0.0, g["kd"], g["tf"], name=f"{axis} pdstiff"),
+        pid_linear_block,
+    )
     register(entry)
     try:
         yield entry

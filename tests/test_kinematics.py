@@ -34,12 +34,14 @@ def test_counterweight_transform_is_paper_eq1():
         T = frames(P, [lam, eps, th])["O7"]
         C, S = np.cos, np.sin
         Lw = P.Lw
-        expected = np.array([
-            [-C(lam) * C(eps), -S(lam), -C(lam) * S(eps), -Lw * C(lam) * C(eps)],
-            [-S(lam) * C(eps), -C(lam), -S(lam) * C(eps), -Lw * S(lam) * C(eps)],
-            [-S(eps), 0, 0, -Lw * S(eps)],
-            [0, 0, 0, 1],
-        ])
+        expected = np.array(
+            [
+                [-C(lam) * C(eps), -S(lam), -C(lam) * S(eps), -Lw * C(lam) * C(eps)],
+                [-S(lam) * C(eps), -C(lam), -S(lam) * C(eps), -Lw * S(lam) * C(eps)],
+                [-S(eps), 0, 0, -Lw * S(eps)],
+                [0, 0, 0, 1],
+            ]
+        )
         # The paper prints eq. (1) with sign slips in the rotation part; its translation
         # column (the counterweight's position) and first column are the DH product.
         np.testing.assert_allclose(T[:, 3], expected[:, 3], atol=1e-14)

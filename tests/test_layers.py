@@ -13,10 +13,26 @@ import ast
 from pathlib import Path
 
 CORE = Path(__file__).resolve().parents[1] / "uotcs_core"
-RANK = {"signals": 0, "registry": 0, "controls": 0.5, "model": 1, "stepper": 1.5, "control": 2, "simulation": 2, "metrics": 2, "experiments": 3, "envs": 4,
-        "cli": 5, "cli_checks": 5, "__init__": 1,
-        # SPEC §6's import paths: plain modules that hand over the layered module (the same rank)
-        "dynamics": 1, "equilibrium": 1, "kinematics": 1, "fuzzy": 2}
+RANK = {
+    "signals": 0,
+    "registry": 0,
+    "controls": 0.5,
+    "model": 1,
+    "stepper": 1.5,
+    "control": 2,
+    "simulation": 2,
+    "metrics": 2,
+    "experiments": 3,
+    "envs": 4,
+    "cli": 5,
+    "cli_checks": 5,
+    "__init__": 1,
+    # SPEC §6's import paths: plain modules that hand over the layered module (the same rank)
+    "dynamics": 1,
+    "equilibrium": 1,
+    "kinematics": 1,
+    "fuzzy": 2,
+}
 ALLOWED_SAME_RANK = {("control", "simulation"): False, ("simulation", "control"): False}
 
 
@@ -84,7 +100,7 @@ def test_no_import_circles_in_the_core():
             if nxt not in graph:
                 continue
             if state.get(nxt) == 1:
-                cycles.append(" -> ".join(stack[stack.index(nxt):] + [nxt]))
+                cycles.append(" -> ".join(stack[stack.index(nxt) :] + [nxt]))
             elif nxt not in state:
                 visit(nxt, stack + [nxt])
         state[node] = 2
@@ -99,8 +115,13 @@ def test_the_core_never_imports_the_app_or_gui_code():
     for path in CORE.rglob("*.py"):
         tree = ast.parse(path.read_text(encoding="utf-8"))
         for node in ast.walk(tree):
-            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
-                [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level else []
+            names = (
+                [a.name for a in node.names]
+                if isinstance(node, ast.Import)
+                else [node.module or ""]
+                if isinstance(node, ast.ImportFrom) and not node.level
+                else []
+            )
             for name in names:
                 assert not name.split(".")[0] in ("viser", "uotcs_lab", "app"), f"{path}: imports {name}"
 
@@ -112,15 +133,22 @@ def test_the_spec_import_paths_are_the_layered_modules_themselves_without_an_imp
     import subprocess
     import sys
 
-    pairs = {"uotcs_core.dynamics": "uotcs_core.model.dynamics", "uotcs_core.equilibrium": "uotcs_core.model.equilibrium",
-             "uotcs_core.kinematics": "uotcs_core.model.kinematics", "uotcs_core.fuzzy": "uotcs_core.control.fuzzy"}
+    pairs = {
+        "uotcs_core.dynamics": "uotcs_core.model.dynamics",
+        "uotcs_core.equilibrium": "uotcs_core.model.equilibrium",
+        "uotcs_core.kinematics": "uotcs_core.model.kinematics",
+        "uotcs_core.fuzzy": "uotcs_core.control.fuzzy",
+    }
     for spec_path, layered in pairs.items():
         assert importlib.import_module(spec_path) is importlib.import_module(layered), spec_path
     from uotcs_core.dynamics import accelerations, energy  # noqa: F401  (SPEC §6's names)
     from uotcs_core.fuzzy import MACVICAR_WHELAN, PAPER_TABLE, RuleBase  # noqa: F401
+
     # in a fresh interpreter, imported first by the SPEC path, and no finder of ours installed
-    code = ("import sys, uotcs_core.fuzzy as f, uotcs_core.control.fuzzy as g; "
-            "print(f is g, any(type(x).__module__.startswith('uotcs') for x in sys.meta_path))")
+    code = (
+        "import sys, uotcs_core.fuzzy as f, uotcs_core.control.fuzzy as g; "
+        "print(f is g, any(type(x).__module__.startswith('uotcs') for x in sys.meta_path))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert out == ["True", "False"], out
 
@@ -136,7 +164,9 @@ def test_only_the_stepper_calls_the_kernels():
         if path == CORE / "stepper.py":
             continue
         text = path.read_text(encoding="utf-8")
-        if "_kernels" in text and any(isinstance(n, (ast.Import, ast.ImportFrom)) and "_kernels" in ast.unparse(n)
-                                      for n in ast.walk(ast.parse(text))):
+        if "_kernels" in text and any(
+            isinstance(n, (ast.Import, ast.ImportFrom)) and "_kernels" in ast.unparse(n)
+            for n in ast.walk(ast.parse(text))
+        ):
             callers.append(str(path.relative_to(root)))
     assert not callers, f"kernels called outside the stepper: {callers}"

@@ -11,16 +11,34 @@ import numpy as np
 import pytest
 
 from uotcs_core.experiments.lessons.schema import CONTROL_NAMES, METRICS, TOP_KEYS
-from uotcs_core.experiments.lessons import (LESSON_DIR, LessonError, list_lessons, load_lesson, load_lessons,
-                                outcome_status, parse_lesson, run_lesson)
+from uotcs_core.experiments.lessons import (
+    LESSON_DIR,
+    LessonError,
+    list_lessons,
+    load_lesson,
+    load_lessons,
+    outcome_status,
+    parse_lesson,
+    run_lesson,
+)
 from uotcs_core.experiments.scenarios import SCENARIOS, run_curve
 
-TEACHING = ("meet_the_rig", "counterweight_balance", "linear_vs_nonlinear", "pid_saturation", "fuzzy_rules",
-            "coupling_under_saturation", "fair_fight", "travel_control", "robustness")
+TEACHING = (
+    "meet_the_rig",
+    "counterweight_balance",
+    "linear_vs_nonlinear",
+    "pid_saturation",
+    "fuzzy_rules",
+    "coupling_under_saturation",
+    "fair_fight",
+    "travel_control",
+    "robustness",
+)
 DOCS = Path(__file__).resolve().parent.parent / "docs" / "lessons.md"
 
 
 # -- the shipped lessons ---------------------------------------------------------------
+
 
 def test_a_preset_per_scenario_and_every_teaching_lesson_ships():
     names = set(list_lessons())
@@ -60,7 +78,7 @@ def test_figure_preset_is_the_scenario_curve_not_a_copy(name):
 
 # -- loading ----------------------------------------------------------------------------
 
-GOOD = '''
+GOOD = """
 title = "A step"
 balance_at_deg = -30
 duration_s = 12
@@ -72,7 +90,7 @@ axis = "elevation"
 metric = "overshoot_pct"
 op = "<="
 value = 5
-'''
+"""
 
 
 def _write(tmp_path, text, name="my.toml"):
@@ -104,73 +122,168 @@ def test_load_lessons_keeps_the_good_ones_and_reports_the_broken_one(tmp_path):
 
 # -- each kind of mistake ---------------------------------------------------------------
 
-STEP = '[[schedule]]\nt_s = 0\nelevation_deg = 0\n'
+STEP = "[[schedule]]\nt_s = 0\nelevation_deg = 0\n"
 OUT = '[[outcomes]]\naxis = "elevation"\nmetric = "overshoot_pct"\nop = "<="\nvalue = 5\n'
 MISTAKES = {
     "unknown top-level key": ('title = "x"\ntitel = "y"\n', "titel", "'y'", "title"),
     "unknown nested key": ('title = "x"\n[controller]\ngian = 1\n', "controller.gian", "1", "elevation"),
-    "unknown key in a schedule entry": ('title = "x"\n[[schedule]]\nt_s = 0\nelevation = 5\n',
-                                        "schedule[0].elevation", "5", "elevation_deg"),
+    "unknown key in a schedule entry": (
+        'title = "x"\n[[schedule]]\nt_s = 0\nelevation = 5\n',
+        "schedule[0].elevation",
+        "5",
+        "elevation_deg",
+    ),
     "wrong type": ('title = "x"\nduration_s = "long"\n', "duration_s", "'long'", "a number"),
-    "wrong type of a flag": ('title = "x"\n[saturation]\nenabled = "yes"\n', "saturation.enabled", "'yes'",
-                             "true or false"),
+    "wrong type of a flag": (
+        'title = "x"\n[saturation]\nenabled = "yes"\n',
+        "saturation.enabled",
+        "'yes'",
+        "true or false",
+    ),
     "wrong type of a table": ('title = "x"\ncontroller = "flc"\n', "controller", "'flc'", "a table"),
-    "out-of-range setpoint": ('title = "x"\n' + STEP + '[[schedule]]\nt_s = 1\nelevation_deg = 10\n'
-                              '[[schedule]]\nt_s = 2\nelevation_deg = 80\n', "schedule[2].elevation_deg", "80",
-                              "-45 <= x <= 45 deg"),
-    "out-of-range thrust limit": ('title = "x"\n[saturation]\nf_max_N = 5\n', "saturation.f_max_N", "5",
-                                  "0.05 <= x <= 2 N"),
+    "out-of-range setpoint": (
+        'title = "x"\n' + STEP + "[[schedule]]\nt_s = 1\nelevation_deg = 10\n"
+        "[[schedule]]\nt_s = 2\nelevation_deg = 80\n",
+        "schedule[2].elevation_deg",
+        "80",
+        "-45 <= x <= 45 deg",
+    ),
+    "out-of-range thrust limit": (
+        'title = "x"\n[saturation]\nf_max_N = 5\n',
+        "saturation.f_max_N",
+        "5",
+        "0.05 <= x <= 2 N",
+    ),
     "out-of-range duration": ('title = "x"\nduration_s = 0\n', "duration_s", "0", "0 < x <= 600 s"),
-    "unknown controller kind": ('title = "x"\n[controller]\nelevation = "fuzzy"\n', "controller.elevation",
-                                "'fuzzy'", "'flc'"),
+    "unknown controller kind": (
+        'title = "x"\n[controller]\nelevation = "fuzzy"\n',
+        "controller.elevation",
+        "'fuzzy'",
+        "'flc'",
+    ),
     "unknown scenario": ('scenario = "fig99"\n', "scenario", "'fig99'", "fig11"),
     "unknown curve": ('scenario = "fig11"\ncurve = "z9"\n', "curve", "'z9'", "a1, a2, a3, b1, b3"),
     "curve without scenario": ('title = "x"\ncurve = "a1"\n', "curve", "'a1'", "scenario"),
     "unknown compare curve": ('scenario = "fig11"\n[compare]\ncurve = "q"\n', "compare.curve", "'q'", "b1"),
-    "ghost that cannot share the rig": ('scenario = "fig8"\ncurve = "b1"\n[compare]\ncurve = "a1"\n',
-                                        "compare.curve", "'a1'", "the saturation, model and steps of b1"),
-    "unknown control name": ('title = "x"\n[controls]\nlocked = ["elevation_setpoint", "warp_drive"]\n',
-                             "controls.locked[1]", "'warp_drive'", "elevation_setpoint"),
-    "non-increasing schedule times": ('title = "x"\n' + STEP + '[[schedule]]\nt_s = 5\nelevation_deg = 10\n'
-                                      '[[schedule]]\nt_s = 3\nelevation_deg = 5\n', "schedule[2].t_s", "3.0",
-                                      "strictly increasing"),
-    "schedule time after the end": ('title = "x"\nduration_s = 10\n[[schedule]]\nt_s = 12\nelevation_deg = 0\n',
-                                    "schedule[0].t_s", "12.0", "t_s < 10"),
-    "schedule entry that sets nothing": ('title = "x"\n[[schedule]]\nt_s = 1\n', "schedule[0]", "{'t_s': 1.0}",
-                                         "at least one *_deg"),
-    "travel setpoint without a travel controller": ('title = "x"\n[[schedule]]\nt_s = 1\ntravel_deg = 30\n',
-                                                    "schedule[0].travel_deg", "30.0", "controller.travel"),
+    "ghost that cannot share the rig": (
+        'scenario = "fig8"\ncurve = "b1"\n[compare]\ncurve = "a1"\n',
+        "compare.curve",
+        "'a1'",
+        "the saturation, model and steps of b1",
+    ),
+    "unknown control name": (
+        'title = "x"\n[controls]\nlocked = ["elevation_setpoint", "warp_drive"]\n',
+        "controls.locked[1]",
+        "'warp_drive'",
+        "elevation_setpoint",
+    ),
+    "non-increasing schedule times": (
+        'title = "x"\n' + STEP + "[[schedule]]\nt_s = 5\nelevation_deg = 10\n"
+        "[[schedule]]\nt_s = 3\nelevation_deg = 5\n",
+        "schedule[2].t_s",
+        "3.0",
+        "strictly increasing",
+    ),
+    "schedule time after the end": (
+        'title = "x"\nduration_s = 10\n[[schedule]]\nt_s = 12\nelevation_deg = 0\n',
+        "schedule[0].t_s",
+        "12.0",
+        "t_s < 10",
+    ),
+    "schedule entry that sets nothing": (
+        'title = "x"\n[[schedule]]\nt_s = 1\n',
+        "schedule[0]",
+        "{'t_s': 1.0}",
+        "at least one *_deg",
+    ),
+    "travel setpoint without a travel controller": (
+        'title = "x"\n[[schedule]]\nt_s = 1\ntravel_deg = 30\n',
+        "schedule[0].travel_deg",
+        "30.0",
+        "controller.travel",
+    ),
     "bad TOML syntax": ('title = "x"\nduration_s = = 3\n', "line 2", "'duration_s = = 3'", "TOML syntax"),
     "unknown param name": ('title = "x"\n[params]\nLx = 0.3\n', "params.Lx", "0.3", "Laf"),
     "invalid param value": ('title = "x"\n[params]\nmc = -1\n', "params.mc", "-1.0", "> 0 kg"),
-    "Lw and balance together": ('title = "x"\nbalance_at_deg = -30\n[params]\nLw = 0.2\n', "balance_at_deg", "-30.0",
-                                "either params.Lw or balance_at_deg"),
-    "unknown gain": ('title = "x"\n[controller.gains.elevation]\nkx = 1\n', "controller.gains.elevation.kx", "1",
-                     "ke, kde, ko, ki"),
-    "gain out of range": ('title = "x"\n[controller.gains.pitch]\nke = 500\n', "controller.gains.pitch.ke", "500",
-                          "0 <= x <= 100 1/rad"),
-    "gain group of an unused controller": ('title = "x"\n[controller.gains.travel]\nkp = 1\n',
-                                           "controller.gains.travel", "{'kp': 1}", "elevation, pitch"),
-    "controller period off the step grid": ('title = "x"\n[controller]\nperiod_s = 0.015\n', "controller.period_s",
-                                            "0.015", "multiple of 2 ms"),
-    "LQR on one axis": ('title = "x"\n[controller]\nelevation = "lqr"\n', "controller",
-                        "{'elevation': 'lqr', 'pitch': 'flc', 'travel': 'off'}",
-                        "both 'lqr'"),
-    "bad outcome metric": ('title = "x"\n' + STEP + OUT.replace("overshoot_pct", "overshoot"),
-                           "outcomes[0].metric", "'overshoot'", "'overshoot_pct'"),
+    "Lw and balance together": (
+        'title = "x"\nbalance_at_deg = -30\n[params]\nLw = 0.2\n',
+        "balance_at_deg",
+        "-30.0",
+        "either params.Lw or balance_at_deg",
+    ),
+    "unknown gain": (
+        'title = "x"\n[controller.gains.elevation]\nkx = 1\n',
+        "controller.gains.elevation.kx",
+        "1",
+        "ke, kde, ko, ki",
+    ),
+    "gain out of range": (
+        'title = "x"\n[controller.gains.pitch]\nke = 500\n',
+        "controller.gains.pitch.ke",
+        "500",
+        "0 <= x <= 100 1/rad",
+    ),
+    "gain group of an unused controller": (
+        'title = "x"\n[controller.gains.travel]\nkp = 1\n',
+        "controller.gains.travel",
+        "{'kp': 1}",
+        "elevation, pitch",
+    ),
+    "controller period off the step grid": (
+        'title = "x"\n[controller]\nperiod_s = 0.015\n',
+        "controller.period_s",
+        "0.015",
+        "multiple of 2 ms",
+    ),
+    "LQR on one axis": (
+        'title = "x"\n[controller]\nelevation = "lqr"\n',
+        "controller",
+        "{'elevation': 'lqr', 'pitch': 'flc', 'travel': 'off'}",
+        "both 'lqr'",
+    ),
+    "bad outcome metric": (
+        'title = "x"\n' + STEP + OUT.replace("overshoot_pct", "overshoot"),
+        "outcomes[0].metric",
+        "'overshoot'",
+        "'overshoot_pct'",
+    ),
     "bad outcome op": ('title = "x"\n' + STEP + OUT.replace('"<="', '"=<"'), "outcomes[0].op", "'=<'", "'<='"),
-    "missing outcome key": ('title = "x"\n' + STEP + OUT.replace('op = "<="\n', ''), "outcomes[0].op",
-                            "(missing)", "'between'"),
-    "outcome after a step that does not exist": ('title = "x"\n' + STEP + OUT + "after_step = 3\n",
-                                                 "outcomes[0].after_step", "3", "0 to 1"),
-    "step metric on an axis that does not step": ('title = "x"\n' + STEP + OUT.replace('"elevation"', '"pitch"'),
-                                                  "outcomes[0].metric", "'overshoot_pct'", "final_value"),
-    "thrust metric on an angle": ('title = "x"\n' + STEP + OUT.replace("overshoot_pct", "effort"),
-                                  "outcomes[0].axis", "'elevation'", "axis = 'motors'"),
-    "between with one number": ('title = "x"\n' + STEP + OUT.replace('"<="', '"between"'), "outcomes[0].value",
-                                "5.0", "[lo, hi]"),
-    "outcome of a missing ghost": ('title = "x"\n' + STEP + OUT + 'of = "compare"\n', "outcomes[0].of",
-                                   "'compare'", "add [compare]"),
+    "missing outcome key": (
+        'title = "x"\n' + STEP + OUT.replace('op = "<="\n', ""),
+        "outcomes[0].op",
+        "(missing)",
+        "'between'",
+    ),
+    "outcome after a step that does not exist": (
+        'title = "x"\n' + STEP + OUT + "after_step = 3\n",
+        "outcomes[0].after_step",
+        "3",
+        "0 to 1",
+    ),
+    "step metric on an axis that does not step": (
+        'title = "x"\n' + STEP + OUT.replace('"elevation"', '"pitch"'),
+        "outcomes[0].metric",
+        "'overshoot_pct'",
+        "final_value",
+    ),
+    "thrust metric on an angle": (
+        'title = "x"\n' + STEP + OUT.replace("overshoot_pct", "effort"),
+        "outcomes[0].axis",
+        "'elevation'",
+        "axis = 'motors'",
+    ),
+    "between with one number": (
+        'title = "x"\n' + STEP + OUT.replace('"<="', '"between"'),
+        "outcomes[0].value",
+        "5.0",
+        "[lo, hi]",
+    ),
+    "outcome of a missing ghost": (
+        'title = "x"\n' + STEP + OUT + 'of = "compare"\n',
+        "outcomes[0].of",
+        "'compare'",
+        "add [compare]",
+    ),
     "missing title": ("duration_s = 10\n", "title", "(missing)", "a string"),
 }
 
@@ -199,6 +312,7 @@ def test_error_attributes_for_an_error_card(tmp_path):
 
 
 # -- what the lab uses ------------------------------------------------------------------
+
 
 def test_defaults_of_a_plain_lesson():
     lesson = parse_lesson('title = "x"\n')
@@ -237,8 +351,10 @@ def test_held_start_manual_thrust_controls_and_second_model():
 
 
 def test_overrides_on_top_of_a_scenario():
-    lesson = parse_lesson('scenario = "fig11"\ncurve = "b1"\nduration_s = 10\n[controller]\nanti_windup = true\n'
-                          '[controller.gains.elevation]\nkp = 2.0\n[saturation]\nf_max_N = 0.3\n')
+    lesson = parse_lesson(
+        'scenario = "fig11"\ncurve = "b1"\nduration_s = 10\n[controller]\nanti_windup = true\n'
+        "[controller.gains.elevation]\nkp = 2.0\n[saturation]\nf_max_N = 0.3\n"
+    )
     assert lesson.controller.elevation == "pid" and lesson.controller.anti_windup
     assert lesson.controller.gains == {"elevation": {"kp": 2.0}}
     assert lesson.saturation.f_max == 0.3 and lesson.duration_s == 10
@@ -269,9 +385,11 @@ def test_live_outcome_status_follows_the_run():
 
 
 def test_window_metrics_and_thrust_metrics():
-    lesson = parse_lesson(GOOD + '[[outcomes]]\naxis = "motors"\nmetric = "max_thrust_N"\nop = "<="\nvalue = 0.5\n'
-                          '[[outcomes]]\naxis = "elevation"\nmetric = "final_value"\nop = "between"\n'
-                          'value = [-31, -29]\nafter_step = 0\n')
+    lesson = parse_lesson(
+        GOOD + '[[outcomes]]\naxis = "motors"\nmetric = "max_thrust_N"\nop = "<="\nvalue = 0.5\n'
+        '[[outcomes]]\naxis = "elevation"\nmetric = "final_value"\nop = "between"\n'
+        "value = [-31, -29]\nafter_step = 0\n"
+    )
     run = run_lesson(lesson)
     thrust, resting = run.results[1], run.results[2]
     assert thrust.passed and 0.0 < thrust.value <= 0.5
@@ -279,6 +397,7 @@ def test_window_metrics_and_thrust_metrics():
 
 
 # -- the command line and the authoring guide -----------------------------------------
+
 
 def test_cli_check_passes_fails_and_reports_errors(tmp_path, capsys):
     from uotcs_core.cli import main as uotcs
@@ -323,6 +442,7 @@ def test_authoring_guide_example_loads_and_meets_its_outcomes(tmp_path):
 
 # -- bounds against broken or hostile files (issue 12) ---------------------------------------
 
+
 def test_a_long_schedule_gives_every_setpoint():
     """(The time it takes is benchmarks/bench_lessons.py's: linear, 50k entries in about a second.)"""
     n = 16000
@@ -333,11 +453,14 @@ def test_a_long_schedule_gives_every_setpoint():
     assert big.setpoints(0)[1] == pytest.approx(math.radians(big.initial.elevation_deg))
 
 
-@pytest.mark.parametrize("text, words", [
-    ('title = "x"\nduration_s = 10\nintro = "' + "a" * 20_001 + '"\n', ["intro", "too long", "20000 characters"]),
-    ('title = "x"\nduration_s = 10\ntasks = [' + ", ".join(['"t"'] * 101) + "]\n", ["tasks", "too many"]),
-    ("title = 'x'\na = " + "[" * 3000 + "]" * 3000 + "\n", ["nested too deeply"]),
-])
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ('title = "x"\nduration_s = 10\nintro = "' + "a" * 20_001 + '"\n', ["intro", "too long", "20000 characters"]),
+        ('title = "x"\nduration_s = 10\ntasks = [' + ", ".join(['"t"'] * 101) + "]\n", ["tasks", "too many"]),
+        ("title = 'x'\na = " + "[" * 3000 + "]" * 3000 + "\n", ["nested too deeply"]),
+    ],
+)
 def test_bounded_text_lists_and_nesting(text, words):
     with pytest.raises(LessonError) as info:
         parse_lesson(text, "<lesson>", "x")
@@ -365,7 +488,9 @@ def test_the_plant_key_flies_the_bench_rig_headless():
     assert paper.lesson.plant == "paper" and bench.lesson.plant == "bench"
     assert bench.trajectory.meta["actuators"] == PLANTS["bench"].actuators
     f_max = paper.lesson.saturation.f_max
-    assert np.array_equal(paper.trajectory.u, np.clip(paper.trajectory.u_cmd, 0.0, f_max))  # the ideal rig: thrust = command
+    assert np.array_equal(
+        paper.trajectory.u, np.clip(paper.trajectory.u_cmd, 0.0, f_max)
+    )  # the ideal rig: thrust = command
     assert np.abs(bench.trajectory.u - np.clip(bench.trajectory.u_cmd, 0.0, f_max)).max() > 0.01  # the rotors lag
     assert not np.allclose(bench.trajectory.x, paper.trajectory.x)
     with pytest.raises(LessonError, match="plant"):

@@ -16,6 +16,7 @@ P = Params()
 def _central_difference(params, x0, u0, h=1e-6):
     def f(x, u):
         return np.concatenate([x[3:], accelerations(params, x[:3], x[3:], u)])
+
     z0 = np.concatenate([x0, u0])
     J = np.zeros((6, 8))
     for i in range(8):
@@ -26,10 +27,13 @@ def _central_difference(params, x0, u0, h=1e-6):
     return J[:, :6], J[:, 6:]
 
 
-@pytest.mark.parametrize("x0, u0", [
-    ([0, -0.5, 0, 0, 0, 0], [0, 0]),
-    ([0.4, 0.2, -0.3, 0.5, -0.2, 1.0], [0.1, 0.3]),  # not an equilibrium, moving
-])
+@pytest.mark.parametrize(
+    "x0, u0",
+    [
+        ([0, -0.5, 0, 0, 0, 0], [0, 0]),
+        ([0.4, 0.2, -0.3, 0.5, -0.2, 1.0], [0.1, 0.3]),  # not an equilibrium, moving
+    ],
+)
 def test_complex_step_matches_central_differences(x0, u0):
     x0, u0 = np.array(x0, float), np.array(u0, float)
     A, B = linearize(P, x0, u0)

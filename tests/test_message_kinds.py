@@ -44,11 +44,26 @@ def _doctored(button: str, node: str) -> dict[str, dict]:
         "GuiFormDirtyMessage": {"uuid": "form-of-a-hostile-tab"},
         "ShareUrlDisconnect": {},
         "ScenePointerMessage": {"event_type": "click", **ray, "screen_pos": [[0.5, 0.5]], "modifier": None},
-        "SceneNodeClickMessage": {"name": node, "instance_index": None, **ray, "screen_pos": [0.5, 0.5],
-                                  "modifier": None, "owner": ""},
-        "SceneNodeDragMessage": {"phase": "start", "name": node, "instance_index": None, "start_position": [0, 0, 0],
-                                 "start_screen_pos": [0.5, 0.5], "end_position": [1, 1, 1], "end_screen_pos": [0.9, 0.9],
-                                 "button": "left", "modifier": None, "owner": ""},
+        "SceneNodeClickMessage": {
+            "name": node,
+            "instance_index": None,
+            **ray,
+            "screen_pos": [0.5, 0.5],
+            "modifier": None,
+            "owner": "",
+        },
+        "SceneNodeDragMessage": {
+            "phase": "start",
+            "name": node,
+            "instance_index": None,
+            "start_position": [0, 0, 0],
+            "start_screen_pos": [0.5, 0.5],
+            "end_position": [1, 1, 1],
+            "end_screen_pos": [0.9, 0.9],
+            "button": "left",
+            "modifier": None,
+            "owner": "",
+        },
         "TransformControlsUpdateMessage": {"name": node, "wxyz": [0, 1, 0, 0], "position": [9, 9, 9], "owner": ""},
         "TransformControlsDragStartMessage": {"name": node, "owner": ""},
         "TransformControlsDragEndMessage": {"name": node, "owner": ""},
@@ -106,19 +121,29 @@ def test_answers_to_the_labs_requests_hold_what_was_asked(lab):
     try:
         speed = tab.uuid(R.SPEED)
         t0 = time.monotonic()
-        for fields in ({"payload": "/etc/passwd", "render_uuid": "a" * 32},  # text where the picture's bytes go
-                       {"payload": b"\x89PNG", "render_uuid": ["not", "an", "id"]},
-                       {"payload": b"\x89PNG", "render_uuid": "z" * 5000}):
+        for fields in (
+            {"payload": "/etc/passwd", "render_uuid": "a" * 32},  # text where the picture's bytes go
+            {"payload": b"\x89PNG", "render_uuid": ["not", "an", "id"]},
+            {"payload": b"\x89PNG", "render_uuid": "z" * 5000},
+        ):
             tab.send({"type": "GetRenderResponseMessage", **fields})
-        for fields in ({"value": 12345, "error": None, "request_uuid": "b" * 32},
-                       {"value": "x" * 70000, "error": None, "request_uuid": "b" * 32},
-                       {"value": None, "error": {"k": 1}, "request_uuid": "b" * 32},
-                       {"value": "{}", "error": None, "request_uuid": None}):
+        for fields in (
+            {"value": 12345, "error": None, "request_uuid": "b" * 32},
+            {"value": "x" * 70000, "error": None, "request_uuid": "b" * 32},
+            {"value": None, "error": {"k": 1}, "request_uuid": "b" * 32},
+            {"value": "{}", "error": None, "request_uuid": None},
+        ):
             tab.send({"type": "LocalStorageGetItemResponseMessage", **fields})
         # Well-formed answers nobody asked for pass the door; viser drops them (no request of that id).
         tab.send({"type": "GetRenderResponseMessage", "payload": b"\x89PNG", "render_uuid": "c" * 32})
-        tab.send({"type": "LocalStorageGetItemResponseMessage", "value": "[1, 2, 1]", "error": None,
-                  "request_uuid": "d" * 32})
+        tab.send(
+            {
+                "type": "LocalStorageGetItemResponseMessage",
+                "value": "[1, 2, 1]",
+                "error": None,
+                "request_uuid": "d" * 32,
+            }
+        )
         tab.send({"type": "ShareUrlRequest"})  # passed: the lab's own handler says no
         time.sleep(1.5)
         notes = tab.notices("", since=t0)

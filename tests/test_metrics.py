@@ -27,6 +27,7 @@ def _second_order(zeta, gain=1.0):
 
 # -- hand-computed cases ---------------------------------------------------------------
 
+
 def test_first_order_rise_settling_and_integrals():
     tau, t_step = 0.5, 1.0
     t = np.linspace(0.0, 10.0, 20001)
@@ -114,14 +115,26 @@ def test_as_dict_keys_and_frozen():
     t = np.linspace(0.0, 1.0, 11)
     m = step_metrics(t, t, t_step=0.0, y_final_ref=1.0)
     assert isinstance(m, StepMetrics)
-    assert list(m.as_dict()) == ["overshoot_pct", "peak", "peak_time_s", "rise_time_s", "settling_time_s",
-                                 "steady_state_error", "iae", "itae", "effort", "final_value", "step_size",
-                                 "undershoot_pct"]
+    assert list(m.as_dict()) == [
+        "overshoot_pct",
+        "peak",
+        "peak_time_s",
+        "rise_time_s",
+        "settling_time_s",
+        "steady_state_error",
+        "iae",
+        "itae",
+        "effort",
+        "final_value",
+        "step_size",
+        "undershoot_pct",
+    ]
     with pytest.raises(AttributeError):
         m.peak = 0.0
 
 
 # -- python-control comparisons --------------------------------------------------------
+
 
 def _assert_matches(m, info, peak=None):
     assert m.overshoot_pct == pytest.approx(info["Overshoot"], abs=0.1)
@@ -184,24 +197,27 @@ def test_relative_to_final_matches_step_info_with_steady_state_error():
 T5 = np.linspace(0.0, 1.0, 5)
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(t=T5, y=T5[:4]), "equal length"),
-    (dict(t=T5[::-1]), "strictly increasing"),
-    (dict(t=np.array([0.0, 0.2, 0.2, 0.6, 1.0])), "strictly increasing"),
-    (dict(y=np.array([0.0, np.nan, 0.5, 0.8, 1.0])), r"y\[1\]"),
-    (dict(t_step=-0.1), r"t_step=-0.1 .*\[0.0, 1.0\)"),
-    (dict(t_step=1.5), "t_step=1.5"),
-    (dict(y_final_ref=0.0), "zero step"),
-    (dict(y_initial=1.0), "zero step"),
-    (dict(settling_band=0.0), "settling_band"),
-    (dict(rise=(0.9, 0.1)), "lo < hi"),
-    (dict(rise=(0.1,)), "two fractions"),
-    (dict(tail=5.0), "tail=5.0"),
-    (dict(relative_to="peak"), "'reference' or 'final'"),
-    (dict(u=np.ones(4)), r"shape \(5,\)"),
-    (dict(y_final_ref=float("nan")), "y_final_ref must be finite"),
-    (dict(y=np.zeros(5), relative_to="final"), "no net change"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(t=T5, y=T5[:4]), "equal length"),
+        (dict(t=T5[::-1]), "strictly increasing"),
+        (dict(t=np.array([0.0, 0.2, 0.2, 0.6, 1.0])), "strictly increasing"),
+        (dict(y=np.array([0.0, np.nan, 0.5, 0.8, 1.0])), r"y\[1\]"),
+        (dict(t_step=-0.1), r"t_step=-0.1 .*\[0.0, 1.0\)"),
+        (dict(t_step=1.5), "t_step=1.5"),
+        (dict(y_final_ref=0.0), "zero step"),
+        (dict(y_initial=1.0), "zero step"),
+        (dict(settling_band=0.0), "settling_band"),
+        (dict(rise=(0.9, 0.1)), "lo < hi"),
+        (dict(rise=(0.1,)), "two fractions"),
+        (dict(tail=5.0), "tail=5.0"),
+        (dict(relative_to="peak"), "'reference' or 'final'"),
+        (dict(u=np.ones(4)), r"shape \(5,\)"),
+        (dict(y_final_ref=float("nan")), "y_final_ref must be finite"),
+        (dict(y=np.zeros(5), relative_to="final"), "no net change"),
+    ],
+)
 def test_bad_input_raises_value_error(kwargs, match):
     args = dict(t=T5, y=T5, t_step=0.0, y_final_ref=1.0) | kwargs
     with pytest.raises(ValueError, match=match):

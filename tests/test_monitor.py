@@ -65,8 +65,11 @@ def test_a_log_that_starts_later_warms_up_from_its_own_first_row():
     model = dg.Model.of_test("fault_rotor_loss", "bench")
     late = dg.RigLog(log.t + 100.0, log.q, log.u_cmd)  # the same run, its clock 100 s on
     found, there = dg.diagnose(late, model).faults, dg.diagnose(log, model).faults
-    assert [(f.component, f.kind) for f in found] == [(f.component, f.kind) for f in there] == [("front rotor",
-                                                                                                  "thrust loss")]
+    assert (
+        [(f.component, f.kind) for f in found]
+        == [(f.component, f.kind) for f in there]
+        == [("front rotor", "thrust loss")]
+    )
     assert found[0].t_s - 100.0 == pytest.approx(there[0].t_s) and found[0].size == pytest.approx(there[0].size)
     valid = dg._stop_valid(model, late.t, late.q, 0.01)
     assert not valid[late.t < 101.99].any() and valid[late.t > 102.01].all()
@@ -96,7 +99,7 @@ def test_the_live_monitor_says_what_diagnose_says_on_the_same_run(name, seconds)
     monitor = LiveMonitor(segment)
     seen = []
     for k in range(100, n + 1, 100):  # once a second of run, as the Diagnose tab follows it
-        monitor.feed(rows[k - 100:k])
+        monitor.feed(rows[k - 100 : k])
         if monitor.due():
             monitor.run(log_of(segment, rows[:k]))
         if monitor.report is not None:  # diagnose's report on the log to when it ran
@@ -179,16 +182,20 @@ def test_the_tabs_monitor_shows_the_fault_marks_the_rotor_and_the_instructor_can
     mark = s.view.scene.link_path("back_motor") + "/fault_mark_1"
     assert wait_until(lambda: {mark, mark + "/text"} <= _scene_names(tab), 5)  # sent to the tab
     chart = widget_uuid(panel.chart)
-    sent = [m["updates"]["data"] for m in list(tab.messages)
-            if m.get("type") == "GuiUpdateMessage" and m.get("uuid") == chart and "data" in m.get("updates", {})]
+    sent = [
+        m["updates"]["data"]
+        for m in list(tab.messages)
+        if m.get("type") == "GuiUpdateMessage" and m.get("uuid") == chart and "data" in m.get("updates", {})
+    ]
     assert sent and len(sent[-1]) == 7  # time, the range helper, three joints, the two thresholds
     assert panel.jobs > 0 and panel.cpu_s / panel.jobs < 0.5  # (the cost is bench_monitor.py's to measure)
     # the instructor hides it: the switch goes, the verdict, the chart and the mark too
     lab.desk.diagnosis.set_monitor_hidden(teacher, True)
     assert wait_until(lambda: not panel.switch.visible and not panel.verdict.visible and not s.view.scene.marks, 5)
     assert panel.note.content == HIDDEN_BY_INSTRUCTOR and panel.note.visible
-    assert wait_until(lambda: any(m.get("type") == "RemoveSceneNodeMessage" and m.get("name") == mark
-                                  for m in list(tab.messages)), 5)
+    assert wait_until(
+        lambda: any(m.get("type") == "RemoveSceneNodeMessage" and m.get("name") == mark for m in list(tab.messages)), 5
+    )
     lab.desk.diagnosis.set_monitor_hidden(teacher, False)
     assert wait_until(lambda: panel.switch.visible and "back rotor" in s.view.scene.marks, 10)
     assert not math.isnan(panel.monitor.t_end)

@@ -30,8 +30,15 @@ from uotcs_core.experiments.mystery import FAULT_NAMES, NO_FAULT, Assignment, Di
 from uotcs_lab.classroom.overview import ROUND_CSV_COLUMNS, round_csv
 from uotcs_lab.classroom.diagnosis_desk import HAND_OUT_LABEL, SEED_FIELD
 from uotcs_lab.classroom.instructor import TOKEN_FIELD, UNLOCK_LABEL
-from uotcs_lab.panels.diagnose import (COMPONENT_FIELD, HIDDEN_UNTIL_REVEALED, KIND_FIELD, MONITOR_LABEL, ONSET_FIELD,
-                                       SIZE_FIELD, SUBMIT_LABEL)
+from uotcs_lab.panels.diagnose import (
+    COMPONENT_FIELD,
+    HIDDEN_UNTIL_REVEALED,
+    KIND_FIELD,
+    MONITOR_LABEL,
+    ONSET_FIELD,
+    SIZE_FIELD,
+    SUBMIT_LABEL,
+)
 from uotcs_lab.viser_compat import input_widgets
 
 TOKEN = "a-token-for-the-mystery-tests"
@@ -40,19 +47,22 @@ BIAS = Draw("elevation encoder bias", 8.0, -2.0)
 
 
 # ---------------------------------------------------------------------------- the rules
-@pytest.mark.parametrize("truth, answer, correct, parts", [
-    (LOSS, ("front rotor", "thrust loss", 12.0, 30.0), True, (True, True, True, True)),
-    (LOSS, ("front rotor", "thrust loss", 13.0, 39.0), True, (True, True, True, True)),  # ±1 s and ±30 % included
-    (LOSS, ("front rotor", "thrust loss", 10.99, 30.0), False, (True, True, False, True)),
-    (LOSS, ("front rotor", "thrust loss", 12.0, 39.1), False, (True, True, True, False)),
-    (LOSS, ("front rotor", "bias", 12.0, 30.0), True, (True, False, True, True)),  # the component decides
-    (LOSS, ("back rotor", "thrust loss", 12.0, 30.0), False, (False, True, False, False)),
-    (LOSS, (NO_FAULT,), False, (False, False, False, False)),
-    (BIAS, ("elevation encoder", "bias", 8.4, -1.5), True, (True, True, True, True)),
-    (BIAS, ("elevation encoder", "bias", 8.0, 2.0), False, (True, True, True, False)),  # the wrong sign
-    (Draw("none"), (NO_FAULT,), True, (True, True, True, True)),
-    (Draw("none"), ("pitch encoder", "bias", 5.0, 1.0), False, (False, False, False, False)),
-])
+@pytest.mark.parametrize(
+    "truth, answer, correct, parts",
+    [
+        (LOSS, ("front rotor", "thrust loss", 12.0, 30.0), True, (True, True, True, True)),
+        (LOSS, ("front rotor", "thrust loss", 13.0, 39.0), True, (True, True, True, True)),  # ±1 s and ±30 % included
+        (LOSS, ("front rotor", "thrust loss", 10.99, 30.0), False, (True, True, False, True)),
+        (LOSS, ("front rotor", "thrust loss", 12.0, 39.1), False, (True, True, True, False)),
+        (LOSS, ("front rotor", "bias", 12.0, 30.0), True, (True, False, True, True)),  # the component decides
+        (LOSS, ("back rotor", "thrust loss", 12.0, 30.0), False, (False, True, False, False)),
+        (LOSS, (NO_FAULT,), False, (False, False, False, False)),
+        (BIAS, ("elevation encoder", "bias", 8.4, -1.5), True, (True, True, True, True)),
+        (BIAS, ("elevation encoder", "bias", 8.0, 2.0), False, (True, True, True, False)),  # the wrong sign
+        (Draw("none"), (NO_FAULT,), True, (True, True, True, True)),
+        (Draw("none"), ("pitch encoder", "bias", 5.0, 1.0), False, (False, False, False, False)),
+    ],
+)
 def test_the_scoring_rules(truth, answer, correct, parts):
     s = score(truth, Diagnosis.checked(*answer))
     assert s.correct is correct and (s.component, s.kind, s.onset, s.size) == parts
@@ -72,50 +82,67 @@ def test_each_tabs_draw_follows_from_the_seed_and_its_name_in_any_process():
         lo, hi = a.size_range(d.choice.sizes)
         assert lo <= abs(d.size) <= hi
     assert {math.copysign(1, d.size) for d in draws.values() if d.name == "elevation encoder bias"} == {-1.0, 1.0}
-    code = ("from uotcs_core.experiments.mystery import Assignment; import sys; "
-            f"a = Assignment.checked({list(a.faults)!r}, {a.onset_s!r}, {a.sizes!r}, 42); "
-            "print(repr(a.draw('tab 0.7')))")
+    code = (
+        "from uotcs_core.experiments.mystery import Assignment; import sys; "
+        f"a = Assignment.checked({list(a.faults)!r}, {a.onset_s!r}, {a.sizes!r}, 42); "
+        "print(repr(a.draw('tab 0.7')))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.stdout.strip() == repr(draws["tab 0.7"]), out.stderr  # not Python's salted hash
     assert Assignment.checked(list(reversed(a.faults)), a.onset_s, a.sizes, 42).draw("tab 0.7") == draws["tab 0.7"]
 
 
-@pytest.mark.parametrize("args, words", [
-    (dict(faults=["front rotor stuck"], onset_s=(5, 10)), "fault 'front rotor stuck' is not one of the faults; allowed"),
-    (dict(faults=[], onset_s=(5, 10)), "a non-empty list of"),
-    (dict(faults=["none"], onset_s=(10, 5)), "onset_s [10, 5] is empty"),
-    (dict(faults=["none"], onset_s=(5, math.nan)), "onset_s nan is out of range; allowed: 0 to 600 s"),
-    (dict(faults=["none"], onset_s=(5, 10), sizes={"loss_pct": (5, 200)}), "loss_pct 200.0 is out of range"),
-    (dict(faults=["none"], onset_s=(5, 10), sizes={"stuck_deg": (1, 2)}), "size range 'stuck_deg' is unknown"),
-    (dict(faults=["none"], onset_s=(5, 10), seed=-1), "seed -1; allowed: a whole number"),
-    (dict(faults=["none"], onset_s=(5, 10), seed=1.5), "seed 1.5"),
-])
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (
+            dict(faults=["front rotor stuck"], onset_s=(5, 10)),
+            "fault 'front rotor stuck' is not one of the faults; allowed",
+        ),
+        (dict(faults=[], onset_s=(5, 10)), "a non-empty list of"),
+        (dict(faults=["none"], onset_s=(10, 5)), "onset_s [10, 5] is empty"),
+        (dict(faults=["none"], onset_s=(5, math.nan)), "onset_s nan is out of range; allowed: 0 to 600 s"),
+        (dict(faults=["none"], onset_s=(5, 10), sizes={"loss_pct": (5, 200)}), "loss_pct 200.0 is out of range"),
+        (dict(faults=["none"], onset_s=(5, 10), sizes={"stuck_deg": (1, 2)}), "size range 'stuck_deg' is unknown"),
+        (dict(faults=["none"], onset_s=(5, 10), seed=-1), "seed -1; allowed: a whole number"),
+        (dict(faults=["none"], onset_s=(5, 10), seed=1.5), "seed 1.5"),
+    ],
+)
 def test_a_bad_assignment_is_refused_in_words(args, words):
     with pytest.raises(MysteryError, match=re.escape(words)):
         Assignment.checked(**args)
 
 
-@pytest.mark.parametrize("args, words", [
-    (("rotor",), "component 'rotor' is unknown; allowed: no fault, front rotor"),
-    (("front rotor", "wobble"), "kind 'wobble' is unknown; allowed: thrust loss, friction, bias"),
-    (("front rotor", "thrust loss", math.nan, 10.0), "onset nan is out of range; allowed: 0 to 600 s"),
-    (("front rotor", "thrust loss", "5", 10.0), "onset '5' is not a number"),
-    (("front rotor", "thrust loss", 5.0, 1e300), "size of a thrust loss 1e+300 is out of range; allowed: 0 to 100 %"),
-    (("pitch encoder", "bias", 5.0, -50.0), "size of a bias -50.0 is out of range; allowed: -30 to 30 deg"),
-])
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (("rotor",), "component 'rotor' is unknown; allowed: no fault, front rotor"),
+        (("front rotor", "wobble"), "kind 'wobble' is unknown; allowed: thrust loss, friction, bias"),
+        (("front rotor", "thrust loss", math.nan, 10.0), "onset nan is out of range; allowed: 0 to 600 s"),
+        (("front rotor", "thrust loss", "5", 10.0), "onset '5' is not a number"),
+        (
+            ("front rotor", "thrust loss", 5.0, 1e300),
+            "size of a thrust loss 1e+300 is out of range; allowed: 0 to 100 %",
+        ),
+        (("pitch encoder", "bias", 5.0, -50.0), "size of a bias -50.0 is out of range; allowed: -30 to 30 deg"),
+    ],
+)
 def test_a_bad_diagnosis_is_refused_in_words(args, words):
     with pytest.raises(MysteryError, match=re.escape(words)):
         Diagnosis.checked(*args)
 
 
-@pytest.mark.parametrize("table, words", [
-    ('faults = ["none", "x"]\nonset_s = [1, 5]', "mystery.faults[1] = 'x': unknown name"),
-    ('faults = ["none"]\nonset_s = [5, 1]', "mystery.onset_s = [5, 1]: empty range"),
-    ('faults = ["none"]\nonset_s = [5, 25]', "mystery.onset_s = [5.0, 25.0]: ends after the run"),
-    ('faults = ["none"]\nonset_s = 5', "mystery.onset_s = 5: wrong type"),
-    ('faults = ["none"]\nonset_s = [1, 5]\nbias_deg = [0, 2]', "mystery.bias_deg = [0, 2]: out of range"),
-    ('faults = ["none"]', "mystery.onset_s = (missing): required key is missing"),
-])
+@pytest.mark.parametrize(
+    "table, words",
+    [
+        ('faults = ["none", "x"]\nonset_s = [1, 5]', "mystery.faults[1] = 'x': unknown name"),
+        ('faults = ["none"]\nonset_s = [5, 1]', "mystery.onset_s = [5, 1]: empty range"),
+        ('faults = ["none"]\nonset_s = [5, 25]', "mystery.onset_s = [5.0, 25.0]: ends after the run"),
+        ('faults = ["none"]\nonset_s = 5', "mystery.onset_s = 5: wrong type"),
+        ('faults = ["none"]\nonset_s = [1, 5]\nbias_deg = [0, 2]', "mystery.bias_deg = [0, 2]: out of range"),
+        ('faults = ["none"]', "mystery.onset_s = (missing): required key is missing"),
+    ],
+)
 def test_a_lessons_mystery_table_is_checked(table, words):
     with pytest.raises(LessonError, match=re.escape(words)):
         parse_lesson(f'title = "x"\nduration_s = 20\n[mystery]\n{table}\n', "x.toml", "x")
@@ -172,7 +199,9 @@ def _leaks(tab, session, draw) -> list[str]:
 def _seed_for(lesson, tab: str) -> tuple[int, Draw]:
     """A seed whose draw for ``tab`` is a rotor's loss that starts early (the test waits less)."""
     for seed in range(1000):
-        d = Assignment.checked(list(lesson.mystery.faults), lesson.mystery.onset_s, lesson.mystery.sizes, seed).draw(tab)
+        d = Assignment.checked(list(lesson.mystery.faults), lesson.mystery.onset_s, lesson.mystery.sizes, seed).draw(
+            tab
+        )
         if d.name.endswith("rotor thrust loss") and d.t_s < 9.0:
             return seed, d
     raise AssertionError("no seed in 1000 draws a rotor's loss before 9 s")
@@ -184,8 +213,10 @@ def test_the_hidden_fault_reaches_the_page_only_once_it_is_revealed(lab, raw_tab
     assert lab.desk.check_token(teacher, TOKEN)
     lesson = load_lesson("mystery_fault")
     seed, draw = _seed_for(lesson, lab.desk.tab_name(s))
-    assert lab.desk.diagnosis.hand_out(teacher, "mystery_fault", list(lesson.mystery.faults), lesson.mystery.onset_s,
-                                       seed) == 1  # the student's tab; not the instructor's
+    assert (
+        lab.desk.diagnosis.hand_out(teacher, "mystery_fault", list(lesson.mystery.faults), lesson.mystery.onset_s, seed)
+        == 1
+    )  # the student's tab; not the instructor's
     notified(tab, "A mystery fault round")
     assert wait_until(lambda: s.run.clock_lesson is not None and s.run.main.hooks is not None, 10)
     assert s.run.main.hooks.fault.faults == draw.faults()  # the fault rides on the rig ...
@@ -218,8 +249,12 @@ def test_the_hidden_fault_reaches_the_page_only_once_it_is_revealed(lab, raw_tab
     rows = list(csv.DictReader(io.StringIO(round_csv(lab.desk.class_rows(teacher)).decode())))
     assert list(rows[0]) == list(ROUND_CSV_COLUMNS) and len(rows) == 1
     r = rows[0]
-    assert (r["status"], r["component"], r["true_component"], r["correct"]) == ("submitted", draw.component,
-                                                                                 draw.component, "true")
+    assert (r["status"], r["component"], r["true_component"], r["correct"]) == (
+        "submitted",
+        draw.component,
+        draw.component,
+        "true",
+    )
     assert float(r["true_t_s"]) == draw.t_s and float(r["onset_error_s"]) == pytest.approx(0.8)
     assert float(r["size_error_pct"]) == pytest.approx(-20.0)
 
@@ -231,9 +266,11 @@ def test_a_bad_diagnosis_from_the_page_is_refused_in_words(lab, raw_tab, no_tabs
     lesson = load_lesson("mystery_fault")
     lab.desk.diagnosis.hand_out(teacher, "mystery_fault", ["elevation encoder bias"], (6, 10), 1)
     notified(tab, "A mystery fault round")
-    for label, value, words in ((COMPONENT_FIELD, "the wing", "'the wing' for “faulty component” is not allowed"),
-                                (ONSET_FIELD, math.nan, "nan for “onset (s into the run)” is not a number"),
-                                (SIZE_FIELD, 1e300, "1e+300 for “size")):
+    for label, value, words in (
+        (COMPONENT_FIELD, "the wing", "'the wing' for “faulty component” is not allowed"),
+        (ONSET_FIELD, math.nan, "nan for “onset (s into the run)” is not a number"),
+        (SIZE_FIELD, 1e300, "1e+300 for “size"),
+    ):
         tab.set_widget(tab.widget_uuid(label), value)
         assert words in notified(tab, words.split(" for ")[0], 10)["props"]["body"]
     tab.set_widget(tab.widget_uuid(COMPONENT_FIELD), "elevation encoder")
@@ -241,8 +278,10 @@ def test_a_bad_diagnosis_from_the_page_is_refused_in_words(lab, raw_tab, no_tabs
     tab.set_widget(tab.widget_uuid(SIZE_FIELD), 50.0)  # in the field's range, not a bias's
     time.sleep(0.3)
     tab.click(tab.widget_uuid(SUBMIT_LABEL))
-    assert "size of a bias 50.0 is out of range; allowed: -30 to 30 deg" in notified(tab, "size of a bias")["props"][
-        "body"]
+    assert (
+        "size of a bias 50.0 is out of range; allowed: -30 to 30 deg"
+        in notified(tab, "size of a bias")["props"]["body"]
+    )
     assert s.mystery.answer is None and s.mystery.truth is None  # nothing taken, nothing revealed
     tab.set_widget(tab.widget_uuid(SIZE_FIELD), 2.0)
     time.sleep(0.3)
@@ -269,7 +308,9 @@ def test_the_instructor_reveals_every_tab_then_ends_the_round(lab, raw_tab, no_t
     lab.desk.diagnosis.reveal(teacher)
     for t, s in ((ta, a), (tb, b)):
         notified(t, "The mystery fault is revealed")
-        assert wait_until(lambda s=s: f"The truth:** {draws[s].words()}" in s.view.handles["diagnose"].result.content, 5)
+        assert wait_until(
+            lambda s=s: f"The truth:** {draws[s].words()}" in s.view.handles["diagnose"].result.content, 5
+        )
         assert s.view.handles["diagnose"].submit.disabled
     text = lab.desk.overview_text(teacher)
     assert "0 of 2 tab(s) submitted" in text and text.count("*revealed, no diagnosis*") == 2
@@ -298,8 +339,14 @@ def _overview_rows(text: str) -> dict[str, list[str]]:
 def test_a_round_across_two_worker_processes(raw_tab):
     from uotcs_lab.server.workers import WorkerPool
 
-    pool = WorkerPool(["--max-sessions", "4", "--lighting", "plain", "--instructor-token", TOKEN], "127.0.0.1", 0,
-                      workers=2, max_sessions=4, token=TOKEN)
+    pool = WorkerPool(
+        ["--max-sessions", "4", "--lighting", "plain", "--instructor-token", TOKEN],
+        "127.0.0.1",
+        0,
+        workers=2,
+        max_sessions=4,
+        token=TOKEN,
+    )
     try:
         assert pool.wait_ready(120)
         pool.start()

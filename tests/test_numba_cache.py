@@ -34,8 +34,14 @@ _MODULE = textwrap.dedent("""
 
 def _run(folder: Path, flags: str) -> str:
     env = {"PATH": "/usr/bin:/bin", "PROBE_FLAGS": flags, "NUMBA_CACHE_DIR": str(folder / "cache")}
-    done = subprocess.run([sys.executable, str(folder / "probe.py"), _numba_cache.__file__], env=env,
-                          capture_output=True, text=True, timeout=120, check=True)
+    done = subprocess.run(
+        [sys.executable, str(folder / "probe.py"), _numba_cache.__file__],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=True,
+    )
     return done.stdout.strip()
 
 
@@ -52,14 +58,17 @@ def test_the_kernels_fingerprint_covers_the_inlined_terms_and_the_flags():
     files = {d.py_func.__code__.co_filename for d in dispatchers}
     assert {_kernels.__file__, _generated_dynamics.__file__} <= files
     assert _numba_cache.fingerprint(dispatchers, "fastmath=False") != _numba_cache.fingerprint(
-        dispatchers, "fastmath=True")
+        dispatchers, "fastmath=True"
+    )
 
 
 def test_the_serial_and_parallel_batch_kernels_have_caches_of_their_own():
     # numba names a cache after the function (module, name, line), not its flags: with one
     # function behind both, the first compiled served the other (the "serial" one woke threads)
-    for serial, parallel in ((_kernels.rk4_batch_serial, _kernels.rk4_batch),
-                             (_kernels.accel_rows_serial, _kernels.accel_rows_parallel)):
+    for serial, parallel in (
+        (_kernels.rk4_batch_serial, _kernels.rk4_batch),
+        (_kernels.accel_rows_serial, _kernels.accel_rows_parallel),
+    ):
         assert serial.py_func.__qualname__ != parallel.py_func.__qualname__
         assert serial._cache._cache_file._index_path != parallel._cache._cache_file._index_path
         assert serial.targetoptions.get("parallel") is not True and parallel.targetoptions["parallel"] is True

@@ -18,16 +18,23 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 # repository folder -> installed package path, and which files ship from it
-MAPPING = {"uotcs_core": ("uotcs_core", ("*.py",)), "app": ("uotcs_lab", ("*.py",)),
-           "lessons": ("uotcs_core/lesson_files", ("*.toml", "*.py")),
-           "assets": ("uotcs_lab/assets", ("*.css", "*.html", "*.svg", "*.png", "*.ico", "*.md", "*.py"))}
+MAPPING = {
+    "uotcs_core": ("uotcs_core", ("*.py",)),
+    "app": ("uotcs_lab", ("*.py",)),
+    "lessons": ("uotcs_core/lesson_files", ("*.toml", "*.py")),
+    "assets": ("uotcs_lab/assets", ("*.css", "*.html", "*.svg", "*.png", "*.ico", "*.md", "*.py")),
+}
 
 
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory):
     out = tmp_path_factory.mktemp("dist")
-    proc = subprocess.run([sys.executable, "-m", "build", "--wheel", "--outdir", str(out), str(ROOT)],
-                          capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, "-m", "build", "--wheel", "--outdir", str(out), str(ROOT)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     (path,) = out.glob("uotcs_lab-*.whl")
     with zipfile.ZipFile(path) as zf:

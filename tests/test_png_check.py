@@ -24,10 +24,15 @@ _spec.loader.exec_module(P)
 def _with_ihdr(data: bytes, **fields) -> bytes:
     """``data`` with IHDR fields replaced (and its CRC made right again)."""
     ihdr = bytearray(data[16:29])
-    for name, (offset, size) in {"width": (0, 4), "height": (4, 4), "depth": (8, 1), "colour": (9, 1),
-                                 "interlace": (12, 1)}.items():
+    for name, (offset, size) in {
+        "width": (0, 4),
+        "height": (4, 4),
+        "depth": (8, 1),
+        "colour": (9, 1),
+        "interlace": (12, 1),
+    }.items():
         if name in fields:
-            ihdr[offset:offset + size] = fields[name].to_bytes(size, "big")
+            ihdr[offset : offset + size] = fields[name].to_bytes(size, "big")
     body = b"IHDR" + bytes(ihdr)
     return data[:12] + body + zlib.crc32(body).to_bytes(4, "big") + data[33:]
 
@@ -39,10 +44,12 @@ def test_the_header_is_read_and_must_say_the_size_that_was_asked():
     bomb = P.png_of_zeros(6000, 6000)
     assert len(bomb) < 200_000  # small on the wire, 144 MB decoded
     assert png_problem(bomb, 1280, 720, max_pixels=MAX_PIXELS) == (
-        "a picture of 6000x6000 pixels (as its header says); allowed: the 1280x720 pixels that were asked")
+        "a picture of 6000x6000 pixels (as its header says); allowed: the 1280x720 pixels that were asked"
+    )
     # the same bomb's header, cut to its first 33 bytes: the check never needs more
-    assert png_problem(bomb[:33], 1280, 720, max_pixels=MAX_PIXELS) == png_problem(bomb, 1280, 720,
-                                                                                   max_pixels=MAX_PIXELS)
+    assert png_problem(bomb[:33], 1280, 720, max_pixels=MAX_PIXELS) == png_problem(
+        bomb, 1280, 720, max_pixels=MAX_PIXELS
+    )
     assert "64x49 pixels" in png_problem(_with_ihdr(good, height=49), 64, 48, max_pixels=MAX_PIXELS)
 
 
@@ -50,11 +57,14 @@ def test_bytes_pixels_and_format_have_limits_named_in_the_refusal():
     good = P.png_of_zeros(64, 48)
     most = max_png_bytes(64, 48)
     padded = P.png_of_zeros(64, 48, extra=most)
-    assert f"a picture of {len(padded):,} bytes; allowed: at most {most:,} bytes for the 64x48 pixels asked" == \
-        png_problem(padded, 64, 48, max_pixels=MAX_PIXELS)
+    assert (
+        f"a picture of {len(padded):,} bytes; allowed: at most {most:,} bytes for the 64x48 pixels asked"
+        == png_problem(padded, 64, 48, max_pixels=MAX_PIXELS)
+    )
     assert png_problem(good, 64, 48, max_pixels=1000) == "a picture of 64x48 = 3,072 pixels; allowed: at most 1,000"
-    assert "colour type 3; allowed: 8-bit RGBA or 8-bit RGB" in png_problem(_with_ihdr(good, colour=3), 64, 48,
-                                                                            max_pixels=MAX_PIXELS)
+    assert "colour type 3; allowed: 8-bit RGBA or 8-bit RGB" in png_problem(
+        _with_ihdr(good, colour=3), 64, 48, max_pixels=MAX_PIXELS
+    )
     assert "bit depth 16" in png_problem(_with_ihdr(good, depth=16), 64, 48, max_pixels=MAX_PIXELS)
     assert "interlace 2" in png_problem(_with_ihdr(good, interlace=2), 64, 48, max_pixels=MAX_PIXELS)
     broken = good[:20] + b"\xff" + good[21:]  # the height changed, the CRC not
@@ -100,8 +110,7 @@ def _ask(lab, payload_for) -> tuple:
         request = request[1]
         payload = payload_for(request["width"], request["height"])
         tab.send({"type": "GetRenderResponseMessage", "payload": payload, "render_uuid": request["render_uuid"]})
-        tab.wait_for(lambda m: m.get("type") in ("NotificationShowMessage", "FileTransferStartDownload"), 15,
-                     since=t0)
+        tab.wait_for(lambda m: m.get("type") in ("NotificationShowMessage", "FileTransferStartDownload"), 15, since=t0)
         time.sleep(0.3)
         parts = b"".join(m["content"] for _, m in tab.find(lambda m: m.get("type") == "FileTransferPart", t0))
         return request, tab.notices("", since=t0), P.downloads(tab, t0), payload, parts
@@ -112,16 +121,20 @@ def _ask(lab, payload_for) -> tuple:
 def test_a_small_png_that_says_6000_squared_is_refused_and_never_decoded(lab, no_tabs_left, decodes):
     request, notices, files, payload, _ = _ask(lab, lambda w, h: P.png_of_zeros(6000, 6000))
     assert (request["width"], request["height"]) == P.CANVAS and len(payload) < 200_000
-    assert notices == ["Not applied: No PNG: the browser sent a picture of 6000x6000 pixels (as its header says); "
-                       "allowed: the 1280x720 pixels that were asked"]
+    assert notices == [
+        "Not applied: No PNG: the browser sent a picture of 6000x6000 pixels (as its header says); "
+        "allowed: the 1280x720 pixels that were asked"
+    ]
     assert files == [] and decodes == []  # before: viser decoded it (144 MB of RGBA) and the lab encoded it again
 
 
 def test_a_png_of_too_many_bytes_is_refused(lab, no_tabs_left, decodes):
     most = max_png_bytes(*P.CANVAS)
     _, notices, files, payload, _ = _ask(lab, lambda w, h: P.png_of_zeros(w, h, extra=most))
-    assert notices == [f"Not applied: No PNG: the browser sent a picture of {len(payload):,} bytes; allowed: at most "
-                       f"{most:,} bytes for the 1280x720 pixels asked"]
+    assert notices == [
+        f"Not applied: No PNG: the browser sent a picture of {len(payload):,} bytes; allowed: at most "
+        f"{most:,} bytes for the 1280x720 pixels asked"
+    ]
     assert files == [] and decodes == []
 
 

@@ -89,18 +89,19 @@ def test_props_kinds_and_broken_frames_are_refused(lab, clean):
         base = _pace(tab, speed)
         t0 = time.monotonic()
         for message in (
-                {"type": "GuiUpdateMessage", "uuid": dropdown, "updates": ["value", "x"]},
-                {"type": "GuiUpdateMessage", "uuid": dropdown, "updates": None},
-                {"type": "GuiUpdateMessage", "uuid": dropdown, "updates": {"options": ["evil"]}},
-                {"type": "GuiUpdateMessage", "uuid": speed, "updates": {"value": 2.0, "disabled": True}},
-                {"type": "GuiUpdateMessage", "uuid": speed, "updates": {"update_cb": "x", "sync_cb": "y"}},
-                {"type": "GuiUpdateMessage", "uuid": "not-a-widget", "updates": {"value": 1}},
-                {"type": "RunJavascriptMessage", "source": "alert(1)"},
-                {"type": "NoSuchMessage"},
-                {"type": "ViewerCameraMessage", "wxyz": "abc"},
-                {**R.camera_message(), "image_height": "tall"},
-                {"type": "GuiUpdateMessage"},
-                [1, 2, 3]):
+            {"type": "GuiUpdateMessage", "uuid": dropdown, "updates": ["value", "x"]},
+            {"type": "GuiUpdateMessage", "uuid": dropdown, "updates": None},
+            {"type": "GuiUpdateMessage", "uuid": dropdown, "updates": {"options": ["evil"]}},
+            {"type": "GuiUpdateMessage", "uuid": speed, "updates": {"value": 2.0, "disabled": True}},
+            {"type": "GuiUpdateMessage", "uuid": speed, "updates": {"update_cb": "x", "sync_cb": "y"}},
+            {"type": "GuiUpdateMessage", "uuid": "not-a-widget", "updates": {"value": 1}},
+            {"type": "RunJavascriptMessage", "source": "alert(1)"},
+            {"type": "NoSuchMessage"},
+            {"type": "ViewerCameraMessage", "wxyz": "abc"},
+            {**R.camera_message(), "image_height": "tall"},
+            {"type": "GuiUpdateMessage"},
+            [1, 2, 3],
+        ):
             tab.send(message)
         tab.ws.send(b"\xc1\xff not msgpack")
         tab.ws.send("a text frame")
@@ -203,8 +204,9 @@ def test_guessing_the_token_by_reconnecting_is_limited(lab, clean):
     # once it has been open FRESH_WAIT_S -- a try no other tab's guesses can spend.
     tab = R.Tab(lab.port)
     try:
-        field = tab.wait_for(lambda m: m.get("type") == "GuiTextMessage" and m["props"].get("label") == "instructor "
-                             "token", 30)
+        field = tab.wait_for(
+            lambda m: m.get("type") == "GuiTextMessage" and m["props"].get("label") == "instructor token", 30
+        )
         assert field is not None, "no widget 'instructor token' within 30 s"
         time.sleep(FRESH_WAIT_S + 2.0)
         t0 = time.monotonic()
@@ -277,7 +279,13 @@ def test_origins():
     assert origin_refusal("http://Lab.Example", "lab.example:80") is None  # default ports, any case
     assert origin_refusal("https://hub.example/", "hub.example") is None  # behind a proxy: Host forwarded
     assert origin_refusal(None, "127.0.0.1:8080") is None  # no browser page
-    for origin in ("http://evil.example", "http://127.0.0.1:9999", "null", "file://", "http://127.0.0.1.evil.example:8080"):
+    for origin in (
+        "http://evil.example",
+        "http://127.0.0.1:9999",
+        "null",
+        "file://",
+        "http://127.0.0.1.evil.example:8080",
+    ):
         assert "allowed: the lab's own page" in origin_refusal(origin, "127.0.0.1:8080"), origin
     assert origin_refusal("http://friend.example:8000", "x", ["http://FRIEND.example:8000/"]) is None
 
@@ -354,10 +362,14 @@ def test_an_lqr_that_cannot_be_designed_is_refused_when_set():
     s = Session(0.002)
     before = s.inputs.snapshot()
     bad = ControllerConfig(elevation="lqr", pitch="lqr", travel="lqr", gains={"lqr": {"q_travel": 0.0, "q_int": 0.0}})
-    with pytest.raises(RefusedChange, match=r"no stabilising design .* q_int = 0, q_travel = 0|q_int = 0, q_travel = 0 has no"):
+    with pytest.raises(
+        RefusedChange, match=r"no stabilising design .* q_int = 0, q_travel = 0|q_int = 0, q_travel = 0 has no"
+    ):
         s.inputs.set_controller(bad)
     assert s.inputs.snapshot() is before  # nothing published
-    s.inputs.set_controller(ControllerConfig(elevation="lqr", pitch="lqr", travel="lqr", gains={"lqr": {"q_travel": 0.0}}))
+    s.inputs.set_controller(
+        ControllerConfig(elevation="lqr", pitch="lqr", travel="lqr", gains={"lqr": {"q_travel": 0.0}})
+    )
 
 
 def test_a_runaway_pauses_the_session_and_reset_recovers():

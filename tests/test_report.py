@@ -9,8 +9,9 @@ DOC = Path(__file__).resolve().parents[1] / "docs" / "reproduction.md"
 
 def test_checked_in_table2_section_is_current():
     text = DOC.read_text(encoding="utf-8")
-    assert "<!-- section:table2 -->\n" + table2_section() + "<!-- /section:table2 -->" in text, \
+    assert "<!-- section:table2 -->\n" + table2_section() + "<!-- /section:table2 -->" in text, (
         "docs/reproduction.md is stale: run `uotcs report --section table2`"
+    )
 
 
 def test_write_report_keeps_other_sections(tmp_path):
@@ -31,8 +32,9 @@ def test_checked_in_figures_section_is_current(tmp_path):
 
     text = DOC.read_text(encoding="utf-8")
     fresh = figures_section(img_dir=tmp_path)
-    assert "<!-- section:figures -->\n" + fresh + "<!-- /section:figures -->" in text, \
+    assert "<!-- section:figures -->\n" + fresh + "<!-- /section:figures -->" in text, (
         "docs/reproduction.md is stale: run `uotcs report`"
+    )
     assert (tmp_path / "fig11.png").stat().st_size > 10_000
 
 
@@ -41,6 +43,7 @@ def test_checked_in_advantage_section_is_current(tmp_path):
 
     text = DOC.read_text(encoding="utf-8")
     fresh = advantage_section(tmp_path)
-    assert "<!-- section:advantage -->\n" + fresh + "<!-- /section:advantage -->" in text, \
+    assert "<!-- section:advantage -->\n" + fresh + "<!-- /section:advantage -->" in text, (
         "docs/reproduction.md is stale: run `uotcs report --section advantage`"
+    )
     assert (tmp_path / "advantage.png").stat().st_size > 10_000

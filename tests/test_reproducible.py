@@ -103,8 +103,9 @@ def _inputs(seed: int = 0):
     return P, X, U, FR, LO, HI, TAU
 
 
-def kernel_mismatches(kernels=_kernels, names=("rk4_record", "rk4_record_tau", "rk4_record_lag",
-                                                "rk4_batch_serial", "rk4_batch")) -> dict[str, int]:
+def kernel_mismatches(
+    kernels=_kernels, names=("rk4_record", "rk4_record_tau", "rk4_record_lag", "rk4_batch_serial", "rk4_batch")
+) -> dict[str, int]:
     """For each kernel of the module ``kernels``: how many of its state values (ROWS rigs
     × STEPS steps × 6) differ in their bits from the plain Python run of the same code.
     The batch kernels (64 lanes side by side, serial and parallel) must give the scalar
@@ -120,8 +121,22 @@ def kernel_mismatches(kernels=_kernels, names=("rk4_record", "rk4_record_tau", "
             elif kind == "rk4_record_tau":
                 f(P[r], X[r].copy(), U[r], FR[r], DT, LO[r], HI[r], out[r], TAU[r])
             else:
-                f(P[r], X[r].copy(), U[r].copy(), np.zeros(2), decay, ratio, 1.0 - decay, FR[r], DT, LO[r], HI[r],
-                  out[r], TAU[r], np.empty((STEPS, 2)))
+                f(
+                    P[r],
+                    X[r].copy(),
+                    U[r].copy(),
+                    np.zeros(2),
+                    decay,
+                    ratio,
+                    1.0 - decay,
+                    FR[r],
+                    DT,
+                    LO[r],
+                    HI[r],
+                    out[r],
+                    TAU[r],
+                    np.empty((STEPS, 2)),
+                )
         return out
 
     refs = {}
@@ -147,8 +162,13 @@ def test_the_compiled_kernels_give_the_bits_of_plain_python():
     """The kernels as the project compiles (or loads from numba's cache) them: a fast-math
     build, or a stale fast-math cache (issue 8), fails here."""
     assert not _kernels._FASTMATH
-    assert kernel_mismatches() == {"rk4_record": 0, "rk4_record_tau": 0, "rk4_record_lag": 0,
-                                   "rk4_batch_serial": 0, "rk4_batch": 0}
+    assert kernel_mismatches() == {
+        "rk4_record": 0,
+        "rk4_record_tau": 0,
+        "rk4_record_lag": 0,
+        "rk4_batch_serial": 0,
+        "rk4_batch": 0,
+    }
 
 
 def fast_math_mismatches(folder: Path, names=("rk4_record",)) -> dict[str, int]:
@@ -156,8 +176,9 @@ def fast_math_mismatches(folder: Path, names=("rk4_record",)) -> dict[str, int]:
     compiled in a subprocess into a numba cache in ``folder``."""
     source = Path(_kernels.__file__).read_text(encoding="utf-8")
     assert source.count("\n_FASTMATH = False\n") == 1
-    (folder / "_kernels.py").write_text(source.replace("\n_FASTMATH = False\n", "\n_FASTMATH = True\n"),
-                                        encoding="utf-8")
+    (folder / "_kernels.py").write_text(
+        source.replace("\n_FASTMATH = False\n", "\n_FASTMATH = True\n"), encoding="utf-8"
+    )
     code = textwrap.dedent(f"""
         import importlib.util, json, sys
         import uotcs_core.model
@@ -192,8 +213,20 @@ def test_published_json_records_its_environment():
     from uotcs_core.experiments.studio import RunList
 
     env = environment()
-    assert {"python", "numpy", "scipy", "numba", "llvmlite", "platform", "libc", "cpu", "numba_target",
-            "cpu_flags", "openblas", "settings"} <= set(env)
+    assert {
+        "python",
+        "numpy",
+        "scipy",
+        "numba",
+        "llvmlite",
+        "platform",
+        "libc",
+        "cpu",
+        "numba_target",
+        "cpu_flags",
+        "openblas",
+        "settings",
+    } <= set(env)
     assert env["numpy"] == np.__version__ and env["numba"] == numba.__version__ and env["cpu"]
     assert env == json.loads(json.dumps(env)) and environment() is not environment()
     assert json.loads(RunList().to_json())["environment"] == env
@@ -206,5 +239,9 @@ if __name__ == "__main__":  # the counts the comments quote
 
     print("as the project builds them:", kernel_mismatches())
     with tempfile.TemporaryDirectory() as folder:
-        print("with _FASTMATH = True:    ", fast_math_mismatches(Path(folder), names=(
-            "rk4_record", "rk4_record_tau", "rk4_record_lag", "rk4_batch_serial", "rk4_batch")))
+        print(
+            "with _FASTMATH = True:    ",
+            fast_math_mismatches(
+                Path(folder), names=("rk4_record", "rk4_record_tau", "rk4_record_lag", "rk4_batch_serial", "rk4_batch")
+            ),
+        )

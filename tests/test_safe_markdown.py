@@ -24,20 +24,63 @@ from _labtools import open_session, wait_until
 
 _MD = MarkdownIt("commonmark", {"html": True}).enable(["table", "strikethrough"])
 _MD.validateLink = lambda url: True  # viser's page filters little: let the oracle see every link
-MARKDOWN_TAGS = {"p", "a", "strong", "em", "code", "pre", "ul", "ol", "li", "h1", "h2", "h3", "h4", "h5", "h6",
-                 "blockquote", "table", "thead", "tbody", "tr", "th", "td", "br", "hr", "s"}
+MARKDOWN_TAGS = {
+    "p",
+    "a",
+    "strong",
+    "em",
+    "code",
+    "pre",
+    "ul",
+    "ol",
+    "li",
+    "h1",
+    "h2",
+    "h3",
+    "h4",
+    "h5",
+    "h6",
+    "blockquote",
+    "table",
+    "thead",
+    "tbody",
+    "tr",
+    "th",
+    "td",
+    "br",
+    "hr",
+    "s",
+}
 
 ATTACKS = [
-    "[click](javascript:alert(1))", "[c](JaVaScRiPt:alert(1))", "[c](  javascript:alert(1) )", "[c](\njavascript:alert(1))",
-    "[c](<javascript:alert(1)>)", "[c](javascript\\:alert(1))", "[c](&#106;avascript:alert(1))",
-    "[c](&#x6A;avascript:alert(1))", "[c](java&Tab;script:alert(1))", "[c](vbscript:msgbox(1))",
-    "[c](data:text/html;base64,PHNjcmlwdD5hbGVydCgxKTwvc2NyaXB0Pg==)", "[c](file:///etc/passwd)",
-    "[a [b] c](javascript:alert(1))", "[c][r]\n\n[r]: javascript:alert(1)", "[c][r]\n\n[r]:\n  javascript:alert(1)",
-    "![pixel](https://evil.example/pixel.png?who=student)", "![x][i]\n\n[i]: http://evil.example/p.png",
-    "![i]\n\n[i]: https://evil.example/p.png", "![](data:image/svg+xml,<svg onload=alert(1)>)",
-    "<img src=https://evil.example/p.png>", "<img src=x onerror=alert(1)>", "<script>alert(1)</script>",
-    "<a href='javascript:alert(1)'>x</a>", "<javascript:alert(1)>", "<iframe src=//evil.example>",
-    "<!-- hidden --><style>*{display:none}</style>", "> <img src=x onerror=alert(1)>", "- <b onclick=alert(1)>x</b>",
+    "[click](javascript:alert(1))",
+    "[c](JaVaScRiPt:alert(1))",
+    "[c](  javascript:alert(1) )",
+    "[c](\njavascript:alert(1))",
+    "[c](<javascript:alert(1)>)",
+    "[c](javascript\\:alert(1))",
+    "[c](&#106;avascript:alert(1))",
+    "[c](&#x6A;avascript:alert(1))",
+    "[c](java&Tab;script:alert(1))",
+    "[c](vbscript:msgbox(1))",
+    "[c](data:text/html;base64,PHNjcmlwdD5hbGVydCgxKTwvc2NyaXB0Pg==)",
+    "[c](file:///etc/passwd)",
+    "[a [b] c](javascript:alert(1))",
+    "[c][r]\n\n[r]: javascript:alert(1)",
+    "[c][r]\n\n[r]:\n  javascript:alert(1)",
+    "![pixel](https://evil.example/pixel.png?who=student)",
+    "![x][i]\n\n[i]: http://evil.example/p.png",
+    "![i]\n\n[i]: https://evil.example/p.png",
+    "![](data:image/svg+xml,<svg onload=alert(1)>)",
+    "<img src=https://evil.example/p.png>",
+    "<img src=x onerror=alert(1)>",
+    "<script>alert(1)</script>",
+    "<a href='javascript:alert(1)'>x</a>",
+    "<javascript:alert(1)>",
+    "<iframe src=//evil.example>",
+    "<!-- hidden --><style>*{display:none}</style>",
+    "> <img src=x onerror=alert(1)>",
+    "- <b onclick=alert(1)>x</b>",
     "|a|\n|-|\n|<img src=x onerror=alert(1)>|",
 ]
 
@@ -76,12 +119,22 @@ def test_every_attack_is_harmless_once_sanitised(attack):
 
 
 def test_ordinary_markdown_keeps_working():
-    text = ("**bold** *italics* `a < b && c` [the paper](https://doi.org/10.1000/x?a=1&b=2) [mail](mailto:t@uni.edu)"
-            "\n\n- one\n- two\n\n1. first\n\n> a quote\n\n### A heading\n\n| a | b |\n|---|---|\n| 1 | 2 |")
+    text = (
+        "**bold** *italics* `a < b && c` [the paper](https://doi.org/10.1000/x?a=1&b=2) [mail](mailto:t@uni.edu)"
+        "\n\n- one\n- two\n\n1. first\n\n> a quote\n\n### A heading\n\n| a | b |\n|---|---|\n| 1 | 2 |"
+    )
     html = _MD.render(safe_markdown(text))
-    for tag in ("<strong>bold</strong>", "<em>italics</em>", "<li>one</li>", "<ol>", "<blockquote>", "<h3>",
-                "<table>", '<a href="https://doi.org/10.1000/x?a=1&amp;b=2">the paper</a>',
-                '<a href="mailto:t@uni.edu">mail</a>'):
+    for tag in (
+        "<strong>bold</strong>",
+        "<em>italics</em>",
+        "<li>one</li>",
+        "<ol>",
+        "<blockquote>",
+        "<h3>",
+        "<table>",
+        '<a href="https://doi.org/10.1000/x?a=1&amp;b=2">the paper</a>',
+        '<a href="mailto:t@uni.edu">mail</a>',
+    ):
         assert tag in html, tag
     assert "<code>a &lt;\u2060 b &amp;&amp; c</code>" in html  # code as written: "a < b && c" (the joiner is invisible)
     assert safe_markdown("plain text, 5 % overshoot, ε > 0") == "plain text, 5 % overshoot, ε > 0"
@@ -102,7 +155,7 @@ def test_the_instructors_overview_shows_a_lessons_title_harmless():
 
 
 # --------------------------------------------------------------------------- a real lab
-_LESSON = '''title = "Hostile ![p](https://evil.example/title.png) [t](javascript:alert(1)) <img src=x onerror=alert(1)>"
+_LESSON = """title = "Hostile ![p](https://evil.example/title.png) [t](javascript:alert(1)) <img src=x onerror=alert(1)>"
 summary = "![s](https://evil.example/summary.png) [s](data:text/html,x)"
 duration_s = 20
 intro = {intro}
@@ -116,7 +169,7 @@ op = "between"
 value = [-90, 90]
 after_step = 0
 label = "<img src=x onerror=alert(2)> ![o](https://evil.example/outcome.png) [o](vbscript:x)"
-'''
+"""
 
 
 def _toml(text: str) -> str:
@@ -128,9 +181,11 @@ def lab_options(tmp_path_factory):
     from uotcs_core.experiments.lessons import load_lesson
 
     folder = tmp_path_factory.mktemp("hostile_lessons")
-    tasks = "[" + ", ".join(_toml(a) for a in ATTACKS) + ", \"**bold** [ok](https://ok.example)\"]"
-    (folder / "hostile.toml").write_text(_LESSON.format(intro=_toml("\n\n".join(ATTACKS)), tasks=tasks,
-                                                        questions="[" + _toml(ATTACKS[0]) + "]"), encoding="utf-8")
+    tasks = "[" + ", ".join(_toml(a) for a in ATTACKS) + ', "**bold** [ok](https://ok.example)"]'
+    (folder / "hostile.toml").write_text(
+        _LESSON.format(intro=_toml("\n\n".join(ATTACKS)), tasks=tasks, questions="[" + _toml(ATTACKS[0]) + "]"),
+        encoding="utf-8",
+    )
     return {"max_sessions": 3, "lesson": load_lesson(folder / "hostile.toml"), "lesson_dir": folder}
 
 

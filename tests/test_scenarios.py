@@ -23,10 +23,18 @@ from uotcs_core.simulation import CSV_COLUMNS
 
 from _cli import run_uotcs
 
-SPEC_COLUMNS = ("t_s", "travel_deg", "elevation_deg", "pitch_deg", "travel_ref_deg", "elevation_ref_deg",
-                "pitch_ref_deg", "Ff_N", "Fb_N")
-SPEC_NAMES = ("fig6", "fig7a", "fig7b", "fig8", "fig9", "fig10", "fig11", "fig12", "fig13", "fig14", "fig15",
-              "fig16")
+SPEC_COLUMNS = (
+    "t_s",
+    "travel_deg",
+    "elevation_deg",
+    "pitch_deg",
+    "travel_ref_deg",
+    "elevation_ref_deg",
+    "pitch_ref_deg",
+    "Ff_N",
+    "Fb_N",
+)
+SPEC_NAMES = ("fig6", "fig7a", "fig7b", "fig8", "fig9", "fig10", "fig11", "fig12", "fig13", "fig14", "fig15", "fig16")
 SHORT = 3.0  # s
 
 
@@ -88,7 +96,7 @@ def test_scenario_runs_headless_with_finite_trajectories(short_runs, name):
         assert traj.t[-1] == pytest.approx(SHORT)
         assert np.all(np.isfinite(traj.x)) and np.all(np.isfinite(traj.u)), label
         assert np.all(np.isfinite(traj.u_cmd)), label
-        assert tuple(traj.columns())[:len(SPEC_COLUMNS)] == SPEC_COLUMNS
+        assert tuple(traj.columns())[: len(SPEC_COLUMNS)] == SPEC_COLUMNS
         assert traj.meta["scenario"] == name and traj.meta["curve"] == label
         if res.curve.saturation:
             assert np.all(traj.u >= 0.0) and np.all(traj.u <= 0.5 + 1e-12), label  # per motor [0, Fmax]
@@ -230,7 +238,7 @@ def test_cli_run_fig11_writes_csv_and_metrics(tmp_path):
         with open(out / f"{label}.csv", newline="", encoding="utf-8") as fh:
             rows = list(csv.reader(fh))
         header = rows[0]
-        assert tuple(header[:len(SPEC_COLUMNS)]) == SPEC_COLUMNS
+        assert tuple(header[: len(SPEC_COLUMNS)]) == SPEC_COLUMNS
         assert tuple(header) == CSV_COLUMNS
         data = {name: [r[i] for r in rows[1:]] for i, name in enumerate(header)}
         assert set(data["travel_ref_deg"]) == {""}  # no travel setpoint: empty field, not "nan"

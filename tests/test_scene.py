@@ -39,9 +39,11 @@ def heli(server, request):
 def _matrix(handle) -> np.ndarray:
     w, x, y, z = (float(v) for v in handle.wxyz)
     T = np.eye(4)
-    T[:3, :3] = [[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                 [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                 [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]]
+    T[:3, :3] = [
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ]
     T[:3, 3] = handle.position
     return T
 
@@ -49,7 +51,7 @@ def _matrix(handle) -> np.ndarray:
 def world_pose(scene, prefix: str, path: str) -> np.ndarray:
     """Compose the poses of every node from ``prefix`` down to ``path``, as viser does."""
     T = np.eye(4)
-    parts = path[len(prefix):].strip("/").split("/")
+    parts = path[len(prefix) :].strip("/").split("/")
     node = prefix
     T = T @ _matrix(scene.get_handle_by_name(node))
     for part in parts if parts != [""] else []:
@@ -78,13 +80,16 @@ def _geometry(params: Params) -> dict:
     return {(p.link, p.name): p.mesh.vertices for p in meshes.build_parts(params)}
 
 
-@pytest.mark.parametrize("field, value, changed", [
-    ("Laf", 0.55, {("elevation", "beam"), ("elevation", "pitch_bearing")}),
-    ("Lh", 0.2, {("body", "rotor_bar"), ("front_propeller", "blades"), ("back_propeller", "blades")}),
-    ("h", 0.04, {("body", "link")}),
-    ("Lw", 0.26, set()),  # within the rod: the node moves, no mesh changes
-    ("Lw", 0.5, {("elevation", "beam")}),  # beyond it: the rod grows
-])
+@pytest.mark.parametrize(
+    "field, value, changed",
+    [
+        ("Laf", 0.55, {("elevation", "beam"), ("elevation", "pitch_bearing")}),
+        ("Lh", 0.2, {("body", "rotor_bar"), ("front_propeller", "blades"), ("back_propeller", "blades")}),
+        ("h", 0.04, {("body", "link")}),
+        ("Lw", 0.26, set()),  # within the rod: the node moves, no mesh changes
+        ("Lw", 0.5, {("elevation", "beam")}),  # beyond it: the rod grows
+    ],
+)
 def test_lengths_change_exactly_the_parts_that_depend_on_them(field, value, changed):
     before, after = _geometry(P), _geometry(P.replace(**{field: value}))
     differ = {k for k in before if before[k].shape != after[k].shape or not np.array_equal(before[k], after[k])}
@@ -165,16 +170,23 @@ def test_dh_frames_land_on_frames_and_toggle(heli, server):
         paths = _dh_paths(heli)
         assert sorted(paths) == sorted(FRAME_NAMES)
         for name, path in paths.items():
-            np.testing.assert_allclose(world_pose(server.scene, heli.prefix, path), F[name], atol=1e-9,
-                                       err_msg=name)
+            np.testing.assert_allclose(world_pose(server.scene, heli.prefix, path), F[name], atol=1e-9, err_msg=name)
     heli.show_frames(False)
     assert not heli.frames_visible
 
 
 def _dh_paths(heli) -> dict[str, str]:
     # Fig. 2: each DH frame is fixed to one link of the rig.
-    links = {"O0": "world", "O1": "travel", "O2": "elevation", "O3": "elevation", "O7": "elevation",
-             "O4": "pitch", "O5": "pitch", "O6": "pitch"}
+    links = {
+        "O0": "world",
+        "O1": "travel",
+        "O2": "elevation",
+        "O3": "elevation",
+        "O7": "elevation",
+        "O4": "pitch",
+        "O5": "pitch",
+        "O6": "pitch",
+    }
     return {name: f"{heli.link_path(link)}/dh_{name}" for name, link in links.items()}
 
 
@@ -230,16 +242,24 @@ def test_arrows_scale_with_force_and_hide_at_zero(heli):
 
 
 # -- validation, visibility, ghost ------------------------------------------------------------
-@pytest.mark.parametrize("kwargs", [{"opacity": 0.0}, {"opacity": 1.5}, {"color_scheme": "pink"},
-                                    {"prefix": "heli"}, {"prefix": "/"}])
+@pytest.mark.parametrize(
+    "kwargs", [{"opacity": 0.0}, {"opacity": 1.5}, {"color_scheme": "pink"}, {"prefix": "heli"}, {"prefix": "/"}]
+)
 def test_constructor_rejects_bad_options(server, kwargs):
     with pytest.raises(ValueError):
         HelicopterScene(server.scene, P, **kwargs)
 
 
-@pytest.mark.parametrize("args, kwargs", [(((0, 0),), {}), (((0, np.nan, 0),), {}),
-                                          (((0, 0, 0), (np.inf, 0)), {}), (((0, 0, 0), (1, 2, 3)), {}),
-                                          (((0, 0, 0),), {"f_max": 0.0})])
+@pytest.mark.parametrize(
+    "args, kwargs",
+    [
+        (((0, 0),), {}),
+        (((0, np.nan, 0),), {}),
+        (((0, 0, 0), (np.inf, 0)), {}),
+        (((0, 0, 0), (1, 2, 3)), {}),
+        (((0, 0, 0),), {"f_max": 0.0}),
+    ],
+)
 def test_set_state_rejects_bad_input(heli, args, kwargs):
     with pytest.raises(ValueError):
         heli.set_state(*args, **kwargs)

@@ -7,8 +7,7 @@ from scipy.integrate import solve_ivp
 
 from uotcs_core import Params
 from uotcs_core.model.dynamics import accelerations
-from uotcs_core.simulation import (CSV_COLUMNS, Saturation, SimulationDiverged, Stops, simulate,
-                                   step_batch)
+from uotcs_core.simulation import CSV_COLUMNS, Saturation, SimulationDiverged, Stops, simulate, step_batch
 
 P = Params()
 X0 = [0.0, -0.3, 0.2, 0.1, 0.2, -0.3]
@@ -136,8 +135,9 @@ def test_the_lane_kernel_is_the_scalar_kernel_bit_for_bit(n):
     rng = np.random.default_rng(n)
     p = np.asarray(Params().as_array(), float)
     Pn = p * rng.uniform(0.8, 1.2, (n, p.size))
-    X = np.column_stack([rng.uniform(-3, 3, n), rng.uniform(-0.6, 0.4, n), rng.uniform(-0.5, 0.5, n),
-                         rng.normal(0.0, 0.6, (n, 3))])
+    X = np.column_stack(
+        [rng.uniform(-3, 3, n), rng.uniform(-0.6, 0.4, n), rng.uniform(-0.5, 0.5, n), rng.normal(0.0, 0.6, (n, 3))]
+    )
     X[0, 2] = -0.0
     U = rng.uniform(0.0, 0.8, (n, 2))
     X[0, 1], X[0, 4], U[0] = -0.49, -2.0, 0.0  # falls onto the lower elevation stop and stays
@@ -155,13 +155,16 @@ def test_the_lane_kernel_is_the_scalar_kernel_bit_for_bit(n):
         np.testing.assert_array_equal(got, want)
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"dt": 0.0}, "dt must be in"),
-    ({"dt": 0.1}, "dt must be in"),
-    ({"t_final": -1.0}, "t_final must be a positive"),
-    ({"friction": (0, -1, 0)}, "friction must be"),
-    ({"inputs": (1, 2, 3)}, "inputs must be 2 numbers"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"dt": 0.0}, "dt must be in"),
+        ({"dt": 0.1}, "dt must be in"),
+        ({"t_final": -1.0}, "t_final must be a positive"),
+        ({"friction": (0, -1, 0)}, "friction must be"),
+        ({"inputs": (1, 2, 3)}, "inputs must be 2 numbers"),
+    ],
+)
 def test_bad_arguments(kwargs, match):
     args = {"t_final": 1.0, **kwargs}
     with pytest.raises(ValueError, match=match):
@@ -181,12 +184,15 @@ def test_step_batch_hands_the_kernels_writable_arrays_only():
     for n in (4, 1024):  # the serial and the parallel kernel
         # Arrays already (n, 2) and (n, 3): broadcast_to gives read-only views of them, which
         # ascontiguousarray keeps as they are; and views that are read-only to begin with.
-        for u, friction in ((np.full((n, 2), 0.2), np.full((n, 3), 0.001)),
-                            (np.broadcast_to(np.array([[0.2, 0.21]]), (n, 2)), np.zeros(3))):
+        for u, friction in (
+            (np.full((n, 2), 0.2), np.full((n, 3), 0.001)),
+            (np.broadcast_to(np.array([[0.2, 0.21]]), (n, 2)), np.zeros(3)),
+        ):
             x = np.tile([0.0, -0.3, 0.0, 0.0, 0.0, 0.0], (n, 1))
             out = step_batch(Params(), x, u, n_steps=2, friction=friction)
-            np.testing.assert_array_equal(out, step_batch(Params(), x, np.array(u), n_steps=2,
-                                                          friction=np.array(friction)))
+            np.testing.assert_array_equal(
+                out, step_batch(Params(), x, np.array(u), n_steps=2, friction=np.array(friction))
+            )
     from numba.core.types import Array
 
     for kernel in (_kernels.rk4_batch, _kernels.rk4_batch_serial):

@@ -18,10 +18,25 @@ from uotcs_core import Params
 from uotcs_core.control import ControllerConfig, build_controller
 from uotcs_core.experiments.lessons.schema import LessonError
 from uotcs_core.experiments.scenarios import get_scenario, run_curve
-from uotcs_core.experiments.studio.faults import Disturbance, EncoderBias, EncoderStuck, ExtraFriction, Faults, ThrustLoss, TorquePulse
+from uotcs_core.experiments.studio.faults import (
+    Disturbance,
+    EncoderBias,
+    EncoderStuck,
+    ExtraFriction,
+    Faults,
+    ThrustLoss,
+    TorquePulse,
+)
 from uotcs_core.experiments.studio.files import load_test, parse_test
 from uotcs_core.experiments.studio.run import RunList, run_test
-from uotcs_core.experiments.studio.specs import Spec, check_specs, evaluate_specs, load_specs, spec_sheet_csv, spec_sheet_markdown
+from uotcs_core.experiments.studio.specs import (
+    Spec,
+    check_specs,
+    evaluate_specs,
+    load_specs,
+    spec_sheet_csv,
+    spec_sheet_markdown,
+)
 from uotcs_core.experiments.studio.tests import STANDARD_TESTS, SetpointChange, StudioTest, get_test
 from uotcs_core.metrics import step_metrics
 from uotcs_core.model.bench import PLANTS
@@ -48,8 +63,11 @@ def test_hooks_that_do_nothing_change_nothing_bit_for_bit(plant):
     pl = PLANTS[plant]
     kw = dict(reference=(math.nan, 0.3, 0.05), stops=LAB_STOPS, actuators=pl.actuators, sensors=pl.sensors)
     plain = simulate(P, [0, -0.3, 0], 6.0, controller=build_controller(P, ControllerConfig()), **kw)
-    for hooks in ({"disturbance": lambda t: (0.0, 0.0, 0.0)}, {"fault": _NoFault()},
-                  {"disturbance": Disturbance(()), "fault": Faults(())}):
+    for hooks in (
+        {"disturbance": lambda t: (0.0, 0.0, 0.0)},
+        {"fault": _NoFault()},
+        {"disturbance": Disturbance(()), "fault": Faults(())},
+    ):
         hooked = simulate(P, [0, -0.3, 0], 6.0, controller=build_controller(P, ControllerConfig()), **kw, **hooks)
         for name in ("x", "u", "u_cmd", "ref"):
             assert np.array_equal(getattr(plain, name), getattr(hooked, name), equal_nan=True), (hooks, name)
@@ -96,7 +114,7 @@ def test_extra_friction_starts_at_its_time():
     free = simulate(P, [0, -0.26, 0, 1.0, 0, 0], 3.0)
     dry = simulate(P, [0, -0.26, 0, 1.0, 0, 0], 3.0, fault=Faults([ExtraFriction(0.2, 1.0)]))
     k = np.searchsorted(free.t, 1.0)
-    assert np.array_equal(free.x[:k + 1], dry.x[:k + 1])
+    assert np.array_equal(free.x[: k + 1], dry.x[: k + 1])
     assert dry.x[-1, 3] < 0.5 * free.x[-1, 3]
 
 
@@ -120,9 +138,15 @@ def test_a_biased_encoder_makes_the_loop_hold_the_wrong_angle():
     run = run_test(test, "pid")
     assert np.degrees(run.trajectory.x[-1, 1]) == pytest.approx(-2.0, abs=0.05)
     rec = _Recorder()
-    traj = simulate(test.rig(), test.x0(), 8.0, controller=rec, reference=test.reference,
-                    fault=Faults([EncoderBias("elevation", 2.0, 5.0)]))
-    (t, seen), = [(t, x) for t, x in rec.seen if abs(t - 6.0) < 1e-9]
+    traj = simulate(
+        test.rig(),
+        test.x0(),
+        8.0,
+        controller=rec,
+        reference=test.reference,
+        fault=Faults([EncoderBias("elevation", 2.0, 5.0)]),
+    )
+    ((t, seen),) = [(t, x) for t, x in rec.seen if abs(t - 6.0) < 1e-9]
     k = np.searchsorted(traj.t, 6.0)
     assert seen[1] == pytest.approx(traj.x[k, 1] + math.radians(2.0)) and seen[4] == traj.x[k, 4]
 
@@ -130,8 +154,14 @@ def test_a_biased_encoder_makes_the_loop_hold_the_wrong_angle():
 def test_a_stuck_encoder_keeps_its_angle_and_gives_no_rate():
     rec = _Recorder()
     test = get_test("fault_encoder_stuck")
-    simulate(test.rig(), test.x0(), 12.0, controller=rec, reference=test.reference,
-             fault=Faults([EncoderStuck("elevation", 5.0)]))
+    simulate(
+        test.rig(),
+        test.x0(),
+        12.0,
+        controller=rec,
+        reference=test.reference,
+        fault=Faults([EncoderStuck("elevation", 5.0)]),
+    )
     after = np.array([x for t, x in rec.seen if t >= 5.0 - 1e-9])
     assert np.all(after[:, 1] == after[0, 1]) and np.all(after[:, 4] == 0.0)
 
@@ -147,8 +177,13 @@ def test_the_standard_tests_cover_the_issue():
     names = set(STANDARD_TESTS)
     assert {"takeoff", "step_m30_0", "step_m15_20", "travel90", "ramp", "disturbance", "verification"} <= names
     assert not {"fig11", "fig8"} & names  # the paper's figures' names mean the paper's runs (anti-windup off)
-    assert {"fault_rotor_loss", "fault_rotor_fade", "fault_travel_friction", "fault_encoder_bias",
-            "fault_encoder_stuck"} <= names
+    assert {
+        "fault_rotor_loss",
+        "fault_rotor_fade",
+        "fault_travel_friction",
+        "fault_encoder_bias",
+        "fault_encoder_stuck",
+    } <= names
     kinds = {e.kind for t in STANDARD_TESTS.values() for e in t.events()}
     assert kinds == {"step", "ramp", "disturbance", "thrust_loss", "travel_friction", "encoder_bias", "encoder_stuck"}
     for t in STANDARD_TESTS.values():
@@ -201,8 +236,12 @@ def test_a_test_refuses_what_cannot_happen():
         StudioTest("x", "x", duration_s=5.0, pulses=(TorquePulse("elevation", 6.0, 0.5, 0.1),))
     with pytest.raises(ValueError, match="unknown test 'nope'"):
         get_test("nope")
-    for bad in (lambda: ThrustLoss("left", 0.3, 1.0), lambda: ThrustLoss("front", 1.5, 1.0),
-                lambda: TorquePulse("roll", 1.0, 1.0, 0.1), lambda: EncoderBias("pitch", 90.0)):
+    for bad in (
+        lambda: ThrustLoss("left", 0.3, 1.0),
+        lambda: ThrustLoss("front", 1.5, 1.0),
+        lambda: TorquePulse("roll", 1.0, 1.0, 0.1),
+        lambda: EncoderBias("pitch", 90.0),
+    ):
         with pytest.raises(ValueError):
             bad()
 
@@ -270,11 +309,17 @@ max = 0.5
 
 def test_a_test_file_builds_the_test_it_says():
     t = parse_test(EXAMPLE, "climb.toml", "climb")
-    same = StudioTest("climb", "Climb on the bench with a weak rotor", duration_s=40.0, balance_at_deg=-30.0,
-                      initial=(0.0, -30.0, 0.0), friction=(0.0, 0.01, 0.0),
-                      changes=(SetpointChange("elevation", 0.0, 0.0), SetpointChange("elevation", 15.0, 20.0, 5.0)),
-                      pulses=(TorquePulse("elevation", 28.0, 0.5, -0.1),),
-                      faults=(ThrustLoss("back", 0.2, 32.0, 4.0), EncoderBias("pitch", 1.0, 36.0)))
+    same = StudioTest(
+        "climb",
+        "Climb on the bench with a weak rotor",
+        duration_s=40.0,
+        balance_at_deg=-30.0,
+        initial=(0.0, -30.0, 0.0),
+        friction=(0.0, 0.01, 0.0),
+        changes=(SetpointChange("elevation", 0.0, 0.0), SetpointChange("elevation", 15.0, 20.0, 5.0)),
+        pulses=(TorquePulse("elevation", 28.0, 0.5, -0.1),),
+        faults=(ThrustLoss("back", 0.2, 32.0, 4.0), EncoderBias("pitch", 1.0, 36.0)),
+    )
     assert [e.description for e in t.events()] == [e.description for e in same.events()]
     assert t.rig() == same.rig() and t.x0().tolist() == same.x0().tolist()
     assert t.plant.actuators.rotor_tau_s == 0.08 and t.plant.actuators.dead_zone_N == 0.01  # the bench's, one changed
@@ -283,26 +328,38 @@ def test_a_test_file_builds_the_test_it_says():
     assert t.specs[0].axis == "elevation" and t.specs[2].axis == "motors" and t.specs[1].event == 3
 
 
-@pytest.mark.parametrize("text, words", [
-    ('title = "x"\nspeed = 3\n', ["speed = 3", "unknown key"]),
-    ('duration_s = 10\n', ["title", "required key is missing"]),
-    ('title = "x"\n[[reference]]\naxis = "elevation"\nt_s = 1\nto_deg = 80\n',
-     ["reference[0].to_deg = 80", "out of range for elevation", "-45 <= x <= 45"]),
-    ('title = "x"\n[[reference]]\naxis = "roll"\nt_s = 1\nto_deg = 8\n', ["reference[0].axis = 'roll'"]),
-    ('title = "x"\n[[faults]]\nkind = "thrust_loss"\nrotor = "front"\n', ["faults[0].loss", "needs it"]),
-    ('title = "x"\n[[faults]]\nkind = "encoder_stuck"\naxis = "pitch"\nloss = 0.2\n',
-     ["faults[0].loss = 0.2", "not a key of a encoder_stuck fault"]),
-    ('title = "x"\n[[faults]]\nkind = "meltdown"\n', ["faults[0].kind = 'meltdown'", "thrust_loss"]),
-    ('title = "x"\n[[reference]]\naxis = "elevation"\nt_s = 1\nto_deg = 10\nramp_s = 5\n'
-     '[[reference]]\naxis = "elevation"\nt_s = 3\nto_deg = 0\n', ["(test)", "before the ramp before it ends"]),
-    ('title = "x"\n[[specs]]\nmetric = "overshoot_pct"\naxis = "pitch"\nmax = 5\n',
-     ["specs", "overshoot_pct of pitch is not measured"]),
-    ('title = "x"\n[[specs]]\nmetric = "overshot"\nmax = 5\n', ["specs[0].metric = 'overshot'"]),
-    ('title = "x"\n[[specs]]\nmetric = "peak_thrust_N"\nmax = 5\nevent = 1\n', ["takes no event"]),
-    ('title = "x"\n[rig]\nrotor_tau_s = 3\n', ["rig.rotor_tau_s = 3", "0 <= x <= 1 s"]),
-    ('title = "x"\nbalance_at_deg = -30\n[params]\nLw = 0.3\n', ["balance_at_deg", "conflicts with params.Lw"]),
-    ('title = "x\n', ["line 1", "not valid TOML"]),
-])
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ('title = "x"\nspeed = 3\n', ["speed = 3", "unknown key"]),
+        ("duration_s = 10\n", ["title", "required key is missing"]),
+        (
+            'title = "x"\n[[reference]]\naxis = "elevation"\nt_s = 1\nto_deg = 80\n',
+            ["reference[0].to_deg = 80", "out of range for elevation", "-45 <= x <= 45"],
+        ),
+        ('title = "x"\n[[reference]]\naxis = "roll"\nt_s = 1\nto_deg = 8\n', ["reference[0].axis = 'roll'"]),
+        ('title = "x"\n[[faults]]\nkind = "thrust_loss"\nrotor = "front"\n', ["faults[0].loss", "needs it"]),
+        (
+            'title = "x"\n[[faults]]\nkind = "encoder_stuck"\naxis = "pitch"\nloss = 0.2\n',
+            ["faults[0].loss = 0.2", "not a key of a encoder_stuck fault"],
+        ),
+        ('title = "x"\n[[faults]]\nkind = "meltdown"\n', ["faults[0].kind = 'meltdown'", "thrust_loss"]),
+        (
+            'title = "x"\n[[reference]]\naxis = "elevation"\nt_s = 1\nto_deg = 10\nramp_s = 5\n'
+            '[[reference]]\naxis = "elevation"\nt_s = 3\nto_deg = 0\n',
+            ["(test)", "before the ramp before it ends"],
+        ),
+        (
+            'title = "x"\n[[specs]]\nmetric = "overshoot_pct"\naxis = "pitch"\nmax = 5\n',
+            ["specs", "overshoot_pct of pitch is not measured"],
+        ),
+        ('title = "x"\n[[specs]]\nmetric = "overshot"\nmax = 5\n', ["specs[0].metric = 'overshot'"]),
+        ('title = "x"\n[[specs]]\nmetric = "peak_thrust_N"\nmax = 5\nevent = 1\n', ["takes no event"]),
+        ('title = "x"\n[rig]\nrotor_tau_s = 3\n', ["rig.rotor_tau_s = 3", "0 <= x <= 1 s"]),
+        ('title = "x"\nbalance_at_deg = -30\n[params]\nLw = 0.3\n', ["balance_at_deg", "conflicts with params.Lw"]),
+        ('title = "x\n', ["line 1", "not valid TOML"]),
+    ],
+)
 def test_a_bad_test_file_is_one_message_naming_the_key(text, words):
     with pytest.raises(LessonError) as info:
         parse_test(text, "mine.toml")
@@ -334,18 +391,31 @@ def test_load_test_takes_a_name_or_a_file(tmp_path):
 
 # ---------------------------------------------------------------------------- specifications
 def test_the_worst_event_decides_and_what_cannot_be_measured_fails():
-    events = [{"elevation": {"overshoot_pct": 3.0, "settling_time_s": 4.0}},
-              {"elevation": {"overshoot_pct": 7.0, "settling_time_s": math.inf}},
-              {"pitch": {"max_deviation_deg": 1.0}}]
+    events = [
+        {"elevation": {"overshoot_pct": 3.0, "settling_time_s": 4.0}},
+        {"elevation": {"overshoot_pct": 7.0, "settling_time_s": math.inf}},
+        {"pitch": {"max_deviation_deg": 1.0}},
+    ]
     run = {"motors": {"peak_thrust_N": 0.5}, "any": {"time_on_stop_s": 0.0}}
-    specs = [Spec("overshoot_pct", "elevation", 7.0), Spec("overshoot_pct", "elevation", 5.0),
-             Spec("overshoot_pct", "elevation", 5.0, event=1), Spec("settling_time_s", "elevation", 100.0),
-             Spec("peak_thrust_N", "motors", 0.5), Spec("time_on_stop_s", "any", 0.0),
-             Spec("max_deviation_deg", "pitch", 0.5)]
+    specs = [
+        Spec("overshoot_pct", "elevation", 7.0),
+        Spec("overshoot_pct", "elevation", 5.0),
+        Spec("overshoot_pct", "elevation", 5.0, event=1),
+        Spec("settling_time_s", "elevation", 100.0),
+        Spec("peak_thrust_N", "motors", 0.5),
+        Spec("time_on_stop_s", "any", 0.0),
+        Spec("max_deviation_deg", "pitch", 0.5),
+    ]
     res = evaluate_specs(specs, run, events)
     assert [(r.value, r.event, r.passed) for r in res] == [
-        (7.0, 2, True), (7.0, 2, False), (3.0, 1, True), (math.inf, 2, False), (0.5, None, True),
-        (0.0, None, True), (1.0, 3, False)]
+        (7.0, 2, True),
+        (7.0, 2, False),
+        (3.0, 1, True),
+        (math.inf, 2, False),
+        (0.5, None, True),
+        (0.0, None, True),
+        (1.0, 3, False),
+    ]
     assert res[1].line() == "FAIL  elevation overshoot_pct <= 5 % (every step/ramp): measured 7 % at event 2"
 
 
@@ -357,8 +427,13 @@ def test_a_spec_must_be_measured_by_the_test():
     with pytest.raises(ValueError, match="the test has 1 event"):
         check_specs([Spec("overshoot_pct", event=2)], fig11)
     # two changes at once: neither axis "holds" in the other's event
-    both = StudioTest("both", "both", initial=(0.0, 0.0, 0.0), held=True,
-                      changes=(SetpointChange("elevation", 1.0, 5.0), SetpointChange("pitch", 1.0, 5.0)))
+    both = StudioTest(
+        "both",
+        "both",
+        initial=(0.0, 0.0, 0.0),
+        held=True,
+        changes=(SetpointChange("elevation", 1.0, 5.0), SetpointChange("pitch", 1.0, 5.0)),
+    )
     with pytest.raises(ValueError, match="max_deviation_deg of pitch is not measured"):
         check_specs([Spec("max_deviation_deg", "pitch", 1.0)], both)
     run = run_test(both, "pid", specs=[Spec("overshoot_pct", "pitch", 50.0)])
@@ -385,17 +460,21 @@ def test_the_spec_sheet_as_csv_and_markdown():
 
 def test_a_spec_file(tmp_path):
     f = tmp_path / "specs.toml"
-    f.write_text('[[specs]]\nmetric = "settling_time_s"\nmax = 8\n\n[[specs]]\nmetric = "time_on_stop_s"\n'
-                 'axis = "elevation"\nmax = 0\nlabel = "never on the stop"\n')
+    f.write_text(
+        '[[specs]]\nmetric = "settling_time_s"\nmax = 8\n\n[[specs]]\nmetric = "time_on_stop_s"\n'
+        'axis = "elevation"\nmax = 0\nlabel = "never on the stop"\n'
+    )
     specs = load_specs(f)
-    assert specs == (Spec("settling_time_s", "elevation", 8.0), Spec("time_on_stop_s", "elevation", 0.0,
-                                                                     label="never on the stop"))
+    assert specs == (
+        Spec("settling_time_s", "elevation", 8.0),
+        Spec("time_on_stop_s", "elevation", 0.0, label="never on the stop"),
+    )
     run = run_test("step_m30_0", "flc", specs=specs)
     assert run.lines()[1] == "PASS  never on the stop: measured 0 s"
     f.write_text('[[spec]]\nmetric = "x"\n')
     with pytest.raises(LessonError, match="spec = .*unknown key"):
         load_specs(f)
-    f.write_text('specs = []\n')
+    f.write_text("specs = []\n")
     with pytest.raises(LessonError, match="no specification"):
         load_specs(f)
 
@@ -449,8 +528,11 @@ def test_a_travel_test_adds_a_travel_loop_and_a_plant_can_be_chosen():
 
 def test_the_run_list_keeps_exports_and_gives_back_designs(tmp_path):
     runs = RunList()
-    designs = {"flc": ControllerConfig(), "pid": ControllerConfig("pid", "pid", gains={"elevation": {"kp": 2.0}}),
-               "lqr": ControllerConfig("lqr", "lqr", share=1.0)}
+    designs = {
+        "flc": ControllerConfig(),
+        "pid": ControllerConfig("pid", "pid", gains={"elevation": {"kp": 2.0}}),
+        "lqr": ControllerConfig("lqr", "lqr", share=1.0),
+    }
     ids = {k: runs.add(run_test("step_m30_0", c)) for k, c in designs.items()}
     assert list(ids.values()) == [1, 2, 3] and len(runs) == 3
     for k, i in ids.items():
@@ -491,8 +573,14 @@ def test_the_studio_docs_name_every_key_metric_fault_and_test():
             if key.sub and name not in ("params", "initial", "saturation", "friction"):  # the lessons' tables
                 yield from leaves(key.sub)
 
-    for name in (*leaves(TEST_KEYS), *SPEC_KEYS, *SPEC_METRICS, *FAULT_KINDS, *STANDARD_TESTS,
-                 *(k for ks in FAULT_KEYS.values() for k in ks)):
+    for name in (
+        *leaves(TEST_KEYS),
+        *SPEC_KEYS,
+        *SPEC_METRICS,
+        *FAULT_KINDS,
+        *STANDARD_TESTS,
+        *(k for ks in FAULT_KEYS.values() for k in ks),
+    ):
         assert any(f in text for f in (f"`{name}`", f"`[{name}]`", f"`[[{name}]]`", f"`[rig.{name}]`")), name
     assert "never** run code sent from a browser" in text
 
@@ -510,8 +598,11 @@ def test_the_docs_example_test_file_loads_and_runs():
 
 def test_the_docs_tables_show_todays_numbers():
     text = DOCS.read_text(encoding="utf-8")
-    rows = {line.split("|")[2].strip(" `"): line for line in text.splitlines() if line.startswith("| 1 |")
-            or line.startswith("| 2 |") or line.startswith("| 3 |")}
+    rows = {
+        line.split("|")[2].strip(" `"): line
+        for line in text.splitlines()
+        if line.startswith("| 1 |") or line.startswith("| 2 |") or line.startswith("| 3 |")
+    }
     for kind in ("flc", "pid", "lqr"):
         run = run_test("step_m30_0", kind)
         m = run.event_metrics[0]["elevation"]
@@ -520,8 +611,11 @@ def test_the_docs_tables_show_todays_numbers():
         assert ("**FAIL**" in rows[kind]) == (not run.passed)
     from uotcs_core.experiments.studio.analysis import analyze
 
-    table = {line.split("|")[1].strip(" `").split("`")[0]: line for line in text.splitlines()
-             if line.startswith("| `flc` (twin)") or line.startswith("| `pid` |") or line.startswith("| `lqr` |")}
+    table = {
+        line.split("|")[1].strip(" `").split("`")[0]: line
+        for line in text.splitlines()
+        if line.startswith("| `flc` (twin)") or line.startswith("| `pid` |") or line.startswith("| `lqr` |")
+    }
     for kind in ("flc", "pid", "lqr"):
         a = analyze("step_m30_0", kind)
         for loop in ("elevation", "pitch"):

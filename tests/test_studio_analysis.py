@@ -63,8 +63,12 @@ def _control_margins(L):
     GM, W180 = GM[ok], W180[ok]
     k = int(np.argmin(np.abs(np.log(GM)))) if len(GM) else None
     j = int(np.argmin(np.abs(PM))) if len(PM) else None
-    return (GM[k] if k is not None else math.inf, PM[j] if j is not None else math.inf,
-            W180[k] if k is not None else math.nan, WC[j] if j is not None else math.nan)
+    return (
+        GM[k] if k is not None else math.inf,
+        PM[j] if j is not None else math.inf,
+        W180[k] if k is not None else math.nan,
+        WC[j] if j is not None else math.nan,
+    )
 
 
 def _check_against_control(analysis, loops):
@@ -92,8 +96,10 @@ def test_pid_loops_are_the_textbook_loops(kind):
     ctrl = build_controller(test.rig(), ControllerConfig(kind, kind), saturation=test.saturation)
     ge, gp = _channels(test)
     share = ctrl.mixer.share
-    loops = {"elevation": control.minreal(share * _pid_tf(ctrl.elevation) * control.tf(ge), verbose=False),
-             "pitch": control.minreal(share * _pid_tf(ctrl.pitch) * control.tf(gp), verbose=False)}
+    loops = {
+        "elevation": control.minreal(share * _pid_tf(ctrl.elevation) * control.tf(ge), verbose=False),
+        "pitch": control.minreal(share * _pid_tf(ctrl.pitch) * control.tf(gp), verbose=False),
+    }
     _check_against_control(analyze(test, kind), loops)
 
 
@@ -102,8 +108,10 @@ def test_the_flc_is_analysed_through_its_linear_twin(kind):
     test = get_test("step_m30_0")
     ctrl = build_controller(test.rig(), ControllerConfig(kind, kind), saturation=test.saturation)
     ge, gp = _channels(test)
-    loops = {"elevation": control.minreal(0.5 * _flc_tf(ctrl.elevation) * control.tf(ge), verbose=False),
-             "pitch": control.minreal(0.5 * _flc_tf(ctrl.pitch) * control.tf(gp), verbose=False)}
+    loops = {
+        "elevation": control.minreal(0.5 * _flc_tf(ctrl.elevation) * control.tf(ge), verbose=False),
+        "pitch": control.minreal(0.5 * _flc_tf(ctrl.pitch) * control.tf(gp), verbose=False),
+    }
     a = analyze(test, kind)
     _check_against_control(a, loops)
     if kind == "flc":  # where the twin stops being the FLC
@@ -146,17 +154,27 @@ def test_lqr_poles_are_its_designs_own_and_its_loops_match_an_independent_build(
         num, den = a.loop_tf[name]
         np.testing.assert_allclose(np.polyval(num, 1j * W) / np.polyval(den, 1j * W), Lj, rtol=1e-6)
         gm, pm, wg, wp = _control_margins(control.tf(num, den))
-        assert a.loops[name].gain == pytest.approx(gm, rel=1e-5) and a.loops[name].phase_deg == pytest.approx(pm,
-                                                                                                              abs=1e-4)
+        assert a.loops[name].gain == pytest.approx(gm, rel=1e-5) and a.loops[name].phase_deg == pytest.approx(
+            pm, abs=1e-4
+        )
         assert a.loops[name].w_phase == pytest.approx(wp, rel=1e-5)
 
 
-@pytest.mark.parametrize("kind", ["pid", "flc", "flc-linear", "lqr", "pid2dof",
-                                  ControllerConfig("pid", "pd", feedforward=True)])
+@pytest.mark.parametrize(
+    "kind", ["pid", "flc", "flc-linear", "lqr", "pid2dof", ControllerConfig("pid", "pd", feedforward=True)]
+)
 def test_the_linear_closed_loop_predicts_a_small_step_of_the_nonlinear_rig(kind):
     step = 0.2  # deg: inside the FLC twin's range
-    test = StudioTest("small", "small step", duration_s=16.0, initial=(0.0, 0.0, 0.0), held=True, stops=None,
-                      changes=(SetpointChange("elevation", 1.0, step), SetpointChange("pitch", 1.0, step)), specs=())
+    test = StudioTest(
+        "small",
+        "small step",
+        duration_s=16.0,
+        initial=(0.0, 0.0, 0.0),
+        held=True,
+        stops=None,
+        changes=(SetpointChange("elevation", 1.0, step), SetpointChange("pitch", 1.0, step)),
+        specs=(),
+    )
     run = run_test(test, kind)
     a = analyze(test, kind)
     t = run.trajectory.t
@@ -183,8 +201,12 @@ def test_pid2dof_has_the_pid_loops_but_another_setpoint_path():
 
 def test_margins_agree_with_python_control_on_loops_with_several_crossings():
     s = control.tf("s")
-    for L in (4 / (s * (s + 1) * (s + 2)), 0.5 * (s + 0.3) ** 2 / (s ** 3 * (0.05 * s + 1)),
-              10 * (s + 1) / (s * (0.2 * s ** 2 + 1)), 3 * (2 * s + 1) / (s ** 2 + 0.2 * s + 4)):
+    for L in (
+        4 / (s * (s + 1) * (s + 2)),
+        0.5 * (s + 0.3) ** 2 / (s**3 * (0.05 * s + 1)),
+        10 * (s + 1) / (s * (0.2 * s**2 + 1)),
+        3 * (2 * s + 1) / (s**2 + 0.2 * s + 4),
+    ):
         num, den = L.num[0][0], L.den[0][0]
         m = margins(num, den)
         gm, pm, wg, wp = _control_margins(L)
@@ -257,8 +279,16 @@ def test_the_analysis_as_data_for_the_ui():
 @pytest.mark.parametrize("kind", ["pid", ControllerConfig("flc-linear", "flc-linear", travel="pid"), "lqr"])
 def test_the_travel_cascade_predicts_a_small_travel_step(kind):
     step = 1.0  # deg: the cascade's ±15° pitch limit stays far
-    test = StudioTest("turn", "small turn", duration_s=40.0, initial=(0.0, 0.0, 0.0), held=True, stops=None,
-                      changes=(SetpointChange("travel", 1.0, step),), specs=())
+    test = StudioTest(
+        "turn",
+        "small turn",
+        duration_s=40.0,
+        initial=(0.0, 0.0, 0.0),
+        held=True,
+        stops=None,
+        changes=(SetpointChange("travel", 1.0, step),),
+        specs=(),
+    )
     run = run_test(test, kind)
     a = analyze(test, kind)
     t = run.trajectory.t

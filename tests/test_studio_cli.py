@@ -28,7 +28,9 @@ def test_one_line_per_spec_and_the_exit_status_says_if_all_passed():
     assert len(lines) == len(STANDARD_TESTS["step_m30_0"].specs) and all(l.startswith("PASS  ") for l in lines)
     pid = run_uotcs("test", "step_m30_0", "--controller", "pid")
     assert pid.returncode == 1
-    assert pid.stdout.splitlines()[0].startswith("FAIL  elevation overshoot_pct <= 10 % (every step/ramp): measured 12.")
+    assert pid.stdout.splitlines()[0].startswith(
+        "FAIL  elevation overshoot_pct <= 10 % (every step/ramp): measured 12."
+    )
     assert "4 of 5 specification(s) passed" in pid.stderr
 
 
@@ -58,19 +60,25 @@ def test_out_writes_the_run_and_the_sheet(tmp_path):
 
 def test_a_test_file_and_your_own_controller(tmp_path):
     f = tmp_path / "climb.toml"
-    f.write_text('title = "climb"\nduration_s = 10\n[initial]\nelevation_deg = 0\nheld = true\n'
-                 '[[reference]]\naxis = "elevation"\nt_s = 1\nto_deg = 10\n'
-                 '[[specs]]\nmetric = "overshoot_pct"\nmax = 50\n')
+    f.write_text(
+        'title = "climb"\nduration_s = 10\n[initial]\nelevation_deg = 0\nheld = true\n'
+        '[[reference]]\naxis = "elevation"\nt_s = 1\nto_deg = 10\n'
+        '[[specs]]\nmetric = "overshoot_pct"\nmax = 50\n'
+    )
     res = run_uotcs("test", str(f), "--controller", f"{EXAMPLE}:MyController")
     assert res.returncode == 0, res.stderr
     assert "my_controller.py:MyController on the paper rig: 1 of 1" in res.stderr
     bug = tmp_path / "bug.py"
-    bug.write_text("class C:\n    period = 0.01\n    def reset(self): pass\n    def update(self, t, x, ref):\n"
-                   "        return 1 / 0\n")
+    bug.write_text(
+        "class C:\n    period = 0.01\n    def reset(self): pass\n    def update(self, t, x, ref):\n"
+        "        return 1 / 0\n"
+    )
     res = run_uotcs("test", "step_m30_0", "--controller", f"{bug}:C")
     assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 2  # the progress line and the error
     error = res.stderr.strip().splitlines()[-1]
-    assert error.startswith("uotcs test: error: --controller") and "bug.py: C.update() raised ZeroDivisionError" in error
+    assert (
+        error.startswith("uotcs test: error: --controller") and "bug.py: C.update() raised ZeroDivisionError" in error
+    )
     assert "(line 5)" in error and "Traceback" not in res.stderr
 
 
@@ -87,15 +95,22 @@ def test_analyze_prints_poles_and_margins():
 
 
 def test_the_installed_command_runs_a_test(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "uotcs_core.cli", "test", "step_m30_0", "--controller", "pd"],
-                          capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, "-m", "uotcs_core.cli", "test", "step_m30_0", "--controller", "pd"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=300,
+    )
     assert proc.returncode in (0, 1) and proc.stdout.count("\n") == 5 and "Traceback" not in proc.stderr
 
 
 def test_a_design_that_diverges_fails_the_test(tmp_path):
     spin = tmp_path / "spin.py"
-    spin.write_text("class Spin:\n    period = 0.01\n    def reset(self): pass\n"
-                    "    def update(self, t, x, ref): return (0.0, 2.0)\n")  # full differential, forever
+    spin.write_text(
+        "class Spin:\n    period = 0.01\n    def reset(self): pass\n"
+        "    def update(self, t, x, ref): return (0.0, 2.0)\n"
+    )  # full differential, forever
     f = tmp_path / "long.toml"
     f.write_text('title = "long"\nduration_s = 600\nstops = false\n[saturation]\nenabled = false\n')
     res = run_uotcs("test", str(f), "--controller", f"{spin}:Spin")

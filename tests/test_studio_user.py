@@ -51,7 +51,8 @@ def test_a_class_and_its_file_fly_the_same():
 
 def test_the_constructor_gets_the_arguments_it_names(tmp_path):
     f = tmp_path / "c.py"
-    f.write_text(textwrap.dedent("""
+    f.write_text(
+        textwrap.dedent("""
         SEEN = []
         class NoArgs:
             period = 0.02
@@ -60,7 +61,8 @@ def test_the_constructor_gets_the_arguments_it_names(tmp_path):
         class Held(NoArgs):
             def __init__(self, initial_thrust, **rest):
                 SEEN.append((initial_thrust, sorted(rest)))
-    """))
+    """)
+    )
     run = run_test("disturbance", f"{f}:NoArgs", duration=1.0)
     assert run.trajectory.meta["period"] == 0.02
     spec = load_user_spec(f"{f}:Held")
@@ -76,25 +78,47 @@ BROKEN = [
     ("", "{d}/none.py:C", ["none.py: no such file"]),
     ("", "{f}", ["give FILE.py:ClassName"]),
     ("def oops(:\n", "{f}:Good", ["c.py: the file does not load: SyntaxError", "(line 1"]),
-    ("import not_a_module_xyz\n", "{f}:Good", ["the file does not load: ModuleNotFoundError", "not_a_module_xyz",
-                                              "(line 1)"]),
+    (
+        "import not_a_module_xyz\n",
+        "{f}:Good",
+        ["the file does not load: ModuleNotFoundError", "not_a_module_xyz", "(line 1)"],
+    ),
     ("raise RuntimeError('at import')\n", "{f}:Good", ["RuntimeError: at import (line 1)"]),
     ("Good = 3\n", "{f}:Good", ["Good is a int, not a class"]),
     ("class Bad:\n    period = 0.01\n    def reset(self): pass\n", "{f}:Bad", ["Bad has no method update()"]),
     ("class Bad(Good):\n    period = 0.003\n", "{f}:Bad", ["Bad.period = 0.003", "multiple of 2 ms"]),
     ("class Bad(Good):\n    period = 0.5\n", "{f}:Bad", ["Bad.period = 0.5"]),
     ("class Bad(Good):\n    period = None\n", "{f}:Bad", ["Bad.period = None"]),
-    ("class Bad(Good):\n    def __init__(self, gains): pass\n", "{f}:Bad",
-     ["Bad() needs an argument 'gains'", "params=…, saturation=…, initial_thrust=…"]),
-    ("class Bad(Good):\n    def __init__(self, params):\n        1 / 0\n", "{f}:Bad",
-     ["Bad() raised ZeroDivisionError: division by zero (line 7)"]),
-    ("class Bad(Good):\n    def update(self, t, x, ref):\n        return x[7]\n", "{f}:Bad",
-     ["Bad.update() raised IndexError", "(line 7)"]),
-    ("class Bad(Good):\n    def update(self, t, x, ref):\n        return (1, 2, 3)\n", "{f}:Bad",
-     ["Bad.update() returned (1, 2, 3) at t = 0.000 s", "two finite thrusts"]),
-    ("class Bad(Good):\n    def update(self, t, x, ref):\n        return (float('nan'), 0)\n", "{f}:Bad",
-     ["returned (nan, 0)"]),
-    ("class Bad(Good):\n    def reset(self):\n        raise KeyError('k')\n", "{f}:Bad", ["Bad.reset() raised KeyError"]),
+    (
+        "class Bad(Good):\n    def __init__(self, gains): pass\n",
+        "{f}:Bad",
+        ["Bad() needs an argument 'gains'", "params=…, saturation=…, initial_thrust=…"],
+    ),
+    (
+        "class Bad(Good):\n    def __init__(self, params):\n        1 / 0\n",
+        "{f}:Bad",
+        ["Bad() raised ZeroDivisionError: division by zero (line 7)"],
+    ),
+    (
+        "class Bad(Good):\n    def update(self, t, x, ref):\n        return x[7]\n",
+        "{f}:Bad",
+        ["Bad.update() raised IndexError", "(line 7)"],
+    ),
+    (
+        "class Bad(Good):\n    def update(self, t, x, ref):\n        return (1, 2, 3)\n",
+        "{f}:Bad",
+        ["Bad.update() returned (1, 2, 3) at t = 0.000 s", "two finite thrusts"],
+    ),
+    (
+        "class Bad(Good):\n    def update(self, t, x, ref):\n        return (float('nan'), 0)\n",
+        "{f}:Bad",
+        ["returned (nan, 0)"],
+    ),
+    (
+        "class Bad(Good):\n    def reset(self):\n        raise KeyError('k')\n",
+        "{f}:Bad",
+        ["Bad.reset() raised KeyError"],
+    ),
 ]
 
 GOOD = "class Good:\n    period = 0.01\n    def reset(self): pass\n    def update(self, t, x, ref): return (0.1, 0.1)\n"

@@ -32,9 +32,11 @@ def test_the_score_of_a_run_is_itae_plus_shoots_plus_effort():
     x[:, 1] = np.radians(-2.0)  # a constant 2° elevation error
     u = np.zeros((len(t), 2))
     u[5000:, 0] = 0.1  # one thrust step of 0.1 N on one motor
-    run = SimpleNamespace(trajectory=SimpleNamespace(t=t, x=x, ref=ref, u=u),
-                          event_metrics=[{"elevation": {"overshoot_pct": 3.0, "undershoot_pct": 4.0}}])
-    itae = 2.0 * 10.0 ** 2 / 2  # ∫₀¹⁰ t · 2 dt
+    run = SimpleNamespace(
+        trajectory=SimpleNamespace(t=t, x=x, ref=ref, u=u),
+        event_metrics=[{"elevation": {"overshoot_pct": 3.0, "undershoot_pct": 4.0}}],
+    )
+    itae = 2.0 * 10.0**2 / 2  # ∫₀¹⁰ t · 2 dt
     effort = ff.EFFORT_WEIGHT * (0.1 / 2) / 10.0  # mean over the motors of the total variation, per second
     assert vd.score_run(run) == pytest.approx(itae + ff.OVERSHOOT_WEIGHT * (9.0 + 16.0) + effort, rel=1e-9)
     x[100, 2] = np.nan
@@ -72,8 +74,13 @@ def test_the_new_kinds_tune_like_the_others(kind):
 def test_the_study_plants_sweep_the_lag_and_vary_one_thing_each():
     plants = vd.study_plants()
     bench = plants["bench"][0]
-    lags = sorted(p.actuators.rotor_tau_s for p, family in plants.values() if family == "bench"
-                  and p.sensors == bench.sensors and replace(p.actuators, rotor_tau_s=0.05) == bench.actuators)
+    lags = sorted(
+        p.actuators.rotor_tau_s
+        for p, family in plants.values()
+        if family == "bench"
+        and p.sensors == bench.sensors
+        and replace(p.actuators, rotor_tau_s=0.05) == bench.actuators
+    )
     assert lags == [0.0, 0.05, 0.1, 0.15, 0.2]
     assert plants["bench, 1024 counts"][0].sensors.counts_per_rev == (2048, 1024, 1024)
     assert plants["bench, voltage map"][0].actuators.thrust_curve == 1.0
@@ -102,11 +109,22 @@ def test_every_number_of_the_bench_is_sourced_and_every_estimate_is_an_axis_of_t
 def _result(flc, pid):
     """A study's skeleton with one cell: the seeds' scores of the FLC and the PID."""
     tuned = {"flc": flc, "flc-linear": [50.0, 60.0], "pid": pid, "pid2dof": [1.0, 2.0]}
-    pairs = {f"{a}|{b}": {"winner": {"A": a, "B": b, "none": None}[vd.winner(tuned[a], tuned[b])],
-                          "ratio": float(np.median(tuned[b]) / np.median(tuned[a]))} for a, b, _ in vd.PAIRS}
+    pairs = {
+        f"{a}|{b}": {
+            "winner": {"A": a, "B": b, "none": None}[vd.winner(tuned[a], tuned[b])],
+            "ratio": float(np.median(tuned[b]) / np.median(tuned[a])),
+        }
+        for a, b, _ in vd.PAIRS
+    }
     cell = {"plant": "bench", "manoeuvre": "fig11", "tuned": tuned, "pairs": pairs, "best": "pid2dof"}
-    return {"cells": {"bench|fig11": cell}, "seeds": [0, 1], "kinds": list(vd.KINDS),
-            "pairs": [{"a": a, "b": b, "question": q} for a, b, q in vd.PAIRS], "measured_gains": {}, "designs": {}}
+    return {
+        "cells": {"bench|fig11": cell},
+        "seeds": [0, 1],
+        "kinds": list(vd.KINDS),
+        "pairs": [{"a": a, "b": b, "question": q} for a, b, q in vd.PAIRS],
+        "measured_gains": {},
+        "designs": {},
+    }
 
 
 def test_the_conclusions_are_made_from_the_cells():
@@ -166,7 +184,7 @@ def test_what_the_docs_and_lessons_say_is_the_published_study():
             assert vd.read_block(text, name, rel) == vd.block(name, result), f"{rel} {name}: {stale}"
     report = (root / "docs" / "reproduction.md").read_text(encoding="utf-8")
     start, end = "<!-- section:verdict -->\n", "<!-- /section:verdict -->"
-    published = report[report.index(start) + len(start):report.index(end)]
+    published = report[report.index(start) + len(start) : report.index(end)]
     import tempfile
 
     with tempfile.TemporaryDirectory() as tmp:

@@ -64,8 +64,7 @@ def _viser_private_uses(source: str, private: set[str]) -> list[tuple[int, str]]
         elif isinstance(node, ast.Constant) and isinstance(node.value, str) and node.value in private:
             found.append((node.lineno, node.value))
         elif isinstance(node, ast.Import):
-            found += [(node.lineno, a.name) for a in node.names
-                      if a.name.startswith("viser.") and "._" in "." + a.name]
+            found += [(node.lineno, a.name) for a in node.names if a.name.startswith("viser.") and "._" in "." + a.name]
         elif isinstance(node, ast.ImportFrom) and (node.module or "").split(".")[0] == "viser":
             if "._" in "." + node.module:
                 found.append((node.lineno, node.module))
@@ -104,17 +103,24 @@ def _test_and_bench_sources():
 
 def _uses_outside(source: str, private: set[str], allowed_functions) -> list[tuple[int, str]]:
     """:func:`_viser_private_uses` less those inside the top-level ``allowed_functions``."""
-    spans = [(n.lineno, n.end_lineno) for n in ast.parse(source).body
-             if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)) and n.name in allowed_functions]
-    return [(line, name) for line, name in _viser_private_uses(source, private)
-            if not any(a <= line <= b for a, b in spans)]
+    spans = [
+        (n.lineno, n.end_lineno)
+        for n in ast.parse(source).body
+        if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)) and n.name in allowed_functions
+    ]
+    return [
+        (line, name) for line, name in _viser_private_uses(source, private) if not any(a <= line <= b for a, b in spans)
+    ]
 
 
 def test_no_private_viser_name_outside_viser_compat():
     private = _private_names(VISER.rglob("*.py"))
     assert {"_impl", "_websock_connection", "_prop_hints", "_messages"} <= private  # the scan sees them
-    found = {str(p.relative_to(ROOT)): uses for p in _app_sources()
-             if (uses := _viser_private_uses(p.read_text(encoding="utf-8"), private))}
+    found = {
+        str(p.relative_to(ROOT)): uses
+        for p in _app_sources()
+        if (uses := _viser_private_uses(p.read_text(encoding="utf-8"), private))
+    }
     assert found == {}, f"private viser names outside app/viser_compat.py: {found}"
 
 
@@ -123,8 +129,15 @@ def test_tests_and_benchmarks_ask_viser_compat_too():
     # may look at the lab's insides, not at viser's.
     lab_own = _private_names([p for p in (ROOT / "uotcs_core").rglob("*.py")] + _app_sources())
     private = _private_names(VISER.rglob("*.py")) - lab_own
-    assert {"_impl", "_gui_input_handle_from_uuid", "_websock_interface", "_markdown", "_tab_labels",
-            "_share_tunnel", "_messages"} <= private  # the scan sees them
+    assert {
+        "_impl",
+        "_gui_input_handle_from_uuid",
+        "_websock_interface",
+        "_markdown",
+        "_tab_labels",
+        "_share_tunnel",
+        "_messages",
+    } <= private  # the scan sees them
     found = {}
     for p in _test_and_bench_sources():
         rel = str(p.relative_to(ROOT))
@@ -132,25 +145,38 @@ def test_tests_and_benchmarks_ask_viser_compat_too():
         if uses:
             found[rel] = uses
     assert found == {}, f"private viser names outside app/viser_compat.py (ask a helper there): {found}"
-    assert {n.name for n in ast.parse((ROOT / THIS).read_text(encoding="utf-8")).body
-            if isinstance(n, ast.FunctionDef)} >= set(INSIDE_THE_FENCE)  # no stale allowance
+    assert {
+        n.name for n in ast.parse((ROOT / THIS).read_text(encoding="utf-8")).body if isinstance(n, ast.FunctionDef)
+    } >= set(INSIDE_THE_FENCE)  # no stale allowance
 
 
 def test_the_plain_grep_finds_none_either():
-    pattern = re.compile(r"viser\._(?!_)|from viser import _|\._impl\b|\._websock|_prop_hints|_viser_server"
-                         r"|_gui_input_handle_from_uuid")
+    pattern = re.compile(
+        r"viser\._(?!_)|from viser import _|\._impl\b|\._websock|_prop_hints|_viser_server"
+        r"|_gui_input_handle_from_uuid"
+    )
     fenced = _app_sources() + [p for p in _test_and_bench_sources() if str(p.relative_to(ROOT)) != THIS]
-    hits = [f"{p.relative_to(ROOT)}:{i}: {line.strip()}" for p in fenced
-            for i, line in enumerate(p.read_text(encoding="utf-8").splitlines(), 1) if pattern.search(line)]
+    hits = [
+        f"{p.relative_to(ROOT)}:{i}: {line.strip()}"
+        for p in fenced
+        for i, line in enumerate(p.read_text(encoding="utf-8").splitlines(), 1)
+        if pattern.search(line)
+    ]
     assert hits == []
 
 
 def test_the_scan_would_see_the_old_kinds_of_touch():
     private = _private_names(VISER.rglob("*.py"))
-    old = ("from viser import _messages\nimport viser._scene_handles as h\nu = handle._impl.uuid\n"
-           "c = getattr(client, '_websock_connection', None)\nself._lock = 1\n")
+    old = (
+        "from viser import _messages\nimport viser._scene_handles as h\nu = handle._impl.uuid\n"
+        "c = getattr(client, '_websock_connection', None)\nself._lock = 1\n"
+    )
     assert [name for _, name in _viser_private_uses(old, private)] == [
-        "_messages", "viser._scene_handles", "_impl", "_websock_connection"]
+        "_messages",
+        "viser._scene_handles",
+        "_impl",
+        "_websock_connection",
+    ]
 
 
 # --------------------------------------------------------------------------- normal path

@@ -35,8 +35,15 @@ def test_places_span_the_workers_and_the_queue_is_first_come_first_served():
     assert not hub.claim(0)  # a free place, but tabs queue: they come first
     assert not hub.admit(t2)  # not first in the queue
     assert hub.admit(t1) and hub.positions([t1, t2]) == [0, 1]
-    assert hub.status() == {"sessions": 3, "per_worker": {0: 0, 1: 3}, "per_address": {None: 3}, "queued": 1,
-                            "turned_away": 2, "max_sessions": 3, "per_address_limit": 3}
+    assert hub.status() == {
+        "sessions": 3,
+        "per_worker": {0: 0, 1: 3},
+        "per_address": {None: 3},
+        "queued": 1,
+        "turned_away": 2,
+        "max_sessions": 3,
+        "per_address_limit": 3,
+    }
     hub.leave(t2)
     hub.forget(1)  # worker 1 stopped: its places go back
     assert hub.status()["sessions"] == 0 and hub.claim(0)
@@ -58,9 +65,11 @@ def test_a_workers_actions_and_rows_reach_the_others_not_itself():
 def test_the_hub_serves_its_methods_to_other_processes(tmp_path):
     hub = ClassHub(2)
     _manager, authkey, _thread = serve_hub(hub, str(tmp_path / "hub"))
-    code = ("import sys; from uotcs_lab.server.class_hub import connect_hub; "
-            f"h = connect_hub({str(tmp_path / 'hub')!r}, bytes.fromhex(sys.argv[1])); "
-            "print(h.claim(7), h.claim(7), h.claim(7), h.status()['per_worker'])")
+    code = (
+        "import sys; from uotcs_lab.server.class_hub import connect_hub; "
+        f"h = connect_hub({str(tmp_path / 'hub')!r}, bytes.fromhex(sys.argv[1])); "
+        "print(h.claim(7), h.claim(7), h.claim(7), h.status()['per_worker'])"
+    )
     out = subprocess.run([sys.executable, "-c", code, authkey.hex()], capture_output=True, text=True, timeout=60)
     assert out.stdout.split() == ["True", "True", "False", "{7:", "2}"], out.stderr
     assert hub.status()["sessions"] == 2
@@ -117,8 +126,9 @@ def test_wrong_tokens_are_counted_once_for_all_the_workers(two_labs, raw_tab):
 def test_worker_processes_share_one_port_evenly_and_stop_with_their_parent(raw_tab):
     from uotcs_lab.server.workers import WorkerPool
 
-    pool = WorkerPool(["--max-sessions", "3", "--lighting", "plain"], "127.0.0.1", 0, workers=2, max_sessions=3,
-                      token=TOKEN)
+    pool = WorkerPool(
+        ["--max-sessions", "3", "--lighting", "plain"], "127.0.0.1", 0, workers=2, max_sessions=3, token=TOKEN
+    )
     try:
         assert pool.wait_ready(120)
         pool.start()
@@ -153,9 +163,25 @@ def test_workers_is_checked_on_the_command_line(capsys):
 
 def test_uotcs_lab_with_workers_prints_ready_and_serves(tmp_path):
     workers: list[int] = []
-    proc = subprocess.Popen([sys.executable, "-u", "-m", "uotcs_lab.main", "--port", "0", "--workers", "2",
-                             "--instructor-token", TOKEN, "--lighting", "plain"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-u",
+            "-m",
+            "uotcs_lab.main",
+            "--port",
+            "0",
+            "--workers",
+            "2",
+            "--instructor-token",
+            TOKEN,
+            "--lighting",
+            "plain",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         lines = []
         t0 = time.monotonic()
@@ -164,7 +190,11 @@ def test_uotcs_lab_with_workers_prints_ready_and_serves(tmp_path):
             assert line, f"uotcs-lab exited: {proc.stderr.read()}"
             lines.append(line)
         ready = next(line for line in lines if line.startswith("UOTCS Lab ready"))
-        assert "starting 2 worker processes" in lines[1] and "in 2 worker processes" in ready and f"Instructor token: {TOKEN}" in lines[-1]
+        assert (
+            "starting 2 worker processes" in lines[1]
+            and "in 2 worker processes" in ready
+            and f"Instructor token: {TOKEN}" in lines[-1]
+        )
         url = ready.split("open ", 1)[1].split()[0]
         with urllib.request.urlopen(url, timeout=10) as page:
             assert page.status == 200

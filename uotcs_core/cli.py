@@ -103,9 +103,13 @@ def cmd_linearize(args) -> int:
     if args.lw is None:
         lw = counterweight_length(params, e, thrust, thrust)
         if not LIMITS["Lw"].lo <= lw <= LIMITS["Lw"].hi:
-            raise UsageError("--thrust", thrust, f"balancing {args.elevation:g}° with {thrust:g} N per motor needs "
-                             f"Lw = {lw:.3g} m, outside the rig's {LIMITS['Lw'].describe()}; give --lw or a "
-                             "smaller thrust")
+            raise UsageError(
+                "--thrust",
+                thrust,
+                f"balancing {args.elevation:g}° with {thrust:g} N per motor needs "
+                f"Lw = {lw:.3g} m, outside the rig's {LIMITS['Lw'].describe()}; give --lw or a "
+                "smaller thrust",
+            )
         params = params.replace(Lw=lw)
         note = "Lw set by eq. (8) so that this is an equilibrium"
     else:
@@ -114,8 +118,10 @@ def cmd_linearize(args) -> int:
     x0 = np.array([0.0, e, math.radians(args.pitch), 0.0, 0.0, 0.0])
     u0 = np.array([thrust, thrust])
     A, B = linearize(params, x0, u0)
-    print(f"operating point: travel 0°, elevation {args.elevation:g}°, pitch {args.pitch:g}°, at rest, "
-          f"Ff = Fb = {thrust:g} N, Lw = {params.Lw:.4f} m ({note})")
+    print(
+        f"operating point: travel 0°, elevation {args.elevation:g}°, pitch {args.pitch:g}°, at rest, "
+        f"Ff = Fb = {thrust:g} N, Lw = {params.Lw:.4f} m ({note})"
+    )
     residual = accelerations(params, x0[:3], x0[3:], u0)
     if np.max(np.abs(residual)) > 1e-9:
         print(f"note: not an equilibrium, q̈(x0, u0) = {np.array2string(residual, precision=4)} rad/s²")
@@ -147,8 +153,10 @@ def cmd_calibrate(args) -> int:
         print(f"  {name:4s} = {value:<10g}{mark}")
     print("\npaper vs this fit:")
     for target, value, err in calibration.compare(fitted):
-        print(f"  {target.quantity:12s} at {target.elevation_deg:6.1f}°, {target.thrust:5.3f} N: "
-              f"paper {target.paper:7.4g}  model {value:7.4g}  ({err:+.2f} %)")
+        print(
+            f"  {target.quantity:12s} at {target.elevation_deg:6.1f}°, {target.thrust:5.3f} N: "
+            f"paper {target.paper:7.4g}  model {value:7.4g}  ({err:+.2f} %)"
+        )
     if out is not None:
         save_params(fitted, out)
         print(f"\nwrote {out}")
@@ -171,8 +179,11 @@ def cmd_report(args) -> int:
     from .experiments.report import REPORT_FILE, write_report
 
     if args.out is not None and Path(args.out).suffix == ".md":
-        raise UsageError("--out", args.out, f"takes a folder: the report is written as FOLDER/{REPORT_FILE} "
-                         "with its images in FOLDER/img/")
+        raise UsageError(
+            "--out",
+            args.out,
+            f"takes a folder: the report is written as FOLDER/{REPORT_FILE} with its images in FOLDER/img/",
+        )
     out = output_dir("--out", args.out if args.out is not None else default_report_dir())
     output_dir("--out", out / "img")
     path = write_report(out, sections=args.section, progress=_say, plant=args.plant)
@@ -208,15 +219,24 @@ def cmd_run(args) -> int:
     metrics = {}
     for label, res in results.items():
         res.trajectory.to_csv(out / f"{label}.csv", every=args.every)
-        metrics[label] = {"description": res.curve.description,
-                          **{axis: m.as_dict() for axis, m in res.metrics.items()},
-                          "paper": scenario.paper.get(label, {})}
-        summary = ", ".join(f"{axis} overshoot {m.overshoot_pct:.1f} % settling {m.settling_time_s:.1f} s"
-                            for axis, m in res.metrics.items())
+        metrics[label] = {
+            "description": res.curve.description,
+            **{axis: m.as_dict() for axis, m in res.metrics.items()},
+            "paper": scenario.paper.get(label, {}),
+        }
+        summary = ", ".join(
+            f"{axis} overshoot {m.overshoot_pct:.1f} % settling {m.settling_time_s:.1f} s"
+            for axis, m in res.metrics.items()
+        )
         print(f"    {label}: {summary}")
-    (out / "metrics.json").write_text(json.dumps({"scenario": scenario.name, "title": scenario.title,
-                                                  "curves": metrics, "environment": environment()},
-                                                 indent=2, allow_nan=False) + "\n")
+    (out / "metrics.json").write_text(
+        json.dumps(
+            {"scenario": scenario.name, "title": scenario.title, "curves": metrics, "environment": environment()},
+            indent=2,
+            allow_nan=False,
+        )
+        + "\n"
+    )
     png = plot_scenario(scenario, results, out / f"{scenario.name}.png")
     print(f"wrote {len(results)} CSV files, metrics.json and {png.name} to {out}")
     return 0
@@ -226,8 +246,15 @@ def cmd_tune(args) -> int:
     from .experiments.fairfight_report import run_tune
 
     out = output_dir("--out", args.out)
-    return run_tune(kind=args.kind, rigs=args.rigs, seed=args.seed, budget="quick" if args.quick else args.budget,
-                    out=out, progress=_say, plant=args.plant)
+    return run_tune(
+        kind=args.kind,
+        rigs=args.rigs,
+        seed=args.seed,
+        budget="quick" if args.quick else args.budget,
+        out=out,
+        progress=_say,
+        plant=args.plant,
+    )
 
 
 def cmd_verdict(args) -> int:
@@ -264,16 +291,20 @@ def _identify_rig(args, run):
         bench_source = f"--params {args.params} [bench]"
     if plant is not None and header is not None:
         mine, theirs = plant.as_table(), header.plant.as_table()
-        differ = [k for k in ("dead_zone_N", "counts_per_rev", "rate_filter_s", "thrust_curve", "full_scale_N")
-                  if mine[k] != theirs[k]]
+        differ = [
+            k
+            for k in ("dead_zone_N", "counts_per_rev", "rate_filter_s", "thrust_curve", "full_scale_N")
+            if mine[k] != theirs[k]
+        ]
         if differ:
-            notes.append(f"--params' [bench] and the run's header differ in {', '.join(differ)}: "
-                         "--params is used")
+            notes.append(f"--params' [bench] and the run's header differ in {', '.join(differ)}: --params is used")
     if plant is None and header is not None:
         plant, bench_source = header.plant, f"the run's header ({header.source or 'the rig it was flown on'})"
     if plant is None:
-        plant, bench_source = Plant("ideal", ""), "none given (no [bench] in --params, no rig in the run's " \
-                                                  "header): an ideal bench"
+        plant, bench_source = (
+            Plant("ideal", ""),
+            "none given (no [bench] in --params, no rig in the run's header): an ideal bench",
+        )
     if args.fmax is not None:
         f_max = args.fmax
     elif header is not None and header.f_max is not None:
@@ -308,11 +339,22 @@ def cmd_identify(args) -> int:
                 raise UsageError(flag, value, str(exc)) from None
     for note in notes:
         _say(f"identify: note: {note}")
-    _say(f"identify: {len(run.t)} samples over {run.t[-1]:.1f} s; base rig: {base_source}; bench fields: "
-         f"{bench_source}; thrust limit {f_max:g} N; fitting (least squares, seconds) …")
+    _say(
+        f"identify: {len(run.t)} samples over {run.t[-1]:.1f} s; base rig: {base_source}; bench fields: "
+        f"{bench_source}; thrust limit {f_max:g} N; fitting (least squares, seconds) …"
+    )
     try:
-        result = identify(run, base=base, progress=_say, f_max=f_max, plant=plant, base_source=base_source,
-                          bench_source=bench_source, validate=validate, holdout=args.holdout)
+        result = identify(
+            run,
+            base=base,
+            progress=_say,
+            f_max=f_max,
+            plant=plant,
+            base_source=base_source,
+            bench_source=bench_source,
+            validate=validate,
+            holdout=args.holdout,
+        )
     except ValueError as exc:
         raise UsageError("RUN.csv", args.run, str(exc)) from None
     write_identified(out, result, command=f"uotcs identify {args.run}")
@@ -393,14 +435,22 @@ def _studio_controller(text: str, *, kinds_only: bool = False):
 
     is_file = ".py" in text
     if is_file and kinds_only:
-        raise UsageError("--controller", text, "the linear analysis needs a built-in kind "
-                         f"({', '.join(AXIS_KINDS)}); a class of your own has no linear model")
+        raise UsageError(
+            "--controller",
+            text,
+            "the linear analysis needs a built-in kind "
+            f"({', '.join(AXIS_KINDS)}); a class of your own has no linear model",
+        )
     if not is_file:
         kinds = [k.strip() for k in text.split(",")]
         bad = [k for k in kinds if k not in AXIS_KINDS]
         if bad or len(kinds) > 2:
-            raise UsageError("--controller", text, f"allowed: a kind ({', '.join(AXIS_KINDS)}), two kinds "
-                             "ELEVATION,PITCH (e.g. pid,pd), or FILE.py:ClassName")
+            raise UsageError(
+                "--controller",
+                text,
+                f"allowed: a kind ({', '.join(AXIS_KINDS)}), two kinds "
+                "ELEVATION,PITCH (e.g. pid,pd), or FILE.py:ClassName",
+            )
     try:
         return controller_of(text)
     except ControllerFileError as exc:
@@ -462,9 +512,11 @@ def cmd_test(args) -> int:
         _say("(the test has no specifications: give some with --spec FILE)")
     n_pass = sum(r.passed for r in run.results)
     aw = anti_windup_words(run.design)
-    _say(f"{run.label}{f' ({aw})' if aw else ''} on the {run.plant} rig: {n_pass} of {len(run.results)} "
-         f"specification(s) passed "
-         f"(run in {run.elapsed_s:.2f} s)")
+    _say(
+        f"{run.label}{f' ({aw})' if aw else ''} on the {run.plant} rig: {n_pass} of {len(run.results)} "
+        f"specification(s) passed "
+        f"(run in {run.elapsed_s:.2f} s)"
+    )
     if out is not None:
         runs = RunList()
         runs.add(run)
@@ -510,29 +562,42 @@ def cmd_diagnose(args) -> int:
         raise UsageError("RUN.csv", args.run, str(exc)) from None
     period = float(log.t[1] - log.t[0])
     if period > MAX_PERIOD_S + 1e-9:
-        raise UsageError("RUN.csv", args.run, f"samples every {period * 1e3:g} ms; the monitor needs them every "
-                         f"{MAX_PERIOD_S * 1e3:g} ms or faster (the controller's commands as they were sent)")
+        raise UsageError(
+            "RUN.csv",
+            args.run,
+            f"samples every {period * 1e3:g} ms; the monitor needs them every "
+            f"{MAX_PERIOD_S * 1e3:g} ms or faster (the controller's commands as they were sent)",
+        )
     if test is not None:
         if args.params is not None or args.second_model:
             test = replace(test, params=args.rig)
         model, rig = Model.of_test(test, plant), f"the rig of test {test.name}"
     else:
-        model, rig = Model.of(args.rig, plant or "paper"), "the rig of --params" if args.params else "the calibrated rig"
+        model, rig = (
+            Model.of(args.rig, plant or "paper"),
+            "the rig of --params" if args.params else "the calibrated rig",
+        )
     if args.fmax is not None:
         model = replace(model, f_max=args.fmax)
     lag = model.actuators.rotor_tau_s
-    _say(f"diagnose: {len(log.t)} samples over {log.t[-1]:.1f} s (every {period * 1e3:g} ms); {rig}, rotor lag "
-         f"{lag * 1e3:g} ms, dead zone {model.actuators.dead_zone_N:g} N, thrust limit {model.f_max:g} N"
-         + ("" if log.meta.get("has_commands") else "; no Ff_cmd_N, Fb_cmd_N: Ff_N, Fb_N taken as the commands"))
+    _say(
+        f"diagnose: {len(log.t)} samples over {log.t[-1]:.1f} s (every {period * 1e3:g} ms); {rig}, rotor lag "
+        f"{lag * 1e3:g} ms, dead zone {model.actuators.dead_zone_N:g} N, thrust limit {model.f_max:g} N"
+        + ("" if log.meta.get("has_commands") else "; no Ff_cmd_N, Fb_cmd_N: Ff_N, Fb_N taken as the commands")
+    )
     report = diagnose(log, model)
     for line in report.lines():
         print(line)
     for axis, t, peak in report.disturbances:
-        _say(f"diagnose: a transient torque on {axis} at {t:.2f} s (residual {peak:+.3g} N m) passed: "
-             "a push, not a fault")
+        _say(
+            f"diagnose: a transient torque on {axis} at {t:.2f} s (residual {peak:+.3g} N m) passed: "
+            "a push, not a fault"
+        )
     if any(f.kind == "bias" and f.jump is None for f in report.faults):
-        _say("diagnose: a bias seen by gravity alone is also what a wrong counterweight or mass looks like: "
-             "are --params (or --test) the rig of this run?")
+        _say(
+            "diagnose: a bias seen by gravity alone is also what a wrong counterweight or mass looks like: "
+            "are --params (or --test) the rig of this run?"
+        )
     return 0
 
 
@@ -548,10 +613,18 @@ def _global_options(parser: argparse.ArgumentParser, *, here: bool) -> None:
     # On the main parser they carry the defaults; on each subcommand they are SUPPRESSed,
     # so that `uotcs --params F run …` and `uotcs run … --params F` mean the same.
     default = (lambda v: v) if here else (lambda v: argparse.SUPPRESS)
-    parser.add_argument("--params", metavar="FILE", default=default(None),
-                        help="TOML parameter file in SI units (default: the calibrated rig; see docs/design.md)")
-    parser.add_argument("--second-model", action="store_true", default=default(False),
-                        help="the paper's second model: massless main beam and pendulum link")
+    parser.add_argument(
+        "--params",
+        metavar="FILE",
+        default=default(None),
+        help="TOML parameter file in SI units (default: the calibrated rig; see docs/design.md)",
+    )
+    parser.add_argument(
+        "--second-model",
+        action="store_true",
+        default=default(False),
+        help="the paper's second model: massless main beam and pendulum link",
+    )
 
 
 def _subcommand(subparsers, name: str, help_text: str, func):
@@ -566,154 +639,311 @@ def build_parser() -> argparse.ArgumentParser:
     from .experiments.report import SECTIONS
     from .model.bench import PLANTS
 
-    parser = _Parser(prog="uotcs", description="UOTCS helicopter: the paper's experiments, headless. "
-                     "Options may come before or after the command; every command has --help.")
+    parser = _Parser(
+        prog="uotcs",
+        description="UOTCS helicopter: the paper's experiments, headless. "
+        "Options may come before or after the command; every command has --help.",
+    )
     _global_options(parser, here=True)
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser,
-                                help="what to do (each has --help)")
+    sub = parser.add_subparsers(
+        dest="command", required=True, metavar="COMMAND", parser_class=_Parser, help="what to do (each has --help)"
+    )
 
     def command(name, help_text, func):
         return _subcommand(sub, name, help_text, func)
 
     def plant_option(p):
-        p.add_argument("--plant", choices=tuple(PLANTS), default=None,
-                       help="the rig: " + "; ".join(f"{k} = {v.description}" for k, v in PLANTS.items())
-                            + " (default: the [bench] table of --params if it has one, else paper; fig6 flies "
-                              "the linearised model either way)")
+        p.add_argument(
+            "--plant",
+            choices=tuple(PLANTS),
+            default=None,
+            help="the rig: "
+            + "; ".join(f"{k} = {v.description}" for k, v in PLANTS.items())
+            + " (default: the [bench] table of --params if it has one, else paper; fig6 flies "
+            "the linearised model either way)",
+        )
 
     command("list", "the paper's experiments (scenarios fig6 … fig16) and their curves", cmd_list)
 
     p = command("run", "run one scenario: a CSV per curve, metrics.json and a PNG plot", cmd_run)
-    p.add_argument("scenario", type=_scenario_name, help="scenario name: fig6, fig7a, fig7b, fig8 … fig16 "
-                   "(see `uotcs list`)")
+    p.add_argument(
+        "scenario", type=_scenario_name, help="scenario name: fig6, fig7a, fig7b, fig8 … fig16 (see `uotcs list`)"
+    )
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (created if missing)")
-    p.add_argument("--duration", type=number(0.0, MAX_DURATION_S, "s", lo_open=True), metavar="S",
-                   help=f"simulated time per curve in s, more than 0 up to {MAX_DURATION_S:g} "
-                        "(default: the scenario's own, 15–25 s)")
-    p.add_argument("--every", type=number(1, 1000, "", integer=True), default=5, metavar="N",
-                   help="write every N-th 2 ms sample to the CSV, 1 to 1000 (default 5: 100 Hz)")
+    p.add_argument(
+        "--duration",
+        type=number(0.0, MAX_DURATION_S, "s", lo_open=True),
+        metavar="S",
+        help=f"simulated time per curve in s, more than 0 up to {MAX_DURATION_S:g} "
+        "(default: the scenario's own, 15–25 s)",
+    )
+    p.add_argument(
+        "--every",
+        type=number(1, 1000, "", integer=True),
+        default=5,
+        metavar="N",
+        help="write every N-th 2 ms sample to the CSV, 1 to 1000 (default 5: 100 Hz)",
+    )
     plant_option(p)
 
     p = command("linearize", "A, B and the K/(T s²+1) channels of Table 2 at an operating point", cmd_linearize)
-    p.add_argument("--elevation", type=number(-ELEVATION_STOP_DEG, ELEVATION_STOP_DEG, "deg"), required=True,
-                   metavar="DEG", help=f"elevation in deg, ±{ELEVATION_STOP_DEG:g} (the mechanical stops)")
-    p.add_argument("--pitch", type=number(-PITCH_STOP_DEG, PITCH_STOP_DEG, "deg"), default=0.0, metavar="DEG",
-                   help=f"pitch in deg, ±{PITCH_STOP_DEG:g} (the stops; default 0)")
-    p.add_argument("--thrust", type=number(LIMITS["thrust"].lo, LIMITS["thrust"].hi, "N"), default=0.0,
-                   metavar="N", help=f"thrust of each motor in N, {LIMITS['thrust'].describe()} (default 0)")
-    p.add_argument("--lw", type=number(LIMITS["Lw"].lo, LIMITS["Lw"].hi, "m"), metavar="M",
-                   help=f"counterweight length in m, {LIMITS['Lw'].describe()} (default: eq. (8) balance at "
-                        "this elevation and thrust)")
+    p.add_argument(
+        "--elevation",
+        type=number(-ELEVATION_STOP_DEG, ELEVATION_STOP_DEG, "deg"),
+        required=True,
+        metavar="DEG",
+        help=f"elevation in deg, ±{ELEVATION_STOP_DEG:g} (the mechanical stops)",
+    )
+    p.add_argument(
+        "--pitch",
+        type=number(-PITCH_STOP_DEG, PITCH_STOP_DEG, "deg"),
+        default=0.0,
+        metavar="DEG",
+        help=f"pitch in deg, ±{PITCH_STOP_DEG:g} (the stops; default 0)",
+    )
+    p.add_argument(
+        "--thrust",
+        type=number(LIMITS["thrust"].lo, LIMITS["thrust"].hi, "N"),
+        default=0.0,
+        metavar="N",
+        help=f"thrust of each motor in N, {LIMITS['thrust'].describe()} (default 0)",
+    )
+    p.add_argument(
+        "--lw",
+        type=number(LIMITS["Lw"].lo, LIMITS["Lw"].hi, "m"),
+        metavar="M",
+        help=f"counterweight length in m, {LIMITS['Lw'].describe()} (default: eq. (8) balance at "
+        "this elevation and thrust)",
+    )
 
     p = command("calibrate", "fit the rig's free parameters to eq. (8) and Table 2 and compare", cmd_calibrate)
     p.add_argument("--out", metavar="FILE", help="also write the fitted set as a TOML file (checked before fitting)")
 
-    p = command("tune", "tune PID and/or FLC for one objective, then a Monte Carlo robustness study on the "
-                "fig. 11/13 manoeuvre (minutes; --quick for seconds)", cmd_tune)
-    p.add_argument("--kind", choices=("pid", "flc", "both"), default="both",
-                   help="what to tune: pid, flc or both (default both)")
-    p.add_argument("--rigs", type=number(1, MAX_RIGS, "", integer=True), metavar="N",
-                   help=f"Monte Carlo rigs, 1 to {MAX_RIGS} (default 200; 32 with --quick)")
-    p.add_argument("--seed", type=number(0, 2**32 - 1, "", integer=True), default=0, metavar="N",
-                   help="seed of the optimiser and of the rigs, 0 to 2³²−1 (default 0)")
-    p.add_argument("--out", default="fairfight", metavar="DIR",
-                   help="folder for fairfight.json and the PNGs (default ./fairfight; checked before tuning)")
+    p = command(
+        "tune",
+        "tune PID and/or FLC for one objective, then a Monte Carlo robustness study on the "
+        "fig. 11/13 manoeuvre (minutes; --quick for seconds)",
+        cmd_tune,
+    )
+    p.add_argument(
+        "--kind", choices=("pid", "flc", "both"), default="both", help="what to tune: pid, flc or both (default both)"
+    )
+    p.add_argument(
+        "--rigs",
+        type=number(1, MAX_RIGS, "", integer=True),
+        metavar="N",
+        help=f"Monte Carlo rigs, 1 to {MAX_RIGS} (default 200; 32 with --quick)",
+    )
+    p.add_argument(
+        "--seed",
+        type=number(0, 2**32 - 1, "", integer=True),
+        default=0,
+        metavar="N",
+        help="seed of the optimiser and of the rigs, 0 to 2³²−1 (default 0)",
+    )
+    p.add_argument(
+        "--out",
+        default="fairfight",
+        metavar="DIR",
+        help="folder for fairfight.json and the PNGs (default ./fairfight; checked before tuning)",
+    )
     p.add_argument("--quick", action="store_true", help="the same as --budget quick")
-    p.add_argument("--budget", choices=("full", "quick", "smoke"), default="full",
-                   help="tuning budget: full (40 members × 40 generations, minutes), quick (12 × 6, seconds), smoke "
-                        "(6 × 2: the reproducibility test's study)")
+    p.add_argument(
+        "--budget",
+        choices=("full", "quick", "smoke"),
+        default="full",
+        help="tuning budget: full (40 members × 40 generations, minutes), quick (12 × 6, seconds), smoke "
+        "(6 × 2: the reproducibility test's study)",
+    )
     plant_option(p)
 
-    p = command("verdict", "the verdict on FLC vs PID: FLC, its linear twin, PID and 2-DOF PID tuned alike on three "
-                "seeds, flown on the paper rig and bench variants (rotor lag, encoders, voltage map) and on held-out "
-                "manoeuvres; a win only beyond the seeds' spread (tens of minutes; --quick within a minute)", cmd_verdict)
-    p.add_argument("--out", default="verdict", metavar="DIR",
-                   help="folder for verdict.json, verdict.md and verdict.png (default ./verdict; checked first)")
-    p.add_argument("--quick", action="store_true",
-                   help="the tests' form: smoke budget, seeds 0 and 1, three plants, two manoeuvres")
-    p.add_argument("--budget", choices=("full", "quick", "smoke"), default=None,
-                   help="tuning budget (default full; smoke with --quick)")
-    p.add_argument("--workers", type=number(1, 8, "", integer=True), default=None, metavar="N",
-                   help="processes for tuning and scoring, 1 to 8 (default: 2, or the CPUs if fewer)")
+    p = command(
+        "verdict",
+        "the verdict on FLC vs PID: FLC, its linear twin, PID and 2-DOF PID tuned alike on three "
+        "seeds, flown on the paper rig and bench variants (rotor lag, encoders, voltage map) and on held-out "
+        "manoeuvres; a win only beyond the seeds' spread (tens of minutes; --quick within a minute)",
+        cmd_verdict,
+    )
+    p.add_argument(
+        "--out",
+        default="verdict",
+        metavar="DIR",
+        help="folder for verdict.json, verdict.md and verdict.png (default ./verdict; checked first)",
+    )
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="the tests' form: smoke budget, seeds 0 and 1, three plants, two manoeuvres",
+    )
+    p.add_argument(
+        "--budget",
+        choices=("full", "quick", "smoke"),
+        default=None,
+        help="tuning budget (default full; smoke with --quick)",
+    )
+    p.add_argument(
+        "--workers",
+        type=number(1, 8, "", integer=True),
+        default=None,
+        metavar="N",
+        help="processes for tuning and scoring, 1 to 8 (default: 2, or the CPUs if fewer)",
+    )
 
     p = command("report", "regenerate the reproduction report (markdown and its images, together)", cmd_report)
-    p.add_argument("--out", metavar="DIR", help="folder for reproduction.md and img/ (default: the repository's "
-                   "docs/ when run inside it, else ./uotcs-report)")
-    p.add_argument("--section", action="append", choices=tuple(SECTIONS), metavar="NAME",
-                   help=f"only this section, repeatable: {', '.join(SECTIONS)} (default: all; "
-                        "fairfight takes a few minutes)")
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        help="folder for reproduction.md and img/ (default: the repository's "
+        "docs/ when run inside it, else ./uotcs-report)",
+    )
+    p.add_argument(
+        "--section",
+        action="append",
+        choices=tuple(SECTIONS),
+        metavar="NAME",
+        help=f"only this section, repeatable: {', '.join(SECTIONS)} (default: all; fairfight takes a few minutes)",
+    )
     plant_option(p)
 
-    p = command("identify", "fit the rig to a logged run: Lw, inertias, pendulum h, friction, rotor lag, each with a "
-                "confidence interval and a verdict; predicts data it was not fitted to (writes the whole rig as a parameter "
-                "file and a plot of measured against predicted; docs/identification.md)", cmd_identify)
-    p.add_argument("run", metavar="RUN.csv", help="a run: the lab's CSV or `uotcs run`'s, or any CSV with columns "
-                   "t_s [s], elevation_deg, pitch_deg [deg] and Ff_cmd_N, Fb_cmd_N [N] (or Ff_N, Fb_N; then no "
-                   "rotor lag); travel_deg if present; evenly spaced, a whole multiple of 2 ms up to 100 ms; a "
-                   "'# uotcs rig:' header line (the lab's CSV, `uotcs test --out`) gives the rig it was flown on")
-    p.add_argument("--out", required=True, metavar="PARAMS.toml",
-                   help="the identified parameter file: every [params] and [bench] field, each marked fitted or "
-                        "assumed (checked before fitting)")
+    p = command(
+        "identify",
+        "fit the rig to a logged run: Lw, inertias, pendulum h, friction, rotor lag, each with a "
+        "confidence interval and a verdict; predicts data it was not fitted to (writes the whole rig as a parameter "
+        "file and a plot of measured against predicted; docs/identification.md)",
+        cmd_identify,
+    )
+    p.add_argument(
+        "run",
+        metavar="RUN.csv",
+        help="a run: the lab's CSV or `uotcs run`'s, or any CSV with columns "
+        "t_s [s], elevation_deg, pitch_deg [deg] and Ff_cmd_N, Fb_cmd_N [N] (or Ff_N, Fb_N; then no "
+        "rotor lag); travel_deg if present; evenly spaced, a whole multiple of 2 ms up to 100 ms; a "
+        "'# uotcs rig:' header line (the lab's CSV, `uotcs test --out`) gives the rig it was flown on",
+    )
+    p.add_argument(
+        "--out",
+        required=True,
+        metavar="PARAMS.toml",
+        help="the identified parameter file: every [params] and [bench] field, each marked fitted or "
+        "assumed (checked before fitting)",
+    )
     p.add_argument("--plot", metavar="PNG", help="measured against simulated (default: beside --out, .png)")
-    p.add_argument("--fmax", type=number(LIMITS["f_max"].lo, LIMITS["f_max"].hi, "N"), default=None, metavar="N",
-                   help=f"the motors' thrust limit the logged commands are clipped to, {LIMITS['f_max'].describe()} "
-                        "(default: the run's header's, else 0.5)")
-    p.add_argument("--validate", metavar="RUN2.csv", help="a second run the fitted model predicts (then all of RUN.csv "
-                   "is fitted); its rms error is printed beside the fit's")
-    p.add_argument("--holdout", type=number(0.0, 0.5, ""), default=0.25, metavar="F",
-                   help="without --validate: the last fraction F of the run is predicted, not fitted, 0 to 0.5 "
-                        "(default 0.25)")
+    p.add_argument(
+        "--fmax",
+        type=number(LIMITS["f_max"].lo, LIMITS["f_max"].hi, "N"),
+        default=None,
+        metavar="N",
+        help=f"the motors' thrust limit the logged commands are clipped to, {LIMITS['f_max'].describe()} "
+        "(default: the run's header's, else 0.5)",
+    )
+    p.add_argument(
+        "--validate",
+        metavar="RUN2.csv",
+        help="a second run the fitted model predicts (then all of RUN.csv "
+        "is fitted); its rms error is printed beside the fit's",
+    )
+    p.add_argument(
+        "--holdout",
+        type=number(0.0, 0.5, ""),
+        default=0.25,
+        metavar="F",
+        help="without --validate: the last fraction F of the run is predicted, not fitted, 0 to 0.5 (default 0.25)",
+    )
 
     def studio_options(p, *, spec: bool):
-        p.add_argument("--controller", default="flc", metavar="KIND|FILE.py:Class",
-                       help="the design: a kind (flc, flc-linear, pid, pd, pid2dof, lqr, manual), two kinds "
-                            "ELEVATION,PITCH (e.g. pid,pd)" + (", or your own class FILE.py:ClassName "
-                                                               "(docs/studio.md)" if spec else "") + " (default flc)")
-        p.add_argument("--plant", dest="studio_plant", choices=tuple(PLANTS), default=None,
-                       help="the rig: " + ", ".join(PLANTS) + " (default: the test's own, or the [bench] table of "
-                            "--params)")
+        p.add_argument(
+            "--controller",
+            default="flc",
+            metavar="KIND|FILE.py:Class",
+            help="the design: a kind (flc, flc-linear, pid, pd, pid2dof, lqr, manual), two kinds "
+            "ELEVATION,PITCH (e.g. pid,pd)"
+            + (", or your own class FILE.py:ClassName (docs/studio.md)" if spec else "")
+            + " (default flc)",
+        )
+        p.add_argument(
+            "--plant",
+            dest="studio_plant",
+            choices=tuple(PLANTS),
+            default=None,
+            help="the rig: " + ", ".join(PLANTS) + " (default: the test's own, or the [bench] table of --params)",
+        )
 
-    p = command("test", "run a design-studio test headless: one PASS/FAIL line per specification (exit 1 if any "
-                "fails)", cmd_test)
+    p = command(
+        "test",
+        "run a design-studio test headless: one PASS/FAIL line per specification (exit 1 if any fails)",
+        cmd_test,
+    )
     p.add_argument("test", nargs="?", metavar="TEST", help="a standard test (see --list) or a .toml test file")
     p.add_argument("--list", action="store_true", help="list the standard tests and exit")
     studio_options(p, spec=True)
     p.add_argument("--spec", metavar="FILE", help="a TOML file of [[specs]] replacing the test's specifications")
-    p.add_argument("--out", metavar="DIR", help="also write trajectory.csv, runs.csv, runs.json and the spec sheet "
-                   "(specs.csv, specs.md) to this folder (created if missing)")
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        help="also write trajectory.csv, runs.csv, runs.json and the spec sheet "
+        "(specs.csv, specs.md) to this folder (created if missing)",
+    )
 
-    p = command("analyze", "linear analysis at a test's operating point: closed-loop poles (ωn, ζ), gain and "
-                "phase margin of the elevation and pitch loops", cmd_analyze)
+    p = command(
+        "analyze",
+        "linear analysis at a test's operating point: closed-loop poles (ωn, ζ), gain and "
+        "phase margin of the elevation and pitch loops",
+        cmd_analyze,
+    )
     p.add_argument("test", metavar="TEST", help="a standard test (uotcs test --list) or a .toml test file")
     studio_options(p, spec=False)
 
-    p = command("diagnose", "fault diagnosis of a logged run: one line per fault (front/back rotor, travel bearing, "
-                "travel/elevation/pitch encoder: when, how big), or 'no fault detected' (docs/diagnosis.md)",
-                cmd_diagnose)
-    p.add_argument("run", metavar="RUN.csv", help="a run: the lab's CSV, `uotcs run`'s or `uotcs test --out`'s "
-                   "trajectory.csv, or any CSV with t_s [s], travel_deg, elevation_deg, pitch_deg [deg] and "
-                   "Ff_cmd_N, Fb_cmd_N [N] (or Ff_N, Fb_N); evenly spaced, a whole multiple of 2 ms up to 20 ms")
-    p.add_argument("--test", metavar="TEST", help="the rig is this studio test's (parameters, counterweight, plant, "
-                   "thrust limit): a standard test (uotcs test --list) or a .toml test file (default: --params)")
-    p.add_argument("--plant", dest="studio_plant", choices=tuple(PLANTS), default=None,
-                   help="the rotors and rate filter the monitor models: " + ", ".join(PLANTS) + " (default: the "
-                        "test's, or the [bench] table of --params, else paper)")
-    p.add_argument("--fmax", type=number(LIMITS["f_max"].lo, LIMITS["f_max"].hi, "N"), default=None, metavar="N",
-                   help=f"the motors' thrust limit the commands are clipped to, {LIMITS['f_max'].describe()} "
-                        "(default: the test's, else 0.5)")
+    p = command(
+        "diagnose",
+        "fault diagnosis of a logged run: one line per fault (front/back rotor, travel bearing, "
+        "travel/elevation/pitch encoder: when, how big), or 'no fault detected' (docs/diagnosis.md)",
+        cmd_diagnose,
+    )
+    p.add_argument(
+        "run",
+        metavar="RUN.csv",
+        help="a run: the lab's CSV, `uotcs run`'s or `uotcs test --out`'s "
+        "trajectory.csv, or any CSV with t_s [s], travel_deg, elevation_deg, pitch_deg [deg] and "
+        "Ff_cmd_N, Fb_cmd_N [N] (or Ff_N, Fb_N); evenly spaced, a whole multiple of 2 ms up to 20 ms",
+    )
+    p.add_argument(
+        "--test",
+        metavar="TEST",
+        help="the rig is this studio test's (parameters, counterweight, plant, "
+        "thrust limit): a standard test (uotcs test --list) or a .toml test file (default: --params)",
+    )
+    p.add_argument(
+        "--plant",
+        dest="studio_plant",
+        choices=tuple(PLANTS),
+        default=None,
+        help="the rotors and rate filter the monitor models: " + ", ".join(PLANTS) + " (default: the "
+        "test's, or the [bench] table of --params, else paper)",
+    )
+    p.add_argument(
+        "--fmax",
+        type=number(LIMITS["f_max"].lo, LIMITS["f_max"].hi, "N"),
+        default=None,
+        metavar="N",
+        help=f"the motors' thrust limit the commands are clipped to, {LIMITS['f_max'].describe()} "
+        "(default: the test's, else 0.5)",
+    )
 
-    lesson = command("lesson", "the lab's lessons: list them, check them headless, show a controller's gains",
-                     None)
-    lsub = lesson.add_subparsers(dest="lesson_command", required=True, metavar="ACTION", parser_class=_Parser,
-                                 help="list, check or gains")
+    lesson = command("lesson", "the lab's lessons: list them, check them headless, show a controller's gains", None)
+    lsub = lesson.add_subparsers(
+        dest="lesson_command", required=True, metavar="ACTION", parser_class=_Parser, help="list, check or gains"
+    )
 
     def lesson_action(name, help_text, func):
         return _subcommand(lsub, name, help_text, func)
 
     q = lesson_action("list", "one line per lesson: its name and title", cmd_lesson_list)
     q.add_argument("--lessons", metavar="DIR", help="a folder of your own lessons (default: the shipped ones)")
-    q = lesson_action("check", "validate lessons, run them headless and tick their expected outcomes "
-                      "(exit 1 if any fails)", cmd_lesson_check)
+    q = lesson_action(
+        "check",
+        "validate lessons, run them headless and tick their expected outcomes (exit 1 if any fails)",
+        cmd_lesson_check,
+    )
     q.add_argument("names", nargs="*", metavar="NAME", help="lesson names or .toml paths (default: every lesson)")
     q.add_argument("--lessons", metavar="DIR", help="a folder of your own lessons (default: the shipped ones)")
     from .control import AXIS_KINDS, TRAVEL_KINDS

@@ -26,8 +26,7 @@ class UsageError(ValueError):
 def number(lo: float, hi: float, unit: str, *, lo_open: bool = False, integer: bool = False) -> Callable:
     """An argparse ``type`` for a finite number in [lo, hi] (or (lo, hi] with ``lo_open``)."""
     unit_text = " " + unit if unit else ""
-    allowed = (f"allowed above {lo:g} up to {hi:g}{unit_text}" if lo_open
-               else f"allowed {lo:g} to {hi:g}{unit_text}")
+    allowed = f"allowed above {lo:g} up to {hi:g}{unit_text}" if lo_open else f"allowed {lo:g} to {hi:g}{unit_text}"
     kind = "a whole number" if integer else "a number"
 
     def parse(text: str):

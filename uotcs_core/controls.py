@@ -98,20 +98,35 @@ CONTROL_NAMES: Sequence = Names(_CONTROLS)
 CONTROL_LABELS: Mapping = Attribute(_CONTROLS, "label")
 
 for _c in (
-    Control("elevation_setpoint", "elevation setpoint", "the elevation setpoint slider and its step buttons",
-            "elevation"),
+    Control(
+        "elevation_setpoint", "elevation setpoint", "the elevation setpoint slider and its step buttons", "elevation"
+    ),
     Control("pitch_setpoint", "pitch setpoint", "the pitch setpoint slider and its step buttons", "pitch"),
     Control("travel_setpoint", "travel setpoint", "the travel setpoint slider and its step buttons", "travel"),
-    Control("controller", "controllers and options", "the controller kind per axis and its options (rule table, "
-            "anti-windup, feed-forward, travel loop)"),
+    Control(
+        "controller",
+        "controllers and options",
+        "the controller kind per axis and its options (rule table, anti-windup, feed-forward, travel loop)",
+    ),
     Control("gains", "gains", "the controller's gain fields"),
     Control("thrust", "manual thrust", "the manual thrust sliders", "thrust"),
-    Control("saturation", "saturation and Fmax", "saturation on/off and Fmax", "f_max",
-            (("saturation", "saturation change"),)),
-    Control("counterweight", "counterweight Lw and balance", "the counterweight slider and the eq. (8) balance "
-            "button", "Lw"),
-    Control("model", "model and rig", "the first/second model and the rig (paper, bench)", None,
-            (("model", "model change"), ("plant", "rig change"))),
+    Control(
+        "saturation",
+        "saturation and Fmax",
+        "saturation on/off and Fmax",
+        "f_max",
+        (("saturation", "saturation change"),),
+    ),
+    Control(
+        "counterweight", "counterweight Lw and balance", "the counterweight slider and the eq. (8) balance button", "Lw"
+    ),
+    Control(
+        "model",
+        "model and rig",
+        "the first/second model and the rig (paper, bench)",
+        None,
+        (("model", "model change"), ("plant", "rig change")),
+    ),
     Control("friction", "friction", "the joint friction sliders", "friction", (("friction", "friction change"),)),
     Control("disturbance", "disturbance pushes", "the push buttons", "push"),
     Control("noise", "sensor noise", "the sensor noise slider", "noise", (("noise_rad", "sensor noise change"),)),

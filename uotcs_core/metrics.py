@@ -138,9 +138,19 @@ def _finite_float(name: str, value: object) -> float:
     return x
 
 
-def step_metrics(t, y, *, t_step: float, y_initial: float | None = None, y_final_ref: float,
-                 u=None, settling_band: float = 0.02, rise: tuple[float, float] = (0.1, 0.9),
-                 tail: float | None = None, relative_to: str = "reference") -> StepMetrics:
+def step_metrics(
+    t,
+    y,
+    *,
+    t_step: float,
+    y_initial: float | None = None,
+    y_final_ref: float,
+    u=None,
+    settling_band: float = 0.02,
+    rise: tuple[float, float] = (0.1, 0.9),
+    tail: float | None = None,
+    relative_to: str = "reference",
+) -> StepMetrics:
     """Step-response metrics of a sampled response ``y(t)`` to a setpoint step.
 
     Parameters

@@ -24,8 +24,21 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-__all__ = ["AXES", "CONTROLLED_AXES", "TRAVEL_PITCH_LIMIT_DEG", "STATE_NAMES", "INPUT_NAMES", "CSV_COLUMNS", "DEFAULT_DT", "DEFAULT_FMAX", "OutOfRange",
-           "Range", "LIMITS", "PITCH_STOP_DEG", "ELEVATION_STOP_DEG"]
+__all__ = [
+    "AXES",
+    "CONTROLLED_AXES",
+    "TRAVEL_PITCH_LIMIT_DEG",
+    "STATE_NAMES",
+    "INPUT_NAMES",
+    "CSV_COLUMNS",
+    "DEFAULT_DT",
+    "DEFAULT_FMAX",
+    "OutOfRange",
+    "Range",
+    "LIMITS",
+    "PITCH_STOP_DEG",
+    "ELEVATION_STOP_DEG",
+]
 
 #: The joints in the order of ``q = (λ, ε, θ)``.
 AXES: tuple[str, str, str] = ("travel", "elevation", "pitch")
@@ -35,9 +48,22 @@ CONTROLLED_AXES: tuple[str, str] = ("elevation", "pitch")
 STATE_NAMES = AXES + tuple(f"{a}_rate" for a in AXES)
 INPUT_NAMES = ("Ff", "Fb")
 #: What a CSV of a run holds (SPEC §6 names the first nine), degrees at the edges.
-CSV_COLUMNS = ("t_s", "travel_deg", "elevation_deg", "pitch_deg",
-               "travel_ref_deg", "elevation_ref_deg", "pitch_ref_deg", "Ff_N", "Fb_N",
-               "travel_rate_deg_s", "elevation_rate_deg_s", "pitch_rate_deg_s", "Ff_cmd_N", "Fb_cmd_N")
+CSV_COLUMNS = (
+    "t_s",
+    "travel_deg",
+    "elevation_deg",
+    "pitch_deg",
+    "travel_ref_deg",
+    "elevation_ref_deg",
+    "pitch_ref_deg",
+    "Ff_N",
+    "Fb_N",
+    "travel_rate_deg_s",
+    "elevation_rate_deg_s",
+    "pitch_rate_deg_s",
+    "Ff_cmd_N",
+    "Fb_cmd_N",
+)
 
 #: The travel cascade tilts the rotors by at most this much to turn the rig [deg].
 TRAVEL_PITCH_LIMIT_DEG = 15.0
@@ -75,8 +101,9 @@ class Range:
         except (TypeError, ValueError, OverflowError):
             raise OutOfRange(f"{label} must be a number in {self.unit}, got {value!r}") from None
         if not math.isfinite(v) or not (self.lo <= v <= self.hi):
-            raise OutOfRange(f"{label} = {value!r} {self.unit} is out of range; "
-                             f"allowed {self.lo:g} to {self.hi:g} {self.unit}")
+            raise OutOfRange(
+                f"{label} = {value!r} {self.unit} is out of range; allowed {self.lo:g} to {self.hi:g} {self.unit}"
+            )
         return v
 
     def describe(self) -> str:

@@ -27,8 +27,20 @@ from .model.params import Params
 from .signals import CSV_COLUMNS, DEFAULT_DT, INPUT_NAMES, STATE_NAMES
 from .stepper import RigState, advance_recorded, disturbance_torques, step_batch
 
-__all__ = ["STATE_NAMES", "INPUT_NAMES", "CSV_COLUMNS", "Saturation", "Stops", "Trajectory",
-           "SimulationDiverged", "simulate", "simulate_linear", "step_batch", "disturbance_torques", "csv_text"]
+__all__ = [
+    "STATE_NAMES",
+    "INPUT_NAMES",
+    "CSV_COLUMNS",
+    "Saturation",
+    "Stops",
+    "Trajectory",
+    "SimulationDiverged",
+    "simulate",
+    "simulate_linear",
+    "step_batch",
+    "disturbance_torques",
+    "csv_text",
+]
 
 # A state this large is not a helicopter any more (rad, rad/s): stop instead of printing nonsense.
 _RUNAWAY = 1e6
@@ -68,13 +80,19 @@ class Trajectory:
         deg = np.degrees
         return {
             "t_s": self.t,
-            "travel_deg": deg(self.x[:, 0]), "elevation_deg": deg(self.x[:, 1]), "pitch_deg": deg(self.x[:, 2]),
-            "travel_ref_deg": deg(self.ref[:, 0]), "elevation_ref_deg": deg(self.ref[:, 1]),
+            "travel_deg": deg(self.x[:, 0]),
+            "elevation_deg": deg(self.x[:, 1]),
+            "pitch_deg": deg(self.x[:, 2]),
+            "travel_ref_deg": deg(self.ref[:, 0]),
+            "elevation_ref_deg": deg(self.ref[:, 1]),
             "pitch_ref_deg": deg(self.ref[:, 2]),
-            "Ff_N": self.u[:, 0], "Fb_N": self.u[:, 1],
-            "travel_rate_deg_s": deg(self.x[:, 3]), "elevation_rate_deg_s": deg(self.x[:, 4]),
+            "Ff_N": self.u[:, 0],
+            "Fb_N": self.u[:, 1],
+            "travel_rate_deg_s": deg(self.x[:, 3]),
+            "elevation_rate_deg_s": deg(self.x[:, 4]),
             "pitch_rate_deg_s": deg(self.x[:, 5]),
-            "Ff_cmd_N": self.u_cmd[:, 0], "Fb_cmd_N": self.u_cmd[:, 1],
+            "Ff_cmd_N": self.u_cmd[:, 0],
+            "Fb_cmd_N": self.u_cmd[:, 1],
         }
 
     def to_csv(self, path: str | Path, every: int = 1) -> Path:
@@ -130,12 +148,25 @@ def _diverged(t: float, x: np.ndarray) -> SimulationDiverged:
     return SimulationDiverged(f"diverged at t = {t:.3f} s: state {state} (rad, rad/s)")
 
 
-def simulate(params: Params, x0, t_final: float, *, controller=None, inputs=(0.0, 0.0),
-             input_period: float | None = None, reference=(np.nan, np.nan, np.nan),
-             dt: float = DEFAULT_DT, saturation: Saturation | None = None,
-             friction=None, stops: Stops | None = None, actuators: Actuators | None = None,
-             sensors: Sensors | None = None, rotor_start=(0.0, 0.0), disturbance=None,
-             fault=None) -> Trajectory:
+def simulate(
+    params: Params,
+    x0,
+    t_final: float,
+    *,
+    controller=None,
+    inputs=(0.0, 0.0),
+    input_period: float | None = None,
+    reference=(np.nan, np.nan, np.nan),
+    dt: float = DEFAULT_DT,
+    saturation: Saturation | None = None,
+    friction=None,
+    stops: Stops | None = None,
+    actuators: Actuators | None = None,
+    sensors: Sensors | None = None,
+    rotor_start=(0.0, 0.0),
+    disturbance=None,
+    fault=None,
+) -> Trajectory:
     """Simulate from ``x0`` for ``t_final`` seconds.
 
     Parameters
@@ -183,18 +214,33 @@ def simulate(params: Params, x0, t_final: float, *, controller=None, inputs=(0.0
         u_of = _as_function(inputs, 2, "inputs")
         command = lambda t, x, r: u_of(t)  # noqa: E731
         # a constant input needs one kernel call for the whole run (a fault still needs asking)
-        n_hold = _steps_per(input_period or dt, dt, "input_period") if callable(inputs) or fault is not None \
-            else n_total
+        n_hold = (
+            _steps_per(input_period or dt, dt, "input_period") if callable(inputs) or fault is not None else n_total
+        )
     period = n_hold * dt
     sat = saturation if saturation is not None else Saturation(enabled=False)
     actuators = actuators if actuators is not None else Actuators()
     sensors = sensors if sensors is not None else Sensors()
-    rig = RigState(params, x, dt=dt, friction=fr, stops=stops, saturation=sat, actuators=actuators,
-                   sensors=sensors, rotor_start=np.asarray(rotor_start, dtype=float).reshape(2), fault=fault,
-                   disturbance=disturbance)
+    rig = RigState(
+        params,
+        x,
+        dt=dt,
+        friction=fr,
+        stops=stops,
+        saturation=sat,
+        actuators=actuators,
+        sensors=sensors,
+        rotor_start=np.asarray(rotor_start, dtype=float).reshape(2),
+        fault=fault,
+        disturbance=disturbance,
+    )
     t = np.arange(n_total + 1) * dt
-    X, U, UC, R = np.empty((n_total + 1, 6)), np.empty((n_total + 1, 2)), np.empty((n_total + 1, 2)), \
-        np.empty((n_total + 1, 3))
+    X, U, UC, R = (
+        np.empty((n_total + 1, 6)),
+        np.empty((n_total + 1, 2)),
+        np.empty((n_total + 1, 2)),
+        np.empty((n_total + 1, 3)),
+    )
     X[0] = x
     i = 0
     while i < n_total:
@@ -204,8 +250,8 @@ def simulate(params: Params, x0, t_final: float, *, controller=None, inputs=(0.0
             raise _diverged(t[i], rig.x[0])
         rig.hold(u_cmd, t[i])
         n = min(n_hold, n_total - i)
-        UC[i:i + n], R[i:i + n] = u_cmd, r
-        bad = advance_recorded(rig, n, X[i + 1:i + 1 + n], U[i:i + n])
+        UC[i : i + n], R[i : i + n] = u_cmd, r
+        bad = advance_recorded(rig, n, X[i + 1 : i + 1 + n], U[i : i + n])
         if bad >= 0:
             raise _diverged(t[i + 1 + bad], X[i + bad])
         if np.abs(rig.x).max() > _RUNAWAY:
@@ -221,8 +267,19 @@ def simulate(params: Params, x0, t_final: float, *, controller=None, inputs=(0.0
     return Trajectory(t=t, x=X, u=U, u_cmd=UC, ref=R, meta=meta)
 
 
-def simulate_linear(A, B, x_op, u_op, x0, t_final: float, *, controller, reference,
-                    dt: float = DEFAULT_DT, saturation: Saturation | None = None) -> Trajectory:
+def simulate_linear(
+    A,
+    B,
+    x_op,
+    u_op,
+    x0,
+    t_final: float,
+    *,
+    controller,
+    reference,
+    dt: float = DEFAULT_DT,
+    saturation: Saturation | None = None,
+) -> Trajectory:
     """Closed loop on the linear model ẋ = A (x − x_op) + B (u − u_op) (paper eq. 9).
 
     Exact zero-order-hold discretisation over ``dt`` (matrix exponential), the controller
@@ -241,8 +298,12 @@ def simulate_linear(A, B, x_op, u_op, x0, t_final: float, *, controller, referen
     n_total = int(round(t_final / dt))
     n_hold = _steps_per(float(controller.period), dt, "controller period")
     t = np.arange(n_total + 1) * dt
-    X, U, UC, R = np.empty((n_total + 1, n)), np.empty((n_total + 1, m)), np.empty((n_total + 1, m)), \
-        np.empty((n_total + 1, 3))
+    X, U, UC, R = (
+        np.empty((n_total + 1, n)),
+        np.empty((n_total + 1, m)),
+        np.empty((n_total + 1, m)),
+        np.empty((n_total + 1, 3)),
+    )
     dx = np.asarray(x0, float) - x_op
     X[0] = x0
     controller.reset()

@@ -46,7 +46,7 @@ from .model.limits import Saturation, Stops
 from .model.params import Params
 from .signals import DEFAULT_DT
 
-__all__ = ["RigState", "advance", "advance_recorded", "step_batch", "disturbance_torques", "NO_STOPS"]
+__all__ = ["RigState", "advance", "advance_recorded", "step_batch", "step_rows", "disturbance_torques", "NO_STOPS"]
 
 NO_STOPS = (np.full(3, -np.inf), np.full(3, np.inf))
 
@@ -117,10 +117,24 @@ class RigState:
     force, after a fault), ``p`` (m, n_params).
     """
 
-    def __init__(self, params, x, *, dt: float, friction=None, stops: Stops | None = None,
-                 saturation: Saturation | None = None, actuators: Actuators | None = None,
-                 sensors: Sensors | None = None, rotor_start=(0.0, 0.0), rotor_tau=None, counts=None,
-                 fault=None, disturbance=None, k: int = 0):
+    def __init__(
+        self,
+        params,
+        x,
+        *,
+        dt: float,
+        friction=None,
+        stops: Stops | None = None,
+        saturation: Saturation | None = None,
+        actuators: Actuators | None = None,
+        sensors: Sensors | None = None,
+        rotor_start=(0.0, 0.0),
+        rotor_tau=None,
+        counts=None,
+        fault=None,
+        disturbance=None,
+        k: int = 0,
+    ):
         x = np.array(x, dtype=float, order="C", ndmin=2)
         if x.ndim != 2 or x.shape[1] != 6:
             raise ValueError(f"x must have shape (m, 6), got {x.shape}")
@@ -133,14 +147,20 @@ class RigState:
         self.saturation = saturation if saturation is not None else Saturation(enabled=False)
         self.set_hooks(fault, disturbance)
         self.u_cmd, self.u = np.zeros((m, 2)), np.zeros((m, 2))
-        self.fly(actuators if actuators is not None else Actuators(), sensors if sensors is not None else Sensors(),
-                 rotor_start, rotor_tau, counts)
+        self.fly(
+            actuators if actuators is not None else Actuators(),
+            sensors if sensors is not None else Sensors(),
+            rotor_start,
+            rotor_tau,
+            counts,
+        )
 
     # ------------------------------------------------------------------ configuration
     def set_params(self, params) -> None:
         rows = params.as_array() if isinstance(params, Params) else params
-        rows = rows if isinstance(rows, np.ndarray) and rows.shape == (self.m, N_PARAMS) else \
-            param_rows(params, (self.m,))
+        rows = (
+            rows if isinstance(rows, np.ndarray) and rows.shape == (self.m, N_PARAMS) else param_rows(params, (self.m,))
+        )
         self.p = _rows(rows, (self.m, N_PARAMS))
 
     def set_friction(self, friction) -> None:
@@ -290,7 +310,7 @@ def advance(states, n_steps: int) -> dict[str, int]:
 def _scatter(states, X, n_steps) -> None:
     a = 0
     for s in states:
-        s.x = X[a:a + s.m]
+        s.x = X[a : a + s.m]
         a += s.m
         if n_steps:
             s._stepped(n_steps)
@@ -320,7 +340,7 @@ def _advance_one(s: RigState, x, n: int, X_out, U_out) -> int:
         for k in range(n):  # the rotors' lag between samples: one step at a time
             U_out[k] = s.applied()[0]
             s._stepped()
-            if _kernels.rk4_record(p, x, U_out[k], fr, dt, lo, hi, X_out[k:k + 1]) >= 0:
+            if _kernels.rk4_record(p, x, U_out[k], fr, dt, lo, hi, X_out[k : k + 1]) >= 0:
                 return k
         return -1
     tau = disturbance_torques(s.disturbance, (s.k + np.arange(n)) * dt)
@@ -339,21 +359,32 @@ def _advance_one(s: RigState, x, n: int, X_out, U_out) -> int:
         lag = (rotors._decay, lag_tau / dt, 1.0 - rotors._decay) if lag_tau > 0.0 else (0.0, -1.0, 0.0)
         rotors.thrust = np.array(rotors.thrust, dtype=float)  # stepped in place by the kernel
         target = np.ascontiguousarray(rotors.a.target(s.u[0]))
-        bad = _kernels.rk4_record_lag(p, x, target, rotors.thrust[0], *lag, fr, dt, lo, hi, X_out[:n], tau,
-                                      U_out[:n])
+        bad = _kernels.rk4_record_lag(p, x, target, rotors.thrust[0], *lag, fr, dt, lo, hi, X_out[:n], tau, U_out[:n])
         s._stepped(n)
         s._next = None
         return bad
     for k in range(n):  # a fault's thrust after the lag: one step at a time
         U_out[k] = s.applied()[0]
         s._stepped()
-        if _kernels.rk4_record_tau(p, x, U_out[k], fr, dt, lo, hi, X_out[k:k + 1], tau[k:k + 1]) >= 0:
+        if _kernels.rk4_record_tau(p, x, U_out[k], fr, dt, lo, hi, X_out[k : k + 1], tau[k : k + 1]) >= 0:
             return k
     return -1
 
 
-def step_batch(p_rows, x, u, dt: float = DEFAULT_DT, n_steps: int = 1, friction=None,
-               stops: Stops | None = None) -> np.ndarray:
+def step_rows(P, X, U, FR, dt: float, n_steps: int, LO, HI, *, serial: bool = True) -> None:
+    """``n_steps`` RK4 steps of the rows ``X`` (n, 6), in place, under held thrust ``U``: the
+    kernel itself, for a caller that replays a record open loop many rows at a time (the
+    identification's windows) and has its arrays in the kernels' layout already (C-contiguous,
+    writable float64; no checks, no copies)."""
+    if serial:
+        _kernels.rk4_batch_serial(P, X, U, FR, float(dt), int(n_steps), LO, HI)
+    else:
+        _serial_or_parallel(P, X, U, FR, dt, n_steps, LO, HI)
+
+
+def step_batch(
+    p_rows, x, u, dt: float = DEFAULT_DT, n_steps: int = 1, friction=None, stops: Stops | None = None
+) -> np.ndarray:
     """Advance n helicopters ``n_steps`` RK4 steps with held thrust; returns the new states
     (``simulation.step_batch``, whose documentation this is)."""
     X = np.array(x, dtype=float, copy=True, order="C")
@@ -364,6 +395,14 @@ def step_batch(p_rows, x, u, dt: float = DEFAULT_DT, n_steps: int = 1, friction=
     if not (math.isfinite(dt) and dt > 0) or int(n_steps) < 0:
         raise ValueError(f"need dt > 0 and n_steps >= 0, got dt={dt!r}, n_steps={n_steps!r}")
     LO, HI = stop_rows(stops, n)
-    _serial_or_parallel(_rows(rows, (n, N_PARAMS)), X, _rows(u, (n, 2)),
-                        _rows(np.zeros(3) if friction is None else friction, (n, 3)), dt, n_steps, LO, HI)
+    _serial_or_parallel(
+        _rows(rows, (n, N_PARAMS)),
+        X,
+        _rows(u, (n, 2)),
+        _rows(np.zeros(3) if friction is None else friction, (n, 3)),
+        dt,
+        n_steps,
+        LO,
+        HI,
+    )
     return X

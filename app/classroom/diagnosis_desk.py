@@ -40,8 +40,20 @@ from ..notify import NOT_APPLIED, notify
 from ..panels.common import guarded
 from ..safe_markdown import safe_markdown
 
-__all__ = ["DiagnosisDesk", "DiagnosisTools", "TabRound", "HIDE_MONITOR_LABEL", "HAND_OUT_LABEL", "REVEAL_LABEL",
-           "END_LABEL", "ROUND_CSV_LABEL", "ROUND_CSV_NAME", "ROUND_LESSON_FIELD", "SEED_FIELD", "ONSET_FIELDS"]
+__all__ = [
+    "DiagnosisDesk",
+    "DiagnosisTools",
+    "TabRound",
+    "HIDE_MONITOR_LABEL",
+    "HAND_OUT_LABEL",
+    "REVEAL_LABEL",
+    "END_LABEL",
+    "ROUND_CSV_LABEL",
+    "ROUND_CSV_NAME",
+    "ROUND_LESSON_FIELD",
+    "SEED_FIELD",
+    "ONSET_FIELDS",
+]
 
 HIDE_MONITOR_LABEL = "hide the health monitor from students"
 HAND_OUT_LABEL = "hand out mystery faults"
@@ -88,11 +100,12 @@ class TabRound:
             if self.ended:
                 raise RefusedChange("this mystery fault round has ended; allowed: a diagnosis while a round runs")
             if self.answer is not None:
-                raise RefusedChange(f"this tab has submitted its diagnosis already ({self.answer.words()}); "
-                                    "allowed: one diagnosis per round")
+                raise RefusedChange(
+                    f"this tab has submitted its diagnosis already ({self.answer.words()}); "
+                    "allowed: one diagnosis per round"
+                )
             if self.revealed:
-                raise RefusedChange("the truth of this round has been revealed; allowed: a diagnosis before the "
-                                    "reveal")
+                raise RefusedChange("the truth of this round has been revealed; allowed: a diagnosis before the reveal")
             self.answer, self.score = answer, score(self._draw, answer)
             self.revealed = True
             return self.score
@@ -129,8 +142,11 @@ class DiagnosisDesk:
             changed, self.monitor_hidden = self.monitor_hidden != hidden, hidden
         if not changed:
             return
-        words = ("has hidden the health monitor: diagnose from the plots first" if hidden
-                 else "shows the health monitor again (Diagnose tab)")
+        words = (
+            "has hidden the health monitor: diagnose from the plots first"
+            if hidden
+            else "shows the health monitor again (Diagnose tab)"
+        )
         for s in self._students():
             notify(s.client, "Health monitor", f"Your instructor {words}.", color="blue", seconds=8.0)
         self._refresh_tools()
@@ -163,14 +179,22 @@ class DiagnosisDesk:
         found = self._load(lesson) if isinstance(lesson, str) else None
         if found is None or found.mystery is None:
             offered = self.offered_lessons()
-            raise RefusedChange(f"lesson {lesson!r} has no [mystery] table here; allowed: "
-                                f"{', '.join(offered) or 'none (add a [mystery] table to a lesson)'}")
+            raise RefusedChange(
+                f"lesson {lesson!r} has no [mystery] table here; allowed: "
+                f"{', '.join(offered) or 'none (add a [mystery] table to a lesson)'}"
+            )
         base = found.mystery
         if isinstance(seed, float) and seed.is_integer():
             seed = int(seed)
         try:
-            assignment = Assignment.checked(list(faults), tuple(onset_s), base.sizes, seed, lesson,
-                                            f"{time.strftime('%H:%M:%S')} #{secrets.token_hex(2)}")
+            assignment = Assignment.checked(
+                list(faults),
+                tuple(onset_s),
+                base.sizes,
+                seed,
+                lesson,
+                f"{time.strftime('%H:%M:%S')} #{secrets.token_hex(2)}",
+            )
         except MysteryError as exc:
             raise RefusedChange(str(exc)) from None
         n = self._start_here(assignment)
@@ -180,8 +204,9 @@ class DiagnosisDesk:
     def _start_here(self, assignment: Assignment) -> int:
         lesson = self._load(assignment.lesson)
         if lesson is None:  # another worker's folders are the same: a file changed meanwhile
-            LOG.warning("the mystery round's lesson %r does not load here; the round goes on without it",
-                        assignment.lesson)
+            LOG.warning(
+                "the mystery round's lesson %r does not load here; the round goes on without it", assignment.lesson
+            )
         with self._lock:
             self.assignment, self._lesson = assignment, lesson
         n = sum(self._give(s, assignment, lesson) for s in self._students())
@@ -199,9 +224,14 @@ class DiagnosisDesk:
         if lesson is not None and panel is not None:
             panel.install(lesson)
         s.inputs.set_hidden_faults(s.mystery.hidden_faults())
-        notify(s.client, "A mystery fault round", "Your instructor handed out mystery faults: from now on your rig may "
-               "have one hidden fault (or none). Fly it, read the plots, then give your diagnosis in the Diagnose tab.",
-               color="blue", seconds=15.0)
+        notify(
+            s.client,
+            "A mystery fault round",
+            "Your instructor handed out mystery faults: from now on your rig may "
+            "have one hidden fault (or none). Fly it, read the plots, then give your diagnosis in the Diagnose tab.",
+            color="blue",
+            seconds=15.0,
+        )
         return True
 
     def join(self) -> None:
@@ -224,8 +254,13 @@ class DiagnosisDesk:
     def _reveal_here(self, round_: str) -> None:
         for s in self._in_round(round_):
             s.mystery.reveal()
-            notify(s.client, "The mystery fault is revealed", "Your instructor revealed what your rig had: see the "
-                   "Diagnose tab.", color="blue", seconds=10.0)
+            notify(
+                s.client,
+                "The mystery fault is revealed",
+                "Your instructor revealed what your rig had: see the Diagnose tab.",
+                color="blue",
+                seconds=10.0,
+            )
         self._refresh_tools()
 
     def end(self, session) -> None:
@@ -242,20 +277,29 @@ class DiagnosisDesk:
             s.mystery.ended = True
             s.mystery.reveal()
             s.inputs.set_hidden_faults(())
-            notify(s.client, "The mystery fault round ended", "Your rig has no hidden fault any more.",
-                   color="blue", seconds=8.0)
+            notify(
+                s.client,
+                "The mystery fault round ended",
+                "Your rig has no hidden fault any more.",
+                color="blue",
+                seconds=8.0,
+            )
         self._refresh_tools()
 
     def _current(self, what: str) -> str:
         with self._lock:
             if self.assignment is None:
-                raise RefusedChange(f"no mystery fault round runs, nothing to {what}; allowed: "
-                                    f"“{HAND_OUT_LABEL}” first")
+                raise RefusedChange(
+                    f"no mystery fault round runs, nothing to {what}; allowed: “{HAND_OUT_LABEL}” first"
+                )
             return self.assignment.round
 
     def _in_round(self, round_: str) -> list:
-        return [s for s in self.desk.sessions() if getattr(s, "mystery", None) is not None
-                and s.mystery.source == "class" and s.mystery.round == round_]
+        return [
+            s
+            for s in self.desk.sessions()
+            if getattr(s, "mystery", None) is not None and s.mystery.source == "class" and s.mystery.round == round_
+        ]
 
     def _students(self) -> list:
         return [s for s in self.desk.sessions() if not getattr(s, "instructor", False)]
@@ -280,8 +324,10 @@ class DiagnosisDesk:
         monitor = "hidden from the students" if hidden else "shown to the students who turn it on"
         if a is None:
             return f"*No mystery fault round runs.* Health monitor: {monitor}."
-        return (f"**Round {safe_markdown(a.round)}** from `{safe_markdown(a.lesson or '')}`: "
-                f"{safe_markdown(a.words())}, seed {a.seed}. Health monitor: {monitor}.")
+        return (
+            f"**Round {safe_markdown(a.round)}** from `{safe_markdown(a.lesson or '')}`: "
+            f"{safe_markdown(a.words())}, seed {a.seed}. Health monitor: {monitor}."
+        )
 
     # ------------------------------------------------------------------ other processes
     def carry_out(self, action: tuple) -> None:
@@ -291,8 +337,9 @@ class DiagnosisDesk:
             self._monitor_here(bool(action[1]))
         elif what == "start":
             f = dict(action[1])
-            self._start_here(Assignment.checked(f["faults"], f["onset_s"], f["sizes"], f["seed"], f["lesson"],
-                                                f["round"]))
+            self._start_here(
+                Assignment.checked(f["faults"], f["onset_s"], f["sizes"], f["seed"], f["lesson"], f["round"])
+            )
         elif what == "reveal" and isinstance(action[1], str):
             self._reveal_here(action[1])
         elif what == "end" and isinstance(action[1], str):
@@ -312,8 +359,14 @@ class DiagnosisDesk:
 
 
 def _fields(a: Assignment) -> dict:
-    return {"faults": list(a.faults), "onset_s": list(a.onset_s), "sizes": a.sizes, "seed": a.seed,
-            "lesson": a.lesson, "round": a.round}
+    return {
+        "faults": list(a.faults),
+        "onset_s": list(a.onset_s),
+        "sizes": a.sizes,
+        "seed": a.seed,
+        "lesson": a.lesson,
+        "round": a.round,
+    }
 
 
 class DiagnosisTools:
@@ -323,21 +376,31 @@ class DiagnosisTools:
     def __init__(self, ddesk: DiagnosisDesk, gui, session):
         client = session.client
         self.ddesk, self.session = ddesk, session
-        self.hide = gui.add_checkbox(HIDE_MONITOR_LABEL, ddesk.monitor_hidden,
-                                     hint="Students then diagnose from the plots; a revealed tab sees it again")
+        self.hide = gui.add_checkbox(
+            HIDE_MONITOR_LABEL,
+            ddesk.monitor_hidden,
+            hint="Students then diagnose from the plots; a revealed tab sees it again",
+        )
         self.status = gui.add_markdown(ddesk.status_text())
         self.sets = ddesk.offered_lessons()
         names = list(self.sets) or [NO_MYSTERY_LESSON]
-        self.lesson = gui.add_dropdown(ROUND_LESSON_FIELD, names, initial_value=names[0],
-                                       hint="The lesson every tab flies, and its [mystery] table's set and sizes")
+        self.lesson = gui.add_dropdown(
+            ROUND_LESSON_FIELD,
+            names,
+            initial_value=names[0],
+            hint="The lesson every tab flies, and its [mystery] table's set and sizes",
+        )
         first = self.sets.get(names[0])
         self.faults = {name: gui.add_checkbox(name, first is None or name in first.faults) for name in FAULT_NAMES}
         lo, hi = first.onset_s if first is not None else (5.0, 20.0)
-        self.onset = (gui.add_number(ONSET_FIELDS[0], lo, min=0.0, max=600.0, step=0.5),
-                      gui.add_number(ONSET_FIELDS[1], hi, min=0.0, max=600.0, step=0.5))
-        self.seed = gui.add_number(SEED_FIELD, secrets.randbelow(10_000), min=0, max=2 ** 32 - 1, step=1)
-        self.hand_out = gui.add_button(HAND_OUT_LABEL, hint="Every student's tab restarts the lesson with a hidden "
-                                                            "fault drawn for it (or none)")
+        self.onset = (
+            gui.add_number(ONSET_FIELDS[0], lo, min=0.0, max=600.0, step=0.5),
+            gui.add_number(ONSET_FIELDS[1], hi, min=0.0, max=600.0, step=0.5),
+        )
+        self.seed = gui.add_number(SEED_FIELD, secrets.randbelow(10_000), min=0, max=2**32 - 1, step=1)
+        self.hand_out = gui.add_button(
+            HAND_OUT_LABEL, hint="Every student's tab restarts the lesson with a hidden fault drawn for it (or none)"
+        )
         self.reveal = gui.add_button(REVEAL_LABEL)
         self.end = gui.add_button(END_LABEL, hint="The hidden faults go; the results stay until the next round")
         self.csv = gui.add_button(ROUND_CSV_LABEL)
@@ -371,12 +434,17 @@ class DiagnosisTools:
         faults = [name for name, box in self.faults.items() if box.value]
         if not faults:
             raise RefusedChange(f"no fault is ticked; allowed: one or more of {', '.join(FAULT_NAMES)}")
-        n = self.ddesk.hand_out(self.session, self.lesson.value, faults,
-                                (self.onset[0].value, self.onset[1].value), self.seed.value)
+        n = self.ddesk.hand_out(
+            self.session, self.lesson.value, faults, (self.onset[0].value, self.onset[1].value), self.seed.value
+        )
         others = self.ddesk.desk._others[1]
-        notify(self.session.client, "Mystery faults handed out",
-               f"to {n} tab(s) here" + (f" and the lab's other {others} tab(s)" if others else ""),
-               color=None, seconds=5.0)
+        notify(
+            self.session.client,
+            "Mystery faults handed out",
+            f"to {n} tab(s) here" + (f" and the lab's other {others} tab(s)" if others else ""),
+            color=None,
+            seconds=5.0,
+        )
 
     def refresh(self, text: str, hidden: bool) -> None:
         try:
@@ -386,4 +454,3 @@ class DiagnosisTools:
                 self.hide.value = hidden
         except RuntimeError:  # the tab closed meanwhile
             pass
-

@@ -75,10 +75,30 @@ from ..panels.lesson import error_card
 from ..panels.messages import Inbox
 from ..panels.name import NameField
 
-__all__ = ["InstructorDesk", "NotInstructor", "new_token", "check_token_format", "MAX_MESSAGE", "MAX_ATTEMPTS",
-           "ATTEMPT_WINDOW_S", "TOKEN_FIELD", "UNLOCK_LABEL", "PUSH_LABEL", "LOCK_LABEL", "BROADCAST_LABEL",
-           "CONTROL_FIELD", "REASON_FIELD", "REQUIRE_NAME_LABEL", "MAX_REASON", "check_reason", "ADDRESS_ATTEMPTS",
-           "FRESH_WAIT_S", "lockout_words", "new_attempt_limiter", "QUEUE_UNLOCK_LABEL"]
+__all__ = [
+    "InstructorDesk",
+    "NotInstructor",
+    "new_token",
+    "check_token_format",
+    "MAX_MESSAGE",
+    "MAX_ATTEMPTS",
+    "ATTEMPT_WINDOW_S",
+    "TOKEN_FIELD",
+    "UNLOCK_LABEL",
+    "PUSH_LABEL",
+    "LOCK_LABEL",
+    "BROADCAST_LABEL",
+    "CONTROL_FIELD",
+    "REASON_FIELD",
+    "REQUIRE_NAME_LABEL",
+    "MAX_REASON",
+    "check_reason",
+    "ADDRESS_ATTEMPTS",
+    "FRESH_WAIT_S",
+    "lockout_words",
+    "new_attempt_limiter",
+    "QUEUE_UNLOCK_LABEL",
+]
 
 MAX_MESSAGE = 200  # characters of a broadcast: a notification, not a letter
 MAX_REASON = 120  # characters of a lock's reason: one line of the lesson panel and a hint
@@ -111,8 +131,10 @@ class NotInstructor(RefusedChange):
     """An instructor action from a tab that has not entered the token."""
 
     def __init__(self, action: str):
-        super().__init__(f"{action} refused: this tab has not entered the instructor token. "
-                         "Allowed: the instructor tools of a tab that unlocked them")
+        super().__init__(
+            f"{action} refused: this tab has not entered the instructor token. "
+            "Allowed: the instructor tools of a tab that unlocked them"
+        )
 
 
 def new_token() -> str:
@@ -122,11 +144,16 @@ def new_token() -> str:
 
 def check_token_format(token: str) -> str:
     """``token`` if it can serve as an instructor token, else ValueError saying why."""
-    if not isinstance(token, str) or not MIN_TOKEN_CHARS <= len(token) <= MAX_TOKEN_CHARS \
-            or any(c.isspace() for c in token):
-        raise ValueError(f"instructor token of {len(token) if isinstance(token, str) else '?'} characters is not "
-                         f"allowed; use {MIN_TOKEN_CHARS} to {MAX_TOKEN_CHARS} characters without spaces (or leave it out: "
-                         "uotcs-lab then makes one)")
+    if (
+        not isinstance(token, str)
+        or not MIN_TOKEN_CHARS <= len(token) <= MAX_TOKEN_CHARS
+        or any(c.isspace() for c in token)
+    ):
+        raise ValueError(
+            f"instructor token of {len(token) if isinstance(token, str) else '?'} characters is not "
+            f"allowed; use {MIN_TOKEN_CHARS} to {MAX_TOKEN_CHARS} characters without spaces (or leave it out: "
+            "uotcs-lab then makes one)"
+        )
     return token
 
 
@@ -169,17 +196,23 @@ class _HubAttempts:
 def lockout_words(out) -> str:
     """A refusal of ``app.attempts`` in the students' words (it never quotes a token)."""
     if out.busy:
-        return (f"other instructor tokens from {out.who} are being checked right now; try again in a moment "
-                f"(allowed: {out.attempts} wrong tokens in {out.window:g} s)")
+        return (
+            f"other instructor tokens from {out.who} are being checked right now; try again in a moment "
+            f"(allowed: {out.attempts} wrong tokens in {out.window:g} s)"
+        )
     head = f"too many wrong instructor tokens from {out.who} ({out.attempts} in {out.window:g} s)"
     wait = math.ceil(out.seconds)
     if out.who != "this address":
         return f"{head}; allowed again in {wait:.0f} s"
     if out.young:
-        return (f"{head}: a tab opened since then may try once, {out.fresh_wait:g} s after it opened; this tab "
-                f"may try in {wait:.0f} s")
-    return (f"{head}; allowed again in {wait:.0f} s. A tab opened from now on may try once, "
-            f"{out.fresh_wait:g} s after it opened")
+        return (
+            f"{head}: a tab opened since then may try once, {out.fresh_wait:g} s after it opened; this tab "
+            f"may try in {wait:.0f} s"
+        )
+    return (
+        f"{head}; allowed again in {wait:.0f} s. A tab opened from now on may try once, "
+        f"{out.fresh_wait:g} s after it opened"
+    )
 
 
 def _mask_css(handle) -> str:
@@ -189,8 +222,10 @@ def _mask_css(handle) -> str:
     uuid = viser_compat.widget_uuid(handle)
     if uuid is None:
         return ""
-    return (f'<style>div:has(> div > p > label[for="{uuid}"]) input '
-            "{-webkit-text-security: disc; text-security: disc;}</style>")
+    return (
+        f'<style>div:has(> div > p > label[for="{uuid}"]) input '
+        "{-webkit-text-security: disc; text-security: disc;}</style>"
+    )
 
 
 class _Tools:
@@ -200,20 +235,25 @@ class _Tools:
         client = session.client
         self.count = gui.add_markdown(desk.count_text())
         self.overview = gui.add_markdown(desk.overview_text(session))
-        self.require_name = gui.add_checkbox(REQUIRE_NAME_LABEL, desk.name_required(),
-                                             hint="Tabs without a name then see a notice; their rows say (no name)")
+        self.require_name = gui.add_checkbox(
+            REQUIRE_NAME_LABEL,
+            desk.name_required(),
+            hint="Tabs without a name then see a notice; their rows say (no name)",
+        )
         self.csv = gui.add_button(CSV_LABEL, hint="One line per tab and expected outcome")
         offered = desk.offered() or ["(no lessons)"]
         running = desk.default_lesson(session)
-        self.lesson = gui.add_dropdown("lesson to push", offered,
-                                       initial_value=running if running in offered else offered[0])
+        self.lesson = gui.add_dropdown(
+            "lesson to push", offered, initial_value=running if running in offered else offered[0]
+        )
         self.lesson_title = gui.add_markdown(desk.title_of(self.lesson.value))
         self.running = running  # the lesson the tab ran at the last overview refresh
         self.push = gui.add_button(PUSH_LABEL, hint="Every tab starts this lesson from t = 0")
         self.result = gui.add_markdown("", visible=False)
         self.control = gui.add_dropdown(CONTROL_FIELD, tuple(control_choices()))
-        self.reason = gui.add_text(REASON_FIELD, "", hint="Shown with the lock in every tab, e.g. "
-                                                          "“watch the demo first”")
+        self.reason = gui.add_text(
+            REASON_FIELD, "", hint="Shown with the lock in every tab, e.g. “watch the demo first”"
+        )
         self.lock = gui.add_button_group(LOCK_LABEL, tuple(LOCK_CHOICES))
         self.overrides = gui.add_markdown(desk.overrides_text())
         self.message = gui.add_text(f"message (≤ {MAX_MESSAGE} characters)", "")
@@ -221,9 +261,17 @@ class _Tools:
         self.push.on_click(guarded(client, lambda: desk.push_lesson(session, self.lesson.value)))
         self.csv.on_click(guarded(client, lambda: desk.send_results(session)))
         self.lesson.on_update(lambda _event: setattr(self.lesson_title, "content", desk.title_of(self.lesson.value)))
-        self.lock.on_click(lambda event: guarded(client, lambda: desk.set_control(
-            session, control_choices().get(self.control.value, self.control.value),
-            LOCK_CHOICES.get(event.target.value, "?"), self.reason.value))(event))
+        self.lock.on_click(
+            lambda event: guarded(
+                client,
+                lambda: desk.set_control(
+                    session,
+                    control_choices().get(self.control.value, self.control.value),
+                    LOCK_CHOICES.get(event.target.value, "?"),
+                    self.reason.value,
+                ),
+            )(event)
+        )
 
         @self.require_name.on_update
         def _(event) -> None:
@@ -234,6 +282,7 @@ class _Tools:
             except RefusedChange as exc:
                 notify(client, NOT_APPLIED, exc)
                 self.require_name.value = desk.name_required()
+
         self.send.on_click(guarded(client, lambda: self._send(desk, session)))
         # last: the tools above work while these are built (they read the lesson files)
         with gui.add_folder("Fault diagnosis: the monitor, mystery faults", expand_by_default=False):
@@ -266,8 +315,18 @@ class InstructorDesk:
         shipped ones).
     """
 
-    def __init__(self, token: str | None = None, *, sessions, clients, turned_away=lambda: 0,
-                 clock=time.monotonic, lesson_dir=LESSON_DIR, hub=None, worker: int = 0):
+    def __init__(
+        self,
+        token: str | None = None,
+        *,
+        sessions,
+        clients,
+        turned_away=lambda: 0,
+        clock=time.monotonic,
+        lesson_dir=LESSON_DIR,
+        hub=None,
+        worker: int = 0,
+    ):
         self._token = check_token_format(token) if token is not None else new_token()
         self.lesson_dir = lesson_dir
         self.sessions, self.clients, self.turned_away, self.clock = sessions, clients, turned_away, clock
@@ -327,8 +386,7 @@ class InstructorDesk:
         ok = False
         try:
             text = entered if isinstance(entered, str) else ""
-            ok = len(text) <= MAX_TOKEN_CHARS and hmac.compare_digest(text.encode("utf-8"),
-                                                                     self._token.encode("utf-8"))
+            ok = len(text) <= MAX_TOKEN_CHARS and hmac.compare_digest(text.encode("utf-8"), self._token.encode("utf-8"))
         finally:
             self.attempts.end(ticket, ok)  # reserved before, counted now: parallel guesses stay within the limits
         if not ok:
@@ -383,8 +441,9 @@ class InstructorDesk:
         self._share(("push", name))
         if tools is not None:
             others = f" here, and sent to the lab's other {self._others[1]} tab(s)" if self._others[1] else ""
-            tools.result.content = (f"Pushed **{safe_markdown(lesson.name)}** to {done} session(s){others}"
-                                    + (f"; {failed} refused it (their tabs show why)." if failed else "."))
+            tools.result.content = f"Pushed **{safe_markdown(lesson.name)}** to {done} session(s){others}" + (
+                f"; {failed} refused it (their tabs show why)." if failed else "."
+            )
             tools.result.visible = True
         return done
 
@@ -431,8 +490,9 @@ class InstructorDesk:
             panel = getattr(s.view, "lesson", None) if s.view is not None else None
             if panel is not None:
                 panel.apply_controls()
-                notify(s.client, "Controls changed", f"Your instructor {what}: {CONTROL_LABELS[name]}{why}.",
-                       color=None)
+                notify(
+                    s.client, "Controls changed", f"Your instructor {what}: {CONTROL_LABELS[name]}{why}.", color=None
+                )
         self._refresh_tools()
 
     def set_name_required(self, session, on: bool) -> None:
@@ -450,8 +510,13 @@ class InstructorDesk:
                 continue
             field.refresh()
             if changed and on and not s.display_name:
-                notify(s.client, "Your instructor asks for your name",
-                       "Type it in “your name” at the top of the controls.", color="blue", seconds=12.0)
+                notify(
+                    s.client,
+                    "Your instructor asks for your name",
+                    "Type it in “your name” at the top of the controls.",
+                    color="blue",
+                    seconds=12.0,
+                )
         self._refresh_tools()
 
     def name_required(self) -> bool:
@@ -522,15 +587,25 @@ class InstructorDesk:
         rows = []
         for s in self.sessions():
             panel = getattr(s.view, "lesson", None) if s.view is not None else None
-            rows.append(Row(self.tab_name(s), getattr(panel, "report", None), s is viewer, getattr(s, "display_name", ""),
-                            self.diagnosis.result_of(s)))
+            rows.append(
+                Row(
+                    self.tab_name(s),
+                    getattr(panel, "report", None),
+                    s is viewer,
+                    getattr(s, "display_name", ""),
+                    self.diagnosis.result_of(s),
+                )
+            )
         return rows
 
     def overview_text(self, viewer=None) -> str:
         rows = self.class_rows(viewer)
         mystery = round_markdown(rows, self.name_required())
-        return ("**Class overview**\n\n" + overview_markdown(rows, self.name_required())
-                + (f"\n\n{mystery}" if mystery else ""))
+        return (
+            "**Class overview**\n\n"
+            + overview_markdown(rows, self.name_required())
+            + (f"\n\n{mystery}" if mystery else "")
+        )
 
     def _refresh_overview(self, session, tools) -> None:
         """One refresh of ``session``'s overview: at 1 Hz on the loop thread (a hook of
@@ -581,7 +656,9 @@ class InstructorDesk:
             return "*Every control as each session's lesson says.*"
         return "For every session: " + "; ".join(
             f"{CONTROL_LABELS[name]} **{ov[name]}**" + (f" — {safe_markdown(reasons[name])}" if name in reasons else "")
-            for name in CONTROL_NAMES if name in ov)
+            for name in CONTROL_NAMES
+            if name in ov
+        )
 
     def sessions_changed(self) -> None:
         """A tab connected or left: refresh the counts (and forget closed tabs).
@@ -676,8 +753,13 @@ class InstructorDesk:
             panel = getattr(session.view, "lesson", None) if session.view is not None else None
             if panel is not None:  # the loop's 1 Hz beat of this tab refreshes its overview
                 panel.every_second.append(lambda: self._refresh_overview(session, tools))
-            notify(client, "Instructor tools unlocked", "This tab can now push lessons, lock controls "
-                    "and broadcast to every session.", color="green", seconds=5.0)
+            notify(
+                client,
+                "Instructor tools unlocked",
+                "This tab can now push lessons, lock controls and broadcast to every session.",
+                color="green",
+                seconds=5.0,
+            )
 
         def _(_event) -> None:
             if session.instructor:
@@ -699,8 +781,7 @@ class InstructorDesk:
 
     def _wrong_words(self, client, owner) -> str:
         left = max(0, min(self.attempts.left(*self._keys(client, owner))))
-        return (f"wrong instructor token; {left} attempt(s) left in this minute. Allowed: the token uotcs-lab "
-                "printed")
+        return f"wrong instructor token; {left} attempt(s) left in this minute. Allowed: the token uotcs-lab printed"
 
     def grant(self, session) -> None:
         """Unlock ``session``'s tools without asking again: its tab entered the right token
@@ -717,8 +798,11 @@ class InstructorDesk:
         the same limits as every tab's field apply. Returns the folder (removed on admission)."""
         gui = client.gui
         with gui.add_folder("Instructor", expand_by_default=False) as folder:
-            field = gui.add_text(TOKEN_FIELD, "", hint="Printed by uotcs-lab when it started: the instructor's tab "
-                                                       "takes a place kept for it")
+            field = gui.add_text(
+                TOKEN_FIELD,
+                "",
+                hint="Printed by uotcs-lab when it started: the instructor's tab takes a place kept for it",
+            )
             gui.add_html(_mask_css(field))
             button = gui.add_button(QUEUE_UNLOCK_LABEL)
         busy = threading.Lock()

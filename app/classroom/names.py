@@ -43,8 +43,10 @@ def check_name(text) -> str:
     name = text.strip()  # a pasted line break or tab at either end goes
     bad = next((c for c in name if not c.isprintable()), None)
     if bad is not None:
-        raise RefusedChange(f"the name holds a character that cannot be shown (U+{ord(bad):04X}); allowed: "
-                            f"letters, digits, spaces and punctuation, 1 to {MAX_NAME} characters")
+        raise RefusedChange(
+            f"the name holds a character that cannot be shown (U+{ord(bad):04X}); allowed: "
+            f"letters, digits, spaces and punctuation, 1 to {MAX_NAME} characters"
+        )
     name = re.sub(" {2,}", " ", name)  # only printable characters and spaces are left
     if len(name) > MAX_NAME:
         raise RefusedChange(f"the name has {len(name)} characters; allowed: 1 to {MAX_NAME}")

@@ -23,11 +23,35 @@ from uotcs_core.experiments.mystery import NO_FAULT, ONSET_TOLERANCE_S, SIZE_TOL
 from .names import NO_NAME, csv_cell, name_markdown
 from ..safe_markdown import safe_markdown
 
-__all__ = ["Progress", "Row", "RoundResult", "overview_markdown", "results_csv", "CSV_COLUMNS", "round_markdown",
-           "round_csv", "ROUND_CSV_COLUMNS"]
+__all__ = [
+    "Progress",
+    "Row",
+    "RoundResult",
+    "overview_markdown",
+    "results_csv",
+    "CSV_COLUMNS",
+    "round_markdown",
+    "round_csv",
+    "ROUND_CSV_COLUMNS",
+]
 
-CSV_COLUMNS = ("tab", "name", "lesson", "title", "run", "t_s", "duration_s", "step", "steps", "outcome", "of", "state",
-               "result", "value", "unit")
+CSV_COLUMNS = (
+    "tab",
+    "name",
+    "lesson",
+    "title",
+    "run",
+    "t_s",
+    "duration_s",
+    "step",
+    "steps",
+    "outcome",
+    "of",
+    "state",
+    "result",
+    "value",
+    "unit",
+)
 
 
 @dataclass(frozen=True)
@@ -50,8 +74,16 @@ class Progress:
 
     @classmethod
     def now(cls, lesson, run: int, step: int, t: float, statuses) -> "Progress":
-        return cls(lesson.name, lesson.title, run, min(step, len(lesson.schedule)), len(lesson.schedule),
-                   min(t, lesson.duration_s), lesson.duration_s, tuple(statuses))
+        return cls(
+            lesson.name,
+            lesson.title,
+            run,
+            min(step, len(lesson.schedule)),
+            len(lesson.schedule),
+            min(t, lesson.duration_s),
+            lesson.duration_s,
+            tuple(statuses),
+        )
 
     def counts(self) -> tuple[int, int, int]:
         """(passed, failed, not yet decided) outcomes."""
@@ -156,15 +188,44 @@ def results_csv(rows: list[Row], name_required: bool = False) -> bytes:
             w.writerow(head + ["", "", "finished" if p.finished else "running", "", "", ""])
         for s in p.statuses:
             result = ("passed" if s.passed else "failed") if s.state == "done" else ""
-            w.writerow(head + [csv_cell(s.outcome.describe()), s.outcome.of, s.state, result, _value(s),
-                               METRICS[s.outcome.metric][0]])
+            w.writerow(
+                head
+                + [
+                    csv_cell(s.outcome.describe()),
+                    s.outcome.of,
+                    s.state,
+                    result,
+                    _value(s),
+                    METRICS[s.outcome.metric][0],
+                ]
+            )
     return out.getvalue().encode("utf-8")
 
 
 # ---------------------------------------------------------------------------- mystery fault rounds
-ROUND_CSV_COLUMNS = ("tab", "name", "round", "status", "component", "kind", "t_s", "size", "unit", "true_component",
-                     "true_kind", "true_t_s", "true_size", "true_unit", "component_right", "kind_right", "onset_ok",
-                     "size_ok", "correct", "onset_error_s", "size_error_pct")
+ROUND_CSV_COLUMNS = (
+    "tab",
+    "name",
+    "round",
+    "status",
+    "component",
+    "kind",
+    "t_s",
+    "size",
+    "unit",
+    "true_component",
+    "true_kind",
+    "true_t_s",
+    "true_size",
+    "true_unit",
+    "component_right",
+    "kind_right",
+    "onset_ok",
+    "size_ok",
+    "correct",
+    "onset_error_s",
+    "size_error_pct",
+)
 
 
 def _round_rows(rows: list[Row]) -> tuple[str | None, list[Row]]:
@@ -188,17 +249,26 @@ def round_markdown(rows: list[Row], name_required: bool = False) -> str:
         return ""
     done = [r for r in mine if r.mystery.score is not None]
     right = sum(1 for r in done if r.mystery.score.correct)
-    lines = [f"**Mystery fault round {_cell(current)}**: {len(done)} of {len(mine)} tab(s) submitted, {right} "
-             f"correct (the right component, the onset within ±{ONSET_TOLERANCE_S:g} s, the size within "
-             f"±{SIZE_TOLERANCE:.0%})", "", "| name | tab | diagnosis | truth | result |", "|---|---|---|---|---|"]
+    lines = [
+        f"**Mystery fault round {_cell(current)}**: {len(done)} of {len(mine)} tab(s) submitted, {right} "
+        f"correct (the right component, the onset within ±{ONSET_TOLERANCE_S:g} s, the size within "
+        f"±{SIZE_TOLERANCE:.0%})",
+        "",
+        "| name | tab | diagnosis | truth | result |",
+        "|---|---|---|---|---|",
+    ]
     for r in mine:
         m = r.mystery
         name = name_markdown(r.name) if r.name else (f"*{NO_NAME}*" if name_required else "—")
         truth = "*hidden*" if m.truth is None else _cell(m.truth.words())
-        result = f"*{m.status}*" if m.score is None else (("**correct**" if m.score.correct else "not correct")
-                                                          + f": {_cell(m.score.words())}")
-        lines.append(f"| {name} | {_cell(r.tab)}{' (you)' if r.you else ''} | {_answer(m.answer)} | {truth} | "
-                     f"{result} |")
+        result = (
+            f"*{m.status}*"
+            if m.score is None
+            else (("**correct**" if m.score.correct else "not correct") + f": {_cell(m.score.words())}")
+        )
+        lines.append(
+            f"| {name} | {_cell(r.tab)}{' (you)' if r.you else ''} | {_answer(m.answer)} | {truth} | {result} |"
+        )
     return "\n".join(lines)
 
 
@@ -216,16 +286,46 @@ def round_csv(rows: list[Row], name_required: bool = False) -> bytes:
     for r in mine:
         m = r.mystery
         a, t, s = m.answer, m.truth, m.score
-        answer = ["", "", "", "", ""] if a is None else (
-            [NO_FAULT, "", "", "", ""] if a.component == NO_FAULT else
-            [a.component, a.kind, _number(a.t_s), _number(a.size), UNITS[a.kind]])
-        truth = ["", "", "", "", ""] if t is None else (
-            [NO_FAULT, "", "", "", ""] if t.choice is None else
-            [t.component, t.choice.kind, _number(t.t_s), _number(t.size), t.choice.unit])
-        score = ["", "", "", "", "", "", ""] if s is None else [
-            str(s.component).lower(), str(s.kind).lower(), str(s.onset).lower(), str(s.size).lower(),
-            str(s.correct).lower(), _number(s.onset_error_s, ".3f"),
-            _number(None if math.isnan(s.size_error) else 100.0 * s.size_error, ".2f")]
-        w.writerow([csv_cell(r.tab), csv_cell(_name(r, name_required, "")), csv_cell(current), m.status,
-                    *answer, *truth, *score])
+        answer = (
+            ["", "", "", "", ""]
+            if a is None
+            else (
+                [NO_FAULT, "", "", "", ""]
+                if a.component == NO_FAULT
+                else [a.component, a.kind, _number(a.t_s), _number(a.size), UNITS[a.kind]]
+            )
+        )
+        truth = (
+            ["", "", "", "", ""]
+            if t is None
+            else (
+                [NO_FAULT, "", "", "", ""]
+                if t.choice is None
+                else [t.component, t.choice.kind, _number(t.t_s), _number(t.size), t.choice.unit]
+            )
+        )
+        score = (
+            ["", "", "", "", "", "", ""]
+            if s is None
+            else [
+                str(s.component).lower(),
+                str(s.kind).lower(),
+                str(s.onset).lower(),
+                str(s.size).lower(),
+                str(s.correct).lower(),
+                _number(s.onset_error_s, ".3f"),
+                _number(None if math.isnan(s.size_error) else 100.0 * s.size_error, ".2f"),
+            ]
+        )
+        w.writerow(
+            [
+                csv_cell(r.tab),
+                csv_cell(_name(r, name_required, "")),
+                csv_cell(current),
+                m.status,
+                *answer,
+                *truth,
+                *score,
+            ]
+        )
     return out.getvalue().encode("utf-8")

@@ -17,8 +17,7 @@ import math
 
 import numpy as np
 
-__all__ = ["nice_ticks", "AxisRange", "column_width", "minmax_columns", "merge_columns", "without_gaps",
-           "BASE_WIDTH"]
+__all__ = ["nice_ticks", "AxisRange", "column_width", "minmax_columns", "merge_columns", "without_gaps", "BASE_WIDTH"]
 
 BASE_WIDTH = 0.02  # s: column widths are BASE_WIDTH * 2**k (the history's record period)
 # No 2.5: uPlot rounds a range's ends to a tenth of its magnitude, which a multiple of
@@ -40,7 +39,7 @@ def nice_ticks(lo: float, hi: float, min_span: float) -> tuple[float, float, lis
     exp = math.floor(math.log10(span / MAX_TICKS))
     for k in (exp - 1, exp, exp + 1, exp + 2):
         for m in _STEPS:
-            step = m * 10.0 ** k
+            step = m * 10.0**k
             bottom, top = math.floor(lo / step + 1e-9), math.ceil(hi / step - 1e-9)
             if top - bottom + 1 <= MAX_TICKS:
                 ticks = [round(i * step, 10) for i in range(bottom, top + 1)]
@@ -79,7 +78,7 @@ class AxisRange:
 def column_width(span_s: float, max_columns: int) -> float:
     """The smallest ``BASE_WIDTH * 2**k`` s that cuts ``span_s`` into at most ``max_columns``."""
     k = max(0, math.ceil(math.log2(max(span_s, BASE_WIDTH) / (max_columns * BASE_WIDTH)) - 1e-9))
-    return BASE_WIDTH * 2.0 ** k
+    return BASE_WIDTH * 2.0**k
 
 
 def _pairs(width: float, index: np.ndarray, lo: np.ndarray, hi: np.ndarray, rising: np.ndarray):
@@ -110,8 +109,7 @@ def minmax_columns(t: np.ndarray, values: np.ndarray, width: float):
     return _pairs(width, col[starts], lo, hi, rising)
 
 
-def merge_columns(width: float, bin_width: float, first_bin: int, lo: np.ndarray, hi: np.ndarray,
-                  last: np.ndarray):
+def merge_columns(width: float, bin_width: float, first_bin: int, lo: np.ndarray, hi: np.ndarray, last: np.ndarray):
     """Archived bins (series x bins of ``bin_width`` s from bin ``first_bin``: their min,
     max and last sample) merged into columns of ``width`` s (a multiple of ``bin_width``)."""
     k = max(1, int(round(width / bin_width)))

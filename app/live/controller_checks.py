@@ -47,4 +47,5 @@ def check_flyable(params: Params, cfg, elevation_ref: float = 0.0) -> None:
             raise RefusedChange(
                 f"controller not changed: the LQR with {shown} has no stabilising design at an elevation "
                 f"setpoint of {deg:g}° ({problem}). Allowed: weights whose cost sees every mode, e.g. "
-                f"q_travel > 0 or q_int > 0{' with travel control' if travel else ''}")
+                f"q_travel > 0 or q_int > 0{' with travel control' if travel else ''}"
+            )

@@ -42,8 +42,7 @@ def is_manual(cfg) -> bool:
     return cfg is None or (cfg.elevation == "manual" and cfg.pitch == "manual" and not isinstance(cfg, OwnConfig))
 
 
-def build_driver(params: Params, cfg, saturation: Saturation | None = None,
-                 initial_thrust: float = 0.0) -> _Driver:
+def build_driver(params: Params, cfg, saturation: Saturation | None = None, initial_thrust: float = 0.0) -> _Driver:
     """Build (and reset) the controller of ``cfg`` for ``params``.
 
     ``cfg`` is a core ``ControllerConfig``, or ``None`` (or manual on both axes) for the
@@ -59,8 +58,7 @@ def build_driver(params: Params, cfg, saturation: Saturation | None = None,
             ctrl = cfg.source.build(params, saturation, max(0.0, float(initial_thrust)))
             ctrl.reset()
             return _Driver(ctrl)
-        ctrl = build_controller(params, cfg, saturation=saturation,
-                                initial_thrust=max(0.0, float(initial_thrust)))
+        ctrl = build_controller(params, cfg, saturation=saturation, initial_thrust=max(0.0, float(initial_thrust)))
     except (TypeError, ValueError) as exc:
         raise RefusedChange(f"controller not changed: {exc}") from None
     ctrl.reset()

@@ -23,8 +23,16 @@ import numpy as np
 
 from .chart_data import BASE_WIDTH, merge_columns, minmax_columns
 
-__all__ = ["History", "Snapshot", "StepEvent", "RECORD_PERIOD", "HISTORY_SECONDS", "ARCHIVE_BINS",
-           "ARCHIVE_BIN_S", "HISTORY_BUDGET_BYTES"]
+__all__ = [
+    "History",
+    "Snapshot",
+    "StepEvent",
+    "RECORD_PERIOD",
+    "HISTORY_SECONDS",
+    "ARCHIVE_BINS",
+    "ARCHIVE_BIN_S",
+    "HISTORY_BUDGET_BYTES",
+]
 
 RECORD_PERIOD = 0.02  # s: 50 Hz into the history (plots, metrics, CSV, lesson outcomes)
 HISTORY_SECONDS = 10 * 60  # every sample of the last 10 min (= lessons' longest duration_s)
@@ -64,7 +72,7 @@ class _Archive:
             for name in ("lo", "hi", "last"):
                 old = getattr(self, name)
                 grown = np.full((size, self._n_columns), np.nan)
-                grown[:old.shape[0]] = old
+                grown[: old.shape[0]] = old
                 setattr(self, name, grown)
         np.fmin(self.lo[b], row, out=self.lo[b])
         np.fmax(self.hi[b], row, out=self.hi[b])
@@ -76,10 +84,10 @@ class _Archive:
         half = self.lo.shape[0] // 2
         for name, merge in (("lo", np.fmin), ("hi", np.fmax)):
             a = getattr(self, name)
-            a[:half] = merge(a[0:2 * half:2], a[1:2 * half:2])
+            a[:half] = merge(a[0 : 2 * half : 2], a[1 : 2 * half : 2])
             a[half:] = np.nan
-        odd = self.last[1:2 * half:2]
-        self.last[:half] = np.where(np.isnan(odd[:, :1]), self.last[0:2 * half:2], odd)
+        odd = self.last[1 : 2 * half : 2]
+        self.last[:half] = np.where(np.isnan(odd[:, :1]), self.last[0 : 2 * half : 2], odd)
         self.last[half:] = np.nan
         self.n = (self.n + 1) // 2
         self.width *= 2.0
@@ -96,12 +104,35 @@ class History:
     compare mode is off.
     """
 
-    COLUMNS = ("t", "travel", "elevation", "pitch", "travel_rate", "elevation_rate", "pitch_rate",
-               "travel_ref", "elevation_ref", "pitch_ref", "Ff", "Fb", "Ff_cmd", "Fb_cmd",
-               "ghost_travel", "ghost_elevation", "ghost_pitch", "ghost_Ff", "ghost_Fb")
+    COLUMNS = (
+        "t",
+        "travel",
+        "elevation",
+        "pitch",
+        "travel_rate",
+        "elevation_rate",
+        "pitch_rate",
+        "travel_ref",
+        "elevation_ref",
+        "pitch_ref",
+        "Ff",
+        "Fb",
+        "Ff_cmd",
+        "Fb_cmd",
+        "ghost_travel",
+        "ghost_elevation",
+        "ghost_pitch",
+        "ghost_Ff",
+        "ghost_Fb",
+    )
 
-    def __init__(self, capacity: int = int(HISTORY_SECONDS / RECORD_PERIOD), *, archive_bins: int = ARCHIVE_BINS,
-                 archive_bin_s: float = ARCHIVE_BIN_S):
+    def __init__(
+        self,
+        capacity: int = int(HISTORY_SECONDS / RECORD_PERIOD),
+        *,
+        archive_bins: int = ARCHIVE_BINS,
+        archive_bin_s: float = ARCHIVE_BIN_S,
+    ):
         self.capacity = int(capacity)
         # Start small: most sessions never record the full 10 min.
         self._buf = np.empty((min(1024, self.capacity), len(self.COLUMNS)))

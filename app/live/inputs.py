@@ -42,8 +42,15 @@ from .drivers import build_driver, default_config
 from .history import Snapshot
 from .limits import ControlLocked, RefusedChange, check_control_names
 
-__all__ = ["StudentInputs", "InputValues", "initial_values", "rest_state", "start_state", "DEFAULT_CONFIG",
-           "SINGLE_STEP"]
+__all__ = [
+    "StudentInputs",
+    "InputValues",
+    "initial_values",
+    "rest_state",
+    "start_state",
+    "DEFAULT_CONFIG",
+    "SINGLE_STEP",
+]
 
 DEFAULT_CONFIG = object()  # "use default_config()" (None already means manual thrust)
 SINGLE_STEP = 0.1  # s of simulated time per "single step" press
@@ -103,10 +110,25 @@ def initial_values(params: Params | None = None, config=DEFAULT_CONFIG) -> Input
     ref = np.zeros(3)
     ref[1] = rest_state(base)[1]
     return InputValues(
-        version=0, base_params=base, model="first", params=base, p_row=_frozen(base.as_array()), plant="paper",
-        config=default_config() if config is DEFAULT_CONFIG else config, compare_on=False, compare_config=None,
-        saturation=Saturation(enabled=True, f_max=DEFAULT_FMAX), friction=_frozen(np.zeros(3)), noise_rad=0.0,
-        manual_u=_frozen(np.zeros(2)), speed=1.0, playing=True, ref=_frozen(ref), lesson=None, locked=frozenset())
+        version=0,
+        base_params=base,
+        model="first",
+        params=base,
+        p_row=_frozen(base.as_array()),
+        plant="paper",
+        config=default_config() if config is DEFAULT_CONFIG else config,
+        compare_on=False,
+        compare_config=None,
+        saturation=Saturation(enabled=True, f_max=DEFAULT_FMAX),
+        friction=_frozen(np.zeros(3)),
+        noise_rad=0.0,
+        manual_u=_frozen(np.zeros(2)),
+        speed=1.0,
+        playing=True,
+        ref=_frozen(ref),
+        lesson=None,
+        locked=frozenset(),
+    )
 
 
 class StudentInputs:
@@ -193,14 +215,23 @@ class StudentInputs:
         with self._lock:
             v = self._values
             self._install(
-                v, reset=True, base_params=lesson.base_params, model=lesson.model, plant=lesson.plant,
+                v,
+                reset=True,
+                base_params=lesson.base_params,
+                model=lesson.model,
+                plant=lesson.plant,
                 config=lesson.controller,
                 compare_on=lesson.compare is not None,
                 compare_config=lesson.compare.config if lesson.compare is not None else None,
-                saturation=lesson.saturation, lesson=lesson, friction=_frozen(lesson.friction),
+                saturation=lesson.saturation,
+                lesson=lesson,
+                friction=_frozen(lesson.friction),
                 ref=_frozen(np.where(np.isfinite(ref), ref, lesson.x0()[:3])),  # no setpoint: hold the start
                 manual_u=v.manual_u if manual is None else _frozen(np.clip(manual, 0.0, LIMITS["thrust"].hi)),
-                noise_rad=0.0, playing=True, locked=hidden)
+                noise_rad=0.0,
+                playing=True,
+                locked=hidden,
+            )
 
     def clear_lesson(self) -> None:
         """Back to the free lab: the calibrated rig at rest, the default controller, no
@@ -208,10 +239,23 @@ class StudentInputs:
         base = Params()
         with self._lock:
             self._install(
-                self._values, reset=True, base_params=base, model="first", plant="paper", config=default_config(),
-                compare_on=False, compare_config=None, saturation=Saturation(enabled=True, f_max=DEFAULT_FMAX),
-                lesson=None, friction=_frozen(np.zeros(3)), ref=_frozen(rest_state(base)[:3]),
-                manual_u=_frozen(np.zeros(2)), noise_rad=0.0, playing=True, locked=frozenset())
+                self._values,
+                reset=True,
+                base_params=base,
+                model="first",
+                plant="paper",
+                config=default_config(),
+                compare_on=False,
+                compare_config=None,
+                saturation=Saturation(enabled=True, f_max=DEFAULT_FMAX),
+                lesson=None,
+                friction=_frozen(np.zeros(3)),
+                ref=_frozen(rest_state(base)[:3]),
+                manual_u=_frozen(np.zeros(2)),
+                noise_rad=0.0,
+                playing=True,
+                locked=frozenset(),
+            )
 
     def set_locks(self, names) -> None:
         """Lock exactly the controls ``names`` (from ``CONTROL_NAMES``); the others are free."""
@@ -390,12 +434,16 @@ class StudentInputs:
             self._allow(self._values, "run", "single step")
             self._publish(self._values, [("step", SINGLE_STEP)])
 
-    def push(self, elevation_rate_deg_s: float = 30.0, pitch_rate_deg_s: float = 0.0,
-             travel_rate_deg_s: float = 0.0) -> None:
+    def push(
+        self, elevation_rate_deg_s: float = 30.0, pitch_rate_deg_s: float = 0.0, travel_rate_deg_s: float = 0.0
+    ) -> None:
         """An impulsive disturbance: a sudden change of the elevation, pitch and travel rates."""
         with self._lock:
-            self._allow(self._values, "disturbance", f"push {elevation_rate_deg_s!r}, {pitch_rate_deg_s!r}, "
-                        f"{travel_rate_deg_s!r} deg/s")
+            self._allow(
+                self._values,
+                "disturbance",
+                f"push {elevation_rate_deg_s!r}, {pitch_rate_deg_s!r}, {travel_rate_deg_s!r} deg/s",
+            )
             de = LIMITS["push"].check("elevation push", elevation_rate_deg_s)
             dp = LIMITS["push"].check("pitch push", pitch_rate_deg_s)
             dt = LIMITS["push"].check("travel push", travel_rate_deg_s)

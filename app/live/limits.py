@@ -33,9 +33,11 @@ class ControlLocked(RefusedChange):
     def __init__(self, name: str, what: str = "", why: str = ""):
         self.control = name
         label = CONTROL_LABELS[name]
-        super().__init__(f"The {label} {'are' if is_plural(label) else 'is'} locked: {what or 'the change'} was "
-                         f"not applied ({why or 'locked by the lesson or the instructor'}); allowed: the controls "
-                         "that are not greyed out.")
+        super().__init__(
+            f"The {label} {'are' if is_plural(label) else 'is'} locked: {what or 'the change'} was "
+            f"not applied ({why or 'locked by the lesson or the instructor'}); allowed: the controls "
+            "that are not greyed out."
+        )
 
 
 def is_plural(label: str) -> bool:

@@ -77,13 +77,23 @@ class LabLoop:
         Monotonic clock in s (tests pass a fake one and call :meth:`tick` directly).
     """
 
-    def __init__(self, *, dt: float = DEFAULT_DT, tick_hz: float = 40.0, scene_hz: float = 40.0,
-                 plot_hz: float = 10.0, lesson_hz: float = 2.0, inside_hz: float = 2.0, max_lag: float = 0.1,
-                 clock=time.perf_counter):
+    def __init__(
+        self,
+        *,
+        dt: float = DEFAULT_DT,
+        tick_hz: float = 40.0,
+        scene_hz: float = 40.0,
+        plot_hz: float = 10.0,
+        lesson_hz: float = 2.0,
+        inside_hz: float = 2.0,
+        max_lag: float = 0.1,
+        clock=time.perf_counter,
+    ):
         self.dt = float(dt)
         self.tick_hz = float(tick_hz)
         self.scene_every, self.plot_every, self.lesson_every, self.inside_every = (
-            max(1, round(tick_hz / hz)) for hz in (scene_hz, plot_hz, lesson_hz, inside_hz))
+            max(1, round(tick_hz / hz)) for hz in (scene_hz, plot_hz, lesson_hz, inside_hz)
+        )
         self.max_lag = float(max_lag)
         self.clock = clock
         self._sessions: list[Session] = []
@@ -94,8 +104,17 @@ class LabLoop:
         self.ticks = 0
         self.realtime = RealTimeMeter()  # simulated over wall time, for the status lines
         # CPU seconds of this thread per phase (thread_time, so other load does not count).
-        self.stats = {"tick_s_mean": 0.0, "tick_s_max": 0.0, "dropped_s": 0.0, "overruns": 0,
-                      "batch_calls": 0, "hooked_calls": 0, "rows_stepped": 0, "cpu_step_s": 0.0, "cpu_push_s": 0.0}
+        self.stats = {
+            "tick_s_mean": 0.0,
+            "tick_s_max": 0.0,
+            "dropped_s": 0.0,
+            "overruns": 0,
+            "batch_calls": 0,
+            "hooked_calls": 0,
+            "rows_stepped": 0,
+            "cpu_step_s": 0.0,
+            "cpu_push_s": 0.0,
+        }
 
     # ------------------------------------------------------------------ registry
     def add(self, session: Session) -> None:
@@ -289,9 +308,13 @@ class LabLoop:
             if problem is not None:
                 s.log.warning("runaway: %s; the session is paused", problem)
                 s.inputs.set_playing(False, override=True)
-                notify(s.client, "Runaway stopped, paused", f"The {rig.name} rig: {problem}. Press Reset to put it "
-                       "back at rest; lower the gains, turn the saturation on or lengthen Lw before playing again.",
-                       seconds=None)
+                notify(
+                    s.client,
+                    "Runaway stopped, paused",
+                    f"The {rig.name} rig: {problem}. Press Reset to put it "
+                    "back at rest; lower the gains, turn the saturation on or lengthen Lw before playing again.",
+                    seconds=None,
+                )
                 return True
         return False
 

@@ -55,8 +55,7 @@ def controller_flag_problem(text: str) -> str | None:
     found later and never stops the lab."""
     path_text, sep, name = text.rpartition(":")
     if not sep or not path_text.endswith(".py") or not name.isidentifier():
-        return (f"--controller {text!r}: give FILE.py:ClassName, e.g. "
-                "examples/policy_controller.py:TrainedPolicy")
+        return f"--controller {text!r}: give FILE.py:ClassName, e.g. examples/policy_controller.py:TrainedPolicy"
     if not Path(path_text).expanduser().is_file():
         return f"--controller {text!r}: no such file {path_text!r}"
     return None
@@ -120,8 +119,10 @@ class OwnController:
             self.generation += 1
         if had:
             LOG.info("--controller %s: reloaded (the file changed)", self.text)
-            self.notify(f"Controller {self.name} reloaded", f"{self.path.name} changed; rigs flying it now fly "
-                        "the new version from their next sample")
+            self.notify(
+                f"Controller {self.name} reloaded",
+                f"{self.path.name} changed; rigs flying it now fly the new version from their next sample",
+            )
         return True
 
     def current(self) -> UserSpec:
@@ -162,8 +163,10 @@ class OwnController:
         try:
             return self._config_cls(elevation="manual", pitch="manual", travel="off", period=float(period))
         except (TypeError, ValueError):
-            raise ControllerFileError(f"{self.text}: {self.name}.period = {period!r}: give the sample period in "
-                                      "s as a class attribute, e.g. period = 0.01") from None
+            raise ControllerFileError(
+                f"{self.text}: {self.name}.period = {period!r}: give the sample period in "
+                "s as a class attribute, e.g. period = 0.01"
+            ) from None
 
     def build(self, params, saturation, initial_thrust: float = 0.0) -> "OwnLive":
         """A controller for one rig (ControllerFileError naming the file if it cannot be)."""
@@ -202,7 +205,9 @@ class OwnLive:
             self.source.notify(f"Controller {self.source.name} not swapped", str(exc))
             return
         if abs(new.period - self.period) > 1e-12:
-            self.source.notify(f"Controller {self.source.name} not swapped",
-                               f"its period changed ({self.period:g} -> {new.period:g} s): choose the kind again")
+            self.source.notify(
+                f"Controller {self.source.name} not swapped",
+                f"its period changed ({self.period:g} -> {new.period:g} s): choose the kind again",
+            )
             return
         self.inner = new

@@ -146,8 +146,9 @@ class RunState:
         self.owed = 0.0  # controller periods owed to real time (fractional)
         self.history = History(capacity=int(HISTORY_SECONDS / RECORD_PERIOD))
         self.steps: dict[str, StepEvent] = {}
-        self.main = Rig("main", rest_state(values.params),
-                        build_driver(values.params, values.config, values.saturation), dt=self.dt)
+        self.main = Rig(
+            "main", rest_state(values.params), build_driver(values.params, values.config, values.saturation), dt=self.dt
+        )
         self.ghost: Rig | None = None
         self.plant: Plant = PLANTS["paper"]  # the rig its helicopters fly (values.plant, once taken)
         self.main.configure(values, self.plant)
@@ -317,8 +318,13 @@ class RunState:
 
 # What the health monitor models of a session's rig (``diagnosis.Model``): a change of any
 # of these starts its log afresh. Labels say which one changed.
-_KEY_LABELS = ("the rig's parameters", "the rig (paper or bench)", "the friction", "the saturation",
-               "the controller's period")
+_KEY_LABELS = (
+    "the rig's parameters",
+    "the rig (paper or bench)",
+    "the friction",
+    "the saturation",
+    "the controller's period",
+)
 
 
 def monitor_key(values: InputValues, n_ctrl: int) -> tuple:
@@ -335,5 +341,10 @@ def monitor_model(values: InputValues) -> Model:
     rotors and rate filter, the friction in force, the saturation, the lab's stops."""
     sat = values.saturation
     plant = PLANTS[values.plant]
-    return Model.of(values.params, values.plant, sat.f_max if sat.enabled else math.inf,
-                    np.add(values.friction, plant.friction), LAB_STOPS)
+    return Model.of(
+        values.params,
+        values.plant,
+        sat.f_max if sat.enabled else math.inf,
+        np.add(values.friction, plant.friction),
+        LAB_STOPS,
+    )

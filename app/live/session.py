@@ -66,8 +66,9 @@ class Session:
         Seed of the sensor-noise generator (for reproducible tests).
     """
 
-    def __init__(self, dt: float, *, params: Params | None = None, client=None, config=DEFAULT_CONFIG,
-                 seed: int | None = None):
+    def __init__(
+        self, dt: float, *, params: Params | None = None, client=None, config=DEFAULT_CONFIG, seed: int | None = None
+    ):
         values = initial_values(params, config)
         self.run = RunState(dt, values, seed)
         self.inputs = StudentInputs(values, thrust_now=self.run.held_thrust)

@@ -72,7 +72,7 @@ def _same(a, b) -> bool:
 
 
 def _config_change(old, new) -> str | None:
-    """"controller change", "gain change" or None between two ControllerConfigs."""
+    """ "controller change", "gain change" or None between two ControllerConfigs."""
     if old is new:
         return None
     if old is None or new is None:
@@ -92,8 +92,11 @@ def input_changes(old, new) -> list[tuple[str, tuple[str, ...]]]:
     out = []
     both = RIGS
     if old.base_params is not new.base_params:
-        names = [f.name for f in dataclasses.fields(new.base_params)
-                 if getattr(old.base_params, f.name) != getattr(new.base_params, f.name)]
+        names = [
+            f.name
+            for f in dataclasses.fields(new.base_params)
+            if getattr(old.base_params, f.name) != getattr(new.base_params, f.name)
+        ]
         if names:
             out.append((f"{', '.join(names)} change", both))
     for control in CONTROLS.values():  # what each control's changes freeze (the registry says)

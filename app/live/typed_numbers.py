@@ -54,8 +54,9 @@ def parse_number(text, what: str, lo: float, hi: float, unit: str = "") -> float
     clean = raw.strip().replace("−", "-")
     if len(clean) > MAX_CHARS or not _NUMBER.fullmatch(clean):
         hint = "; write the decimal point as '.'" if "," in clean else ""
-        raise RefusedChange(f"{what} = {shown!r} is not a number{hint}; allowed: a number from {span}, "
-                            "e.g. 0.05 or 5e-2")
+        raise RefusedChange(
+            f"{what} = {shown!r} is not a number{hint}; allowed: a number from {span}, e.g. 0.05 or 5e-2"
+        )
     value = float(clean)
     if not math.isfinite(value) or not lo <= value <= hi:
         raise RefusedChange(f"{what} = {shown!r} is out of range; allowed {span}")
@@ -148,16 +149,30 @@ def settled(handle, settler: Settler = SETTLE) -> None:
     settler.cancel(("refuse", id(handle)))
 
 
-def add_typed_number(gui, client, label: str, value: float, *, lo: float, hi: float, unit: str,
-                     apply: Callable[[float], None], current: Callable[[], float], hint: str = "",
-                     settler: Settler = SETTLE):
+def add_typed_number(
+    gui,
+    client,
+    label: str,
+    value: float,
+    *,
+    lo: float,
+    hi: float,
+    unit: str,
+    apply: Callable[[float], None],
+    current: Callable[[], float],
+    hint: str = "",
+    settler: Settler = SETTLE,
+):
     """A text field for a number in [``lo``, ``hi``] ``unit``: the typed text is parsed
     (:func:`parse_number`) after the typing pause and passed to ``apply``; a refusal
     (of the text or by ``apply``) is a notification, and the field shows ``current()``
     again. Returns the viser text handle."""
     span = f"{lo:g} to {hi:g} {unit}".strip()
-    handle = gui.add_text(label, format_number(value),
-                          hint=(hint + "; " if hint else "") + f"{span}; scientific notation such as 2.5e-3 is fine")
+    handle = gui.add_text(
+        label,
+        format_number(value),
+        hint=(hint + "; " if hint else "") + f"{span}; scientific notation such as 2.5e-3 is fine",
+    )
     name = label.split(" (")[0]
 
     def take(text) -> None:

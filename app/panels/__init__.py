@@ -44,8 +44,14 @@ def build_session_ui(client, session: Session, desk=None, lesson_dir=LESSON_DIR,
         desk.build_inbox(gui, session)
         desk.build_name(gui, session)  # the student's name, for the instructor's class overview
     # The lesson's picker, progress and outcomes sit above everything else.
-    lesson = LessonPanel(gui, session, view, overrides=desk.overrides_now if desk is not None else None,
-                         reasons=desk.lock_reasons if desk is not None else None, directory=lesson_dir)
+    lesson = LessonPanel(
+        gui,
+        session,
+        view,
+        overrides=desk.overrides_now if desk is not None else None,
+        reasons=desk.lock_reasons if desk is not None else None,
+        directory=lesson_dir,
+    )
     with gui.add_folder(None):  # the run's buttons, speed and status: no header of their own (issue 24: height)
         handles["run"] = build_run_panel(gui, session)
     view.status = handles["run"]["status"]

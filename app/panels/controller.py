@@ -26,6 +26,7 @@ from .common import bind, slider_range
 
 __all__ = ["ControllerPanel", "COMPARE_PRESETS", "ghost_config"]
 
+
 class _KindLabels(Mapping):
     """One title per kind, read from the core's registry at each use (control.kinds): a
     kind registered after this module was imported is in the next tab's dropdown too."""
@@ -48,8 +49,13 @@ SHARES = {"½ (each motor gets half)": 0.5, "1 (each motor gets all)": 1.0}
 TABLES = {"MacVicar-Whelan": "mvw", "paper (Table 3)": "paper"}
 CUSTOM_TABLE = "custom (edited in the Inside tab)"
 # The ghost of compare mode: (elevation, pitch) kinds, with their default gains.
-COMPARE_PRESETS = {"PID / PID (fig. 11 b)": ("pid", "pid"), "FLC / FLC": ("flc", "flc"),
-                   "FLC / PD (fig. 14)": ("flc", "pd"), "PD / PD": ("pd", "pd"), "LQR": ("lqr", "lqr")}
+COMPARE_PRESETS = {
+    "PID / PID (fig. 11 b)": ("pid", "pid"),
+    "FLC / FLC": ("flc", "flc"),
+    "FLC / PD (fig. 14)": ("flc", "pd"),
+    "PD / PD": ("pd", "pd"),
+    "LQR": ("lqr", "lqr"),
+}
 
 
 def _key(mapping: dict, value) -> str:
@@ -116,9 +122,11 @@ class ControllerPanel:
             self._build_manual(now.manual_u)
         self.compare_folder = gui.add_folder("compare mode")
         with self.compare_folder:
-            self.compare = gui.add_checkbox("show a ghost helicopter", now.compare_on,
-                                            hint="A translucent second rig with another controller, "
-                                                 "same setpoints and parameters")
+            self.compare = gui.add_checkbox(
+                "show a ghost helicopter",
+                now.compare_on,
+                hint="A translucent second rig with another controller, same setpoints and parameters",
+            )
             self.preset = gui.add_dropdown("ghost controller (elevation / pitch)", tuple(COMPARE_PRESETS))
         self.compare.on_update(self._compare_changed)
         self.preset.on_update(self._compare_changed)
@@ -131,30 +139,46 @@ class ControllerPanel:
         self.kinds = {}
         for axis in ("elevation", "pitch"):
             own = [self.own.label] if self.own is not None else []
-            dd = gui.add_dropdown(f"{axis} controller", [KIND_LABELS[k] for k in AXIS_KINDS] + own,
-                                  initial_value=self.kind_label(cfg, axis))
+            dd = gui.add_dropdown(
+                f"{axis} controller",
+                [KIND_LABELS[k] for k in AXIS_KINDS] + own,
+                initial_value=self.kind_label(cfg, axis),
+            )
             dd.on_update(self._kind_changed(axis, dd))
             self.kinds[axis] = dd
-        self.travel = gui.add_dropdown("travel controller", [TRAVEL_LABELS[k] for k in TRAVEL_KINDS],
-                                       initial_value=TRAVEL_LABELS[cfg.travel],
-                                       hint="A cascade: the travel loop sets the pitch setpoint")
-        bind(self.client, self.travel, lambda v: self._apply(travel=_key(TRAVEL_LABELS, v)),
-             lambda: TRAVEL_LABELS[self._cfg().travel])
+        self.travel = gui.add_dropdown(
+            "travel controller",
+            [TRAVEL_LABELS[k] for k in TRAVEL_KINDS],
+            initial_value=TRAVEL_LABELS[cfg.travel],
+            hint="A cascade: the travel loop sets the pitch setpoint",
+        )
+        bind(
+            self.client,
+            self.travel,
+            lambda v: self._apply(travel=_key(TRAVEL_LABELS, v)),
+            lambda: TRAVEL_LABELS[self._cfg().travel],
+        )
 
     def _build_options(self, cfg: ControllerConfig) -> None:
         gui, client = self.gui, self.client
-        self.share = gui.add_dropdown("controller output per motor (gain)", tuple(SHARES),
-                                      initial_value=_key(SHARES, cfg.share),
-                                      hint="The paper's 'gain ½' and 'gain 1' curves")
+        self.share = gui.add_dropdown(
+            "controller output per motor (gain)",
+            tuple(SHARES),
+            initial_value=_key(SHARES, cfg.share),
+            hint="The paper's 'gain ½' and 'gain 1' curves",
+        )
         bind(client, self.share, lambda v: self._apply(share=SHARES[v]), lambda: _key(SHARES, self._cfg().share))
-        self.table = gui.add_dropdown("fuzzy rule table", tuple(TABLES) + (CUSTOM_TABLE,),
-                                      initial_value=_table_label(cfg.rule_table))
+        self.table = gui.add_dropdown(
+            "fuzzy rule table", tuple(TABLES) + (CUSTOM_TABLE,), initial_value=_table_label(cfg.rule_table)
+        )
         bind(client, self.table, lambda v: _apply_table_choice(self, v), lambda: _table_label(self._cfg().rule_table))
-        self.ff = gui.add_checkbox("trim feedforward (eq. 8)", cfg.feedforward,
-                                   hint="Adds the thrust that holds the elevation setpoint")
+        self.ff = gui.add_checkbox(
+            "trim feedforward (eq. 8)", cfg.feedforward, hint="Adds the thrust that holds the elevation setpoint"
+        )
         bind(client, self.ff, lambda v: self._apply(feedforward=bool(v)), lambda: self._cfg().feedforward)
-        self.aw = gui.add_checkbox("anti-windup", cfg.anti_windup,
-                                   hint="The paper's fig. 3b has none; the reproduced figures turn it off")
+        self.aw = gui.add_checkbox(
+            "anti-windup", cfg.anti_windup, hint="The paper's fig. 3b has none; the reproduced figures turn it off"
+        )
         bind(client, self.aw, lambda v: self._apply(anti_windup=bool(v)), lambda: self._cfg().anti_windup)
 
     def _build_manual(self, manual_u) -> None:
@@ -164,8 +188,12 @@ class ControllerPanel:
         for i, name in enumerate(("Ff", "Fb")):
             motor = "front" if name == "Ff" else "back"
             h = self.gui.add_slider(f"{name} {motor} motor (N)", lo, hi, 0.005, float(manual_u[i]))
-            bind(self.client, h, lambda v, n=name: inputs.set_manual_thrust(**{n: v}),
-                 lambda i=i: float(inputs.snapshot().manual_u[i]))
+            bind(
+                self.client,
+                h,
+                lambda v, n=name: inputs.set_manual_thrust(**{n: v}),
+                lambda i=i: float(inputs.snapshot().manual_u[i]),
+            )
             self.manual[name] = h
 
     def kind_label(self, cfg, axis: str) -> str:
@@ -178,8 +206,9 @@ class ControllerPanel:
     # ------------------------------------------------------------------ edits
     def _apply(self, **changes) -> None:
         if isinstance(self._cfg(), OwnConfig) and not {"elevation", "pitch"} & set(changes):
-            raise RefusedChange(f"{self.own.label} has no options here: its file sets everything; "
-                                "choose a built-in kind to use them")
+            raise RefusedChange(
+                f"{self.own.label} has no options here: its file sets everything; choose a built-in kind to use them"
+            )
         base = self._cfg()
         base = ControllerConfig() if isinstance(base, OwnConfig) else base  # leaving the operator's class
         try:
@@ -260,9 +289,13 @@ class ControllerPanel:
         out = []
         with self.gains_folder:
             if isinstance(cfg, OwnConfig):
-                out.append(self.gui.add_markdown(f"**{self.own.label}** from `{self.own.path.name}`, sampled every "
-                                                 f"{cfg.period * 1000:g} ms: its gains are in its file, which is "
-                                                 "loaded again when it changes."))
+                out.append(
+                    self.gui.add_markdown(
+                        f"**{self.own.label}** from `{self.own.path.name}`, sampled every "
+                        f"{cfg.period * 1000:g} ms: its gains are in its file, which is "
+                        "loaded again when it changes."
+                    )
+                )
             for group, kind in _groups(cfg):
                 title = "LQR weights" if group == "lqr" else f"{group} {KIND_LABELS[kind]}"
                 out.append(self.gui.add_markdown(f"**{title}**"))
@@ -271,11 +304,18 @@ class ControllerPanel:
                 for name, spec in specs.items():
                     value = float(current.get(name, spec.default))
                     # A text field, parsed on the server: a number box would turn "1e6" into 16.
-                    h = add_typed_number(self.gui, self.client, f"{name} ({spec.unit})", value, lo=spec.lo,
-                                         hi=spec.hi, unit=spec.unit, hint=spec.label,
-                                         apply=lambda v, g=group, n=name: self._set_gain(g, n, v),
-                                         current=lambda g=group, n=name, d=spec.default:
-                                         self._cfg().gains.get(g, {}).get(n, d))
+                    h = add_typed_number(
+                        self.gui,
+                        self.client,
+                        f"{name} ({spec.unit})",
+                        value,
+                        lo=spec.lo,
+                        hi=spec.hi,
+                        unit=spec.unit,
+                        hint=spec.label,
+                        apply=lambda v, g=group, n=name: self._set_gain(g, n, v),
+                        current=lambda g=group, n=name, d=spec.default: self._cfg().gains.get(g, {}).get(n, d),
+                    )
                     out.append(h)
         return out
 

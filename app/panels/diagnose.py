@@ -39,8 +39,19 @@ from ..safe_markdown import safe_markdown
 from ..live.session import Session
 from .common import guarded
 
-__all__ = ["DiagnosePanel", "MONITOR_LABEL", "SUBMIT_LABEL", "PRACTICE_LABEL", "COMPONENT_FIELD", "KIND_FIELD",
-           "ONSET_FIELD", "SIZE_FIELD", "CHART_TITLE", "HIDDEN_BY_INSTRUCTOR", "HIDDEN_UNTIL_REVEALED"]
+__all__ = [
+    "DiagnosePanel",
+    "MONITOR_LABEL",
+    "SUBMIT_LABEL",
+    "PRACTICE_LABEL",
+    "COMPONENT_FIELD",
+    "KIND_FIELD",
+    "ONSET_FIELD",
+    "SIZE_FIELD",
+    "CHART_TITLE",
+    "HIDDEN_BY_INSTRUCTOR",
+    "HIDDEN_UNTIL_REVEALED",
+]
 
 MONITOR_LABEL = "show the health monitor"
 SUBMIT_LABEL = "submit my diagnosis"
@@ -51,28 +62,49 @@ ONSET_FIELD = "onset (s into the run)"
 SIZE_FIELD = "size (% thrust lost · N m s/rad friction · deg bias)"
 CHART_TITLE = "residuals ÷ alarm threshold"
 HIDDEN_BY_INSTRUCTOR = "*The health monitor is hidden by your instructor: diagnose from the plots first.*"
-HIDDEN_UNTIL_REVEALED = ("*The health monitor is off until your mystery fault is revealed (submit your diagnosis, "
-                         "or wait for your instructor): its verdict would give the answer away.*")
-INTRO = ("A model-based **health monitor** compares what the rig does with what its model says it should, "
-         "joint by joint: the *residual* is the torque the model cannot explain. Beyond its threshold it raises "
-         "an alarm, then names the faulty part, when it started and how big it is (docs/diagnosis.md).")
+HIDDEN_UNTIL_REVEALED = (
+    "*The health monitor is off until your mystery fault is revealed (submit your diagnosis, "
+    "or wait for your instructor): its verdict would give the answer away.*"
+)
+INTRO = (
+    "A model-based **health monitor** compares what the rig does with what its model says it should, "
+    "joint by joint: the *residual* is the torque the model cannot explain. Beyond its threshold it raises "
+    "an alarm, then names the faulty part, when it started and how big it is (docs/diagnosis.md)."
+)
 LEGEND = "*travel* purple, *elevation* blue, *pitch* green; dashed red: the alarm threshold (±1)"
 COLUMNS = 80  # min/max columns of the chart (one every ~3 px of the panel)
 _MIN_SPAN = 2.4  # the chart shows at least ±1.2 thresholds
 _SERIES_STYLE = {"travel": "#9467bd", "elevation": "#1f6fb4", "pitch": "#2ca02c"}
 _LIMIT_STYLE = {"stroke": "#d62728", "width": 1.0, "dash": (4.0, 4.0), "points": {"show": False}}
 _HELPER: up.Series = {"label": "", "stroke": "rgba(0,0,0,0)", "width": 0.0, "points": {"show": False}}
-_SCALES = {"x": up.Scale(time=False, auto=True),
-           "y": {"auto": True, "range": {"min": {"pad": 0.0, "mode": 0}, "max": {"pad": 0.0, "mode": 0}}}}
-_AXES = ({"label": "time (s)", "size": 26, "labelSize": 16, "labelGap": 0, "font": "11px sans-serif",
-          "labelFont": "11px sans-serif"}, {"size": 36, "font": "11px sans-serif"})
+_SCALES = {
+    "x": up.Scale(time=False, auto=True),
+    "y": {"auto": True, "range": {"min": {"pad": 0.0, "mode": 0}, "max": {"pad": 0.0, "mode": 0}}},
+}
+_AXES = (
+    {
+        "label": "time (s)",
+        "size": 26,
+        "labelSize": 16,
+        "labelGap": 0,
+        "font": "11px sans-serif",
+        "labelFont": "11px sans-serif",
+    },
+    {"size": 36, "font": "11px sans-serif"},
+)
 
 
 def _series() -> tuple:
-    return (up.Series(label="t (s)"), _HELPER,
-            *({"label": axis, "stroke": color, "width": 1.5, "points": {"show": False}}
-              for axis, color in _SERIES_STYLE.items()),
-            {"label": "+ threshold", **_LIMIT_STYLE}, {"label": "− threshold", **_LIMIT_STYLE})
+    return (
+        up.Series(label="t (s)"),
+        _HELPER,
+        *(
+            {"label": axis, "stroke": color, "width": 1.5, "points": {"show": False}}
+            for axis, color in _SERIES_STYLE.items()
+        ),
+        {"label": "+ threshold", **_LIMIT_STYLE},
+        {"label": "− threshold", **_LIMIT_STYLE},
+    )
 
 
 def _mark_text(fault) -> str:
@@ -97,14 +129,23 @@ class DiagnosePanel:
         self.cpu_s = 0.0  # CPU seconds the monitor's jobs took (benchmarks, tests)
         self.jobs = 0
         gui.add_markdown(INTRO)
-        self.switch = gui.add_checkbox(MONITOR_LABEL, False, hint="Residuals, the verdict, and the faulty part "
-                                                                  "marked red on the rig")
+        self.switch = gui.add_checkbox(
+            MONITOR_LABEL, False, hint="Residuals, the verdict, and the faulty part marked red on the rig"
+        )
         self.note = gui.add_markdown("", visible=False)
         self.verdict = gui.add_markdown("", visible=False)
         t0 = np.array([0.0, 0.02])
-        self.chart = gui.add_uplot((t0, np.array([-1.2, 1.2]), *(np.zeros(2),) * 3, np.ones(2), -np.ones(2)),
-                                   _series(), title=CHART_TITLE, scales=_SCALES, axes=_AXES, aspect=1.8,
-                                   legend={"show": False}, padding=(10, 14, 0, 0), visible=False)
+        self.chart = gui.add_uplot(
+            (t0, np.array([-1.2, 1.2]), *(np.zeros(2),) * 3, np.ones(2), -np.ones(2)),
+            _series(),
+            title=CHART_TITLE,
+            scales=_SCALES,
+            axes=_AXES,
+            aspect=1.8,
+            legend={"show": False},
+            padding=(10, 14, 0, 0),
+            visible=False,
+        )
         self.legend = gui.add_markdown(LEGEND, visible=False)
         with gui.add_folder("Mystery fault", visible=False) as self.round_folder:
             self.round_text = gui.add_markdown("")
@@ -114,8 +155,9 @@ class DiagnosePanel:
             self.size = gui.add_number(SIZE_FIELD, 0.0, min=-100.0, max=100.0, step=0.01)
             self.submit = gui.add_button(SUBMIT_LABEL, hint="One diagnosis per round; the truth is shown then")
             self.result = gui.add_markdown("", visible=False)
-        self.practice = gui.add_button(PRACTICE_LABEL, visible=False,
-                                       hint="A hidden fault of this lesson's set on your own rig (the run restarts)")
+        self.practice = gui.add_button(
+            PRACTICE_LABEL, visible=False, hint="A hidden fault of this lesson's set on your own rig (the run restarts)"
+        )
         self.submit.on_click(guarded(self.client, self._submit))
         self.practice.on_click(guarded(self.client, self._start_practice))
 
@@ -186,7 +228,7 @@ class DiagnosePanel:
         if self.monitor.due():
             _, whole = log.read(0)
             if len(whole) >= self._read:
-                self.monitor.run(log_of(segment, whole[:self._read]))
+                self.monitor.run(log_of(segment, whole[: self._read]))
 
     def _draw(self) -> None:
         m = self.monitor
@@ -214,8 +256,11 @@ class DiagnosePanel:
             return "**Health monitor:** waiting for the run's first samples."
         seg = m.segment
         since = f" Its log restarted at {seg.t0:.1f} s: {safe_markdown(seg.reason)}." if seg.reason else ""
-        full = (" It monitors the first 10 min of a run (at 100 Hz; less at a faster controller): reset to monitor "
-                "again." if self.session.run.log.full else "")
+        full = (
+            " It monitors the first 10 min of a run (at 100 Hz; less at a faster controller): reset to monitor again."
+            if self.session.run.log.full
+            else ""
+        )
         state = m.state
         if state == "warming up":
             head = "**Health monitor:** warming up (its filters settle over the log's first 2 s)."
@@ -226,14 +271,22 @@ class DiagnosePanel:
             head = f"**Alarm** at {m.first_event:.2f} s ({where}): isolating (2 s of log after it)…"
         else:
             lines = [f.line().removeprefix("fault: ") for f in m.report.faults]
-            head = ("**Fault:** " + "; ".join(lines) if lines else "**No fault detected**") + \
-                   f" — diagnosed on the log to {m.as_of:.1f} s."
+            head = (
+                "**Fault:** " + "; ".join(lines) if lines else "**No fault detected**"
+            ) + f" — diagnosed on the log to {m.as_of:.1f} s."
             if m.report.disturbances:
-                head += " Passed as transients (a push?): " + ", ".join(
-                    f"{axis} at {t:.1f} s" for axis, t, _ in m.report.disturbances[:4]) + "."
+                head += (
+                    " Passed as transients (a push?): "
+                    + ", ".join(f"{axis} at {t:.1f} s" for axis, t, _ in m.report.disturbances[:4])
+                    + "."
+                )
         noise = self.session.inputs.snapshot().noise_rad
-        caveat = (f" Sensor noise is on ({math.degrees(noise):.2g}°): the thresholds were set for the bench's "
-                  "encoders with 0.5 counts of noise, so expect false alarms." if noise > 0 else "")
+        caveat = (
+            f" Sensor noise is on ({math.degrees(noise):.2g}°): the thresholds were set for the bench's "
+            "encoders with 0.5 counts of noise, so expect false alarms."
+            if noise > 0
+            else ""
+        )
         return head + since + full + caveat
 
     # ------------------------------------------------------------------ a mystery fault round
@@ -258,9 +311,11 @@ class DiagnosePanel:
         if r.ended:
             head = f"**{who} has ended.**"
         else:
-            head = (f"**{who}:** your rig may have one hidden fault of these — {safe_markdown(', '.join(a.faults))} — "
-                    f"from some moment between {a.onset_s[0]:g} and {a.onset_s[1]:g} s of every run (a reset "
-                    "plays it again), or none. Fly it, read the plots, then give your diagnosis.")
+            head = (
+                f"**{who}:** your rig may have one hidden fault of these — {safe_markdown(', '.join(a.faults))} — "
+                f"from some moment between {a.onset_s[0]:g} and {a.onset_s[1]:g} s of every run (a reset "
+                "plays it again), or none. Fly it, read the plots, then give your diagnosis."
+            )
         self.round_text.content = head
         done = r.answer is not None or r.ended or r.revealed
         self.submit.disabled = done
@@ -288,9 +343,13 @@ class DiagnosePanel:
         with self._form_lock:
             self._round_key = None
         self._show_round()
-        notify(self.client, "Diagnosis submitted", ("Correct! " if result.correct else "Not quite. ")
-               + "The truth is shown in the Diagnose tab.", color="green" if result.correct else "yellow",
-               seconds=8.0)
+        notify(
+            self.client,
+            "Diagnosis submitted",
+            ("Correct! " if result.correct else "Not quite. ") + "The truth is shown in the Diagnose tab.",
+            color="green" if result.correct else "yellow",
+            seconds=8.0,
+        )
 
     def _start_practice(self) -> None:
         from ..classroom.diagnosis_desk import TabRound
@@ -298,16 +357,30 @@ class DiagnosePanel:
         lesson = self.session.inputs.snapshot().lesson
         base = getattr(lesson, "mystery", None)
         if base is None:
-            raise RefusedChange("this lesson has no [mystery] table; allowed: a practice round in a lesson that has one")
+            raise RefusedChange(
+                "this lesson has no [mystery] table; allowed: a practice round in a lesson that has one"
+            )
         r = getattr(self.session, "mystery", None)
         if r is not None and r.source == "class" and not r.ended:
             raise RefusedChange("your instructor's mystery fault round runs; allowed: a practice round once it ended")
-        a = Assignment.checked(list(base.faults), base.onset_s, base.sizes, secrets.randbelow(2 ** 32), lesson.name,
-                               "practice " + time.strftime("%H:%M:%S"))
+        a = Assignment.checked(
+            list(base.faults),
+            base.onset_s,
+            base.sizes,
+            secrets.randbelow(2**32),
+            lesson.name,
+            "practice " + time.strftime("%H:%M:%S"),
+        )
         self.session.mystery = TabRound(a, a.draw("practice"), "practice")
         self.session.inputs.set_hidden_faults(self.session.mystery.hidden_faults())
         with self._form_lock:
             self._round_key = None
         self._show_round()
-        notify(self.client, "A practice mystery fault", "Your rig may now have a hidden fault (or none): the run "
-               "restarted. Give your diagnosis below when you have one.", color="blue", seconds=10.0)
+        notify(
+            self.client,
+            "A practice mystery fault",
+            "Your rig may now have a hidden fault (or none): the run "
+            "restarted. Give your diagnosis below when you have one.",
+            color="blue",
+            seconds=10.0,
+        )

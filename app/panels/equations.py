@@ -32,8 +32,17 @@ from uotcs_core.model.linearization import SecondOrder, channels, linearize, ope
 from ..assets_files import read_asset
 from .numbers import significant, to_resolution
 
-__all__ = ["EquationsPanel", "Equations", "compute", "live_mathml", "STATIC_MATHML", "format_number",
-           "format_angle", "SIGNIFICANT", "ANGLE_RESOLUTION_DEG"]
+__all__ = [
+    "EquationsPanel",
+    "Equations",
+    "compute",
+    "live_mathml",
+    "STATIC_MATHML",
+    "format_number",
+    "format_angle",
+    "SIGNIFICANT",
+    "ANGLE_RESOLUTION_DEG",
+]
 
 SIGNIFICANT = 4
 ANGLE_RESOLUTION_DEG = 0.01  # angles print on this grid: a rig at rest reads "0°", not "−0.0004966°"
@@ -136,8 +145,10 @@ def compute(params, x) -> Equations:
         op = operating_point(params, elevation, thrust, balance=False)
         chans = channels(*linearize(*op))
         if thrust < 0:
-            note = ("The trim thrust is negative: the counterweight is too heavy to hold this "
-                    "elevation with upward thrust; the channels are those of that (virtual) point.")
+            note = (
+                "The trim thrust is negative: the counterweight is too heavy to hold this "
+                "elevation with upward thrust; the channels are those of that (virtual) point."
+            )
     except ValueError as exc:  # e.g. an elevation beyond ±89°: no trim, no channels
         thrust, chans, note = math.nan, None, f"No operating point here: {exc}"
     try:
@@ -149,16 +160,30 @@ def compute(params, x) -> Equations:
 
 def _channel(name: str, symbol: str, motor: str, ch: SecondOrder) -> str:
     s = _mi("s")
-    lhs = _row(_sub(_mi("G"), _mi(symbol)), _row(_mo("("), s, _mo(")")), _mo("="),
-               _frac(_row(_mi(symbol), _row(_mo("("), s, _mo(")"))), _row(_sub(_mi("F"), _mi(motor)),
-                                                                          _row(_mo("("), s, _mo(")")))))
-    rhs = _frac(f'<mn class="K">{format_number(ch.K)}</mn>',
-                _row(f'<mn class="T">{format_number(ch.T)}</mn>', _mo("⁢"), f"<msup>{s}<mn>2</mn></msup>",
-                     _mo("+"), "<mn>1</mn>"))
-    omega = (f"ω = 1/√T = {format_number(ch.natural_frequency)} rad/s (undamped: poles at ±jω)"
-             if ch.T > 0 else "T ≤ 0: not an oscillator here")
-    return (f'<div class="G-{name}">{_math(lhs, _mo("="), rhs)}'
-            f"<div class='lab-note'>{name}: K in rad/N, T in s²; {omega}</div></div>")
+    lhs = _row(
+        _sub(_mi("G"), _mi(symbol)),
+        _row(_mo("("), s, _mo(")")),
+        _mo("="),
+        _frac(
+            _row(_mi(symbol), _row(_mo("("), s, _mo(")"))),
+            _row(_sub(_mi("F"), _mi(motor)), _row(_mo("("), s, _mo(")"))),
+        ),
+    )
+    rhs = _frac(
+        f'<mn class="K">{format_number(ch.K)}</mn>',
+        _row(
+            f'<mn class="T">{format_number(ch.T)}</mn>', _mo("⁢"), f"<msup>{s}<mn>2</mn></msup>", _mo("+"), "<mn>1</mn>"
+        ),
+    )
+    omega = (
+        f"ω = 1/√T = {format_number(ch.natural_frequency)} rad/s (undamped: poles at ±jω)"
+        if ch.T > 0
+        else "T ≤ 0: not an oscillator here"
+    )
+    return (
+        f'<div class="G-{name}">{_math(lhs, _mo("="), rhs)}'
+        f"<div class='lab-note'>{name}: K in rad/N, T in s²; {omega}</div></div>"
+    )
 
 
 def live_mathml(eq: Equations) -> str:
@@ -166,28 +191,31 @@ def live_mathml(eq: Equations) -> str:
     deg = [format_angle(math.degrees(v)) for v in eq.q]
     D = _bracketed([[_mn(v) for v in row] for row in eq.D], "D")
     g = _bracketed([[_mn(v)] for v in eq.g], "g")
-    parts = [f"<div class='lab-eq'><b>At the current state</b> q = (λ, ε, θ) = "
-             f"(<span class='q'>{deg[0]}°, {deg[1]}°, {deg[2]}°</span>):",
-             _math(_mi("D"), _row(_mo("("), _Q, _mo(")")), _mo("="), D),
-             "<div class='lab-note'>kg m², symmetric; no entry depends on λ, and "
-             "D<sub>λε</sub>, D<sub>εθ</sub> vanish at zero pitch</div>",
-             _math(_mi("g"), _row(_mo("("), _Q, _mo(")")), _mo("="), g),
-             "<div class='lab-note'>N m, g = ∂V/∂q</div>",
-             f"<b>Linearised at the operating point</b> ε₀ = {deg[1]}°, λ = θ = 0, at rest, "
-             f"F<sub>f</sub> = F<sub>b</sub> = <span class='F0'>{significant(eq.thrust, 3, zero_below=1e-6)}</span> N "
-             f"(trim), L<sub>w</sub> = <span class='Lw'>{format_number(eq.Lw)}</span> m:"]
+    parts = [
+        f"<div class='lab-eq'><b>At the current state</b> q = (λ, ε, θ) = "
+        f"(<span class='q'>{deg[0]}°, {deg[1]}°, {deg[2]}°</span>):",
+        _math(_mi("D"), _row(_mo("("), _Q, _mo(")")), _mo("="), D),
+        "<div class='lab-note'>kg m², symmetric; no entry depends on λ, and "
+        "D<sub>λε</sub>, D<sub>εθ</sub> vanish at zero pitch</div>",
+        _math(_mi("g"), _row(_mo("("), _Q, _mo(")")), _mo("="), g),
+        "<div class='lab-note'>N m, g = ∂V/∂q</div>",
+        f"<b>Linearised at the operating point</b> ε₀ = {deg[1]}°, λ = θ = 0, at rest, "
+        f"F<sub>f</sub> = F<sub>b</sub> = <span class='F0'>{significant(eq.thrust, 3, zero_below=1e-6)}</span> N "
+        f"(trim), L<sub>w</sub> = <span class='Lw'>{format_number(eq.Lw)}</span> m:",
+    ]
     if eq.channels is not None:
         parts.append(_channel("elevation", "ε", "f", eq.channels["elevation"]))
         parts.append(_channel("pitch", "θ", "b", eq.channels["pitch"]))
     if eq.note:
         parts.append(f"<div class='lab-warn'>{eq.note}</div>")
     if eq.Lw_balance is not None:
-        parts.append(f"<div class='lab-small'>Eq. (8): L<sub>w</sub> = "
-                     f"<span class='Lw8'>{format_number(eq.Lw_balance)}</span> m balances ε₀ with the "
-                     f"motors off.</div>")
+        parts.append(
+            f"<div class='lab-small'>Eq. (8): L<sub>w</sub> = "
+            f"<span class='Lw8'>{format_number(eq.Lw_balance)}</span> m balances ε₀ with the "
+            f"motors off.</div>"
+        )
     else:
-        parts.append("<div class='lab-small'>Eq. (8): no positive L<sub>w</sub> balances ε₀ with "
-                     "the motors off.</div>")
+        parts.append("<div class='lab-small'>Eq. (8): no positive L<sub>w</sub> balances ε₀ with the motors off.</div>")
     return "".join(parts) + "</div>"
 
 

@@ -38,8 +38,13 @@ from .common import guarded
 __all__ = ["build_export_panel", "csv_bytes", "rig_line", "GHOST_COLUMNS"]
 
 # The ghost's CSV columns and the history columns they come from (angles in degrees).
-_GHOST = {"ghost_travel_deg": "ghost_travel", "ghost_elevation_deg": "ghost_elevation",
-          "ghost_pitch_deg": "ghost_pitch", "ghost_Ff_N": "ghost_Ff", "ghost_Fb_N": "ghost_Fb"}
+_GHOST = {
+    "ghost_travel_deg": "ghost_travel",
+    "ghost_elevation_deg": "ghost_elevation",
+    "ghost_pitch_deg": "ghost_pitch",
+    "ghost_Ff_N": "ghost_Ff",
+    "ghost_Fb_N": "ghost_Fb",
+}
 GHOST_COLUMNS = tuple(_GHOST)
 RENDER_TIMEOUT_S = 10.0  # a browser renders the view in well under a second; a tab that never answers is let go
 MAX_PNG = (2560, 1440)  # px: a larger canvas is rendered scaled down, its shape kept
@@ -49,14 +54,17 @@ _CANVAS_KEY = "uotcs-lab.canvas"
 # The page writes its canvas's on-screen size where client.local_storage reads it: viser
 # 1.1.1's client keeps the server's keys under "viser-user:" (MessageHandler.tsx). Run
 # only where viser_compat's internals check passes, i.e. on that client.
-_CANVAS_JS = """(() => {
+_CANVAS_JS = (
+    """(() => {
   const canvas = document.querySelector("canvas[data-engine]");
   const box = canvas ? canvas.getBoundingClientRect() : null;
   try {
     window.localStorage.setItem("viser-user:%s",
       JSON.stringify(box ? [box.width, box.height, window.devicePixelRatio] : null));
   } catch (e) {}
-})();""" % _CANVAS_KEY
+})();"""
+    % _CANVAS_KEY
+)
 
 
 def trajectory(rows: np.ndarray) -> Trajectory:
@@ -66,8 +74,9 @@ def trajectory(rows: np.ndarray) -> Trajectory:
     def stack(*names: str) -> np.ndarray:
         return np.column_stack([c[n] for n in names]) if rows.size else np.empty((0, len(names)))
 
-    return Trajectory(c["t"], stack(*STATE_NAMES), stack("Ff", "Fb"), stack("Ff_cmd", "Fb_cmd"),
-                      stack(*(f"{a}_ref" for a in AXES)))
+    return Trajectory(
+        c["t"], stack(*STATE_NAMES), stack("Ff", "Fb"), stack("Ff_cmd", "Fb_cmd"), stack(*(f"{a}_ref" for a in AXES))
+    )
 
 
 def rig_line(values) -> str:
@@ -76,9 +85,14 @@ def rig_line(values) -> str:
     (the sliders' plus the bench's), the thrust limit (none with saturation off), the noise."""
     plant = PLANTS[values.plant]
     sat = values.saturation
-    return rig_header(values.params, plant, friction=np.add(values.friction, plant.friction),
-                      f_max=sat.f_max if sat.enabled else None, noise_deg=math.degrees(values.noise_rad),
-                      source="uotcs-lab")
+    return rig_header(
+        values.params,
+        plant,
+        friction=np.add(values.friction, plant.friction),
+        f_max=sat.f_max if sat.enabled else None,
+        noise_deg=math.degrees(values.noise_rad),
+        source="uotcs-lab",
+    )
 
 
 def csv_bytes(rows: np.ndarray, rig: str = "") -> bytes:
@@ -121,9 +135,11 @@ def png_size(width: float, height: float, most=MAX_PNG) -> tuple[int, int]:
 
 def build_export_panel(gui, session: Session) -> dict:
     client = session.client
-    csv = gui.add_button("download run as CSV", icon=None,
-                         hint=f"Angles in degrees, thrust in N; every 50 Hz sample of the last "
-                         f"{HISTORY_SECONDS / 60:g} min of the run")
+    csv = gui.add_button(
+        "download run as CSV",
+        icon=None,
+        hint=f"Angles in degrees, thrust in N; every 50 Hz sample of the last {HISTORY_SECONDS / 60:g} min of the run",
+    )
     png = gui.add_button("download PNG of the view")
 
     def send_csv() -> None:
@@ -139,15 +155,24 @@ def build_export_panel(gui, session: Session) -> dict:
         if size is None:  # the page did not say: its camera message's size (the drawing buffer)
             size = (client.camera.image_width, client.camera.image_height)
         if not (size[0] >= 1 and size[1] >= 1):
-            notify(client, NOT_APPLIED, f"the 3D view is not on screen ({size[0]:g}x{size[1]:g} px); allowed: a "
-                   "PNG of a view you can see -- open the panel that hides it")
+            notify(
+                client,
+                NOT_APPLIED,
+                f"the 3D view is not on screen ({size[0]:g}x{size[1]:g} px); allowed: a "
+                "PNG of a view you can see -- open the panel that hides it",
+            )
             return
         width, height = png_size(*size)
         try:
             # What the screen shows: the page's own camera, its canvas's shape. The answer is
             # checked before anything decodes it, and nothing does: its bytes are the download.
-            data = viser_compat.get_render_png(client, width, height, timeout=RENDER_TIMEOUT_S,
-                                               check=lambda d: png_problem(d, width, height, max_pixels=MAX_PIXELS))
+            data = viser_compat.get_render_png(
+                client,
+                width,
+                height,
+                timeout=RENDER_TIMEOUT_S,
+                check=lambda d: png_problem(d, width, height, max_pixels=MAX_PIXELS),
+            )
         except PictureRefused as exc:
             notify(client, NOT_APPLIED, f"No PNG: the browser sent {exc}")
             return
@@ -161,8 +186,7 @@ def build_export_panel(gui, session: Session) -> dict:
 
     def send_png() -> None:
         if start_long(session, render_png) is None:
-            notify(client, NOT_APPLIED, "the previous PNG is still being made; allowed: one at a time",
-                   seconds=4.0)
+            notify(client, NOT_APPLIED, "the previous PNG is still being made; allowed: one at a time", seconds=4.0)
 
     csv.on_click(guarded(client, send_csv))
     png.on_click(guarded(client, send_png))

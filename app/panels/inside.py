@@ -36,8 +36,16 @@ from ..scene import framing
 
 from uotcs_core.control import ControllerConfig, gain_specs
 from uotcs_core.control.flc import rule_base
-from uotcs_core.control.fuzzy import (ELEVATION_CENTERS, MACVICAR_WHELAN, PAPER_TABLE, PITCH_CENTERS, SET_NAMES,
-                              RuleBase, membership, output_membership)
+from uotcs_core.control.fuzzy import (
+    ELEVATION_CENTERS,
+    MACVICAR_WHELAN,
+    PAPER_TABLE,
+    PITCH_CENTERS,
+    SET_NAMES,
+    RuleBase,
+    membership,
+    output_membership,
+)
 
 from .. import viser_compat
 from ..live.limits import RefusedChange
@@ -45,8 +53,18 @@ from ..live.session import Session
 from .common import guarded
 from .equations import EquationsPanel
 
-__all__ = ["InsidePanel", "PRESETS", "CENTERS", "parse_rows", "row_text", "resolve_table", "surface_mesh",
-           "SURFACE_N", "SURFACE_SIZE", "SURFACE_HALF_EXTENTS"]
+__all__ = [
+    "InsidePanel",
+    "PRESETS",
+    "CENTERS",
+    "parse_rows",
+    "row_text",
+    "resolve_table",
+    "surface_mesh",
+    "SURFACE_N",
+    "SURFACE_SIZE",
+    "SURFACE_HALF_EXTENTS",
+]
 
 PRESETS = {"Paper table": ("paper", PAPER_TABLE), "MacVicar-Whelan": ("mvw", MACVICAR_WHELAN)}
 CENTERS = {"elevation": ELEVATION_CENTERS, "pitch": PITCH_CENTERS}
@@ -56,8 +74,10 @@ SURFACE_SIZE = (0.22, 0.22, 0.13)  # m per unit of e, ė and u
 # The box kept in sight and clear of the rig: the surface and its axis labels.
 SURFACE_HALF_EXTENTS = (SURFACE_SIZE[0] * 1.25, SURFACE_SIZE[1] * 1.25, SURFACE_SIZE[2] * 1.5)
 # RdBu, NB (blue) .. PB (red): cells, lines and the surface share it.
-_PALETTE = np.array([[33, 102, 172], [103, 169, 207], [209, 229, 240], [247, 247, 247],
-                     [253, 219, 199], [239, 138, 98], [178, 24, 43]], dtype=float)
+_PALETTE = np.array(
+    [[33, 102, 172], [103, 169, 207], [209, 229, 240], [247, 247, 247], [253, 219, 199], [239, 138, 98], [178, 24, 43]],
+    dtype=float,
+)
 _CELLS = tuple("#%02x%02x%02x" % tuple(int(c) for c in rgb) for rgb in _PALETTE)
 _LINES = ("#2166ac", "#4393c3", "#92c5de", "#555555", "#f4a582", "#d6604d", "#b2182b")
 
@@ -94,13 +114,17 @@ def parse_rows(texts) -> np.ndarray:
     for i, text in enumerate(texts):
         tokens = _tokens(text)
         if len(tokens) != 7:
-            raise RefusedChange(f"row e = {SET_NAMES[i]} has {len(tokens)} entries; it needs 7, "
-                                f"one per ė = NB … PB (use {NO_RULE} for no rule)")
+            raise RefusedChange(
+                f"row e = {SET_NAMES[i]} has {len(tokens)} entries; it needs 7, "
+                f"one per ė = NB … PB (use {NO_RULE} for no rule)"
+            )
         for j, token in enumerate(tokens):
             o = _cell(token)
             if o is None:
-                raise RefusedChange(f"row e = {SET_NAMES[i]}, column ė = {SET_NAMES[j]}: {token!r} is not a "
-                                    f"set; use {' '.join(SET_NAMES)} or {NO_RULE} for no rule")
+                raise RefusedChange(
+                    f"row e = {SET_NAMES[i]}, column ė = {SET_NAMES[j]}: {token!r} is not a "
+                    f"set; use {' '.join(SET_NAMES)} or {NO_RULE} for no rule"
+                )
             table[i, j] = o
     if (table < 0).all():
         raise RefusedChange("the table has no rule at all; the controller would do nothing")
@@ -142,8 +166,7 @@ def grid_html(texts, applied: np.ndarray) -> str:
                 cls.append("lab-outlined")
             cells.append(f"<td class='{' '.join(cls)}'>{label}</td>")
         rows.append(f"<tr><th class='lab-row'>{SET_NAMES[i]}</th>{''.join(cells)}</tr>")
-    return (f"<table class='lab-rules'><tr><th class='lab-corner'>e \\ ė</th>{head}</tr>"
-            f"{''.join(rows)}</table>")
+    return f"<table class='lab-rules'><tr><th class='lab-corner'>e \\ ė</th>{head}</tr>{''.join(rows)}</table>"
 
 
 def membership_legend() -> str:
@@ -186,10 +209,10 @@ def _colormap(u: np.ndarray) -> np.ndarray:
 def _uplot(gui, title: str, x: np.ndarray, mu: np.ndarray):
     """A chart of the seven sets' degrees ``mu`` (shape (len(x), 7)) against ``x``."""
     series = (up.Series(label="value"),) + tuple(
-        up.Series(label=name, stroke=color, width=2.0) for name, color in zip(SET_NAMES, _LINES))
+        up.Series(label=name, stroke=color, width=2.0) for name, color in zip(SET_NAMES, _LINES)
+    )
     scales = {"x": up.Scale(time=False, auto=True), "y": up.Scale(auto=False, range=(0.0, 1.1))}
-    return gui.add_uplot((x,) + tuple(mu.T), series, title=title, aspect=2.4, scales=scales,
-                         legend={"show": False})
+    return gui.add_uplot((x,) + tuple(mu.T), series, title=title, aspect=2.4, scales=scales, legend={"show": False})
 
 
 class InsidePanel:
@@ -219,8 +242,11 @@ class InsidePanel:
             self.grid = gui.add_html(grid_html([row_text(r) for r in self.applied], self.applied))
             self.rows = []
             for i, name in enumerate(SET_NAMES):
-                h = gui.add_text(f"e = {name}", row_text(self.applied[i]),
-                                 hint=f"Outputs u for ė = NB … PB when e is {name}; {NO_RULE} = no rule")
+                h = gui.add_text(
+                    f"e = {name}",
+                    row_text(self.applied[i]),
+                    hint=f"Outputs u for ė = NB … PB when e is {name}; {NO_RULE} = no rule",
+                )
                 h.on_update(self._typed)
                 self.rows.append(h)
             self.apply = gui.add_button("apply edited table", hint="Checks all 49 cells, then the FLCs use them")
@@ -235,15 +261,18 @@ class InsidePanel:
             for axis, centers in CENTERS.items():
                 self.charts[axis] = _uplot(gui, f"outputs, {axis}", x, output_membership(x, centers))
         with gui.add_folder("control surface u(e, ė)"):
-            self.show = gui.add_checkbox("show the surface in 3D", False,
-                                         hint="Beside the rig, never over it: e and ė across, u up (normalised)")
+            self.show = gui.add_checkbox(
+                "show the surface in 3D", False, hint="Beside the rig, never over it: e and ė across, u up (normalised)"
+            )
             self.show.on_update(guarded(self.client, self.update_surface))
             self.axis = gui.add_dropdown("surface of the", tuple(CENTERS), initial_value="elevation")
             self.axis.on_update(guarded(self.client, self.update_surface))
             self.look = gui.add_button("look at the surface")
             self.look.on_click(guarded(self.client, self.look_at_surface))
-            gui.add_markdown("Blue: u < 0, red: u > 0. The dot is the controller's normalised "
-                             "(ke·e, kde·ė) now, on the applied table.")
+            gui.add_markdown(
+                "Blue: u < 0, red: u > 0. The dot is the controller's normalised "
+                "(ke·e, kde·ė) now, on the applied table."
+            )
         with gui.add_folder("equations"):
             self.equations = EquationsPanel(gui, session)
         self._set_status()
@@ -300,8 +329,11 @@ class InsidePanel:
 
     def _set_status(self) -> None:
         users = [a for a in ("elevation", "pitch", "travel") if getattr(self._cfg(), a) == "flc"]
-        where = (f"used by the FLC on {', '.join(users)}" if users else
-                 "**not in use**: no axis runs FLC now (Controller tab); it takes effect when one does")
+        where = (
+            f"used by the FLC on {', '.join(users)}"
+            if users
+            else "**not in use**: no axis runs FLC now (Controller tab); it takes effect when one does"
+        )
         text = f"Applied: **{_table_name(self.applied)}**, {where}."
         if text != self.status.content:  # viser re-parses markdown on every assignment
             self.status.content = text
@@ -321,23 +353,34 @@ class InsidePanel:
             scene = self.client.scene
             self._rb = RuleBase(self.applied, CENTERS[self.axis.value])
             verts, faces, colors = surface_mesh(self._rb)
-            self.surface_vertices = verts[:SURFACE_N * SURFACE_N]
+            self.surface_vertices = verts[: SURFACE_N * SURFACE_N]
             mesh = trimesh.Trimesh(verts, faces, vertex_colors=colors, process=False)
             sx, sy, sz = SURFACE_SIZE
             centre, wxyz = self._placement or ((0.0, 0.0, 1.0), (1.0, 0.0, 0.0, 0.0))
             root = scene.add_frame("/inside_surface", show_axes=False, position=centre, wxyz=wxyz)
-            self._nodes = [root, scene.add_mesh_trimesh("/inside_surface/mesh", mesh, scale=SURFACE_SIZE,
-                                                        cast_shadow=False, receive_shadow=False)]
+            self._nodes = [
+                root,
+                scene.add_mesh_trimesh(
+                    "/inside_surface/mesh", mesh, scale=SURFACE_SIZE, cast_shadow=False, receive_shadow=False
+                ),
+            ]
             # The u = 0 square and a u axis at a corner (at the centre it would hide the dot).
             c = [(-sx, -sy), (sx, -sy), (sx, sy), (-sx, sy)]
             lines = [[[*c[k], 0.0], [*c[(k + 1) % 4], 0.0]] for k in range(4)]
             lines.append([[-sx, -sy, -sz], [-sx, -sy, sz]])
-            self._nodes.append(scene.add_line_segments("/inside_surface/axes", np.array(lines), (60, 60, 60),
-                                                       thickness=2.0, thickness_units="screen"))
+            self._nodes.append(
+                scene.add_line_segments(
+                    "/inside_surface/axes", np.array(lines), (60, 60, 60), thickness=2.0, thickness_units="screen"
+                )
+            )
             title = f"u(e, ė), {self.axis.value} FLC"  # short: the panel names the table
-            for name, text, pos in (("e", "e →", (sx * 1.15, -sy, 0)), ("de", "ė →", (sx, sy * 1.15, 0)),
-                                    ("u", "u = +1", (-sx, -sy, sz)), ("u0", "−1", (-sx, -sy, -sz)),
-                                    ("title", title, (0, sy, sz * 1.4))):
+            for name, text, pos in (
+                ("e", "e →", (sx * 1.15, -sy, 0)),
+                ("de", "ė →", (sx, sy * 1.15, 0)),
+                ("u", "u = +1", (-sx, -sy, sz)),
+                ("u0", "−1", (-sx, -sy, -sz)),
+                ("title", title, (0, sy, sz * 1.4)),
+            ):
                 self._nodes.append(scene.add_label(f"/inside_surface/{name}", text, position=pos))
             self._marker = scene.add_icosphere("/inside_surface/now", radius=0.01, color=(20, 20, 20))
             self._nodes.append(self._marker)
@@ -431,4 +474,3 @@ class InsidePanel:
     def close(self) -> None:
         """Stop refreshing this panel (its widgets go with the tab)."""
         self.closed = True
-

@@ -27,8 +27,7 @@ import time
 
 import numpy as np
 
-from uotcs_core.experiments.lessons import (LESSON_DIR, METRICS, LessonError, evaluate_outcomes, load_lesson,
-                                            run_lesson)
+from uotcs_core.experiments.lessons import LESSON_DIR, METRICS, LessonError, evaluate_outcomes, load_lesson, run_lesson
 from uotcs_core.signals import AXES
 
 from .. import viser_compat
@@ -45,8 +44,17 @@ from .common import guarded
 from .lesson_controls import Follower, apply_controls, control_states
 from .lesson_picker import FREE_LAB, LessonPicker
 
-__all__ = ["LessonPanel", "FREE_LAB", "outcomes_markdown", "schedule_markdown", "lesson_text", "error_card",
-           "page_title", "lock_lines", "lock_hint"]
+__all__ = [
+    "LessonPanel",
+    "FREE_LAB",
+    "outcomes_markdown",
+    "schedule_markdown",
+    "lesson_text",
+    "error_card",
+    "page_title",
+    "lock_lines",
+    "lock_hint",
+]
 
 PICKER_FOLDER = "choose a lesson"  # folded unless the tab starts with a lesson
 NO_LESSON = f"*No lesson loaded: the lab is free. Open **{PICKER_FOLDER}** above to pick one.*"
@@ -77,8 +85,11 @@ def schedule_markdown(lesson, k: int, t: float) -> str:
         head = f"**{where[0].upper() + where[1:]}** · t = {t:.1f} s of {lesson.duration_s:g} s"
     lines = [head]
     for i, e in enumerate(lesson.schedule):
-        moves = [f"{a} → {_deg(getattr(e, f'{a}_deg'))}" for a in ("elevation", "pitch", "travel")
-                 if getattr(e, f"{a}_deg") is not None]
+        moves = [
+            f"{a} → {_deg(getattr(e, f'{a}_deg'))}"
+            for a in ("elevation", "pitch", "travel")
+            if getattr(e, f"{a}_deg") is not None
+        ]
         mark = ICONS["step"] if i == k - 1 else (ICONS["passed"] if i < k else ICONS["waiting"])
         text = f"{mark} {e.t_s:g} s: {', '.join(moves)}"
         lines.append(f"- **{text}**" if i == k - 1 else f"- {text}")
@@ -116,7 +127,9 @@ def outcomes_markdown(statuses, note: str = "") -> str:
             now = "not yet" if math.isinf(s.value) else f"{_value(s)} so far"  # e.g. not settled yet
             lines.append(f"- {ICONS['measuring']} *measuring* · {what}: {now}")
         else:
-            lines.append(f"- {ICONS['passed'] + ' **passed**' if s.passed else ICONS['failed'] + ' **failed**'} · {what}: **{_value(s)}**")
+            lines.append(
+                f"- {ICONS['passed'] + ' **passed**' if s.passed else ICONS['failed'] + ' **failed**'} · {what}: **{_value(s)}**"
+            )
     return "\n".join(lines)
 
 
@@ -127,7 +140,9 @@ def lesson_text(lesson) -> str:
         parts.append(safe_markdown(lesson.intro.strip()))
     for title, items in (("Tasks", lesson.tasks), ("Questions", lesson.questions)):
         if items:
-            parts.append(f"**{title}**\n\n" + "\n".join(f"{i}. {safe_markdown(item)}" for i, item in enumerate(items, 1)))
+            parts.append(
+                f"**{title}**\n\n" + "\n".join(f"{i}. {safe_markdown(item)}" for i, item in enumerate(items, 1))
+            )
     return "\n\n".join(parts)
 
 
@@ -144,8 +159,10 @@ def lock_lines(states: dict, overrides: dict, reasons: dict) -> list[str]:
     groups: dict[str, list[str]] = {}
     for n in (n for n in locked if _by(n, overrides) == "instructor"):
         groups.setdefault(reasons.get(n, ""), []).append(n)
-    lines = [f"**Locked by the instructor:** {control_list(names)}" + (f" — {safe_markdown(why)}" if why else "")
-             for why, names in groups.items()]
+    lines = [
+        f"**Locked by the instructor:** {control_list(names)}" + (f" — {safe_markdown(why)}" if why else "")
+        for why, names in groups.items()
+    ]
     by_lesson = [n for n in locked if _by(n, overrides) == "lesson"]
     if by_lesson:
         lines.append(f"*Locked by the lesson:* {control_list(by_lesson)}")
@@ -177,8 +194,10 @@ def _title(lesson, states: dict, overrides: dict | None = None, reasons: dict | 
         lines.append(f"*Ghost:* {safe_markdown(lesson.compare.label)}")
     lines += locks
     if lesson.linear:
-        lines.append("*This figure runs on the linearised model: the live rig is nonlinear and its "
-                     "setpoints stop at ±45°; the outcomes below are those of the headless run.*")
+        lines.append(
+            "*This figure runs on the linearised model: the live rig is nonlinear and its "
+            "setpoints stop at ±45°; the outcomes below are those of the headless run.*"
+        )
     return "\n\n".join(lines)
 
 
@@ -192,10 +211,14 @@ def error_card(name: str, exc: Exception) -> str:
 
     hardening: the message as a student may read it (``notify.for_students``: no server
     paths, no lines of the file); the operator's log has it whole (``show_error``)."""
-    body = "\n".join("    " + line for line in for_students(exc).splitlines() or [""])  # a code block, whatever it holds
-    return (f"**⚠ The lesson `{safe_markdown(name)}` could not be loaded**\n\n{body}\n\nNothing in your session changed. "
-            "Fix the file (see `docs/lessons.md`; `python -m uotcs_core.experiments.lessons check` shows every "
-            "problem) and press **load lesson** again.")
+    body = "\n".join(
+        "    " + line for line in for_students(exc).splitlines() or [""]
+    )  # a code block, whatever it holds
+    return (
+        f"**⚠ The lesson `{safe_markdown(name)}` could not be loaded**\n\n{body}\n\nNothing in your session changed. "
+        "Fix the file (see `docs/lessons.md`; `python -m uotcs_core.experiments.lessons check` shows every "
+        "problem) and press **load lesson** again."
+    )
 
 
 # --------------------------------------------------------------------------- headless runs
@@ -283,8 +306,9 @@ class LessonPanel:
         # outcomes stay in sight under it (one line while no lesson is loaded).
         with gui.add_folder(PICKER_FOLDER, expand_by_default=lesson is not None):
             self.picker = LessonPicker(gui, directory, lesson)
-            self.load = gui.add_button("load lesson", hint="Starts the lesson from t = 0: rig, controllers, "
-                                                           "schedule, locked controls")
+            self.load = gui.add_button(
+                "load lesson", hint="Starts the lesson from t = 0: rig, controllers, schedule, locked controls"
+            )
             self.error = gui.add_markdown("", visible=False)
         self.title = gui.add_markdown(NO_LESSON)
         self.bar = gui.add_progress_bar(0.0, visible=False, color="teal")
@@ -310,8 +334,10 @@ class LessonPanel:
     def _load_picked(self) -> None:
         name = self.picker.picked()
         if name is None:
-            raise RefusedChange(f"lesson {self.picker.lesson.value!r} is not offered in "
-                                f"{self.picker.group.value!r}; allowed: " + ", ".join(self.picker.offered()))
+            raise RefusedChange(
+                f"lesson {self.picker.lesson.value!r} is not offered in "
+                f"{self.picker.group.value!r}; allowed: " + ", ".join(self.picker.offered())
+            )
         self.load_named(name)
 
     def load_named(self, name: str) -> bool:
@@ -397,8 +423,14 @@ class LessonPanel:
         with self.ui_lock:
             s, cp = self.session.inputs.snapshot(), self.handles["controller"]
             overrides, reasons = self.overrides(), self.reasons()
-            key = (id(s.lesson), tuple(sorted(overrides.items())), s.locked, s.config,
-                   tuple(id(h) for h in cp.gain_handles), tuple(sorted(reasons.items())))
+            key = (
+                id(s.lesson),
+                tuple(sorted(overrides.items())),
+                s.locked,
+                s.config,
+                tuple(id(h) for h in cp.gain_handles),
+                tuple(sorted(reasons.items())),
+            )
             if if_changed and key == self._applied:
                 return
             states = control_states(s.lesson, overrides)
@@ -414,8 +446,13 @@ class LessonPanel:
         name = self._uuids.get(uuid)
         if name is None or name not in self.session.inputs.snapshot().locked:
             return None
-        return str(ControlLocked(name, "the click" if isinstance(value, bool) else f"the value {value!r}",
-                                 _lower_first(lock_hint(name, self.overrides(), self.reasons()))))
+        return str(
+            ControlLocked(
+                name,
+                "the click" if isinstance(value, bool) else f"the value {value!r}",
+                _lower_first(lock_hint(name, self.overrides(), self.reasons())),
+            )
+        )
 
     # ------------------------------------------------------------------ loop thread
     def push(self) -> None:
@@ -453,8 +490,11 @@ class LessonPanel:
             if results is HEADLESS_LATE:
                 self.outcomes.content = results
                 return
-            self.outcomes.content = (outcomes_markdown(results, "(headless run)") if results is not None
-                                     else "**Expected outcomes** — *running the headless model…*")
+            self.outcomes.content = (
+                outcomes_markdown(results, "(headless run)")
+                if results is not None
+                else "**Expected outcomes** — *running the headless model…*"
+            )
             self.report = Progress.now(lesson, s.runs, step, t, results or ())
             if results is not None and t >= lesson.duration_s:
                 self._final = key

@@ -119,8 +119,9 @@ def _hint(handle, text, saved: dict) -> None:
         _set(handle, "hint", saved.pop(id(handle))[1])
 
 
-def apply_controls(session: Session, handles: dict, states: dict, *, hints: dict | None = None,
-                   saved: dict | None = None) -> dict[str, str]:
+def apply_controls(
+    session: Session, handles: dict, states: dict, *, hints: dict | None = None, saved: dict | None = None
+) -> dict[str, str]:
     """Show, hide, enable and disable this tab's widgets; lock the session's setters.
 
     ``hints``: ``{control: text}`` shown as the hint of each locked control's widgets (who
@@ -191,20 +192,29 @@ class Follower:
             lim = LIMITS[axis]
             deg = round(math.degrees(float(s.ref[i])) * 2.0) / 2.0  # the slider's 0.5° grid
             out.append((sp[axis], min(max(deg, lim.lo), lim.hi)))
-        out += [(h["run"]["speed"], s.speed), (rig["model"], _label(MODELS, s.model)),
-                (rig["plant"], _label(RIGS, s.plant)),
-                (rig["lw"], round(s.base_params.Lw, 4)), (rig["saturation"], s.saturation.enabled),
-                (rig["f_max"], s.saturation.f_max), (rig["noise"], math.degrees(s.noise_rad)),
-                (cp.manual["Ff"], float(s.manual_u[0])), (cp.manual["Fb"], float(s.manual_u[1])),
-                (cp.compare, s.compare_on)]
+        out += [
+            (h["run"]["speed"], s.speed),
+            (rig["model"], _label(MODELS, s.model)),
+            (rig["plant"], _label(RIGS, s.plant)),
+            (rig["lw"], round(s.base_params.Lw, 4)),
+            (rig["saturation"], s.saturation.enabled),
+            (rig["f_max"], s.saturation.f_max),
+            (rig["noise"], math.degrees(s.noise_rad)),
+            (cp.manual["Ff"], float(s.manual_u[0])),
+            (cp.manual["Fb"], float(s.manual_u[1])),
+            (cp.compare, s.compare_on),
+        ]
         out += [(rig[f"friction_{a}"], float(s.friction[i])) for i, a in enumerate(AXES)]
         cfg = s.config
         if cfg is not None:
             out += [(cp.kinds[a], cp.kind_label(cfg, a)) for a in ("elevation", "pitch")]
-            out += [(cp.travel, TRAVEL_LABELS.get(cfg.travel)), (cp.share, _label(SHARES, cfg.share)),
-                    (cp.table, _label(TABLES, cfg.rule_table) if isinstance(cfg.rule_table, str) else CUSTOM_TABLE),
-                    (cp.ff, cfg.feedforward),
-                    (cp.aw, cfg.anti_windup)]
+            out += [
+                (cp.travel, TRAVEL_LABELS.get(cfg.travel)),
+                (cp.share, _label(SHARES, cfg.share)),
+                (cp.table, _label(TABLES, cfg.rule_table) if isinstance(cfg.rule_table, str) else CUSTOM_TABLE),
+                (cp.ff, cfg.feedforward),
+                (cp.aw, cfg.anti_windup),
+            ]
         return out
 
     def follow(self) -> int:

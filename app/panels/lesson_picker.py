@@ -41,10 +41,15 @@ class LessonPicker:
         self._running = None if lesson is None else lesson.name  # its card is shown below: no preview of it
         self._load_catalog(lesson)
         group, label = self._place(lesson)
-        self.group = gui.add_dropdown("lesson group", self._groups(), initial_value=group,
-                                      hint="The paper's figures, teaching lessons, or your instructor's own")
-        self.lesson = gui.add_dropdown("lesson", self._labels(group), initial_value=label,
-                                       hint="Read the preview below, then press load lesson")
+        self.group = gui.add_dropdown(
+            "lesson group",
+            self._groups(),
+            initial_value=group,
+            hint="The paper's figures, teaching lessons, or your instructor's own",
+        )
+        self.lesson = gui.add_dropdown(
+            "lesson", self._labels(group), initial_value=label, hint="Read the preview below, then press load lesson"
+        )
         self.preview = gui.add_markdown(self._preview(group, label), visible=self._previewed(group, label))
         self.group.on_update(self._group_changed)
         self.lesson.on_update(self._lesson_changed)

@@ -30,8 +30,9 @@ class Inbox:
         self._clock = clock
         self.messages: list[tuple[str, str]] = []  # (hh:mm, text), oldest first
         self.area = gui.add_markdown("", visible=False)
-        self.dismiss_button = gui.add_button(DISMISS_LABEL, visible=False, color="gray",
-                                             hint="The messages stay here until you dismiss them")
+        self.dismiss_button = gui.add_button(
+            DISMISS_LABEL, visible=False, color="gray", hint="The messages stay here until you dismiss them"
+        )
         self.dismiss_button.on_click(lambda _event: self.dismiss())
 
     def add(self, text: str) -> None:

@@ -18,8 +18,10 @@ from ..live.typed_numbers import SETTLE, SETTLE_S
 __all__ = ["NameField", "NAME_LABEL", "ASK_NAME"]
 
 NAME_LABEL = "your name"
-ASK_NAME = ("**Your instructor asks for your name.** Type it in **your name** above (1 to "
-            f"{MAX_NAME} characters): the class overview shows it beside your results.")
+ASK_NAME = (
+    "**Your instructor asks for your name.** Type it in **your name** above (1 to "
+    f"{MAX_NAME} characters): the class overview shows it beside your results."
+)
 
 
 class NameField:
@@ -30,8 +32,11 @@ class NameField:
 
     def __init__(self, gui, session, required=lambda: False, settler=SETTLE):
         self.session, self.required, self.settler = session, required, settler
-        self.field = gui.add_text(NAME_LABEL, session.display_name,
-                                  hint=f"Shown to your instructor in the class overview, 1 to {MAX_NAME} characters")
+        self.field = gui.add_text(
+            NAME_LABEL,
+            session.display_name,
+            hint=f"Shown to your instructor in the class overview, 1 to {MAX_NAME} characters",
+        )
         self.notice = gui.add_markdown(ASK_NAME, visible=self.missing())
 
         @self.field.on_update

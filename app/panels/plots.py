@@ -45,8 +45,12 @@ _FB_DASH = (8.0, 4.0)  # Fb dashed, Ff solid: told apart without colour, and Ff 
 _REF_DASH = (3.0, 3.0)
 _GHOST_DASH = (6.0, 3.0)  # the ghost's angles long-dashed: told apart from the main rig without colour
 LEGEND_ASSET = "plots_legend.html"
-TITLES = {"elevation": "elevation (deg)", "pitch": "pitch (deg)", "travel": "travel (deg)",
-          "thrust": "thrust per motor (N)"}
+TITLES = {
+    "elevation": "elevation (deg)",
+    "pitch": "pitch (deg)",
+    "travel": "travel (deg)",
+    "thrust": "thrust per motor (N)",
+}
 
 # The series a ghost series was forked from (its gaps are filled from it: app.chart_data.without_gaps).
 _FORKED_FROM = {"ghost": "measured", "ghost Ff": "Ff", "ghost Fb": "Fb"}
@@ -60,8 +64,15 @@ _SERIES = {
     "Ff": ("Ff", {"stroke": _COLORS["main"], "width": 2.0}),
     "Fb": ("Fb", {"stroke": _COLORS["Fb"], "width": 2.0, "dash": _FB_DASH}),
 }
-_X_AXIS: up.Axis = {"label": "time (s)", "size": 26, "labelSize": 16, "labelGap": 0, "space": 44,
-                    "font": "11px sans-serif", "labelFont": "11px sans-serif"}
+_X_AXIS: up.Axis = {
+    "label": "time (s)",
+    "size": 26,
+    "labelSize": 16,
+    "labelGap": 0,
+    "space": 44,
+    "font": "11px sans-serif",
+    "labelFont": "11px sans-serif",
+}
 
 
 def tracked_axes(config) -> frozenset:
@@ -97,10 +108,12 @@ def _series(axis: str, layout) -> tuple:
 # finer ones of the same family, on a plot area of ~110 px (the panel's fixed width).
 _HELPER: up.Series = {"label": "", "stroke": "rgba(0,0,0,0)", "width": 0.0, "points": {"show": False}}
 _TICK_SPACE = 16.0  # px; 5 intervals need 80 px of plot height
-_INCRS = tuple(m * 10.0 ** k for k in range(-4, 6) for m in (1.0, 2.0, 5.0))
+_INCRS = tuple(m * 10.0**k for k in range(-4, 6) for m in (1.0, 2.0, 5.0))
 _Y_AXIS: up.Axis = {"incrs": _INCRS, "space": _TICK_SPACE, "size": 42, "font": "11px sans-serif"}
-_SCALES = {"x": up.Scale(time=False, auto=True),
-           "y": {"auto": True, "range": {"min": {"pad": 0.0, "mode": 0}, "max": {"pad": 0.0, "mode": 0}}}}
+_SCALES = {
+    "x": up.Scale(time=False, auto=True),
+    "y": {"auto": True, "range": {"min": {"pad": 0.0, "mode": 0}, "max": {"pad": 0.0, "mode": 0}}},
+}
 
 
 def _helper(n: int, bottom: float, top: float) -> np.ndarray:
@@ -149,8 +162,12 @@ class LivePlots:
         for axis in ("elevation", "pitch", "travel", "thrust"):
             layout = chart_layout(axis, v.compare_on, tracked)
             self.charts[axis] = _Chart(axis, self._add_chart(axis, layout), layout)
-        self.window_menu = gui.add_dropdown("plots show", WINDOWS, initial_value=WINDOWS[0],
-                                            hint="The last 30 s, live; or the whole run since the last reset")
+        self.window_menu = gui.add_dropdown(
+            "plots show",
+            WINDOWS,
+            initial_value=WINDOWS[0],
+            hint="The last 30 s, live; or the whole run since the last reset",
+        )
 
         @self.window_menu.on_update
         def _(event) -> None:
@@ -164,9 +181,17 @@ class LivePlots:
         bottom, top, _ = AxisRange(_MIN_SPAN[axis]).update(0.0, 0.0)
         t0 = np.array([0.0, RECORD_PERIOD])  # two samples with a span: viser keeps x relative to it
         data = (t0, _helper(2, bottom, top)) + (np.zeros(2),) * len(layout)
-        return self._gui.add_uplot(data, _series(axis, layout), title=TITLES[axis], scales=_SCALES,
-                                   axes=(_X_AXIS, _Y_AXIS), aspect=2.3, legend={"show": False},
-                                   padding=(10, 14, 0, 0), order=order)
+        return self._gui.add_uplot(
+            data,
+            _series(axis, layout),
+            title=TITLES[axis],
+            scales=_SCALES,
+            axes=(_X_AXIS, _Y_AXIS),
+            aspect=2.3,
+            legend={"show": False},
+            padding=(10, 14, 0, 0),
+            order=order,
+        )
 
     # ------------------------------------------------------------------ loop thread
     def push(self) -> None:
@@ -197,7 +222,7 @@ class LivePlots:
         # The whole run changes by one column at a time: refresh every quarter column.
         moment = round(end / (0.25 * width)) if whole else end
         order = list(self.charts.values())
-        order = order[self._turn:] + order[:self._turn]
+        order = order[self._turn :] + order[: self._turn]
         for chart in order:
             layout = chart_layout(chart.axis, v.compare_on, tracked)
             key = (run.runs, window, moment, layout)
@@ -220,8 +245,9 @@ class LivePlots:
             x = np.array([t0, t1 if t1 > t0 else t0 + RECORD_PERIOD])
             ys = np.full((len(layout), 2), np.nan)
         finite = ys[np.isfinite(ys)]
-        ys = without_gaps(ys, [layout.index(_FORKED_FROM[k]) if _FORKED_FROM.get(k) in layout else None
-                               for k in layout])
+        ys = without_gaps(
+            ys, [layout.index(_FORKED_FROM[k]) if _FORKED_FROM.get(k) in layout else None for k in layout]
+        )
         axis_range = chart.ranges[window]
         if finite.size:
             axis_range.update(float(finite.min()), float(finite.max()))

@@ -49,13 +49,21 @@ class ReplayPanel:
         self._req_lock = threading.Lock()
         self._pushes = 0
         self._shown_text = None
-        self.timeline = gui.add_slider(TIMELINE_LABEL, 0.0, 1.0, _TIMELINE_STEP, 0.0,
-                                       hint="Drag to pause the run and replay the record: rig, ghost and plots")
+        self.timeline = gui.add_slider(
+            TIMELINE_LABEL,
+            0.0,
+            1.0,
+            _TIMELINE_STEP,
+            0.0,
+            hint="Drag to pause the run and replay the record: rig, ghost and plots",
+        )
         self.buttons = gui.add_button_group("replay", REPLAY_BUTTONS)
-        self.speed = gui.add_slider("replay speed (x)", 0.25, 4.0, 0.25, 1.0,
-                                    marks=((0.25, "¼"), (1.0, "1"), (2.0, "2"), (4.0, "4")))
-        self.download = gui.add_button("download replayed span (CSV)",
-                                       hint="The samples from the earliest to the latest time replayed")
+        self.speed = gui.add_slider(
+            "replay speed (x)", 0.25, 4.0, 0.25, 1.0, marks=((0.25, "¼"), (1.0, "1"), (2.0, "2"), (4.0, "4"))
+        )
+        self.download = gui.add_button(
+            "download replayed span (CSV)", hint="The samples from the earliest to the latest time replayed"
+        )
 
         def pause_run() -> bool:
             playing = inputs.snapshot().playing
@@ -67,8 +75,13 @@ class ReplayPanel:
             if playing:  # said once, when it happens; the status line keeps saying it (status_line)
                 t = session.run.t
                 replay.paused_the_run(t)
-                notify(client, "Replay", f"The replay paused the live run at t = {t:.1f} s; “back to live” "
-                       "plays it on from there.", color="blue", seconds=6.0)
+                notify(
+                    client,
+                    "Replay",
+                    f"The replay paused the live run at t = {t:.1f} s; “back to live” plays it on from there.",
+                    color="blue",
+                    seconds=6.0,
+                )
             return True
 
         def back_to_live() -> None:
@@ -137,8 +150,9 @@ class ReplayPanel:
             raise RefusedChange("nothing replayed yet: drag the timeline or press 'play replay' first")
         lo, hi = req.span
         stamp = time.strftime("%Y%m%d-%H%M%S")
-        self.session.client.send_file_download(f"uotcs_replay_{lo:.1f}-{hi:.1f}s_{stamp}.csv",
-                                               csv_bytes(req.rows), save_immediately=True)
+        self.session.client.send_file_download(
+            f"uotcs_replay_{lo:.1f}-{hi:.1f}s_{stamp}.csv", csv_bytes(req.rows), save_immediately=True
+        )
 
     # ------------------------------------------------------------------ loop thread
     def status_line(self) -> str | None:
@@ -149,10 +163,14 @@ class ReplayPanel:
             return None
         held = self.replay.held_at
         if held is not None:
-            return (f"**Replay** at t = {shown:.1f} s: the replay paused the live run at t = {held:.1f} s; "
-                    "*back to live* plays it on from there.")
-        return (f"**Replay** at t = {shown:.1f} s: the live run stays paused at t = {self.session.run.t:.1f} s, "
-                "as it was; press Play to go on.")
+            return (
+                f"**Replay** at t = {shown:.1f} s: the replay paused the live run at t = {held:.1f} s; "
+                "*back to live* plays it on from there."
+            )
+        return (
+            f"**Replay** at t = {shown:.1f} s: the live run stays paused at t = {self.session.run.t:.1f} s, "
+            "as it was; press Play to go on."
+        )
 
     def pose(self, scene, ghost_scene, client) -> bool:
         """While replaying, pose the rig(s) from the record and return True (the live
@@ -205,8 +223,13 @@ def _columns() -> dict:
     from ..live.history import History
 
     i = History.COLUMNS.index
-    return {"q": [i("travel"), i("elevation"), i("pitch")], "Ff": i("Ff"), "Fb": i("Fb"),
-            "gq": [i("ghost_travel"), i("ghost_elevation"), i("ghost_pitch")], "gu": [i("ghost_Ff"), i("ghost_Fb")]}
+    return {
+        "q": [i("travel"), i("elevation"), i("pitch")],
+        "Ff": i("Ff"),
+        "Fb": i("Fb"),
+        "gq": [i("ghost_travel"), i("ghost_elevation"), i("ghost_pitch")],
+        "gu": [i("ghost_Ff"), i("ghost_Fb")],
+    }
 
 
 _COL = _columns()

@@ -26,8 +26,11 @@ STEP_TARGETS_DEG = {
 def build_run_panel(gui, session: Session) -> dict:
     """Play/pause/step/reset buttons, speed slider and a status line; returns the handles."""
     client, inputs = session.client, session.inputs
-    run = gui.add_button_group("run", ("Play", "Pause", f"Step {SINGLE_STEP:g} s", "Reset"),
-                               hint="Single step advances a paused run; reset returns to rest at t = 0")
+    run = gui.add_button_group(
+        "run",
+        ("Play", "Pause", f"Step {SINGLE_STEP:g} s", "Reset"),
+        hint="Single step advances a paused run; reset returns to rest at t = 0",
+    )
 
     @run.on_click
     def _(event) -> None:
@@ -42,8 +45,14 @@ def build_run_panel(gui, session: Session) -> dict:
             inputs.request_reset()
 
     lo, hi = slider_range("speed")
-    speed = gui.add_slider("speed (x real time)", lo, hi, 0.25, inputs.snapshot().speed,
-                           marks=((0.25, "¼"), (1.0, "1"), (2.0, "2"), (4.0, "4")))
+    speed = gui.add_slider(
+        "speed (x real time)",
+        lo,
+        hi,
+        0.25,
+        inputs.snapshot().speed,
+        marks=((0.25, "¼"), (1.0, "1"), (2.0, "2"), (4.0, "4")),
+    )
     bind(client, speed, inputs.set_speed, lambda: inputs.snapshot().speed)
     status = gui.add_markdown(status_text(session))
     return {"run": run, "speed": speed, "status": status}
@@ -57,7 +66,9 @@ def status_text(session: Session, limits=None) -> str:
     now = session.inputs.snapshot()
     state = "running" if now.playing else "paused"
     text = f"t = {session.run.t:6.1f} s · {state} at {now.speed:g}× · {now.model} model"
-    replay = getattr(getattr(session, "view", None), "replay", None)  # app.panels.replay.ReplayPanel, once the tab is built
+    replay = getattr(
+        getattr(session, "view", None), "replay", None
+    )  # app.panels.replay.ReplayPanel, once the tab is built
     line = replay.status_line() if replay is not None else None
     if line:  # what the replay did to the live run (issue 24: "paused" with no reason)
         text += "  \n" + line
@@ -79,8 +90,12 @@ def build_setpoint_panel(gui, session: Session) -> dict:
         lo, hi = slider_range(axis)
         initial = round(math.degrees(inputs.snapshot().ref[index]) * 2) / 2  # the slider's 0.5 deg grid
         slider = gui.add_slider(f"{axis} setpoint (deg)", lo, hi, 0.5, min(max(initial, lo), hi))
-        bind(client, slider, lambda v, a=axis: inputs.set_setpoint(a, v),
-             lambda a=index: math.degrees(inputs.snapshot().ref[a]))
+        bind(
+            client,
+            slider,
+            lambda v, a=axis: inputs.set_setpoint(a, v),
+            lambda a=index: math.degrees(inputs.snapshot().ref[a]),
+        )
         steps = gui.add_button_group(f"step {axis} to (deg)", STEP_TARGETS_DEG[axis])
 
         def _step(event, axis=axis, slider=slider) -> None:

@@ -149,15 +149,18 @@ class SliderBoxes:
         JSON): the typed text and the slider's range, in ``parse_number``'s words."""
         try:
             _, label, lo, hi, text = json.loads(payload)
-            ok = (isinstance(label, str) and isinstance(text, str) and len(label) <= _MAX_TEXT
-                  and all(isinstance(v, Real) and not isinstance(v, bool) and math.isfinite(v) for v in (lo, hi))
-                  and lo <= hi)
+            ok = (
+                isinstance(label, str)
+                and isinstance(text, str)
+                and len(label) <= _MAX_TEXT
+                and all(isinstance(v, Real) and not isinstance(v, bool) and math.isfinite(v) for v in (lo, hi))
+                and lo <= hi
+            )
         except (TypeError, ValueError):
             ok = False
         if not ok:
             session_log(self.client).warning("a slider box's channel got %s", short(payload))
-            return (f"{short(payload)} is no text typed into a slider's box; allowed: what the page's "
-                    "slider boxes send")
+            return f"{short(payload)} is no text typed into a slider's box; allowed: what the page's slider boxes send"
         name, unit = _label_parts(label)
         try:
             parse_number(text[:_MAX_TEXT], name, lo, hi, unit)

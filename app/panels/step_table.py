@@ -21,8 +21,10 @@ from .numbers import to_resolution
 
 __all__ = ["metrics_markdown", "step_row", "NO_STEP", "HEAD"]
 
-NO_STEP = ("*Step a setpoint: overshoot, undershoot, settling time and steady-state error appear here "
-           "(for the ghost too, in compare mode).*")
+NO_STEP = (
+    "*Step a setpoint: overshoot, undershoot, settling time and steady-state error appear here "
+    "(for the ghost too, in compare mode).*"
+)
 HEAD = "| step | rig | overshoot | undershoot | settling | error |\n|---|---|---|---|---|---|\n"
 _LIVE_S = 60.0  # metrics of a step older than this are final: computed no more
 _MIN_ROWS = 3  # samples a step needs before it is frozen to be measured at all
@@ -32,7 +34,7 @@ def _fmt(value: float, unit: str, digits: int = 1) -> str:
     """On a grid of ``digits`` decimals: what rounds to zero prints as "0", never "-0.00"."""
     if value is None or not math.isfinite(value):
         return "—"
-    return f"{to_resolution(value, 10.0 ** -digits)} {unit}"
+    return f"{to_resolution(value, 10.0**-digits)} {unit}"
 
 
 def step_row(label: str, who: str, t: np.ndarray, y: np.ndarray, ev, end: float | None) -> str:
@@ -51,8 +53,10 @@ def step_row(label: str, who: str, t: np.ndarray, y: np.ndarray, ev, end: float 
         return blank
     # The steady-state error means something only once the response has settled.
     error = m.steady_state_error if math.isfinite(m.settling_time_s) else math.nan
-    return (f"| {label} | {who} | {_fmt(m.overshoot_pct, '%')} | {_fmt(m.undershoot_pct, '%')} | "
-            f"{_fmt(m.settling_time_s, 's')} | {_fmt(error, '°', 2)} |")
+    return (
+        f"| {label} | {who} | {_fmt(m.overshoot_pct, '%')} | {_fmt(m.undershoot_pct, '%')} | "
+        f"{_fmt(m.settling_time_s, 's')} | {_fmt(error, '°', 2)} |"
+    )
 
 
 def metrics_markdown(s: RunState, cache: dict | None = None) -> str:
@@ -99,9 +103,10 @@ def metrics_markdown(s: RunState, cache: dict | None = None) -> str:
         lines.extend(mine)
     if not lines:
         return "*Measuring the step…*"
-    text = ("**Step metrics** — settling: into ±2 % of the step for good; error: steady-state, "
-            "mean of the last second (both — until settled)\n\n" + HEAD + "\n".join(lines))
+    text = (
+        "**Step metrics** — settling: into ±2 % of the step for good; error: steady-state, "
+        "mean of the last second (both — until settled)\n\n" + HEAD + "\n".join(lines)
+    )
     if notes:
-        text += ("\n\n*Frozen (measured up to then, so that the row describes one experiment):* "
-                 + "; ".join(notes))
+        text += "\n\n*Frozen (measured up to then, so that the row describes one experiment):* " + "; ".join(notes)
     return text

@@ -38,7 +38,16 @@ from ..safe_markdown import safe_markdown
 from ..studio.charts import OVERLAY_SIGNALS, bode, off_plot, overlay, s_plane
 from ..studio.flight import FlightAbandoned, check_flight, flight_timeout, watch_flight
 from ..studio.jobs import BUSY_NOTICE_S, BusyError, StudioProcessError, TabJob, TabWait
-from ..studio.tables import STUDIO_CSS, events_table, flight_table, margins_table, notes_list, poles_table, runlist_table, specs_table
+from ..studio.tables import (
+    STUDIO_CSS,
+    events_table,
+    flight_table,
+    margins_table,
+    notes_list,
+    poles_table,
+    runlist_table,
+    specs_table,
+)
 from .common import guarded
 
 __all__ = ["StudioPanel", "RUN_TIMEOUT_S", "LESSON_TEST", "test_label", "MAX_RUNS"]
@@ -57,9 +66,11 @@ MAX_OVERLAID = 4  # new runs are overlaid while fewer than this are
 # compares (the overlay draws 4); the CSV/JSON export keeps the rows of those dropped.
 MAX_RUNS = 20
 DROPPED_TITLE = "Oldest run dropped"
-INTRO = ("Test the design of the **Controller** tab: choose a test and its specifications, press "
-         "**simulate** (the whole test runs headless in a moment) and compare runs. The test fixes the rig's "
-         "parameters and start; choose the rig below. Every number of the charts is in the tables.")
+INTRO = (
+    "Test the design of the **Controller** tab: choose a test and its specifications, press "
+    "**simulate** (the whole test runs headless in a moment) and compare runs. The test fixes the rig's "
+    "parameters and start; choose the rig below. Every number of the charts is in the tables."
+)
 RIGS = {p.label or name: name for name, p in PLANTS.items()}
 
 
@@ -97,10 +108,13 @@ class StudioPanel:
         with gui.add_folder("Test and specifications"):
             self._build_test(gui)
         with gui.add_folder("Simulate"):
-            self.rig = gui.add_dropdown("rig flown", tuple(RIGS), hint="paper: the ideal rig; bench: rotor lag, "
-                                                                        "dead zone and encoders")
-            self.simulate = gui.add_button("simulate", hint="Runs the chosen test headless with the Controller "
-                                                            "tab's design and adds a row to the run list")
+            self.rig = gui.add_dropdown(
+                "rig flown", tuple(RIGS), hint="paper: the ideal rig; bench: rotor lag, dead zone and encoders"
+            )
+            self.simulate = gui.add_button(
+                "simulate",
+                hint="Runs the chosen test headless with the Controller tab's design and adds a row to the run list",
+            )
             self.status = gui.add_markdown("*Ready.*")
         with gui.add_folder("Run list"):
             self._build_runlist(gui)
@@ -116,15 +130,18 @@ class StudioPanel:
 
     # ------------------------------------------------------------------ building
     def _build_test(self, gui) -> None:
-        self.test = gui.add_dropdown("test", tuple(_TESTS) + (LESSON_TEST,), initial_value=test_label("step_m30_0", studio.get_test("step_m30_0")),
-                                     hint="The standard tests, or the lesson loaded in this tab as a test")
+        self.test = gui.add_dropdown(
+            "test",
+            tuple(_TESTS) + (LESSON_TEST,),
+            initial_value=test_label("step_m30_0", studio.get_test("step_m30_0")),
+            hint="The standard tests, or the lesson loaded in this tab as a test",
+        )
         self.test_text = gui.add_markdown("")
         self.specs: list = []
         self.specs_html = gui.add_html("")
         self.metric = gui.add_dropdown("new spec: metric (unit)", tuple(_METRICS))
         self.axis = gui.add_dropdown("new spec: axis", _SPEC_AXES)
-        self.limit = gui.add_number("new spec: limit, at most (the metric's unit)", 10.0, min=0.0, max=1e6,
-                                    step=0.1)
+        self.limit = gui.add_number("new spec: limit, at most (the metric's unit)", 10.0, min=0.0, max=1e6, step=0.1)
         self.event = gui.add_number("new spec: at event (0 = every event)", 0, min=0, max=1000, step=1)
         self.spec_buttons = gui.add_button_group("specifications", ("add spec", "remove last", "the test's specs"))
         self.spec_export = gui.add_button_group("export the specification sheet", tuple(SHEETS))
@@ -142,8 +159,7 @@ class StudioPanel:
     def _build_runlist(self, gui) -> None:
         self.table = gui.add_html(runlist_table([]))
         self.pick = gui.add_dropdown("selected run", (NO_RUN,))
-        self.run_buttons = gui.add_button_group("selected run's", ("reload its design", "fly it", "metrics",
-                                                                    "remove"))
+        self.run_buttons = gui.add_button_group("selected run's", ("reload its design", "fly it", "metrics", "remove"))
         self.events_html = gui.add_html("")
         self.flight_html = gui.add_html("")
         self.export = gui.add_button_group("export the run list", ("CSV", "JSON"))
@@ -151,8 +167,11 @@ class StudioPanel:
         self.export.on_click(guarded(self.client, lambda: self.download(self.export.value)))
 
     def _build_analysis(self, gui) -> None:
-        self.analyze_button = gui.add_button("analyze", hint="Closed-loop poles, margins and Bode plots of the "
-                                                             "Controller tab's design at the test's operating point")
+        self.analyze_button = gui.add_button(
+            "analyze",
+            hint="Closed-loop poles, margins and Bode plots of the "
+            "Controller tab's design at the test's operating point",
+        )
         self.loop = gui.add_dropdown("Bode plot of the loop", ("elevation", "pitch"))
         self.notes_html = gui.add_html("")
         self.poles_html = gui.add_html("")
@@ -168,8 +187,9 @@ class StudioPanel:
         if label == LESSON_TEST:
             lesson = self.session.inputs.snapshot().lesson
             if lesson is None:
-                raise RefusedChange("no lesson is loaded in this tab: load one under 'choose a lesson', or choose a "
-                                    "standard test")
+                raise RefusedChange(
+                    "no lesson is loaded in this tab: load one under 'choose a lesson', or choose a standard test"
+                )
             try:
                 return lesson_as_test(lesson)
             except ValueError as exc:
@@ -185,8 +205,10 @@ class StudioPanel:
             self.specs = list(test.specs)
         events = "; ".join(f"{e.index}. {e.description}" for e in test.events())
         # The loaded lesson's test carries the lesson's own title and summary.
-        self.test_text.content = (f"**{safe_markdown(test.title)}** — {safe_markdown(test.summary)}  \n"
-                                  f"{test.duration_s:g} s; events: {safe_markdown(events)}")
+        self.test_text.content = (
+            f"**{safe_markdown(test.title)}** — {safe_markdown(test.summary)}  \n"
+            f"{test.duration_s:g} s; events: {safe_markdown(events)}"
+        )
         self._show_specs(test)
 
     def _show_specs(self, test) -> None:
@@ -201,8 +223,9 @@ class StudioPanel:
             if ev != event or ev < 0:
                 raise ValueError
         except (TypeError, ValueError):
-            raise RefusedChange(f"spec event {event!r} is not allowed; allowed: 0 (every event) or an event "
-                                "number 1, 2, …") from None
+            raise RefusedChange(
+                f"spec event {event!r} is not allowed; allowed: 0 (every event) or an event number 1, 2, …"
+            ) from None
         metric = _METRICS[metric_label]
         try:
             spec = studio.Spec(metric, axis, float(limit), ev or None)
@@ -244,7 +267,7 @@ class StudioPanel:
 
     # ------------------------------------------------------------------ instant runs
     def start_run(self):
-        """"simulate": the chosen test with the tab's design, as a job; returns its future
+        """ "simulate": the chosen test with the tab's design, as a job; returns its future
         (None for a click refused while the tab's job waits or runs)."""
         if not self.job.admits():  # the cheap check first: a refused click prepares nothing
             return self._busy()
@@ -257,8 +280,9 @@ class StudioPanel:
             raise RefusedChange(f"not simulated: {exc}") from None
         ahead = self.job.ahead()
         # Before the job starts: its own line ("Run k: ...") must be the last word.
-        self.status.content = (f"*Simulating {safe_markdown(test.title)} …*"
-                               + (f" *(after {ahead} job(s) of other tabs)*" if ahead else ""))
+        self.status.content = f"*Simulating {safe_markdown(test.title)} …*" + (
+            f" *(after {ahead} job(s) of other tabs)*" if ahead else ""
+        )
         try:
             return self.job.start("a run", self._run, test, design, specs, plant)
         except BusyError as exc:
@@ -269,8 +293,11 @@ class StudioPanel:
         ``BUSY_NOTICE_S`` (its status line shows the job meanwhile), so a flood of clicks
         costs no work and no notices."""
         if self._busy_notice.ready() is not None:
-            raise RefusedChange(text or f"the studio is still busy with {self.job.what} of this tab; allowed: one "
-                                "job per tab at a time -- wait for it to finish")
+            raise RefusedChange(
+                text
+                or f"the studio is still busy with {self.job.what} of this tab; allowed: one "
+                "job per tab at a time -- wait for it to finish"
+            )
         return None
 
     def _run(self, compute, test, design, specs, plant):
@@ -278,8 +305,15 @@ class StudioPanel:
         own = isinstance(design, OwnConfig)
         try:
             flown = self.own.current() if own else design  # the operator's file, loaded again if it changed
-            run = compute("run", test, self.own.text if own else design, plant, specs, RUN_TIMEOUT_S,
-                          self.own.label if own else None)
+            run = compute(
+                "run",
+                test,
+                self.own.text if own else design,
+                plant,
+                specs,
+                RUN_TIMEOUT_S,
+                self.own.label if own else None,
+            )
         except (ValueError, TimeoutError) as exc:  # a diverged run, a timeout, a controller file's mistake
             self.status.content = f"*Not simulated:* {safe_markdown(exc)}"
             notify(self.client, "Not simulated", exc)
@@ -296,17 +330,28 @@ class StudioPanel:
             self.designs[k] = design
             dropped = self._drop_oldest()
         verdict = "PASS" if run.passed else "FAIL"
-        self.status.content = (f"Run {k}: **{verdict}** ({sum(r.passed for r in run.results)}/{len(run.results)} "
-                               f"specs), {test.duration_s:g} s simulated in {run.elapsed_s:.2f} s"
-                               + (f"; {self._dropped_words(dropped)} dropped from the list (it keeps the newest "
-                                  f"{MAX_RUNS})" if dropped else ""))
+        self.status.content = (
+            f"Run {k}: **{verdict}** ({sum(r.passed for r in run.results)}/{len(run.results)} "
+            f"specs), {test.duration_s:g} s simulated in {run.elapsed_s:.2f} s"
+            + (
+                f"; {self._dropped_words(dropped)} dropped from the list (it keeps the newest {MAX_RUNS})"
+                if dropped
+                else ""
+            )
+        )
         for _, box in dropped:
             if box is not None:
                 box.remove()
         if dropped and self._drop_notice.ready() is not None:
-            notify(self.client, DROPPED_TITLE, f"The run list keeps the newest {MAX_RUNS} runs: "
-                   f"{self._dropped_words(dropped)} went to make room. Export the list (CSV or JSON) to keep "
-                   "the rows of every run you want.", color="yellow", seconds=10.0)
+            notify(
+                self.client,
+                DROPPED_TITLE,
+                f"The run list keeps the newest {MAX_RUNS} runs: "
+                f"{self._dropped_words(dropped)} went to make room. Export the list (CSV or JSON) to keep "
+                "the rows of every run you want.",
+                color="yellow",
+                seconds=10.0,
+            )
         self._add_box(k, run)
         self.refresh()
         return k
@@ -340,8 +385,9 @@ class StudioPanel:
         with self._lock:
             shown = sum(bool(b.value) for b in self.boxes.values())
         with self.boxes_folder:
-            box = self.gui.add_checkbox(f"overlay run {k}: {run.label}", shown < MAX_OVERLAID,
-                                        hint=f"{run.test.title}, {run.plant} rig")
+            box = self.gui.add_checkbox(
+                f"overlay run {k}: {run.label}", shown < MAX_OVERLAID, hint=f"{run.test.title}, {run.plant} rig"
+            )
         box.on_update(lambda _: self.redraw_overlay())
         with self._lock:
             self.boxes[k] = box
@@ -370,8 +416,9 @@ class StudioPanel:
         """(run ``k``, its design); RefusedChange once it left the list (a newer run pushed it out)."""
         with self._lock:
             if k not in self.designs:
-                raise RefusedChange(f"run {k} is no longer in the run list (it keeps the newest {MAX_RUNS} runs); "
-                                    "choose another run")
+                raise RefusedChange(
+                    f"run {k} is no longer in the run list (it keeps the newest {MAX_RUNS} runs); choose another run"
+                )
             return self.runs[k], self.designs[k]
 
     def _run_action(self, action: str) -> None:
@@ -425,8 +472,10 @@ class StudioPanel:
                 return None
         else:  # a tab without a lesson panel (tests): the session alone
             self.session.inputs.apply_lesson(lesson)
-        self.flight_html.content = (f'<p class="lab-studio-note">Flying run {k} live ({run.test.duration_s:g} s of '
-                                    "simulated time): the check follows when it ends.</p>")
+        self.flight_html.content = (
+            f'<p class="lab-studio-note">Flying run {k} live ({run.test.duration_s:g} s of '
+            "simulated time): the check follows when it ends.</p>"
+        )
         # run and design travel with the job: newer runs may push run k out of the list meanwhile
         return self.flight_job.start("a flight", self._check_flight, k, lesson, run, kept)
 
@@ -444,13 +493,21 @@ class StudioPanel:
             if self.closed:
                 return None
             if k in self.designs:  # still in the list
-                self.flown[k] = (f"identical ({check.samples} samples)" if check.identical
-                                 else f"NOT identical (largest difference {check.max_difference:.3g})")
+                self.flown[k] = (
+                    f"identical ({check.samples} samples)"
+                    if check.identical
+                    else f"NOT identical (largest difference {check.max_difference:.3g})"
+                )
         self.flight_html.content = flight_table(check)
         self.refresh()
-        notify(self.client, f"Flight of run {k}", "identical to the instant run, sample for sample" if check.identical
-               else "differs from the instant run (a control changed during the flight?)",
-               color="green" if check.identical else "yellow")
+        notify(
+            self.client,
+            f"Flight of run {k}",
+            "identical to the instant run, sample for sample"
+            if check.identical
+            else "differs from the instant run (a control changed during the flight?)",
+            color="green" if check.identical else "yellow",
+        )
         return check
 
     # ------------------------------------------------------------------ overlay
@@ -469,8 +526,13 @@ class StudioPanel:
                 return
             data, series = overlay(runs, self.signal.value)
             with self.overlay_folder:
-                self._overlay = self.gui.add_uplot(data, series, title=f"{self.signal.value} of the checked runs",
-                                                   scales={"x": up.Scale(time=False, auto=True)}, aspect=1.6)
+                self._overlay = self.gui.add_uplot(
+                    data,
+                    series,
+                    title=f"{self.signal.value} of the checked runs",
+                    scales={"x": up.Scale(time=False, auto=True)},
+                    aspect=1.6,
+                )
 
     # ------------------------------------------------------------------ export
     def download(self, what: str) -> None:
@@ -504,14 +566,16 @@ class StudioPanel:
 
     # ------------------------------------------------------------------ linear analysis
     def start_analysis(self):
-        """"analyze": the linear analysis of the tab's design, as a job; returns its future
+        """ "analyze": the linear analysis of the tab's design, as a job; returns its future
         (None for a click refused while the tab's job waits or runs)."""
         if not self.job.admits():  # the cheap check first, as for "simulate"
             return self._busy()
         test, design, plant = self.chosen_test(), self.session.inputs.snapshot().config, self._plant()
         if isinstance(design, OwnConfig) or design is None:
-            raise RefusedChange("linear analysis needs a built-in controller kind (flc, flc-linear, pid, pd, pid2dof, "
-                                "lqr); your own class or manual thrust has no linear model here")
+            raise RefusedChange(
+                "linear analysis needs a built-in controller kind (flc, flc-linear, pid, pd, pid2dof, "
+                "lqr); your own class or manual thrust has no linear model here"
+            )
         try:
             return self.job.start("an analysis", self._analyze, test, design, plant)
         except BusyError as exc:
@@ -550,15 +614,19 @@ class StudioPanel:
             if self._off_plot is not None:
                 self._off_plot.remove()
             with self.charts_folder:
-                s_chart = self.gui.add_uplot(poles, poles_s, title="closed-loop poles, s-plane (Re, Im)",
-                                             scales=poles_scales, aspect=1.6)
+                s_chart = self.gui.add_uplot(
+                    poles, poles_s, title="closed-loop poles, s-plane (Re, Im)", scales=poles_scales, aspect=1.6
+                )
                 self._off_plot = self.gui.add_markdown(f"*{fast}*") if fast else None
                 self._charts = {
                     "s": s_chart,
-                    "mag": self.gui.add_uplot(mag, mag_s, title=f"Bode magnitude, {loop} loop (dB)", scales=log,
-                                              aspect=1.6),
-                    "phase": self.gui.add_uplot(ph, ph_s, title=f"Bode phase, {loop} loop (deg)", scales=log,
-                                                aspect=1.6)}
+                    "mag": self.gui.add_uplot(
+                        mag, mag_s, title=f"Bode magnitude, {loop} loop (dB)", scales=log, aspect=1.6
+                    ),
+                    "phase": self.gui.add_uplot(
+                        ph, ph_s, title=f"Bode phase, {loop} loop (deg)", scales=log, aspect=1.6
+                    ),
+                }
 
     # ------------------------------------------------------------------ the tab closed
     def release(self) -> None:

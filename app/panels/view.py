@@ -47,9 +47,11 @@ def _lens(client) -> tuple[float, float] | None:
 def _lens_or_refuse(client) -> tuple[float, float]:
     lens = _lens(client)
     if lens is None:
-        raise RefusedChange("the page has not reported its canvas (field of view and size) yet, so the "
-                            "view cannot be framed; allowed: a field of view in (0, 180°) and a canvas of "
-                            "a sensible shape — reload the page if this stays")
+        raise RefusedChange(
+            "the page has not reported its canvas (field of view and size) yet, so the "
+            "view cannot be framed; allowed: a field of view in (0, 180°) and a canvas of "
+            "a sensible shape — reload the page if this stays"
+        )
     return lens
 
 
@@ -101,8 +103,13 @@ class SessionView:
         with self.lock:
             if visible and self.ghost_scene is None:
                 self.ghost_scene = HelicopterScene(
-                    self.client.scene, self.session.inputs.snapshot().params, prefix="/ghost",
-                    opacity=GHOST_OPACITY, color_scheme="ghost", show_fixed=False)
+                    self.client.scene,
+                    self.session.inputs.snapshot().params,
+                    prefix="/ghost",
+                    opacity=GHOST_OPACITY,
+                    color_scheme="ghost",
+                    show_fixed=False,
+                )
                 self.ghost_scene.show_frames(False)
             elif not visible and self.ghost_scene is not None:
                 self.ghost_scene.remove()
@@ -141,11 +148,14 @@ class SessionView:
         if surface is None:
             pose = framing.preset_pose(name, params, states, fov=fov, aspect=aspect)
         else:
-            rig = np.vstack([framing.sweep_points(params, None if name == "top" else states[0][0])]
-                            + [framing.rig_points(params, q) for q in states])
+            rig = np.vstack(
+                [framing.sweep_points(params, None if name == "top" else states[0][0])]
+                + [framing.rig_points(params, q) for q in states]
+            )
             direction, up = framing.view_direction(name, float(states[0][0]))
-            centre, axes, pose = framing.surface_layout(rig, surface, direction, up, fov=fov, aspect=aspect,
-                                                        clear_of=framing.sweep_points(params, None))
+            centre, axes, pose = framing.surface_layout(
+                rig, surface, direction, up, fov=fov, aspect=aspect, clear_of=framing.sweep_points(params, None)
+            )
             self.inside.place_surface(centre, axes)
         with self._camera_lock:
             self._framed = (name, aspect, pose, False)  # False: the page has not reported it yet
@@ -162,9 +172,15 @@ class SessionView:
         params = self.session.inputs.snapshot().params
         states = self.states()
         rig = np.vstack([framing.sweep_points(params, states[0][0])] + [framing.rig_points(params, q) for q in states])
-        centre, axes, pose = framing.surface_layout(rig, self.inside.surface_box(),
-                                                    np.subtract(cam.look_at, cam.position), (0.0, 0.0, 1.0),
-                                                    fov=fov, aspect=aspect, clear_of=framing.sweep_points(params, None))
+        centre, axes, pose = framing.surface_layout(
+            rig,
+            self.inside.surface_box(),
+            np.subtract(cam.look_at, cam.position),
+            (0.0, 0.0, 1.0),
+            fov=fov,
+            aspect=aspect,
+            clear_of=framing.sweep_points(params, None),
+        )
         self.inside.place_surface(centre, axes)
         self.set_camera(pose)
         return pose
@@ -192,8 +208,10 @@ class SessionView:
                 # the page's (seen as a spurious "the student took over" in the suite).
                 return
             name, aspect, pose, reached = self._framed
-            there = (np.linalg.norm(np.subtract(cam.position, pose.position)) <= _MOVED_M
-                     and np.linalg.norm(np.subtract(cam.look_at, pose.look_at)) <= _MOVED_M)
+            there = (
+                np.linalg.norm(np.subtract(cam.position, pose.position)) <= _MOVED_M
+                and np.linalg.norm(np.subtract(cam.look_at, pose.look_at)) <= _MOVED_M
+            )
             if reached and not there:
                 self._framed = None  # the student took over the camera: leave it to them
                 return
@@ -277,8 +295,9 @@ class SessionView:
 def build_display_panel(gui, view: SessionView) -> dict:
     """Viewpoint presets and the DH-frames toggle; frames the tab's first picture."""
     client = view.client
-    viewpoints = gui.add_button_group("viewpoint", PRESETS,
-                                      hint="Preset cameras that frame the whole rig; drag to orbit freely afterwards")
+    viewpoints = gui.add_button_group(
+        "viewpoint", PRESETS, hint="Preset cameras that frame the whole rig; drag to orbit freely afterwards"
+    )
 
     @viewpoints.on_click
     def _(event) -> None:

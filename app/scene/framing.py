@@ -31,8 +31,18 @@ from uotcs_core.model.params import Params
 from .meshes import PROP_Z, build_parts, propeller_radius
 from .rig import ARROW_LIFT, ARROW_MAX, link_poses  # the scene's own definition of each node's pose
 
-__all__ = ["CameraPose", "VIEWS", "fit", "project", "rig_points", "sweep_points", "preset_pose",
-           "export_pose", "surface_layout", "MARGIN"]
+__all__ = [
+    "CameraPose",
+    "VIEWS",
+    "fit",
+    "project",
+    "rig_points",
+    "sweep_points",
+    "preset_pose",
+    "export_pose",
+    "surface_layout",
+    "MARGIN",
+]
 
 MARGIN = 0.08  # of the canvas's half-width and half-height kept free around the rig
 
@@ -125,8 +135,11 @@ def fit(points, direction, up, fov: float, aspect: float, margin: float = MARGIN
     position = c_r * right + c_u * screen_up + c_d * d
     # Orbit about a point on the line of sight at the depth of the points' middle.
     look_at = position + d * ((pd.min() + pd.max()) / 2.0 - c_d)
-    return CameraPose(tuple(float(v) for v in position), tuple(float(v) for v in look_at),
-                      tuple(float(v) for v in np.asarray(up, dtype=float)))
+    return CameraPose(
+        tuple(float(v) for v in position),
+        tuple(float(v) for v in look_at),
+        tuple(float(v) for v in np.asarray(up, dtype=float)),
+    )
 
 
 # ---------------------------------------------------------------------------------- the rig
@@ -145,8 +158,9 @@ def _local_corners(params: Params) -> dict[str, np.ndarray]:
         out.setdefault(part.link, []).append(corners)
     for motor in ("front_motor", "back_motor"):  # the thrust arrow at its longest (f_max)
         w = 0.015
-        out[motor].append(np.array([[x, y, z] for x in (-w, w) for y in (-w, w)
-                                    for z in (ARROW_LIFT, ARROW_LIFT + ARROW_MAX)]))
+        out[motor].append(
+            np.array([[x, y, z] for x in (-w, w) for y in (-w, w) for z in (ARROW_LIFT, ARROW_LIFT + ARROW_MAX)])
+        )
     return {link: np.vstack(c) for link, c in out.items()}
 
 
@@ -155,8 +169,16 @@ def _link_worlds(params: Params, q) -> dict[str, np.ndarray]:
     F = link_poses(params, q)
     up = np.eye(4)
     up[2, 3] = PROP_Z
-    worlds = {"world": F["world"], "travel": F["travel"], "elevation": F["elevation"], "pitch": F["pitch"],
-              "counterweight": F["O7"], "body": F["O4"], "front_motor": F["O5"], "back_motor": F["O6"]}
+    worlds = {
+        "world": F["world"],
+        "travel": F["travel"],
+        "elevation": F["elevation"],
+        "pitch": F["pitch"],
+        "counterweight": F["O7"],
+        "body": F["O4"],
+        "front_motor": F["O5"],
+        "back_motor": F["O6"],
+    }
     worlds["front_propeller"] = F["O5"] @ up
     worlds["back_propeller"] = F["O6"] @ up
     return worlds
@@ -180,8 +202,10 @@ def sweep_points(params: Params, travel: float | None, stops: Stops = LAB_STOPS)
 @lru_cache(maxsize=8)
 def _sweep_at_zero_travel(params: Params, stops: Stops) -> np.ndarray:
     lo, hi = stops.arrays()
-    grid = [np.linspace(lo[i], hi[i], _SWEEP_N) if np.isfinite(lo[i]) and np.isfinite(hi[i]) else np.zeros(1)
-            for i in (1, 2)]
+    grid = [
+        np.linspace(lo[i], hi[i], _SWEEP_N) if np.isfinite(lo[i]) and np.isfinite(hi[i]) else np.zeros(1)
+        for i in (1, 2)
+    ]
     pts = np.vstack([rig_points(params, (0.0, e, p)) for e in grid[0] for p in grid[1]])
     pts.setflags(write=False)  # shared by every caller
     return pts
@@ -247,8 +271,9 @@ def surface_frame(direction, up) -> np.ndarray:
     return np.column_stack([right, y, np.cross(right, y)])
 
 
-def surface_layout(rig, half_extents, direction, up, *, fov: float, aspect: float, clear_of=None,
-                   gap: float = 0.05) -> tuple[np.ndarray, np.ndarray, CameraPose]:
+def surface_layout(
+    rig, half_extents, direction, up, *, fov: float, aspect: float, clear_of=None, gap: float = 0.05
+) -> tuple[np.ndarray, np.ndarray, CameraPose]:
     """Where the surface goes so that it never covers the rig: beside it on the screen
     (above it on a tall canvas, to its right on a wide one), tilted toward the camera.
 

@@ -34,8 +34,15 @@ import trimesh
 from uotcs_core.model.params import Params
 
 __all__ = [
-    "Part", "build_parts", "COLORS", "POST_HEIGHT", "PROP_Z", "REAR_MIN",
-    "propeller_radius", "rear_length", "fault_ring",
+    "Part",
+    "build_parts",
+    "COLORS",
+    "POST_HEIGHT",
+    "PROP_Z",
+    "REAR_MIN",
+    "propeller_radius",
+    "rear_length",
+    "fault_ring",
 ]
 
 POST_HEIGHT = 0.35  # m, table top -> pivot (paper fig. 1: a table-top rig)
@@ -126,10 +133,15 @@ def propeller_radius(params: Params) -> float:
 def _table() -> tuple[Part, ...]:
     top_z = -POST_HEIGHT
     top = _box((-0.45, -0.4, top_z - 0.035), (0.75, 0.4, top_z))
-    legs = [_box((x - 0.025, y - 0.025, top_z - 0.75), (x + 0.025, y + 0.025, top_z - 0.035))
-            for x in (-0.39, 0.69) for y in (-0.34, 0.34)]
-    return (Part("table", "world", top, COLORS["table"]),
-            Part("table_legs", "world", _concat(*legs), COLORS["table_leg"]))
+    legs = [
+        _box((x - 0.025, y - 0.025, top_z - 0.75), (x + 0.025, y + 0.025, top_z - 0.035))
+        for x in (-0.39, 0.69)
+        for y in (-0.34, 0.34)
+    ]
+    return (
+        Part("table", "world", top, COLORS["table"]),
+        Part("table_legs", "world", _concat(*legs), COLORS["table_leg"]),
+    )
 
 
 @lru_cache(maxsize=1)
@@ -139,10 +151,12 @@ def _base_and_post() -> tuple[Part, ...]:
     post = _cylinder(0.018, (0, 0, z0 + 0.025), (0, 0, -0.12))
     ring = _cylinder(0.04, (0, 0, -0.12), (0, 0, -0.062))
     bands = [_cylinder(0.0415, (0, 0, z), (0, 0, z + 0.006)) for z in (-0.112, -0.098, -0.084)]
-    return (Part("base", "world", base, COLORS["base"]),
-            Part("post", "world", post, COLORS["post"]),
-            Part("slip_ring", "world", ring, COLORS["slip_ring"]),
-            Part("slip_ring_bands", "world", _concat(*bands), COLORS["slip_ring_band"]))
+    return (
+        Part("base", "world", base, COLORS["base"]),
+        Part("post", "world", post, COLORS["post"]),
+        Part("slip_ring", "world", ring, COLORS["slip_ring"]),
+        Part("slip_ring_bands", "world", _concat(*bands), COLORS["slip_ring_band"]),
+    )
 
 
 @lru_cache(maxsize=1)
@@ -161,15 +175,16 @@ def _beam(Laf: float, rear: float) -> tuple[Part, ...]:
     tube = _box((-rear, -half, -half), (bearing_end - 0.04, half, half))
     hub = _cylinder(0.02, (0, -0.028, 0), (0, 0.028, 0))  # turns on the yoke's axle
     bearing = _cylinder(0.02, (bearing_end - 0.05, 0, 0), (bearing_end, 0, 0))
-    return (Part("beam", "elevation", _concat(tube, hub), COLORS["beam"]),
-            Part("pitch_bearing", "elevation", bearing, COLORS["bearing"]))
+    return (
+        Part("beam", "elevation", _concat(tube, hub), COLORS["beam"]),
+        Part("pitch_bearing", "elevation", bearing, COLORS["bearing"]),
+    )
 
 
 @lru_cache(maxsize=1)
 def _counterweight() -> Part:
     # ~2.9 kg of steel (the default mc): r = 45 mm, 60 mm long, on the beam axis x7.
-    return Part("weight", "counterweight", _cylinder(0.045, (-0.03, 0, 0), (0.03, 0, 0)),
-                COLORS["counterweight"])
+    return Part("weight", "counterweight", _cylinder(0.045, (-0.03, 0, 0), (0.03, 0, 0)), COLORS["counterweight"])
 
 
 @lru_cache(maxsize=16)
@@ -179,9 +194,11 @@ def _rotor_body(h: float, Lh: float) -> tuple[Part, ...]:
     link = _box((-0.005, -0.014, -0.002), (0.005, 0.014, h + 0.012))
     half_bar = Lh + _BAR_MARGIN
     bar = _box((-_BAR_W / 2, -half_bar, -_BAR_W / 2), (_BAR_W / 2, half_bar, _BAR_W / 2))
-    return (Part("pitch_shaft", "pitch", shaft, COLORS["link"]),
-            Part("link", "body", link, COLORS["link"]),
-            Part("rotor_bar", "body", bar, COLORS["rotor_bar"]))
+    return (
+        Part("pitch_shaft", "pitch", shaft, COLORS["link"]),
+        Part("link", "body", link, COLORS["link"]),
+        Part("rotor_bar", "body", bar, COLORS["rotor_bar"]),
+    )
 
 
 @lru_cache(maxsize=1)

@@ -66,15 +66,25 @@ _LINK_PATHS = {
 }
 # Link nodes whose pose relative to their parent link is a fixed offset taken from a DH
 # frame: (parent link, DH frame).
-_FIXED_LINKS = {"counterweight": ("elevation", "O7"), "body": ("pitch", "O4"),
-                "front_motor": ("pitch", "O5"), "back_motor": ("pitch", "O6")}
+_FIXED_LINKS = {
+    "counterweight": ("elevation", "O7"),
+    "body": ("pitch", "O4"),
+    "front_motor": ("pitch", "O5"),
+    "back_motor": ("pitch", "O6"),
+}
 # The link that carries each DH frame and its axis length (m). Each label sits just past
 # the tip of its frame's z axis (in DH, the joint axis; see DH_LABEL_AXIS): O0, O1 and O2 share an origin,
 # but their z axes are square to one another (travel axis up, elevation axis across,
 # beam axis along), so no view of the rig draws two of the three labels in one place.
 _DH_FRAMES = {
-    "O0": ("world", 0.17), "O1": ("travel", 0.13), "O2": ("elevation", 0.12), "O3": ("elevation", 0.07),
-    "O4": ("pitch", 0.06), "O5": ("pitch", 0.12), "O6": ("pitch", 0.12), "O7": ("elevation", 0.1),
+    "O0": ("world", 0.17),
+    "O1": ("travel", 0.13),
+    "O2": ("elevation", 0.12),
+    "O3": ("elevation", 0.07),
+    "O4": ("pitch", 0.06),
+    "O5": ("pitch", 0.12),
+    "O6": ("pitch", 0.12),
+    "O7": ("elevation", 0.1),
 }
 DH_LABEL_REACH = 1.25  # label position along its axis, in axis lengths
 # The axis (0 x, 1 y, 2 z) a label sits on, where z would put two labels in one place in
@@ -146,9 +156,11 @@ def joint_poses(params: Params, q) -> dict[str, tuple[tuple, tuple]]:
     if not (math.isfinite(lam) and math.isfinite(eps) and math.isfinite(th)):
         raise ValueError(f"q must be finite, got {[lam, eps, th]}")
     origin = (0.0, 0.0, 0.0)
-    return {"travel": ((math.cos(lam / 2), 0.0, 0.0, math.sin(lam / 2)), origin),
-            "elevation": ((math.cos(eps / 2), 0.0, -math.sin(eps / 2), 0.0), origin),
-            "pitch": ((math.cos(th / 2), math.sin(th / 2), 0.0, 0.0), (float(params.Laf), 0.0, 0.0))}
+    return {
+        "travel": ((math.cos(lam / 2), 0.0, 0.0, math.sin(lam / 2)), origin),
+        "elevation": ((math.cos(eps / 2), 0.0, -math.sin(eps / 2), 0.0), origin),
+        "pitch": ((math.cos(th / 2), math.sin(th / 2), 0.0, 0.0), (float(params.Laf), 0.0, 0.0)),
+    }
 
 
 def link_poses(params: Params, q) -> dict[str, np.ndarray]:
@@ -160,8 +172,13 @@ def link_poses(params: Params, q) -> dict[str, np.ndarray]:
     F = frames(params, q)
     up_h = np.eye(4)
     up_h[0, 3] = params.h
-    return {"world": np.eye(4), "travel": F["O1"] @ _A_TRAVEL, "elevation": F["O2"] @ _A_BEAM,
-            "pitch": F["O4"] @ up_h @ _A_BEAM, **F}
+    return {
+        "world": np.eye(4),
+        "travel": F["O1"] @ _A_TRAVEL,
+        "elevation": F["O2"] @ _A_BEAM,
+        "pitch": F["O4"] @ up_h @ _A_BEAM,
+        **F,
+    }
 
 
 class HelicopterScene:
@@ -183,9 +200,16 @@ class HelicopterScene:
         Draw the table, base, post and slip ring (leave them out for a ghost).
     """
 
-    def __init__(self, scene: viser.SceneApi, params: Params, *, prefix: str = "/heli",
-                 opacity: float = 1.0, color_scheme: Literal["main", "ghost"] = "main",
-                 show_fixed: bool = True) -> None:
+    def __init__(
+        self,
+        scene: viser.SceneApi,
+        params: Params,
+        *,
+        prefix: str = "/heli",
+        opacity: float = 1.0,
+        color_scheme: Literal["main", "ghost"] = "main",
+        show_fixed: bool = True,
+    ) -> None:
         if color_scheme not in _ARROW_COLORS:
             raise ValueError(f"color_scheme must be one of {sorted(_ARROW_COLORS)}, got {color_scheme!r}")
         if not (isinstance(opacity, (int, float)) and 0.0 < opacity <= 1.0):
@@ -211,8 +235,14 @@ class HelicopterScene:
 
         self._links = {link: scene.add_frame(self._path(link), show_axes=False) for link in _LINK_PATHS}
         self._arrows = scene.add_arrows(
-            self._path("pitch") + "/thrust", np.zeros((0, 2, 3), np.float32), _ARROW_COLORS[color_scheme],
-            shaft_radius=0.005, head_radius=0.013, head_length=0.035, visible=False)
+            self._path("pitch") + "/thrust",
+            np.zeros((0, 2, 3), np.float32),
+            _ARROW_COLORS[color_scheme],
+            shaft_radius=0.005,
+            head_radius=0.013,
+            head_length=0.035,
+            visible=False,
+        )
         self._arrows_key: tuple = ()
         self._motor_limits: tuple = (None, None)
         self._arrow_colors: tuple = ()  # the colours last sent, one per drawn arrow
@@ -295,8 +325,7 @@ class HelicopterScene:
             spinning.append(i)
         for i in spinning:  # about the propeller's z axis: Rz(φ) is (cos φ/2, 0, 0, sin φ/2)
             half = 0.5 * self._phase[i]
-            self._set_pose(("front_propeller", "back_propeller")[i],
-                           wxyz=(math.cos(half), 0.0, 0.0, math.sin(half)))
+            self._set_pose(("front_propeller", "back_propeller")[i], wxyz=(math.cos(half), 0.0, 0.0, math.sin(half)))
 
     def _draw_arrows(self) -> None:
         # One ArrowsHandle for both motors, in the pitch frame: a thrust change is then a
@@ -307,9 +336,11 @@ class HelicopterScene:
         if key == self._arrows_key:
             return
         self._arrows_key = key
-        drawn = [(start, start + axis * (ARROW_MAX * frac), limit)
-                 for frac, (start, axis), limit in zip(fracs, self._arrow_bases, self._motor_limits)
-                 if abs(frac) >= _ARROW_MIN]
+        drawn = [
+            (start, start + axis * (ARROW_MAX * frac), limit)
+            for frac, (start, axis), limit in zip(fracs, self._arrow_bases, self._motor_limits)
+            if abs(frac) >= _ARROW_MIN
+        ]
         segments = [(a, b) for a, b, _ in drawn]
         if segments:
             # A motor at its maximum draws its arrow in LIMIT_COLOR. Colours per arrow
@@ -341,8 +372,11 @@ class HelicopterScene:
                 label = self._limit_labels.get(where)
                 if label is None:
                     self._limit_labels[where] = self._scene.add_label(
-                        f"{self._path(_LIMIT_LINKS[where][0])}/limit_{where}", text,
-                        position=_LIMIT_LINKS[where][1], anchor="bottom-center")
+                        f"{self._path(_LIMIT_LINKS[where][0])}/limit_{where}",
+                        text,
+                        position=_LIMIT_LINKS[where][1],
+                        anchor="bottom-center",
+                    )
                 else:
                     if label.text != text:
                         label.text = text
@@ -377,11 +411,18 @@ class HelicopterScene:
                 radius = propeller_radius(self._params) + _GUARD_MARGIN if radius is None else radius
                 mesh = fault_ring(round(radius, 4), axis)
                 base = f"{self._path(link)}/fault_mark_{list(MARK_PLACES).index(component)}"
-                ring = self._scene.add_mesh_simple(base, mesh.vertices.astype(np.float32),
-                                                   mesh.faces.astype(np.uint32), color=LIMIT_COLOR,
-                                                   position=centre, cast_shadow=False, receive_shadow=False)
-                label = self._scene.add_label(f"{base}/text", text, position=tuple(np.subtract(at, centre)),
-                                              anchor="bottom-center")
+                ring = self._scene.add_mesh_simple(
+                    base,
+                    mesh.vertices.astype(np.float32),
+                    mesh.faces.astype(np.uint32),
+                    color=LIMIT_COLOR,
+                    position=centre,
+                    cast_shadow=False,
+                    receive_shadow=False,
+                )
+                label = self._scene.add_label(
+                    f"{base}/text", text, position=tuple(np.subtract(at, centre)), anchor="bottom-center"
+                )
                 self._marks[component] = (ring, label, text)
 
     @property
@@ -410,9 +451,13 @@ class HelicopterScene:
         for part in build_parts(params, fixed=self._show_fixed):
             key = (part.link, part.name)
             old = self._parts.get(key)
-            if old is not None and (old.mesh is part.mesh or (
+            if old is not None and (
+                old.mesh is part.mesh
+                or (
                     old.mesh.vertices.shape == part.mesh.vertices.shape
-                    and np.array_equal(old.mesh.vertices, part.mesh.vertices))):
+                    and np.array_equal(old.mesh.vertices, part.mesh.vertices)
+                )
+            ):
                 continue
             self._parts[key] = part
             # Split vertices at sharp edges: viser smooths normals over shared vertices,
@@ -421,9 +466,14 @@ class HelicopterScene:
             ghost = self._scheme == "ghost"
             # Same name: viser replaces the node in place (children and pose untouched).
             self._meshes[key] = self._scene.add_mesh_simple(
-                f"{self._path(part.link)}/{part.name}", shaded.vertices.astype(np.float32),
-                shaded.faces.astype(np.uint32), color=self._color(part.color), opacity=self._opacity,
-                cast_shadow=not ghost, receive_shadow=not ghost)
+                f"{self._path(part.link)}/{part.name}",
+                shaded.vertices.astype(np.float32),
+                shaded.faces.astype(np.uint32),
+                color=self._color(part.color),
+                opacity=self._opacity,
+                cast_shadow=not ghost,
+                receive_shadow=not ghost,
+            )
 
     def _place_fixed_links(self) -> None:
         poses = link_poses(self._params, np.zeros(3))  # any q: these offsets do not depend on it
@@ -452,12 +502,14 @@ class HelicopterScene:
             if visible and not self._dh:
                 for name, (link, length) in _DH_FRAMES.items():
                     path = f"{self._path(link)}/dh_{name}"
-                    self._dh[name] = self._scene.add_frame(path, axes_length=length, axes_radius=0.0035,
-                                                           origin_radius=0.007)
+                    self._dh[name] = self._scene.add_frame(
+                        path, axes_length=length, axes_radius=0.0035, origin_radius=0.007
+                    )
                     tip = np.zeros(3)
                     tip[DH_LABEL_AXIS.get(name, 2)] = DH_LABEL_REACH * length
-                    self._scene.add_label(f"{path}/label", name, anchor="center-center", font_screen_scale=0.9,
-                                          position=tuple(tip))
+                    self._scene.add_label(
+                        f"{path}/label", name, anchor="center-center", font_screen_scale=0.9, position=tuple(tip)
+                    )
                 self._place_fixed_links()
             for handle in self._dh.values():
                 handle.visible = bool(visible)
@@ -504,4 +556,3 @@ class HelicopterScene:
             handle.position = position
             last_pos = position
         self._sent[link] = (last_wxyz, last_pos)
-

@@ -70,10 +70,15 @@ class LimitFacts:
         for axis, side, deg in zip(AXES, self.stops, self.stop_deg):
             if side and deg is not None:
                 where = "lower" if side < 0 else "upper"
-                way = {"elevation": ("lower", "higher"), "pitch": ("further", "further"),
-                       "travel": ("further", "further")}[axis][0 if side < 0 else 1]
-                out.append(f"{'beam' if axis == 'elevation' else axis} on its {where} stop "
-                           f"({deg[0 if side < 0 else 1]:+g}°): {axis} cannot go {way}")
+                way = {
+                    "elevation": ("lower", "higher"),
+                    "pitch": ("further", "further"),
+                    "travel": ("further", "further"),
+                }[axis][0 if side < 0 else 1]
+                out.append(
+                    f"{'beam' if axis == 'elevation' else axis} on its {where} stop "
+                    f"({deg[0 if side < 0 else 1]:+g}°): {axis} cannot go {way}"
+                )
         return out
 
     def line(self) -> str:
@@ -111,8 +116,11 @@ def limit_facts(u_cmd, u, saturation: Saturation, q, stops: Stops = LAB_STOPS) -
                 motors[i] = "high"
     lo, hi = stops.arrays()
     q = np.asarray(q, dtype=float)
-    on = tuple(int(-1 if q[i] <= lo[i] + _STOP_EPS else (1 if q[i] >= hi[i] - _STOP_EPS else 0))
-               for i in range(3))
-    deg = tuple(None if not (math.isfinite(lo[i]) and math.isfinite(hi[i]))
-                else (round(math.degrees(lo[i]), 6), round(math.degrees(hi[i]), 6)) for i in range(3))
+    on = tuple(int(-1 if q[i] <= lo[i] + _STOP_EPS else (1 if q[i] >= hi[i] - _STOP_EPS else 0)) for i in range(3))
+    deg = tuple(
+        None
+        if not (math.isfinite(lo[i]) and math.isfinite(hi[i]))
+        else (round(math.degrees(lo[i]), 6), round(math.degrees(hi[i]), 6))
+        for i in range(3)
+    )
     return LimitFacts(tuple(motors), on, float(saturation.f_min), float(saturation.f_max), deg)

@@ -84,8 +84,15 @@ class AttemptLimiter:
         How long a tab opened during its address's lockout waits before its one try, s.
     """
 
-    def __init__(self, per_tab: int = 5, per_address: int = 20, window: float = 60.0, max_lockout: float = 3600.0,
-                 fresh_wait: float = 10.0, clock=time.monotonic):
+    def __init__(
+        self,
+        per_tab: int = 5,
+        per_address: int = 20,
+        window: float = 60.0,
+        max_lockout: float = 3600.0,
+        fresh_wait: float = 10.0,
+        clock=time.monotonic,
+    ):
         self.per_tab, self.per_address, self.window = int(per_tab), int(per_address), float(window)
         self.max_lockout, self.fresh_wait = float(max_lockout), float(fresh_wait)
         self.clock = clock
@@ -115,19 +122,23 @@ class AttemptLimiter:
             if now < a.until:
                 opened = now - age
                 if opened < a.since or t.times or t.fresh_try:  # it guessed, or was open before
-                    return None, Lockout(a.until - now, "this address", self.per_address, self.window,
-                                         self.fresh_wait)
+                    return None, Lockout(a.until - now, "this address", self.per_address, self.window, self.fresh_wait)
                 if age < self.fresh_wait:
-                    return None, Lockout(self.fresh_wait - age, "this address", self.per_address, self.window,
-                                         self.fresh_wait, young=True)
+                    return None, Lockout(
+                        self.fresh_wait - age,
+                        "this address",
+                        self.per_address,
+                        self.window,
+                        self.fresh_wait,
+                        young=True,
+                    )
                 fresh = True  # its one try
                 t.fresh_try = True
             else:
                 if len(t.times) + t.pending >= self.per_tab:
                     return None, Lockout(1.0, "this tab", self.per_tab, self.window, busy=True)
                 if len(a.times) + a.pending >= self.per_address:
-                    return None, Lockout(1.0, "this address", self.per_address, self.window, self.fresh_wait,
-                                         busy=True)
+                    return None, Lockout(1.0, "this address", self.per_address, self.window, self.fresh_wait, busy=True)
             t.pending += 1
             a.pending += 1
             ticket = next(self._next)
@@ -184,13 +195,16 @@ class AttemptLimiter:
         if force or len(rec.times) >= limit:
             if now >= rec.until:
                 rec.since = now
-            rec.until = max(rec.until, now + min(self.window * 2 ** rec.strikes, self.max_lockout))
+            rec.until = max(rec.until, now + min(self.window * 2**rec.strikes, self.max_lockout))
             rec.strikes += 1
             rec.times.clear()
 
     def _forget_quiet(self, now: float) -> None:
         for records in (self._tabs, self._addresses):
             if len(records) > _FORGET_AFTER:
-                for k in [k for k, r in records.items()
-                          if now - r.last > self.max_lockout and now >= r.until and not r.pending]:
+                for k in [
+                    k
+                    for k, r in records.items()
+                    if now - r.last > self.max_lockout and now >= r.until and not r.pending
+                ]:
                     del records[k]

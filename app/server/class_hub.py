@@ -182,10 +182,15 @@ class ClassHub:
         """Places taken (in all, per worker and per address), tabs queued, and tabs that
         ever found no place."""
         with self._lock:
-            return {"sessions": self._taken(), "per_worker": {w: sum(c.values()) for w, c in self._places.items()},
-                    "per_address": dict(self._by_address), "queued": len(self._queue),
-                    "turned_away": self._turned_away, "max_sessions": self.max_sessions,
-                    "per_address_limit": self.per_address}
+            return {
+                "sessions": self._taken(),
+                "per_worker": {w: sum(c.values()) for w, c in self._places.items()},
+                "per_address": dict(self._by_address),
+                "queued": len(self._queue),
+                "turned_away": self._turned_away,
+                "max_sessions": self.max_sessions,
+                "per_address_limit": self.per_address,
+            }
 
     # ------------------------------------------------------------------ the instructor
     def post(self, worker: int, action: tuple) -> int:
@@ -296,6 +301,7 @@ def serve_hub(hub: ClassHub, address: str):
     connections and removes the socket). The authkey is random: only the processes it
     is given to can connect."""
     authkey = secrets.token_bytes(32)
+
     class _HubServer(BaseManager):  # a class per hub: register() writes into the class's registry
         pass
 

@@ -37,11 +37,24 @@ import threading
 from .isolation import Throttle
 from ..logs import LOG
 
-__all__ = ["AddressCounter", "address_key", "HANDSHAKE_TIMEOUT_S", "PING_INTERVAL_S", "PONG_TIMEOUT_S", "CONNECTIONS_PER_PLACE",
-           "DEFAULT_CONNECTIONS_FLOOR", "MIN_CONNECTIONS_PER_ADDRESS",
-           "MAX_CONNECTIONS_PER_ADDRESS", "default_connections_per_address",
-           "refusal_response", "raise_descriptor_limit", "descriptor_limit", "out_of_descriptors",
-           "log_out_of_descriptors", "DESCRIPTOR_LOG"]
+__all__ = [
+    "AddressCounter",
+    "address_key",
+    "HANDSHAKE_TIMEOUT_S",
+    "PING_INTERVAL_S",
+    "PONG_TIMEOUT_S",
+    "CONNECTIONS_PER_PLACE",
+    "DEFAULT_CONNECTIONS_FLOOR",
+    "MIN_CONNECTIONS_PER_ADDRESS",
+    "MAX_CONNECTIONS_PER_ADDRESS",
+    "default_connections_per_address",
+    "refusal_response",
+    "raise_descriptor_limit",
+    "descriptor_limit",
+    "out_of_descriptors",
+    "log_out_of_descriptors",
+    "DESCRIPTOR_LOG",
+]
 
 # A browser sends its request as soon as TCP connects; 5 s still covers two lost packets
 # (Linux resends after 1 s, then 2 s). websockets' own default was 10 s.
@@ -91,10 +104,14 @@ def default_connections_per_address(max_sessions: int) -> int:
 
 def refusal_response(limit: int) -> bytes:
     """The whole answer to a connection beyond its address's limit (HTTP, then closed)."""
-    body = (f"Too many connections from your address: this lab allows {limit} at once from one address "
-            "(uotcs-lab --max-connections-per-address). Close some of its tabs, then reload.\n").encode()
-    return (b"HTTP/1.1 503 Service Unavailable\r\nContent-Type: text/plain; charset=utf-8\r\nConnection: close\r\n"
-            b"Retry-After: 10\r\nContent-Length: " + str(len(body)).encode() + b"\r\n\r\n" + body)
+    body = (
+        f"Too many connections from your address: this lab allows {limit} at once from one address "
+        "(uotcs-lab --max-connections-per-address). Close some of its tabs, then reload.\n"
+    ).encode()
+    return (
+        b"HTTP/1.1 503 Service Unavailable\r\nContent-Type: text/plain; charset=utf-8\r\nConnection: close\r\n"
+        b"Retry-After: 10\r\nContent-Length: " + str(len(body)).encode() + b"\r\n\r\n" + body
+    )
 
 
 class AddressCounter:
@@ -107,8 +124,10 @@ class AddressCounter:
 
     def __init__(self, limit: int, log=LOG, clock=None):
         if not MIN_CONNECTIONS_PER_ADDRESS <= int(limit) <= MAX_CONNECTIONS_PER_ADDRESS:
-            raise ValueError(f"connections per address = {limit!r}; allowed {MIN_CONNECTIONS_PER_ADDRESS} to "
-                             f"{MAX_CONNECTIONS_PER_ADDRESS}")
+            raise ValueError(
+                f"connections per address = {limit!r}; allowed {MIN_CONNECTIONS_PER_ADDRESS} to "
+                f"{MAX_CONNECTIONS_PER_ADDRESS}"
+            )
         self.limit, self.log = int(limit), log
         self._open: dict[str, int] = {}
         self._lock = threading.Lock()
@@ -130,8 +149,13 @@ class AddressCounter:
             held = self._throttle.ready()
             if held is not None:
                 more = f" ({held} more refused since the last line)" if held else ""
-                self.log.warning("refused a connection from %s: it has %d open, the most one address may have "
-                                 "(--max-connections-per-address)%s", address, self.limit, more)
+                self.log.warning(
+                    "refused a connection from %s: it has %d open, the most one address may have "
+                    "(--max-connections-per-address)%s",
+                    address,
+                    self.limit,
+                    more,
+                )
         return not refused
 
     def release(self, address: str) -> None:
@@ -169,8 +193,13 @@ def log_out_of_descriptors(where: str, log=LOG) -> None:
     held = DESCRIPTOR_LOG.ready()
     if held is not None:
         more = f" ({held} more times since the last line)" if held else ""
-        log.warning("out of file descriptors (this process may hold %d): %s; the lab serves again as soon as "
-                    "connections close%s", descriptor_limit(), where, more)
+        log.warning(
+            "out of file descriptors (this process may hold %d): %s; the lab serves again as soon as "
+            "connections close%s",
+            descriptor_limit(),
+            where,
+            more,
+        )
 
 
 def raise_descriptor_limit() -> int:

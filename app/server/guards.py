@@ -46,8 +46,10 @@ def runaway_problem(x: np.ndarray, bounds: np.ndarray) -> str | None:
     if over.size == 0:
         return None
     i = int(over[0])
-    return (f"the {AXES[i]} rate reached {math.degrees(rates[i]):.3g} °/s, beyond the {math.degrees(bounds[i]):.0f} °/s "
-            f"a table-top rig can reach (its rotor body at {RUNAWAY_TIP_SPEED:g} m/s)")
+    return (
+        f"the {AXES[i]} rate reached {math.degrees(rates[i]):.3g} °/s, beyond the {math.degrees(bounds[i]):.0f} °/s "
+        f"a table-top rig can reach (its rotor body at {RUNAWAY_TIP_SPEED:g} m/s)"
+    )
 
 
 class RealTimeMeter:
@@ -78,6 +80,9 @@ class RealTimeMeter:
         if f >= SHOW_BELOW:
             return None
         busy = self._sums[2] / max(self._sums[0], 1e-9)
-        why = ("the loop's own work needs more than a core (too many sessions)" if busy > 0.6 else
-               "the server machine is busy (the loop waited for the CPU)")
+        why = (
+            "the loop's own work needs more than a core (too many sessions)"
+            if busy > 0.6
+            else "the server machine is busy (the loop waited for the CPU)"
+        )
         return f"**Overloaded:** running at {f:.2f}× real time — {why}"

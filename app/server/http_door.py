@@ -51,8 +51,14 @@ import asyncio
 import http
 import logging
 
-from .connections import (HANDSHAKE_TIMEOUT_S, PING_INTERVAL_S, PONG_TIMEOUT_S, AddressCounter,
-                          log_out_of_descriptors, out_of_descriptors)
+from .connections import (
+    HANDSHAKE_TIMEOUT_S,
+    PING_INTERVAL_S,
+    PONG_TIMEOUT_S,
+    AddressCounter,
+    log_out_of_descriptors,
+    out_of_descriptors,
+)
 from .isolation import Throttle, short
 from ..logs import LOG
 from .origins import ServedHosts, host_refusal
@@ -74,22 +80,31 @@ class HttpDoor:
         self._deaf_log = Throttle(60.0, **kw)
         self.refused = 0
         self.deaf = 0  # websockets closed for reading nothing
-        self.connections = None if connections_per_address is None else AddressCounter(connections_per_address,
-                                                                                        log=log, clock=clock)
+        self.connections = (
+            None if connections_per_address is None else AddressCounter(connections_per_address, log=log, clock=clock)
+        )
 
     def serve_options(self) -> dict:
         """Keyword arguments for websockets' ``serve`` (``viser_compat.recording_servers``):
         the connection class that counts, refuses and pings (see the module docstring)."""
-        return {"create_connection": _connection_class(self), "open_timeout": HANDSHAKE_TIMEOUT_S,
-                "ping_interval": PING_INTERVAL_S, "ping_timeout": PONG_TIMEOUT_S}
+        return {
+            "create_connection": _connection_class(self),
+            "open_timeout": HANDSHAKE_TIMEOUT_S,
+            "ping_interval": PING_INTERVAL_S,
+            "ping_timeout": PONG_TIMEOUT_S,
+        }
 
     def _closed_deaf(self, address: str) -> None:
         self.deaf += 1
         held = self._deaf_log.ready()
         if held is not None:
             more = f" ({held} more since the last line)" if held else ""
-            self.log.warning("closed a websocket from %s that read nothing: no answer to a ping within %g s%s",
-                             address, PONG_TIMEOUT_S, more)
+            self.log.warning(
+                "closed a websocket from %s that read nothing: no answer to a ping within %g s%s",
+                address,
+                PONG_TIMEOUT_S,
+                more,
+            )
 
     def install(self, ws_server) -> bool:
         """Put the door in front of ``ws_server``'s (a websockets ``Server``) hook.
@@ -109,15 +124,24 @@ class HttpDoor:
             except Exception as exc:  # viser could not serve it: one line, not websockets' silent 500
                 if out_of_descriptors(exc):
                     log_out_of_descriptors(f"{short(request.path, 40)} answered 500")
-                    return connection.respond(http.HTTPStatus.SERVICE_UNAVAILABLE,
-                                              "Service Unavailable: the lab is busy; reload in a moment.\n")
+                    return connection.respond(
+                        http.HTTPStatus.SERVICE_UNAVAILABLE,
+                        "Service Unavailable: the lab is busy; reload in a moment.\n",
+                    )
                 held = self._error_log.ready()
                 if held is not None:
                     more = f" ({held} more since the last line)" if held else ""
-                    self.log.warning("could not serve %s to %s (%s: %s); answered 500%s", short(request.path, 80),
-                                     _peer(connection), type(exc).__name__, short(str(exc), 120), more)
-                return connection.respond(http.HTTPStatus.INTERNAL_SERVER_ERROR,
-                                          "Internal Server Error: the lab could not serve this path.\n")
+                    self.log.warning(
+                        "could not serve %s to %s (%s: %s); answered 500%s",
+                        short(request.path, 80),
+                        _peer(connection),
+                        type(exc).__name__,
+                        short(str(exc), 120),
+                        more,
+                    )
+                return connection.respond(
+                    http.HTTPStatus.INTERNAL_SERVER_ERROR, "Internal Server Error: the lab could not serve this path.\n"
+                )
 
         ws_server.process_request = process_request
         quiet_handshake_failures(getattr(ws_server, "logger", None))
@@ -132,11 +156,18 @@ class HttpDoor:
             held = self._path_log.ready()
             if held is not None:
                 more = f" ({held} more refused since the last line)" if held else ""
-                self.log.warning("refused a request for a path of %d characters from %s (414: this lab's paths have "
-                                 "at most %d)%s", len(path), _peer(connection), MAX_PATH, more)
-            return connection.respond(http.HTTPStatus.REQUEST_URI_TOO_LONG,
-                                      f"URI Too Long: a path of {len(path)} characters; this lab has no page at a "
-                                      f"path longer than {MAX_PATH} characters.\n")
+                self.log.warning(
+                    "refused a request for a path of %d characters from %s (414: this lab's paths have at most %d)%s",
+                    len(path),
+                    _peer(connection),
+                    MAX_PATH,
+                    more,
+                )
+            return connection.respond(
+                http.HTTPStatus.REQUEST_URI_TOO_LONG,
+                f"URI Too Long: a path of {len(path)} characters; this lab has no page at a "
+                f"path longer than {MAX_PATH} characters.\n",
+            )
         hosts = request.headers.get_all("Host")
         host = hosts[0] if len(hosts) == 1 else (None if not hosts else " ".join(hosts))
         why = host_refusal(host, self.served)
@@ -146,10 +177,17 @@ class HttpDoor:
         held = self._host_log.ready()
         if held is not None:
             more = f" ({held} more refused since the last line)" if held else ""
-            self.log.warning("refused %s %s from %s: %s%s", "a websocket at" if _upgrade(request) else "a request for",
-                             short(request.path, 80), _peer(connection), why, more)
-        return connection.respond(http.HTTPStatus.FORBIDDEN,
-                                  f"Forbidden: {why}. Open the lab at the address uotcs-lab printed.\n")
+            self.log.warning(
+                "refused %s %s from %s: %s%s",
+                "a websocket at" if _upgrade(request) else "a request for",
+                short(request.path, 80),
+                _peer(connection),
+                why,
+                more,
+            )
+        return connection.respond(
+            http.HTTPStatus.FORBIDDEN, f"Forbidden: {why}. Open the lab at the address uotcs-lab printed.\n"
+        )
 
 
 def _upgrade(request) -> bool:
@@ -278,8 +316,12 @@ class _QuietHandshakes(logging.Filter):
         held = self.throttle.ready()
         if held is not None:
             more = f" ({held} more since the last line)" if held else ""
-            self.log.warning("refused a connection from %s that sent no request this lab can read: %s%s",
-                             _peer(getattr(record, "websocket", None)), short(why, 100), more)
+            self.log.warning(
+                "refused a connection from %s that sent no request this lab can read: %s%s",
+                _peer(getattr(record, "websocket", None)),
+                short(why, 100),
+                more,
+            )
         return False
 
 

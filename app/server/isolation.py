@@ -41,7 +41,7 @@ def short(value: Any, limit: int = 60) -> str:
         text = repr(value)
     except Exception:  # a hostile object's __repr__ must not break the refusal
         text = f"<{type(value).__name__}>"
-    return text if len(text) <= limit else f"{text[:limit - 12]}…({len(text)} chars)"
+    return text if len(text) <= limit else f"{text[: limit - 12]}…({len(text)} chars)"
 
 
 class TokenBucket:

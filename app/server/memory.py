@@ -88,8 +88,14 @@ class Reaper:
     ``stats`` counts collections, their time and the sessions found gone.
     """
 
-    def __init__(self, first_delay: float = FIRST_DELAY_S, retry_delays=RETRY_DELAYS_S,
-                 min_interval: float = MIN_INTERVAL_S, collect=gc.collect, trim=trim_heap):
+    def __init__(
+        self,
+        first_delay: float = FIRST_DELAY_S,
+        retry_delays=RETRY_DELAYS_S,
+        min_interval: float = MIN_INTERVAL_S,
+        collect=gc.collect,
+        trim=trim_heap,
+    ):
         self.first_delay, self.retry_delays = float(first_delay), tuple(retry_delays)
         self.min_interval = float(min_interval)
         self._last = -float("inf")  # when the latest collection ended
@@ -99,8 +105,7 @@ class Reaper:
         self._pending: list = []  # [weakref, tries, due] of closed sessions not yet seen gone
         self._stopped = False
         self._thread: threading.Thread | None = None
-        self.stats = {"collections": 0, "collect_s_max": 0.0, "collect_s_total": 0.0, "released": 0,
-                      "held": 0}
+        self.stats = {"collections": 0, "collect_s_max": 0.0, "collect_s_total": 0.0, "released": 0, "held": 0}
 
     def closed(self, session) -> None:
         """``session``'s tab closed: collect it a moment from now."""
@@ -134,8 +139,7 @@ class Reaper:
             with self._lock:
                 while not self._stopped:
                     if self._pending:
-                        wait = max(min(e[2] for e in self._pending), self._last + self.min_interval) \
-                            - time.monotonic()
+                        wait = max(min(e[2] for e in self._pending), self._last + self.min_interval) - time.monotonic()
                         if wait <= 0:
                             break
                     else:
@@ -173,7 +177,9 @@ class Reaper:
                         keep.append([ref, tries + 1, now + self.retry_delays[tries]])
                     else:
                         st["held"] += 1
-                        LOG.warning("a closed tab's session is still in memory %.0f s after it closed: "
-                                    "something keeps it (please report this)",
-                                    self.first_delay + sum(self.retry_delays))
+                        LOG.warning(
+                            "a closed tab's session is still in memory %.0f s after it closed: "
+                            "something keeps it (please report this)",
+                            self.first_delay + sum(self.retry_delays),
+                        )
                 self._pending = keep

@@ -46,8 +46,17 @@ from ..notify import NOT_APPLIED, notify
 from ..live.typed_numbers import SETTLE_S
 from .widget_values import BadWidgetValue, checked_value
 
-__all__ = ["GuardPolicy", "TabGuard", "CLIENT_KINDS", "CHECKED_KINDS", "PASSED_KINDS", "DROPPED_KINDS", "UPLOAD_KINDS",
-           "MESSAGE_RATE", "MESSAGE_BURST"]
+__all__ = [
+    "GuardPolicy",
+    "TabGuard",
+    "CLIENT_KINDS",
+    "CHECKED_KINDS",
+    "PASSED_KINDS",
+    "DROPPED_KINDS",
+    "UPLOAD_KINDS",
+    "MESSAGE_RATE",
+    "MESSAGE_BURST",
+]
 
 # What viser 1.1.1's page sends (client/src), kind by kind, and what the door does with it.
 CHECKED_KINDS = {
@@ -121,8 +130,10 @@ def answer_problem(kind: str, m: dict) -> str | None:
         for key in ("value", "error"):
             v = m.get(key)
             if v is not None and not (isinstance(v, str) and len(v) <= MAX_STORED):
-                return (f"a localStorage answer whose {key} is {short(v, 40)}; allowed: text of at most "
-                        f"{MAX_STORED} characters, or nothing")
+                return (
+                    f"a localStorage answer whose {key} is {short(v, 40)}; allowed: text of at most "
+                    f"{MAX_STORED} characters, or nothing"
+                )
         uuid = m.get("request_uuid")
     if not (isinstance(uuid, str) and 0 < len(uuid) <= MAX_ID):
         return f"an answer to the request {short(uuid, 40)}; allowed: the id of a request of this lab"
@@ -161,8 +172,17 @@ class TabGuard:
         The peer's address (for the instructor token's attempt limit, and the log).
     """
 
-    def __init__(self, policy: GuardPolicy, *, client: Callable, find_widget: Callable, resync: Callable,
-                 address: str = "?", log=LOG, clock=None):
+    def __init__(
+        self,
+        policy: GuardPolicy,
+        *,
+        client: Callable,
+        find_widget: Callable,
+        resync: Callable,
+        address: str = "?",
+        log=LOG,
+        clock=None,
+    ):
         kw = {} if clock is None else {"clock": clock}
         self.policy, self.client, self.find_widget, self.resync = policy, client, find_widget, resync
         self.address, self.log = address, log
@@ -283,18 +303,28 @@ class TabGuard:
         held = self._flood.ready()
         if held is None:
             return
-        rate = (f"{self.policy.rate:g} messages or {BYTE_RATE / 1e6:g} MB a second (bursts of "
-                f"{self.policy.burst:g} or {BYTE_BURST / 1e6:g} MB)")
-        self.log.warning("tab at %s sends more than %s; dropping the excess (%d dropped so far)",
-                         self.address, rate, self.dropped)
-        notify(self.client(), "Too many messages",
-               f"This tab sent more than {rate}; the excess is dropped, and this notice comes at most once a minute. "
-               "Allowed: the pace of a person using the controls.", seconds=10.0)
+        rate = (
+            f"{self.policy.rate:g} messages or {BYTE_RATE / 1e6:g} MB a second (bursts of "
+            f"{self.policy.burst:g} or {BYTE_BURST / 1e6:g} MB)"
+        )
+        self.log.warning(
+            "tab at %s sends more than %s; dropping the excess (%d dropped so far)", self.address, rate, self.dropped
+        )
+        notify(
+            self.client(),
+            "Too many messages",
+            f"This tab sent more than {rate}; the excess is dropped, and this notice comes at most once a minute. "
+            "Allowed: the pace of a person using the controls.",
+            seconds=10.0,
+        )
 
     def _upload(self) -> None:
         self.refused += 1
         if self._uploads.ready() is not None:
             self.log.warning("refused an upload from %s (the lab has no upload field)", self.address)
-            notify(self.client(), NOT_APPLIED, "Uploads are refused: this lab has no upload field. "
-                   "Allowed: the lab's own controls.")
+            notify(
+                self.client(),
+                NOT_APPLIED,
+                "Uploads are refused: this lab has no upload field. Allowed: the lab's own controls.",
+            )
         return None

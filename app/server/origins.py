@@ -39,8 +39,15 @@ import threading
 from dataclasses import dataclass
 from urllib.parse import urlsplit
 
-__all__ = ["origin_refusal", "normal_origin", "ServedHosts", "served_hosts", "host_refusal", "split_host",
-           "normal_allowed_host"]
+__all__ = [
+    "origin_refusal",
+    "normal_origin",
+    "ServedHosts",
+    "served_hosts",
+    "host_refusal",
+    "split_host",
+    "normal_allowed_host",
+]
 
 _DEFAULT_PORTS = {"http": 80, "https": 443, "ws": 80, "wss": 443}
 
@@ -81,8 +88,10 @@ def origin_refusal(origin: str | None, host: str | None, allowed=()) -> str | No
                 return None
         except ValueError:
             pass
-    return (f"a page at {origin[:100]!r} may not open a session here (the lab's page is at {str(host)[:100]!r}); "
-            "allowed: the lab's own page, or origins given with uotcs-lab --allow-origin")
+    return (
+        f"a page at {origin[:100]!r} may not open a session here (the lab's page is at {str(host)[:100]!r}); "
+        "allowed: the lab's own page, or origins given with uotcs-lab --allow-origin"
+    )
 
 
 # ------------------------------------------------------------------ Host (DNS rebinding)
@@ -108,7 +117,7 @@ def split_host(value: str) -> tuple[str, int | None] | None:
         end = value.find("]")
         if end < 0:
             return None
-        name, rest = value[1:end], value[end + 1:]
+        name, rest = value[1:end], value[end + 1 :]
         if rest and not rest.startswith(":"):
             return None
         port = rest[1:] if rest else None
@@ -221,7 +230,9 @@ def _machine_names(timeout: float) -> set[str]:
     fqdn = _in_thread(socket.getfqdn, timeout)
     if fqdn:
         names.add(fqdn)
-    infos = _in_thread(lambda: socket.getaddrinfo(hostname, None, type=socket.SOCK_STREAM), timeout) if hostname else None
+    infos = (
+        _in_thread(lambda: socket.getaddrinfo(hostname, None, type=socket.SOCK_STREAM), timeout) if hostname else None
+    )
     names.update(str(info[4][0]) for info in infos or ())
     return names | _interface_addresses()
 
@@ -272,5 +283,7 @@ def host_refusal(value: str | None, served: ServedHosts) -> str | None:
         if name in served.names or _is_loopback(name) or (name, port) in served.pinned:
             return None
     what = f"Host {str(value)[:100]!r}"
-    return (f"{what} is not a name of this lab (a page of another site whose name points here, DNS rebinding, is "
-            f"refused); allowed: {', '.join(served.shown)}, or a name given with uotcs-lab --allow-host NAME")
+    return (
+        f"{what} is not a name of this lab (a page of another site whose name points here, DNS rebinding, is "
+        f"refused); allowed: {', '.join(served.shown)}, or a name given with uotcs-lab --allow-host NAME"
+    )

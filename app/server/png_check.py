@@ -52,8 +52,9 @@ def png_problem(data, width: int, height: int, *, max_pixels: int) -> str | None
         return "no picture (the browser could not capture its 3D view); allowed: a PNG of the view -- try again"
     most = max_png_bytes(width, height)
     if len(data) > most:
-        return (f"a picture of {len(data):,} bytes; allowed: at most {most:,} bytes for the {width}x{height} "
-                "pixels asked")
+        return (
+            f"a picture of {len(data):,} bytes; allowed: at most {most:,} bytes for the {width}x{height} pixels asked"
+        )
     if not data.startswith(PNG_SIGNATURE):
         return f"a picture that is no PNG (it begins {bytes(data[:8])!r}); allowed: a PNG"
     if len(data) < _IHDR_END or data[8:16] != b"\x00\x00\x00\x0dIHDR":
@@ -63,14 +64,16 @@ def png_problem(data, width: int, height: int, *, max_pixels: int) -> str | None
     w, h = int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
     depth, colour, compression, filtering, interlace = data[24:29]
     if (w, h) != (width, height):
-        return (f"a picture of {w}x{h} pixels (as its header says); allowed: the {width}x{height} pixels that "
-                "were asked")
+        return f"a picture of {w}x{h} pixels (as its header says); allowed: the {width}x{height} pixels that were asked"
     if w * h > max_pixels:
         return f"a picture of {w}x{h} = {w * h:,} pixels; allowed: at most {max_pixels:,}"
     if (depth, colour) not in CANVAS_FORMATS:
-        return (f"a PNG of bit depth {depth} and colour type {colour}; allowed: "
-                + " or ".join(f"{d}-bit {name}" for (d, _), (name, _) in CANVAS_FORMATS.items()))
+        return f"a PNG of bit depth {depth} and colour type {colour}; allowed: " + " or ".join(
+            f"{d}-bit {name}" for (d, _), (name, _) in CANVAS_FORMATS.items()
+        )
     if compression != 0 or filtering != 0 or interlace not in (0, 1):
-        return (f"a PNG with compression method {compression}, filter method {filtering}, interlace {interlace}; "
-                "allowed: 0, 0 and 0 or 1 (the only ones PNG defines)")
+        return (
+            f"a PNG with compression method {compression}, filter method {filtering}, interlace {interlace}; "
+            "allowed: 0, 0 and 0 or 1 (the only ones PNG defines)"
+        )
     return None

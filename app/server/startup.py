@@ -17,8 +17,10 @@ import urllib.request
 
 __all__ = ["host_problem", "page_url", "shown_url", "page_served", "HOSTS_ALLOWED"]
 
-HOSTS_ALLOWED = ("allowed: 127.0.0.1 (the default, this machine only), localhost, 0.0.0.0 (every network "
-                 "of this machine) or a name or address of one of its interfaces")
+HOSTS_ALLOWED = (
+    "allowed: 127.0.0.1 (the default, this machine only), localhost, 0.0.0.0 (every network "
+    "of this machine) or a name or address of one of its interfaces"
+)
 RESOLVE_TIMEOUT_S = 3.0  # a resolver that never answers must not hold the start for long
 
 
@@ -66,8 +68,7 @@ def host_problem(host: str, timeout: float = RESOLVE_TIMEOUT_S) -> str | None:
     if bound and not hard:
         return None
     address, exc = (hard or errors)[0]
-    return (f"--host {host}: this machine cannot listen on {address} ({exc.strerror or exc}); "
-            f"{HOSTS_ALLOWED}")
+    return f"--host {host}: this machine cannot listen on {address} ({exc.strerror or exc}); {HOSTS_ALLOWED}"
 
 
 def _url(host: str, port: int) -> str:

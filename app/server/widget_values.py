@@ -52,7 +52,9 @@ def _choice(handle, value):
     options = tuple(handle.options)
     if not isinstance(value, str) or value not in options:
         shown = ", ".join(options[:12]) + (" …" if len(options) > 12 else "")
-        raise BadWidgetValue(f"{short(value)} for “{_label(handle)}” is not allowed (not one of its choices); allowed: {shown}")
+        raise BadWidgetValue(
+            f"{short(value)} for “{_label(handle)}” is not allowed (not one of its choices); allowed: {shown}"
+        )
     return value
 
 
@@ -75,8 +77,9 @@ def checked_value(handle, value):
     if isinstance(handle, viser.GuiTextHandle):
         if not isinstance(value, str) or len(value) > MAX_TEXT:
             what = f"a text of {len(value)} characters" if isinstance(value, str) else short(value)
-            raise BadWidgetValue(f"{what} for “{_label(handle)}” is not allowed; allowed: a text of at most "
-                                 f"{MAX_TEXT} characters")
+            raise BadWidgetValue(
+                f"{what} for “{_label(handle)}” is not allowed; allowed: a text of at most {MAX_TEXT} characters"
+            )
         return value
     if isinstance(handle, viser.GuiButtonHandle):
         if value is not True:

@@ -66,14 +66,28 @@ def _worker_main(fd: int) -> int:
                 pass
 
     with viser_compat.recording_servers() as recorded:
-        lab = Lab("127.0.0.1", 0, max_sessions=args.max_sessions, lesson=args.lesson,
-                  instructor_token=config["token"], lesson_dir=args.lesson_dir, controller=args.controller,
-                  allow_origins=args.allow_origin, allow_hosts=args.allow_host, public_host=args.host,
-                  lighting=args.lighting, hub=hub, worker=number, freeze=True,
-                  connections_per_address=args.max_connections_per_address)
+        lab = Lab(
+            "127.0.0.1",
+            0,
+            max_sessions=args.max_sessions,
+            lesson=args.lesson,
+            instructor_token=config["token"],
+            lesson_dir=args.lesson_dir,
+            controller=args.controller,
+            allow_origins=args.allow_origin,
+            allow_hosts=args.allow_host,
+            public_host=args.host,
+            lighting=args.lighting,
+            hub=hub,
+            worker=number,
+            freeze=True,
+            connections_per_address=args.max_connections_per_address,
+        )
     adopt = viser_compat.connection_adopter(lab.server, recorded)
     if adopt is None:
-        say(f"Xthis viser gives no way to hand it connections (tested: viser {', '.join(viser_compat.TESTED_VERSIONS)})".encode())
+        say(
+            f"Xthis viser gives no way to hand it connections (tested: viser {', '.join(viser_compat.TESTED_VERSIONS)})".encode()
+        )
         lab.stop()
         return 1
     lab.ready.wait()
@@ -89,7 +103,7 @@ def _worker_main(fd: int) -> int:
                 break  # end of file: the parent stopped or is gone
             kind, rest = data[:1], data[1:]
             if kind == b"C":
-                on_close = (lambda cid=rest: say(b"c" + cid))
+                on_close = lambda cid=rest: say(b"c" + cid)
                 if fds:
                     adopt(socket.socket(fileno=fds[0]), on_close)
                 else:  # MSG_CTRUNC: no descriptor left here to receive it in (the kernel closed it)

@@ -130,16 +130,30 @@ class WorkerPool:
         ``connections.CONNECTIONS_PER_PLACE`` per place).
     """
 
-    def __init__(self, argv, host: str, port: int, *, workers: int, max_sessions: int, token: str,
-                 log=sys.stderr, sessions_per_address: int | None = None, connections_per_address: int | None = None):
+    def __init__(
+        self,
+        argv,
+        host: str,
+        port: int,
+        *,
+        workers: int,
+        max_sessions: int,
+        token: str,
+        log=sys.stderr,
+        sessions_per_address: int | None = None,
+        connections_per_address: int | None = None,
+    ):
         from .class_hub import ClassHub, serve_hub
         from .connections import AddressCounter, default_connections_per_address
 
         if not 1 <= workers <= MAX_WORKERS:
             raise ValueError(f"workers = {workers!r}; allowed 1 to {MAX_WORKERS}")
         self.hub = ClassHub(max_sessions, per_address=sessions_per_address)
-        self.connections = AddressCounter(connections_per_address if connections_per_address is not None
-                                          else default_connections_per_address(max_sessions))
+        self.connections = AddressCounter(
+            connections_per_address
+            if connections_per_address is not None
+            else default_connections_per_address(max_sessions)
+        )
         self._dir = tempfile.TemporaryDirectory(prefix="uotcs-lab-")
         address = os.path.join(self._dir.name, "hub")
         self._hub_server, authkey, _ = serve_hub(self.hub, address)
@@ -155,17 +169,25 @@ class WorkerPool:
             # SEQPACKET: one message per datagram, each descriptor travelling with its own message.
             parent_end, child_end = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
             proc = subprocess.Popen(
-                [sys.executable, "-m", "uotcs_lab.server.worker_process", str(child_end.fileno())], stdin=subprocess.PIPE,
-                stdout=subprocess.DEVNULL, pass_fds=(child_end.fileno(),), text=True)  # viser's own lines: not ours to print
+                [sys.executable, "-m", "uotcs_lab.server.worker_process", str(child_end.fileno())],
+                stdin=subprocess.PIPE,
+                stdout=subprocess.DEVNULL,
+                pass_fds=(child_end.fileno(),),
+                text=True,
+            )  # viser's own lines: not ours to print
             child_end.close()
             # On stdin, not the command line or the environment: other users' `ps` shows neither.
-            proc.stdin.write(json.dumps({"argv": list(argv), "worker": number, "hub": address,
-                                         "authkey": authkey.hex(), "token": token}))
+            proc.stdin.write(
+                json.dumps(
+                    {"argv": list(argv), "worker": number, "hub": address, "authkey": authkey.hex(), "token": token}
+                )
+            )
             proc.stdin.close()
             worker = _Worker(number, proc, parent_end)
             self.workers.append(worker)
-            threading.Thread(target=self._listen_to, args=(worker,), name=f"uotcs-lab-worker-{number}",
-                             daemon=True).start()
+            threading.Thread(
+                target=self._listen_to, args=(worker,), name=f"uotcs-lab-worker-{number}", daemon=True
+            ).start()
         self._acceptor = threading.Thread(target=self._accept, name="uotcs-lab-accept", daemon=True)
         self._beater = threading.Thread(target=self._beat, name="uotcs-lab-beat", daemon=True)
 
@@ -204,8 +226,11 @@ class WorkerPool:
             worker.proc.kill()
             code = worker.proc.wait()
         if not self._stopping:
-            print(f"uotcs-lab: worker {worker.number} stopped ({_exit_words(code)}); the others serve on",
-                  file=self._log, flush=True)
+            print(
+                f"uotcs-lab: worker {worker.number} stopped ({_exit_words(code)}); the others serve on",
+                file=self._log,
+                flush=True,
+            )
 
     def _closed(self, worker: _Worker, rest: bytes) -> None:
         try:
@@ -232,8 +257,12 @@ class WorkerPool:
                 worker.responsive = True
                 said, worker.said_silent = worker.said_silent, False
         if back and said:
-            print(f"uotcs-lab: worker {worker.number} answers again (after {time.monotonic() - worker.silent_since:.1f} "
-                  "s): it gets new connections again", file=self._log, flush=True)
+            print(
+                f"uotcs-lab: worker {worker.number} answers again (after {time.monotonic() - worker.silent_since:.1f} "
+                "s): it gets new connections again",
+                file=self._log,
+                flush=True,
+            )
 
     def _beat(self) -> None:
         """Every BEAT_S: a beat to each ready worker, and who has not answered in time."""
@@ -261,8 +290,12 @@ class WorkerPool:
                 except OSError:  # it is gone: its reader says so
                     continue
                 with self._lock:
-                    silent = judge and worker.responsive and worker.pending is not None \
+                    silent = (
+                        judge
+                        and worker.responsive
+                        and worker.pending is not None
                         and now - worker.pending[1] > BEAT_TIMEOUT_S
+                    )
                     if silent:
                         worker.responsive = False
                         worker.silent_since = worker.pending[1]
@@ -271,8 +304,12 @@ class WorkerPool:
                         worker.said_silent = now - last_said.get(worker.number, -1e9) >= 60.0
                 if silent and worker.said_silent:
                     last_said[worker.number] = now
-                    print(f"uotcs-lab: worker {worker.number} has not answered for {BEAT_TIMEOUT_S:g} s: new "
-                          "connections go to the others until it does", file=self._log, flush=True)
+                    print(
+                        f"uotcs-lab: worker {worker.number} has not answered for {BEAT_TIMEOUT_S:g} s: new "
+                        "connections go to the others until it does",
+                        file=self._log,
+                        flush=True,
+                    )
 
     def wait_ready(self, timeout: float | None = None) -> bool:
         """True once every worker is ready; raises RuntimeError if one cannot serve."""

@@ -13,14 +13,28 @@ import viser.uplot as up
 
 from uotcs_core.signals import DEFAULT_DT
 
-__all__ = ["POINTS", "OVERLAY_SIGNALS", "overlay", "dominant", "s_plane", "off_plot", "bode", "RUN_COLORS",
-           "DOMINANT_SPAN"]
+__all__ = [
+    "POINTS",
+    "OVERLAY_SIGNALS",
+    "overlay",
+    "dominant",
+    "s_plane",
+    "off_plot",
+    "bode",
+    "RUN_COLORS",
+    "DOMINANT_SPAN",
+]
 
 POINTS = 400  # about the width of the control panel in pixels
 DOMINANT_SPAN = 10.0  # the s-plane shows the poles decaying at most this many times as fast as the slowest
 # label -> (state "x" in rad, shown in deg, or applied thrust "u" in N; its column)
-OVERLAY_SIGNALS = {"elevation (deg)": ("x", 1), "pitch (deg)": ("x", 2), "travel (deg)": ("x", 0),
-                   "front thrust Ff (N)": ("u", 0), "back thrust Fb (N)": ("u", 1)}
+OVERLAY_SIGNALS = {
+    "elevation (deg)": ("x", 1),
+    "pitch (deg)": ("x", 2),
+    "travel (deg)": ("x", 0),
+    "front thrust Ff (N)": ("u", 0),
+    "back thrust Fb (N)": ("u", 1),
+}
 # Colour-blind-safe (Okabe-Ito), darker than 3:1 on white for the lines.
 RUN_COLORS = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000", "#999933")
 
@@ -81,9 +95,15 @@ def s_plane(analysis):
     for i in range(1, len(x)):
         if x[i] <= x[i - 1]:
             x[i] = np.nextafter(x[i - 1], np.inf)
-    series = (up.Series(label="Re s (1/s)"),
-              {"label": "pole: Im s (rad/s)", "stroke": "#b00020", "width": 0.0,
-               "points": {"show": True, "size": 10.0, "width": 2.0, "stroke": "#b00020", "fill": "#b00020"}})
+    series = (
+        up.Series(label="Re s (1/s)"),
+        {
+            "label": "pole: Im s (rad/s)",
+            "stroke": "#b00020",
+            "width": 0.0,
+            "points": {"show": True, "size": 10.0, "width": 2.0, "stroke": "#b00020", "fill": "#b00020"},
+        },
+    )
     # the farthest shown pole from the jω axis (poles on it: a tenth of their frequency)
     reach = max(float(np.max(np.abs(x))), 0.1 * float(np.max(np.abs(p))), 1e-3)
     lo, hi = min(-1.15 * reach, 1.15 * float(x.min())), max(0.15 * reach, 1.15 * float(x.max()))
@@ -127,13 +147,19 @@ def bode(analysis, loop: str, n: int = 200):
     # of the rig) takes its neighbours' value; a closed loop with none (the pitch setpoint
     # under a travel loop has no path to the pitch) is left out
     closed = bool(np.isfinite(mag[2]).any())
-    mag, phase = (tuple(_filled(c) for c in cols[:3 if closed else 2]) for cols in (mag, phase))
+    mag, phase = (tuple(_filled(c) for c in cols[: 3 if closed else 2]) for cols in (mag, phase))
     head = up.Series(label="ω (rad/s)")
-    mag_s = (head, {"label": f"loop L(jω), {loop} [dB]", "stroke": "#0072B2", "width": 2.0},
-             {"label": f"closed loop T(jω), {loop} [dB]", "stroke": "#D55E00", "width": 2.0, "dash": (6, 3)})
-    phase_s = (head, {"label": f"loop ∠L, {loop} [deg]", "stroke": "#0072B2", "width": 2.0},
-               {"label": f"closed loop ∠T, {loop} [deg]", "stroke": "#D55E00", "width": 2.0, "dash": (6, 3)})
-    return (mag, mag_s[:len(mag)]), (phase, phase_s[:len(phase)])
+    mag_s = (
+        head,
+        {"label": f"loop L(jω), {loop} [dB]", "stroke": "#0072B2", "width": 2.0},
+        {"label": f"closed loop T(jω), {loop} [dB]", "stroke": "#D55E00", "width": 2.0, "dash": (6, 3)},
+    )
+    phase_s = (
+        head,
+        {"label": f"loop ∠L, {loop} [deg]", "stroke": "#0072B2", "width": 2.0},
+        {"label": f"closed loop ∠T, {loop} [deg]", "stroke": "#D55E00", "width": 2.0, "dash": (6, 3)},
+    )
+    return (mag, mag_s[: len(mag)]), (phase, phase_s[: len(phase)])
 
 
 def _filled(y: np.ndarray) -> np.ndarray:

@@ -1,4 +1,4 @@
-""""Fly it": a studio test flown live on the tab's 3D rig, and the check that the flight
+""" "Fly it": a studio test flown live on the tab's 3D rig, and the check that the flight
 is the instant run.
 
 The studio installs ``studio_lessons.flight_lesson(test, design)`` in the tab (the lesson
@@ -24,8 +24,15 @@ from uotcs_core.simulation import Trajectory
 
 from ..live.history import RECORD_PERIOD, History
 
-__all__ = ["FlightCheck", "FlightAbandoned", "watch_flight", "check_flight", "record_trajectory", "instant_at",
-           "flight_timeout"]
+__all__ = [
+    "FlightCheck",
+    "FlightAbandoned",
+    "watch_flight",
+    "check_flight",
+    "record_trajectory",
+    "instant_at",
+    "flight_timeout",
+]
 
 _EPS = 1e-9
 _X = slice(1, 7)
@@ -70,15 +77,19 @@ def watch_flight(session, lesson, timeout_s: float, poll_s: float = 0.2) -> np.n
         if run.clock_lesson is lesson and run.t >= T + RECORD_PERIOD:
             break
         if time.monotonic() > deadline:
-            raise FlightAbandoned(f"the flight did not reach its end ({T:g} s) within {timeout_s:.0f} s of wall "
-                                  "time (paused?): press 'fly it' again")
+            raise FlightAbandoned(
+                f"the flight did not reach its end ({T:g} s) within {timeout_s:.0f} s of wall "
+                "time (paused?): press 'fly it' again"
+            )
         time.sleep(poll_s)
     rows = session.inputs.request_snapshot(override=True).wait(5.0)
     rows = rows[rows[:, 0] < T - _EPS]
     expected = int(round(T / RECORD_PERIOD))
     if len(rows) != expected or (len(rows) and rows[0, 0] != 0.0):
-        raise FlightAbandoned(f"the record holds {len(rows)} of the flight's {expected} samples (reset at the "
-                              "moment of the check?): press 'fly it' again")
+        raise FlightAbandoned(
+            f"the record holds {len(rows)} of the flight's {expected} samples (reset at the "
+            "moment of the check?): press 'fly it' again"
+        )
     return rows
 
 
@@ -88,8 +99,14 @@ def record_trajectory(test, rows: np.ndarray) -> Trajectory:
     ref = rows[:, _REF].copy()
     test_ref = np.array([test.reference(float(t)) for t in rows[:, 0]])
     ref[np.isnan(test_ref)] = np.nan
-    return Trajectory(t=rows[:, 0].copy(), x=rows[:, _X].copy(), u=rows[:, _U].copy(), u_cmd=rows[:, _UC].copy(),
-                      ref=ref, meta={"live": True})
+    return Trajectory(
+        t=rows[:, 0].copy(),
+        x=rows[:, _X].copy(),
+        u=rows[:, _U].copy(),
+        u_cmd=rows[:, _UC].copy(),
+        ref=ref,
+        meta={"live": True},
+    )
 
 
 def instant_at(run: TestRun, t: np.ndarray) -> Trajectory:
@@ -106,7 +123,11 @@ def check_flight(run_id: int, run: TestRun, rows: np.ndarray, design) -> FlightC
     specs = [r.spec for r in run.results]
     flight = judge(run.test, live, design, specs=specs, label=f"{run.label} (flown live)")
     instant = judge(run.test, inst, design, specs=specs, label=run.label)
-    same = (np.array_equal(live.t, inst.t) and np.array_equal(live.x, inst.x) and np.array_equal(live.u, inst.u)
-            and np.array_equal(live.u_cmd, inst.u_cmd))
+    same = (
+        np.array_equal(live.t, inst.t)
+        and np.array_equal(live.x, inst.x)
+        and np.array_equal(live.u, inst.u)
+        and np.array_equal(live.u_cmd, inst.u_cmd)
+    )
     diff = float(np.max(np.abs(live.x - inst.x))) if len(live.t) else float("nan")
     return FlightCheck(run_id, instant, flight, len(live.t), diff, bool(same))

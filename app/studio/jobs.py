@@ -38,8 +38,20 @@ from typing import Any, Callable
 from ..logs import LOG
 from .process import StudioProcess, StudioProcessError
 
-__all__ = ["FairScheduler", "TabJob", "TabWait", "BusyError", "scheduler", "submit", "MAX_PER_TAB", "CPU_BUDGET",
-           "CPU_BURST", "BUSY_NOTICE_S", "JOB_TIMEOUT_S", "StudioProcessError"]
+__all__ = [
+    "FairScheduler",
+    "TabJob",
+    "TabWait",
+    "BusyError",
+    "scheduler",
+    "submit",
+    "MAX_PER_TAB",
+    "CPU_BUDGET",
+    "CPU_BURST",
+    "BUSY_NOTICE_S",
+    "JOB_TIMEOUT_S",
+    "StudioProcessError",
+]
 
 MAX_PER_TAB = 1  # jobs a tab may have waiting or running: a click meanwhile is refused, not queued
 CPU_BUDGET = 0.5  # cores: the studio's CPU seconds per wall second, per lab process, on average
@@ -81,8 +93,15 @@ class FairScheduler:
         Jobs an owner may have waiting or running.
     """
 
-    def __init__(self, process=None, *, budget: float = CPU_BUDGET, burst: float = CPU_BURST,
-                 per_owner: int = MAX_PER_TAB, clock: Callable[[], float] = time.monotonic):
+    def __init__(
+        self,
+        process=None,
+        *,
+        budget: float = CPU_BUDGET,
+        burst: float = CPU_BURST,
+        per_owner: int = MAX_PER_TAB,
+        clock: Callable[[], float] = time.monotonic,
+    ):
         if not budget > 0 or not burst >= 0 or per_owner < 1:
             raise ValueError(f"budget {budget!r} (> 0 cores), burst {burst!r} (>= 0 s), per_owner {per_owner!r} (>= 1)")
         self.process = process if process is not None else StudioProcess()
@@ -114,8 +133,9 @@ class FairScheduler:
         each: by then ``owner``'s turn has come)."""
         with self._cond:
             mine = self._turns.get(owner, -1)
-            first = sum(1 for o, jobs in self._waiting.items() if o is not owner and jobs
-                        and self._turns.get(o, -1) <= mine)  # ties: those already waiting come first
+            first = sum(
+                1 for o, jobs in self._waiting.items() if o is not owner and jobs and self._turns.get(o, -1) <= mine
+            )  # ties: those already waiting come first
             return first + (self._running is not None and self._running.owner is not owner)
 
     def submit(self, owner, what: str, fn: Callable, *args) -> Future:
@@ -283,8 +303,10 @@ class TabJob:
         try:
             future = self.jobs.submit(self, what, fn, *args)
         except BusyError:
-            raise BusyError(f"the studio is still busy with {self.what} of this tab; allowed: one job per tab at "
-                            "a time -- wait for it to finish") from None
+            raise BusyError(
+                f"the studio is still busy with {self.what} of this tab; allowed: one job per tab at "
+                "a time -- wait for it to finish"
+            ) from None
         self.what = what
         return future
 

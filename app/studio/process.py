@@ -135,7 +135,7 @@ def _write_all(stream, data: bytes) -> None:
     """All of ``data`` to an unbuffered stream (one write to a pipe may take only part)."""
     view = memoryview(data)
     while view:
-        view = view[stream.write(view):]
+        view = view[stream.write(view) :]
 
 
 def _serve() -> None:
@@ -164,8 +164,12 @@ def _serve() -> None:
         try:
             args = pickle.loads(packed)
         except Exception as exc:
-            ok, value = False, StudioProcessError(f"the studio's {kind}: its arguments cannot be read here "
-                                                  f"({type(exc).__name__}: {exc})")
+            ok, value = (
+                False,
+                StudioProcessError(
+                    f"the studio's {kind}: its arguments cannot be read here ({type(exc).__name__}: {exc})"
+                ),
+            )
         else:
             try:
                 ok, value = True, JOBS[kind](*args)
@@ -177,8 +181,14 @@ def _serve() -> None:
         try:
             data = pickle.dumps((job_id, ok, value, cpu), protocol=pickle.HIGHEST_PROTOCOL)
         except Exception as exc:
-            data = pickle.dumps((job_id, False, StudioProcessError(f"{kind}: its result cannot be sent back "
-                                                                   f"({type(exc).__name__}: {exc})"), cpu))
+            data = pickle.dumps(
+                (
+                    job_id,
+                    False,
+                    StudioProcessError(f"{kind}: its result cannot be sent back ({type(exc).__name__}: {exc})"),
+                    cpu,
+                )
+            )
         _write_all(frames, len(data).to_bytes(_HEADER, "little") + data)
 
 
@@ -225,8 +235,9 @@ class StudioProcess:
             try:
                 job_id, ok, value, cpu = pickle.loads(frame)
             except Exception as exc:  # a class the lab cannot import: the pipe is fine, the answer is not
-                raise StudioProcessError(f"the studio's {kind}: its answer cannot be read here "
-                                         f"({type(exc).__name__}: {exc})") from None
+                raise StudioProcessError(
+                    f"the studio's {kind}: its answer cannot be read here ({type(exc).__name__}: {exc})"
+                ) from None
             if job_id != job:  # one job at a time: another answer means the pipe is out of step
                 self._stop(proc)
                 raise StudioProcessError(f"the studio's process answered job {job_id} to job {job}")
@@ -237,8 +248,13 @@ class StudioProcess:
     def _running(self) -> subprocess.Popen:
         if self._proc is None or self._proc.poll() is not None:
             try:
-                self._proc = subprocess.Popen([sys.executable, "-m", self.module], stdin=subprocess.PIPE,
-                                              stdout=subprocess.PIPE, bufsize=0, close_fds=True)
+                self._proc = subprocess.Popen(
+                    [sys.executable, "-m", self.module],
+                    stdin=subprocess.PIPE,
+                    stdout=subprocess.PIPE,
+                    bufsize=0,
+                    close_fds=True,
+                )
             except OSError as exc:
                 raise StudioProcessError(f"the studio's process could not start ({exc})") from None
             self.starts += 1

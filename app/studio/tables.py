@@ -17,8 +17,18 @@ from uotcs_core.experiments.studio.run import anti_windup_words
 
 from ..live.own_controller import OwnConfig
 
-__all__ = ["STUDIO_CSS", "fmt", "specs_table", "runlist_table", "events_table", "poles_table", "margins_table",
-           "notes_list", "flight_table", "gains_text"]
+__all__ = [
+    "STUDIO_CSS",
+    "fmt",
+    "specs_table",
+    "runlist_table",
+    "events_table",
+    "poles_table",
+    "margins_table",
+    "notes_list",
+    "flight_table",
+    "gains_text",
+]
 
 # One small style block of the studio's own (classes "lab-studio-…", clear of viser's).
 STUDIO_CSS = """<style>
@@ -51,8 +61,10 @@ def _table(caption: str, head: list[str], rows: list[list[str]], raw: bool = Fal
     cell = (lambda c: c) if raw else escape
     th = "".join(f'<th scope="col">{escape(h)}</th>' for h in head)
     body = "".join("<tr>" + "".join(f"<td>{cell(str(c))}</td>" for c in r) + "</tr>" for r in rows)
-    return f'<table class="lab-studio"><caption>{escape(caption)}</caption><thead><tr>{th}</tr></thead>' \
-           f"<tbody>{body}</tbody></table>"
+    return (
+        f'<table class="lab-studio"><caption>{escape(caption)}</caption><thead><tr>{th}</tr></thead>'
+        f"<tbody>{body}</tbody></table>"
+    )
 
 
 def _verdict(passed: bool) -> str:
@@ -73,8 +85,11 @@ def gains_text(design) -> str:
     """What a design changes from the defaults: gains and options, e.g. 'elevation kp 2'."""
     if not isinstance(design, ControllerConfig) or isinstance(design, OwnConfig):
         return "in its file"
-    parts = [f"{group} " + ", ".join(f"{k} {v:g}" for k, v in sorted(g.items()))
-             for group, g in sorted(design.gains.items()) if g]
+    parts = [
+        f"{group} " + ", ".join(f"{k} {v:g}" for k, v in sorted(g.items()))
+        for group, g in sorted(design.gains.items())
+        if g
+    ]
     default = ControllerConfig()
     for name in ("share", "feedforward", "period"):
         if getattr(design, name) != getattr(default, name):
@@ -93,14 +108,29 @@ def runlist_table(entries) -> str:
     rows = []
     for k, name, run, design, flown in entries:
         n_pass = sum(r.passed for r in run.results)
-        items = "".join(f"<li>{_verdict(r.passed)} {escape(r.spec.words())}: {escape(fmt(r.value, r.spec.unit))}"
-                        + (f" (event {r.event})" if r.event is not None else "") + "</li>" for r in run.results)
-        result = (f"{_verdict(run.passed)} {n_pass}/{len(run.results)}<ul>{items}</ul>" if run.results
-                  else "no specs")
-        rows.append([str(k), escape(run.test.title), escape(run.label) + f"<br>{escape(run.plant)} rig",
-                     escape(gains_text(design)), result, escape(flown or "")])
-    return _table("Run list (the text of the overlay chart)", ["run", "test", "controller", "gains and options",
-                                                               "specifications", "flown live"], rows, raw=True)
+        items = "".join(
+            f"<li>{_verdict(r.passed)} {escape(r.spec.words())}: {escape(fmt(r.value, r.spec.unit))}"
+            + (f" (event {r.event})" if r.event is not None else "")
+            + "</li>"
+            for r in run.results
+        )
+        result = f"{_verdict(run.passed)} {n_pass}/{len(run.results)}<ul>{items}</ul>" if run.results else "no specs"
+        rows.append(
+            [
+                str(k),
+                escape(run.test.title),
+                escape(run.label) + f"<br>{escape(run.plant)} rig",
+                escape(gains_text(design)),
+                result,
+                escape(flown or ""),
+            ]
+        )
+    return _table(
+        "Run list (the text of the overlay chart)",
+        ["run", "test", "controller", "gains and options", "specifications", "flown live"],
+        rows,
+        raw=True,
+    )
 
 
 def events_table(run_id: int, run) -> str:
@@ -110,8 +140,11 @@ def events_table(run_id: int, run) -> str:
     for r in run.metric_rows():
         unit = units.get(r["metric"].rsplit("_", 1)[-1], "")
         rows.append([str(r["event"]), r["what"], r["axis"], metric_label(r["metric"]), fmt(r["value"], unit)])
-    return _table(f"Run {run_id}: metrics per event ({run.test.title}, {run.label})",
-                  ["event", "what", "axis", "metric", "value"], rows)
+    return _table(
+        f"Run {run_id}: metrics per event ({run.test.title}, {run.label})",
+        ["event", "what", "axis", "metric", "value"],
+        rows,
+    )
 
 
 # ---------------------------------------------------------------------------- analysis
@@ -122,38 +155,58 @@ def poles_table(analysis) -> str:
         pole = f"{p.real:.4g}" + (f" ± {abs(p.imag):.4g}j" if abs(p.imag) > 1e-9 else "")
         rows.append([pole, fmt(wn), fmt(z, digits=3)])
     stable = "stable" if analysis.stable else "NOT stable"
-    return _table(f"Closed-loop poles of {analysis.label} at {analysis.elevation_deg:g}° ({stable})",
-                  ["pole [1/s]", "ωn [rad/s]", "ζ"], rows)
+    return _table(
+        f"Closed-loop poles of {analysis.label} at {analysis.elevation_deg:g}° ({stable})",
+        ["pole [1/s]", "ωn [rad/s]", "ζ"],
+        rows,
+    )
 
 
 def margins_table(analysis) -> str:
     """Gain and phase margin of each loop, broken at the rig's input."""
     rows = []
     for name, m in analysis.loops.items():
-        gm = "∞ (no phase crossover)" if math.isinf(m.gain) else f"{m.gain:.4g} ({m.gain_db:.2f} dB) at {m.w_gain:.4g} rad/s"
+        gm = (
+            "∞ (no phase crossover)"
+            if math.isinf(m.gain)
+            else f"{m.gain:.4g} ({m.gain_db:.2f} dB) at {m.w_gain:.4g} rad/s"
+        )
         pm = "∞ (no gain crossover)" if math.isinf(m.phase_deg) else f"{m.phase_deg:.2f}° at {m.w_phase:.4g} rad/s"
         rows.append([name, gm, pm])
-    return _table("Loop margins (broken at the rig's input, the other loop closed)",
-                  ["loop", "gain margin", "phase margin"], rows)
+    return _table(
+        "Loop margins (broken at the rig's input, the other loop closed)", ["loop", "gain margin", "phase margin"], rows
+    )
 
 
 def notes_list(analysis) -> str:
     """Where the linear analysis holds (the FLC's twin, saturation, sampling)."""
     items = "".join(f"<li>{escape(n)}</li>" for n in analysis.notes)
-    head = (f"{escape(analysis.test)}: {escape(analysis.label)} on the {escape(analysis.plant)} rig, linearised at "
-            f"elevation {analysis.elevation_deg:g}°, pitch {analysis.pitch_deg:g}°, {analysis.thrust_N:.4g} N per motor")
+    head = (
+        f"{escape(analysis.test)}: {escape(analysis.label)} on the {escape(analysis.plant)} rig, linearised at "
+        f"elevation {analysis.elevation_deg:g}°, pitch {analysis.pitch_deg:g}°, {analysis.thrust_N:.4g} N per motor"
+    )
     return f'<div class="lab-studio-note"><p>{head}</p><ul>{items}</ul></div>'
 
 
 # ---------------------------------------------------------------------------- a flight
 def flight_table(check) -> str:
     """The flight's specs beside the instant run's, both measured at the record's samples."""
-    rows = [[r_live.spec.words(), fmt(r_inst.value, r_inst.spec.unit), fmt(r_live.value, r_live.spec.unit),
-             "PASS" if r_live.passed else "FAIL", "yes" if _same(r_inst.value, r_live.value) else "NO"]
-            for r_inst, r_live in zip(check.instant.results, check.flight.results)]
-    return _table(f"Flight of run {check.run_id}: {check.samples} samples at 50 Hz, largest state difference "
-                  f"{check.max_difference:.3g} — {'identical' if check.identical else 'NOT identical'}",
-                  ["specification", "instant run", "flown live", "result", "same"], rows)
+    rows = [
+        [
+            r_live.spec.words(),
+            fmt(r_inst.value, r_inst.spec.unit),
+            fmt(r_live.value, r_live.spec.unit),
+            "PASS" if r_live.passed else "FAIL",
+            "yes" if _same(r_inst.value, r_live.value) else "NO",
+        ]
+        for r_inst, r_live in zip(check.instant.results, check.flight.results)
+    ]
+    return _table(
+        f"Flight of run {check.run_id}: {check.samples} samples at 50 Hz, largest state difference "
+        f"{check.max_difference:.3g} — {'identical' if check.identical else 'NOT identical'}",
+        ["specification", "instant run", "flown live", "result", "same"],
+        rows,
+    )
 
 
 def _same(a: float, b: float) -> bool:

@@ -13,14 +13,21 @@ import tempfile
 import pytest
 
 CHROMIUM = os.environ.get("UOTCS_CHROMIUM", "/usr/bin/chromium")
-FLAGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync",
-         "--no-first-run", "--disable-quic",
-         # WebGL stays on SwiftShader; only the page's compositing moves to Skia on the CPU.
-         # Compositing every panel and plot change through emulated GL cost the GPU process
-         # ~0.3 cores a page (benchmarks/bench_browser_cpu.py --as-tests, before this flag was
-         # here: 0.86 cores, and 0.55-0.61 with --flag=--disable-gpu-compositing).
-         "--disable-gpu-compositing"]
+FLAGS = [
+    "--no-sandbox",
+    "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--disable-quic",
+    # WebGL stays on SwiftShader; only the page's compositing moves to Skia on the CPU.
+    # Compositing every panel and plot change through emulated GL cost the GPU process
+    # ~0.3 cores a page (benchmarks/bench_browser_cpu.py --as-tests, before this flag was
+    # here: 0.86 cores, and 0.55-0.61 with --flag=--disable-gpu-compositing).
+    "--disable-gpu-compositing",
+]
 VIEWPORT = {"width": 1100, "height": 760}
 # The 3D view's frame rate and resolution in the tests' pages (0: as the lab draws it).
 # See spare_the_software_gpu.
@@ -99,8 +106,8 @@ def browser(chromium_ready):
     profile = tempfile.mkdtemp(prefix="uotcs-chromium-")
     with sync_playwright() as p:
         ctx = p.chromium.launch_persistent_context(
-            profile, executable_path=chromium_ready, headless=True, args=FLAGS,
-            viewport=VIEWPORT, accept_downloads=True)
+            profile, executable_path=chromium_ready, headless=True, args=FLAGS, viewport=VIEWPORT, accept_downloads=True
+        )
         spare_the_software_gpu(ctx)
         yield ctx
         ctx.close()

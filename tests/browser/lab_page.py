@@ -23,8 +23,11 @@ def open_tab(browser, lab, *, reuse_first: bool = True, timeout: float = 45.0, p
     once the server has its session."""
     before = set(lab.sessions)
     if page is None:
-        page = browser.pages[0] if reuse_first and browser.pages and browser.pages[0].url == "about:blank" \
+        page = (
+            browser.pages[0]
+            if reuse_first and browser.pages and browser.pages[0].url == "about:blank"
             else browser.new_page()
+        )
     page.goto(f"http://127.0.0.1:{lab.port}/")
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:

@@ -28,8 +28,9 @@ TOKEN = "screenshot-token-0001"
 def no_toasts(page, keep: str | None = None) -> None:
     """Close the notifications (but the one holding ``keep``), until none is left."""
     for _ in range(20):
-        toasts = [t for t in page.locator(".mantine-Notification-root").all()
-                  if keep is None or keep not in t.inner_text()]
+        toasts = [
+            t for t in page.locator(".mantine-Notification-root").all() if keep is None or keep not in t.inner_text()
+        ]
         if not toasts:
             return
         for t in toasts:
@@ -50,15 +51,25 @@ def main() -> None:
     lab = Lab("127.0.0.1", 0, instructor_token=TOKEN)
     lab.ready.wait(30)
     with sync_playwright() as p:
-        ctx = p.chromium.launch_persistent_context(tempfile.mkdtemp(), executable_path=CHROMIUM, headless=True,
-                                                   args=FLAGS, viewport={"width": 1440, "height": 900})
+        ctx = p.chromium.launch_persistent_context(
+            tempfile.mkdtemp(),
+            executable_path=CHROMIUM,
+            headless=True,
+            args=FLAGS,
+            viewport={"width": 1440, "height": 900},
+        )
         page, s = open_tab(ctx, lab)
         # The student loads a lesson from the picker.
         open_lesson_picker(page)
         page.locator(f'[id="{_uuid(s, "lesson")}"]').click()
         page.get_by_role("option", name="fair_fight", exact=True).click()
         page.get_by_role("button", name="load lesson").click()
-        wait_until(lambda: s.inputs.snapshot().lesson is not None and s.inputs.snapshot().lesson.name == "fair_fight", 20, page, "the lesson")
+        wait_until(
+            lambda: s.inputs.snapshot().lesson is not None and s.inputs.snapshot().lesson.name == "fair_fight",
+            20,
+            page,
+            "the lesson",
+        )
         s.inputs.set_speed(4.0)  # 45 s of lesson in about 11 s
         wait_until(lambda: s.run.t > 37.0, 60, page, "the third step")
         s.inputs.set_playing(False)
@@ -81,13 +92,24 @@ def main() -> None:
         teacher.get_by_role("option", name="fig11", exact=True).click()
         teacher.wait_for_timeout(300)
         push.click()
-        wait_until(lambda: all(x.inputs.snapshot().lesson is not None and x.inputs.snapshot().lesson.name == "fig11" for x in (s, ts)), 20, teacher,
-                   "the push")
+        wait_until(
+            lambda: all(
+                x.inputs.snapshot().lesson is not None and x.inputs.snapshot().lesson.name == "fig11" for x in (s, ts)
+            ),
+            20,
+            teacher,
+            "the push",
+        )
         teacher.locator(f'[id="{_uuid(ts, "control")}"]').click()
         teacher.get_by_role("option", name=CONTROL_LABELS["run"], exact=True).click()  # listed in words
         teacher.wait_for_timeout(300)
         teacher.get_by_role("button", name="lock", exact=True).click()
-        wait_until(lambda: "run" in s.inputs.snapshot().locked and "run" in ts.inputs.snapshot().locked, 10, teacher, "the lock")
+        wait_until(
+            lambda: "run" in s.inputs.snapshot().locked and "run" in ts.inputs.snapshot().locked,
+            10,
+            teacher,
+            "the lock",
+        )
         message = _uuid(ts, "message (≤ 200 characters)")
         _text_input(teacher, message).fill("Watch the PID ghost overshoot: note its peak.")
         teacher.wait_for_timeout(300)
@@ -100,8 +122,11 @@ def main() -> None:
         teacher.screenshot(path=str(OUT / "lab_instructor.png"))
         ctx.close()
     lab.stop()
-    print("wrote", sorted(str(p.relative_to(ROOT)) for p in OUT.glob("lab_lesson*.png")),
-          sorted(str(p.relative_to(ROOT)) for p in OUT.glob("lab_instructor*.png")))
+    print(
+        "wrote",
+        sorted(str(p.relative_to(ROOT)) for p in OUT.glob("lab_lesson*.png")),
+        sorted(str(p.relative_to(ROOT)) for p in OUT.glob("lab_instructor*.png")),
+    )
 
 
 if __name__ == "__main__":

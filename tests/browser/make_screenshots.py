@@ -33,8 +33,13 @@ def main() -> None:
     lab = Lab("127.0.0.1", 0)
     lab.ready.wait(30)
     with sync_playwright() as p:
-        ctx = p.chromium.launch_persistent_context(tempfile.mkdtemp(), executable_path=CHROMIUM, headless=True,
-                                                   args=FLAGS, viewport={"width": 1280, "height": 720})  # a classroom laptop
+        ctx = p.chromium.launch_persistent_context(
+            tempfile.mkdtemp(),
+            executable_path=CHROMIUM,
+            headless=True,
+            args=FLAGS,
+            viewport={"width": 1280, "height": 720},
+        )  # a classroom laptop
         page, s = open_tab(ctx, lab)
         # fig. 11: rest at -30 deg (Lw by eq. 8), FLC steps to level flight.
         s.inputs.set_setpoint("elevation", -30.0)

@@ -73,8 +73,12 @@ def _blank(got: dict) -> list[str]:
     """What is wrong with the charts: a y scale that is not finite, a series with no point."""
     bad = []
     for title, c in got.items():
-        if not (isinstance(c["ymin"], (int, float)) and isinstance(c["ymax"], (int, float))
-                and math.isfinite(c["ymin"]) and math.isfinite(c["ymax"])):
+        if not (
+            isinstance(c["ymin"], (int, float))
+            and isinstance(c["ymax"], (int, float))
+            and math.isfinite(c["ymin"])
+            and math.isfinite(c["ymax"])
+        ):
             bad.append(f"{title}: y scale {c['ymin']}..{c['ymax']}")
         for s in c["series"]:
             if s["label"] and s["finite"] < max(2, s["n"] // 2):
@@ -127,8 +131,12 @@ def test_compare_mode_poses_the_ghost_and_keeps_every_curve(compare_tab):
     assert abs(seen[-1] - flown) < 0.5, f"the page draws the ghost at {seen[-1]:.2f} deg, it flies at {flown:.2f}"
 
     # The step table has a row for each rig.
-    wait_until(lambda: page.locator("table").filter(has_text="ghost").filter(has_text="main").count() >= 1,
-               10, page, "the step table's main and ghost rows on the page")
+    wait_until(
+        lambda: page.locator("table").filter(has_text="ghost").filter(has_text="main").count() >= 1,
+        10,
+        page,
+        "the step table's main and ghost rows on the page",
+    )
 
 
 TABS_JS = """() => Array.from(document.querySelectorAll('[role=tablist]')).map(list => {

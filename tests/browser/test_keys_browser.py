@@ -94,9 +94,16 @@ def tab(browser, lab):
     wait_until(lambda: not s.inputs.snapshot().playing, 10, page, "the run to pause")
     page.get_by_role("tab", name="View").click()
     page.get_by_role("button", name="front", exact=True).click()
-    wait_until(lambda: s.view.camera_pose is not None and s.client.camera.update_timestamp > s.view._sent_at
-               and np.linalg.norm(np.subtract(s.client.camera.position, s.view.camera_pose.position)) < 2e-3,
-               15, page, "the front view")
+    wait_until(
+        lambda: (
+            s.view.camera_pose is not None
+            and s.client.camera.update_timestamp > s.view._sent_at
+            and np.linalg.norm(np.subtract(s.client.camera.position, s.view.camera_pose.position)) < 2e-3
+        ),
+        15,
+        page,
+        "the front view",
+    )
     page.mouse.move(640, 715)  # no tooltip over the picture
     return page, s
 

@@ -81,8 +81,8 @@ def test_csv_download_arrives_and_parses(first):
     rig, text = open(info.value.path(), encoding="utf-8").read().split("\n", 1)
     assert rig.startswith("# uotcs rig: ") and '"source": "uotcs-lab"' in rig  # the rig it flew on (uotcs identify)
     rows = list(csv.reader(io.StringIO(text)))
-    assert tuple(rows[0][:len(CSV_COLUMNS)]) == CSV_COLUMNS
-    data = np.array([[float(v) if v else np.nan for v in r[:len(CSV_COLUMNS)]] for r in rows[1:]])
+    assert tuple(rows[0][: len(CSV_COLUMNS)]) == CSV_COLUMNS
+    data = np.array([[float(v) if v else np.nan for v in r[: len(CSV_COLUMNS)]] for r in rows[1:]])
     assert len(data) > 50 and np.all(np.diff(data[:, 0]) > 0)
     assert np.nanmax(data[:, CSV_COLUMNS.index("elevation_deg")]) > np.nanmin(data[:, 2]) + 5.0
 
@@ -97,8 +97,12 @@ def test_compare_mode_draws_the_ghost(first):
     page.wait_for_timeout(800)
     after = view_picture(page)
     assert np.mean(np.abs(after - before) > 20.0) > 0.002
-    wait_until(lambda: np.isfinite(s.run.history.last(1)[0, s.run.history.COLUMNS.index("ghost_elevation")]),
-               5, page, "the ghost's trace")
+    wait_until(
+        lambda: np.isfinite(s.run.history.last(1)[0, s.run.history.COLUMNS.index("ghost_elevation")]),
+        5,
+        page,
+        "the ghost's trace",
+    )
 
 
 def _box(page, label: str):
@@ -133,8 +137,12 @@ def test_a_setpoint_box_keeps_the_text_typed_and_refuses_a_non_number_or_a_numbe
         note.first.wait_for(timeout=5_000)
         said = note.first.inner_text()
         assert words in said and "-45 to 45 deg" in said, said
-        wait_until(lambda: box.input_value() == thumb.get_attribute("aria-valuenow"), 5, page,
-                   "the value in force back in the box")
+        wait_until(
+            lambda: box.input_value() == thumb.get_attribute("aria-valuenow"),
+            5,
+            page,
+            "the value in force back in the box",
+        )
         assert setpoint() == pytest.approx(start), f"{text!r} moved the setpoint"
         if text == "-1e9":
             page.screenshot(path=f"{SHOTS}/setpoint_box_refused_1280x720.png")

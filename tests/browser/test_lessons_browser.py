@@ -60,7 +60,12 @@ def test_instructor_pushes_a_lesson_that_the_other_tab_shows(browser, lab):
         page_a.get_by_role("option", name="fig11", exact=True).click()
         wait_until(lambda: lab.desk._tools[id(sa)][1].lesson.value == "fig11", 5, page_a, "the choice")
         push.click()
-        wait_until(lambda: sb.inputs.snapshot().lesson is not None and sb.inputs.snapshot().lesson.name == "fig11", 15, page_b, "the push")
+        wait_until(
+            lambda: sb.inputs.snapshot().lesson is not None and sb.inputs.snapshot().lesson.name == "fig11",
+            15,
+            page_b,
+            "the push",
+        )
         page_a.close()
         page_a = None
 
@@ -68,9 +73,15 @@ def test_instructor_pushes_a_lesson_that_the_other_tab_shows(browser, lab):
         page_b.get_by_text("Expected outcomes").first.wait_for(timeout=10_000)
         assert page_b.get_by_text(PUSH_LABEL).count() == 0  # the student's tab still has no tools
         slider = page_b.locator("label", has_text="elevation setpoint (deg)").first.get_attribute("for")
-        wait_until(lambda: page_b.locator(f'[id="{slider}"] [role=slider]').get_attribute("data-disabled")
-                   is not None or page_b.locator(f'[id="{slider}"]').get_attribute("data-disabled") is not None,
-                   10, page_b, "the locked setpoint slider to grey out")
+        wait_until(
+            lambda: (
+                page_b.locator(f'[id="{slider}"] [role=slider]').get_attribute("data-disabled") is not None
+                or page_b.locator(f'[id="{slider}"]').get_attribute("data-disabled") is not None
+            ),
+            10,
+            page_b,
+            "the locked setpoint slider to grey out",
+        )
     finally:
         for page in (page_a, page_b):
             if page is not None and not page.is_closed():

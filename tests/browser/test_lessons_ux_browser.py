@@ -16,7 +16,14 @@ import time
 import pytest
 
 from lab_page import close_toasts, lab_with_token, open_lesson_picker, open_tab, text_input, wait_until, widget_uuid
-from uotcs_lab.classroom.instructor import BROADCAST_LABEL, CSV_LABEL, MAX_MESSAGE, PUSH_LABEL, TOKEN_FIELD, UNLOCK_LABEL
+from uotcs_lab.classroom.instructor import (
+    BROADCAST_LABEL,
+    CSV_LABEL,
+    MAX_MESSAGE,
+    PUSH_LABEL,
+    TOKEN_FIELD,
+    UNLOCK_LABEL,
+)
 from uotcs_lab.panels.messages import DISMISS_LABEL
 
 pytestmark = pytest.mark.browser
@@ -109,13 +116,20 @@ def test_student_and_instructor_at_two_window_sizes(browser, lab, raw_tab):
         _phase("gains, pushes, frozen row")
         page.set_viewport_size(big)
         page.wait_for_timeout(200)
-        _shots(page, ("frozen_row", page.get_by_text("pitch — push at").first),
-               ("picker", page.get_by_text("fig12", exact=True).first))
+        _shots(
+            page,
+            ("frozen_row", page.get_by_text("pitch — push at").first),
+            ("picker", page.get_by_text("fig12", exact=True).first),
+        )
         _refuse_abc(page, s)  # the refusal at this size too
         # --- the lesson loads; the tab's title names it
         page.get_by_role("button", name="load lesson").click()
-        wait_until(lambda: s.inputs.snapshot().lesson is not None and s.inputs.snapshot().lesson.name == "fig12",
-                   15, page, "the lesson to load")
+        wait_until(
+            lambda: s.inputs.snapshot().lesson is not None and s.inputs.snapshot().lesson.name == "fig12",
+            15,
+            page,
+            "the lesson to load",
+        )
         wait_until(lambda: page.title().startswith("Fig. 12"), 10, page, "the tab's title")
         page.get_by_text("Expected outcomes").first.wait_for(timeout=10_000)
         _phase("lesson loaded")
@@ -126,14 +140,26 @@ def test_student_and_instructor_at_two_window_sizes(browser, lab, raw_tab):
         page.get_by_role("button", name=UNLOCK_LABEL).click()
         page.get_by_role("button", name=PUSH_LABEL).wait_for(timeout=10_000)
         raw_tab(lab.port)
-        wait_until(lambda: len(lab.live_sessions()) == 2 and all(x.view for x in lab.live_sessions()), 15,
-                   page, "the second tab")
+        wait_until(
+            lambda: len(lab.live_sessions()) == 2 and all(x.view for x in lab.live_sessions()),
+            15,
+            page,
+            "the second tab",
+        )
         so = next(x for x in lab.live_sessions() if x is not s)
         so.view.lesson.load_named("fig11")
         tools = lab.desk._tools[id(s)][1]
         assert tools.lesson.value == "fig12"  # "lesson to push" starts at the running lesson
-        wait_until(lambda: "(you)" in tools.overview.content and "`fig11`" in tools.overview.content
-                   and "`fig12`" in tools.overview.content, 10, page, "both tabs in the overview")
+        wait_until(
+            lambda: (
+                "(you)" in tools.overview.content
+                and "`fig11`" in tools.overview.content
+                and "`fig12`" in tools.overview.content
+            ),
+            10,
+            page,
+            "both tabs in the overview",
+        )
         first = tools.overview.content
         wait_until(lambda: tools.overview.content != first, 5, page, "the overview to move on (live)")
         page.get_by_text("(you)").first.wait_for(timeout=5_000)
@@ -183,8 +209,9 @@ def _gains_pushes_and_a_frozen_row(page, s) -> None:
     _shots(page, ("gain_refused", field))
     close_toasts(page)
     field.fill("2.5e-1")
-    wait_until(lambda: s.inputs.snapshot().config.gains.get("elevation", {}).get("ke") == 0.25, 5, page,
-               "2.5e-1 taken as 0.25")
+    wait_until(
+        lambda: s.inputs.snapshot().config.gains.get("elevation", {}).get("ke") == 0.25, 5, page, "2.5e-1 taken as 0.25"
+    )
     # A step, then a push the other way round: its row is frozen and says why.
     s.inputs.set_setpoint("pitch", 5.0)
     wait_until(lambda: "pitch" in s.run.steps and s.run.t - s.run.steps["pitch"].t > 0.5, 10, page, "the step")

@@ -21,8 +21,16 @@ from uotcs_core.experiments.lessons import load_lesson
 from uotcs_core.experiments.mystery import NO_FAULT, Assignment
 from uotcs_lab.classroom.diagnosis_desk import HAND_OUT_LABEL, HIDE_MONITOR_LABEL, SEED_FIELD
 from uotcs_lab.classroom.instructor import TOKEN_FIELD, UNLOCK_LABEL
-from uotcs_lab.panels.diagnose import (CHART_TITLE, COMPONENT_FIELD, HIDDEN_BY_INSTRUCTOR, HIDDEN_UNTIL_REVEALED,
-                                       MONITOR_LABEL, ONSET_FIELD, SIZE_FIELD, SUBMIT_LABEL)
+from uotcs_lab.panels.diagnose import (
+    CHART_TITLE,
+    COMPONENT_FIELD,
+    HIDDEN_BY_INSTRUCTOR,
+    HIDDEN_UNTIL_REVEALED,
+    MONITOR_LABEL,
+    ONSET_FIELD,
+    SIZE_FIELD,
+    SUBMIT_LABEL,
+)
 
 pytestmark = pytest.mark.browser
 TOKEN = "browser-monitor-token-0123"
@@ -103,8 +111,12 @@ def test_the_monitor_and_a_mystery_fault_round_in_the_browser(browser, raw_tab):
         phase("hidden and shown again")
         # --- a second student (a raw tab), then the round from the instructor's page
         raw = raw_tab(lab.port)
-        wait_until(lambda: len(lab.live_sessions()) == 3 and all(x.view for x in lab.live_sessions()), 20, page,
-                   "the second student's tab")
+        wait_until(
+            lambda: len(lab.live_sessions()) == 3 and all(x.view for x in lab.live_sessions()),
+            20,
+            page,
+            "the second student's tab",
+        )
         s2 = next(x for x in lab.live_sessions() if x is not s and x is not teacher)
         lesson = load_lesson("mystery_fault")
         seed = _seed(lesson, lab.desk.tab_name(s), lab.desk.tab_name(s2))
@@ -133,8 +145,12 @@ def test_the_monitor_and_a_mystery_fault_round_in_the_browser(browser, raw_tab):
             field = control(page, label)
             field.fill(f"{value:.2f}")
             field.press("Tab")
-        wait_until(lambda: s.view.handles["diagnose"].size.value == pytest.approx(draw.size * 1.2, abs=0.01), 10,
-                   page, "the size to arrive")
+        wait_until(
+            lambda: s.view.handles["diagnose"].size.value == pytest.approx(draw.size * 1.2, abs=0.01),
+            10,
+            page,
+            "the size to arrive",
+        )
         before = _red(page)
         page.get_by_role("button", name=SUBMIT_LABEL).click()
         assert "Correct!" in _toast(page, "Diagnosis submitted")

@@ -57,9 +57,15 @@ def test_a_name_reaches_the_overview_and_a_lock_its_reason_in_a_tab_opened_later
         assert student.get_by_text("Locked by the instructor:").first.is_visible()
         assert student.get_by_text("the lab is free").count() == 0
         slider = student.locator("label", has_text="elevation setpoint (deg)").first.get_attribute("for")
-        wait_until(lambda: student.locator(f'[id="{slider}"]').get_attribute("data-disabled") is not None
-                   or student.locator(f'[id="{slider}"] [role=slider]').get_attribute("data-disabled") is not None,
-                   10, student, "the locked slider to grey out")
+        wait_until(
+            lambda: (
+                student.locator(f'[id="{slider}"]').get_attribute("data-disabled") is not None
+                or student.locator(f'[id="{slider}"] [role=slider]').get_attribute("data-disabled") is not None
+            ),
+            10,
+            student,
+            "the locked slider to grey out",
+        )
         assert ss.view.handles["setpoints"]["elevation"].hint == f"Locked by the instructor — {REASON}"
         # The student types a name; it is taken once the typing pauses.
         field = text_input(student, widget_uuid(ss, NAME_LABEL))

@@ -87,8 +87,11 @@ def test_scrubbing_replays_the_rig_and_the_plots_and_exports_the_span(tab):
 
     def near_two_seconds() -> bool:
         # Keys merge into fewer updates on a loaded machine: the replay is where the timeline says.
-        return (replay.shown is not None and 0.5 < replay.shown < 3.5
-                and abs(replay.shown - view.replay.timeline.value) < 0.05)
+        return (
+            replay.shown is not None
+            and 0.5 < replay.shown < 3.5
+            and abs(replay.shown - view.replay.timeline.value) < 0.05
+        )
 
     for attempt in range(3):  # a key lost while the page was busy: press again, as a student would
         thumb.scroll_into_view_if_needed()

@@ -36,8 +36,7 @@ def lab(chromium_ready):
     """The lab with the operator's own controller class (``uotcs-lab --controller``)."""
     from uotcs_lab.main import Lab
 
-    lab = Lab("127.0.0.1", 0, max_sessions=4, controller=f"{OWN}:TrainedPolicy",
-              lighting=TEST_LIGHTING)
+    lab = Lab("127.0.0.1", 0, max_sessions=4, controller=f"{OWN}:TrainedPolicy", lighting=TEST_LIGHTING)
     assert lab.ready.wait(30), "the lab's loop did not start"
     yield lab
     lab.stop()
@@ -70,8 +69,15 @@ def _axe(page) -> list[dict]:
             continue
         targets = [n["target"][0] for n in v["nodes"] if isinstance(n["target"][0], str)]
         ours = page.evaluate(OURS_JS, targets)
-        out.append({"id": v["id"], "impact": v["impact"], "ours": [t for t, o in zip(targets, ours) if o],
-                    "viser": len(targets) - sum(ours), "help": v["help"]})
+        out.append(
+            {
+                "id": v["id"],
+                "impact": v["impact"],
+                "ours": [t for t, o in zip(targets, ours) if o],
+                "viser": len(targets) - sum(ours),
+                "help": v["help"],
+            }
+        )
     return out
 
 

@@ -71,23 +71,31 @@ def _canvas(page) -> tuple[float, float, float, float]:
 def _settled(page, s, name=None) -> None:
     """Wait until the page's camera stands where the view's last preset put it, for the
     canvas the page shows now."""
+
     def ok() -> bool:
         framed = s.view._framed
         x, y, w, h = _canvas(page)
         cam = s.client.camera
         # The page's own report (viser sets the camera it sends locally at once), showing
         # the whole pose: where the camera stands and what it looks at.
-        return (framed is not None and (name is None or framed[0] == name)
-                and cam.update_timestamp > s.view._sent_at
-                and abs(cam.aspect / (w / h) - 1) < 0.01 and abs(framed[1] / (w / h) - 1) < 0.02
-                and np.linalg.norm(np.subtract(cam.position, framed[2].position)) < 2e-3
-                and np.linalg.norm(np.subtract(cam.look_at, framed[2].look_at)) < 2e-3)
+        return (
+            framed is not None
+            and (name is None or framed[0] == name)
+            and cam.update_timestamp > s.view._sent_at
+            and abs(cam.aspect / (w / h) - 1) < 0.01
+            and abs(framed[1] / (w / h) - 1) < 0.02
+            and np.linalg.norm(np.subtract(cam.position, framed[2].position)) < 2e-3
+            and np.linalg.norm(np.subtract(cam.look_at, framed[2].look_at)) < 2e-3
+        )
+
     try:
         wait_until(ok, 15, page, f"the camera of preset {name or '(any)'} for this canvas")
     except AssertionError:
         framed, cam = s.view._framed, s.client.camera
-        raise AssertionError(f"canvas {_canvas(page)}, camera aspect {cam.aspect:.3f} at {cam.position}, "
-                             f"framed {framed and (framed[0], framed[1], framed[2].position)}") from None
+        raise AssertionError(
+            f"canvas {_canvas(page)}, camera aspect {cam.aspect:.3f} at {cam.position}, "
+            f"framed {framed and (framed[0], framed[1], framed[2].position)}"
+        ) from None
 
 
 def _pixels(points, cam, canvas) -> np.ndarray:
@@ -109,10 +117,12 @@ def _check_rig_visible(page, s, what: str) -> None:
     for who, q in rigs:
         px = _pixels(framing.rig_points(params, np.array(q)), cam, canvas)
         x0, y0, w, h = canvas
-        assert px[:, 0].min() >= x0 + MARGIN_PX and px[:, 0].max() <= x0 + w - MARGIN_PX, \
+        assert px[:, 0].min() >= x0 + MARGIN_PX and px[:, 0].max() <= x0 + w - MARGIN_PX, (
             f"{what}: the {who} spans x {px[:, 0].min():.0f}..{px[:, 0].max():.0f}, canvas {x0:.0f}..{x0 + w:.0f}"
-        assert px[:, 1].min() >= y0 + MARGIN_PX and px[:, 1].max() <= y0 + h - MARGIN_PX, \
+        )
+        assert px[:, 1].min() >= y0 + MARGIN_PX and px[:, 1].max() <= y0 + h - MARGIN_PX, (
             f"{what}: the {who} spans y {px[:, 1].min():.0f}..{px[:, 1].max():.0f}, canvas {y0:.0f}..{y0 + h:.0f}"
+        )
         hits = page.evaluate(_HITS_JS, px.tolist())
         covered = [tuple(np.round(p)) for p, hit in zip(px, hits) if not hit]
         assert not covered, f"{what}: {len(covered)} points of the {who} lie under something else, e.g. {covered[:3]}"
@@ -149,20 +159,34 @@ def test_the_control_surface_has_a_place_of_its_own(tab, shots):
     page.get_by_role("tab", name="Inside").click()
     page.get_by_text("show the surface in 3D").click()
     panel = s.view.inside
-    wait_until(lambda: panel.surface_corners() is not None and s.view.camera_pose is not None
-               and np.linalg.norm(np.subtract(s.client.camera.position, s.view.camera_pose.position)) < 2e-3,
-               15, page, "the surface and the camera that frames it")
+    wait_until(
+        lambda: (
+            panel.surface_corners() is not None
+            and s.view.camera_pose is not None
+            and np.linalg.norm(np.subtract(s.client.camera.position, s.view.camera_pose.position)) < 2e-3
+        ),
+        15,
+        page,
+        "the surface and the camera that frames it",
+    )
     _check_rig_visible(page, s, "beside the surface")
     canvas = _canvas(page)
     surface = _pixels(panel.surface_corners(), s.client.camera, canvas)
     x0, y0, w, h = canvas
-    assert surface[:, 0].min() > x0 and surface[:, 0].max() < x0 + w and surface[:, 1].min() > y0 \
-        and surface[:, 1].max() < y0 + h, f"the surface spans {surface.min(axis=0)}..{surface.max(axis=0)}"
+    assert (
+        surface[:, 0].min() > x0
+        and surface[:, 0].max() < x0 + w
+        and surface[:, 1].min() > y0
+        and surface[:, 1].max() < y0 + h
+    ), f"the surface spans {surface.min(axis=0)}..{surface.max(axis=0)}"
     assert all(page.evaluate(_HITS_JS, surface.tolist())), "part of the surface lies under a panel"
     params = s.inputs.snapshot().params
     rig = _pixels(framing.rig_points(params, np.array(s.run.main.x[:3])), s.client.camera, canvas)
-    apart = (rig[:, 1].min() > surface[:, 1].max() or rig[:, 0].min() > surface[:, 0].max()
-             or rig[:, 0].max() < surface[:, 0].min())
+    apart = (
+        rig[:, 1].min() > surface[:, 1].max()
+        or rig[:, 0].min() > surface[:, 0].max()
+        or rig[:, 0].max() < surface[:, 0].min()
+    )
     assert apart, "the surface's box overlaps the rig's on the screen"
     page.mouse.move(640, 715)
     close_toasts(page)
@@ -189,10 +213,19 @@ def test_a_pinned_motor_is_shown_on_the_rig_and_explained(tab, shots):
     s.inputs.set_setpoint("elevation", -30.0)  # the controller asks for negative thrust
     wait_until(lambda: s.view.limits.motors == ("low", "low"), 10, page, "both motors pinned at 0 N")
     reason = "At a limit: both motors at 0 N: cannot pull the beam down"
-    wait_until(lambda: page.evaluate("(t) => Array.from(document.querySelectorAll('p')).some("
-                                     "p => p.textContent.replace(/\\s+/g, ' ').includes(t))", reason)
-               and page.get_by_text("cannot pull the beam down").first.is_visible(), 5, page,
-               "the status line's reason")
+    wait_until(
+        lambda: (
+            page.evaluate(
+                "(t) => Array.from(document.querySelectorAll('p')).some("
+                "p => p.textContent.replace(/\\s+/g, ' ').includes(t))",
+                reason,
+            )
+            and page.get_by_text("cannot pull the beam down").first.is_visible()
+        ),
+        5,
+        page,
+        "the status line's reason",
+    )
     # The scene's labels are drawn in WebGL (no DOM text): compare the picture where the
     # two motors' "0 N" labels stand with the same place once the limit is gone.
     assert s.view.limits.motors == ("low", "low")
@@ -203,8 +236,13 @@ def test_a_pinned_motor_is_shown_on_the_rig_and_explained(tab, shots):
     page.wait_for_timeout(500)
     assert s.view.limits.motors == ("low", "low")  # still pinned: it rests below its setpoint's reach
     F = frames(s.inputs.snapshot().params, np.array(s.run.main.x[:3]))
-    spots = _pixels(np.array([(F[o] @ np.array([*off, 1.0]))[:3] for o, off in
-                              (("O5", (0.12, 0, PROP_Z)), ("O6", (-0.12, 0, PROP_Z)))]), s.client.camera, _canvas(page))
+    spots = _pixels(
+        np.array(
+            [(F[o] @ np.array([*off, 1.0]))[:3] for o, off in (("O5", (0.12, 0, PROP_Z)), ("O6", (-0.12, 0, PROP_Z)))]
+        ),
+        s.client.camera,
+        _canvas(page),
+    )
     close_toasts(page)
     at_limit = _patches(page, spots, shots / "limits_motors_at_zero.png")
     s.inputs.set_setpoint("elevation", 0.0)  # balanced there: no thrust wanted, none refused
@@ -220,8 +258,10 @@ def test_a_pinned_motor_is_shown_on_the_rig_and_explained(tab, shots):
         freed = _patches(page, spots)
         if min(changed(freed)) > 0.03 or time.monotonic() > deadline:
             break
-    iio.imwrite(str(shots / "limits_label_spots.png"),
-                np.vstack([np.hstack(at_limit), np.hstack(freed)]).clip(0, 255).astype(np.uint8))
+    iio.imwrite(
+        str(shots / "limits_label_spots.png"),
+        np.vstack([np.hstack(at_limit), np.hstack(freed)]).clip(0, 255).astype(np.uint8),
+    )
     for share, who in zip(changed(freed), ("front", "back")):
         assert share > 0.03, f"the {who} motor's '0 N' label: only {share:.1%} of its spot changed"
     wait_until(lambda: "At a limit" not in s.view.status.content, 5, page, "the status line to clear")
@@ -234,4 +274,4 @@ def _patches(page, spots, path=None) -> list:
     if path is not None:
         path.write_bytes(png)
     shot = iio.imread(io.BytesIO(png))[..., :3].astype(float)
-    return [shot[int(y) - 26:int(y) + 2, int(x) - 24:int(x) + 24] for x, y in spots]
+    return [shot[int(y) - 26 : int(y) + 2, int(x) - 24 : int(x) + 24] for x, y in spots]

@@ -24,10 +24,30 @@ from .lqr import LQR_SPECS, LQRController
 from .pid import PID, PID2DOF, TRACKING_OFF, pid2dof_specs, pid_linear_block, pid_specs
 from .tuning import DEFAULT_OMEGA, pole_placement_pid
 
-__all__ = ["ControllerConfig", "build_controller", "gain_specs", "AXIS_KINDS", "TRAVEL_KINDS", "GainSpec",
-           "FuzzyAxis", "PID", "LQRController", "HelicopterController", "Mixer", "ManualAxis", "TravelCascade",
-           "ACTUATOR_SCALE", "PAPER_GAINS", "KIND_TITLES", "PID2DOF", "LinearSurface", "DEFAULT_FMAX", "AxisKind",
-           "register", "kind"]
+__all__ = [
+    "ControllerConfig",
+    "build_controller",
+    "gain_specs",
+    "AXIS_KINDS",
+    "TRAVEL_KINDS",
+    "GainSpec",
+    "FuzzyAxis",
+    "PID",
+    "LQRController",
+    "HelicopterController",
+    "Mixer",
+    "ManualAxis",
+    "TravelCascade",
+    "ACTUATOR_SCALE",
+    "PAPER_GAINS",
+    "KIND_TITLES",
+    "PID2DOF",
+    "LinearSurface",
+    "DEFAULT_FMAX",
+    "AxisKind",
+    "register",
+    "kind",
+]
 
 # AXIS_KINDS and KIND_TITLES (what a student reads for each kind) are live views of the
 # registry in kinds.py; the built-in kinds are registered at the end of this module.
@@ -67,10 +87,12 @@ def _specs(kind_name: str, axis: str) -> dict[str, GainSpec]:
             return pid_specs(w**2 / b, 0.0, 2 * w / b)
         if kind_name == "flc":
             # chosen by a small sweep (30° travel step, FLC inner loops): 0 % / 19 s
-            return {"ke": GainSpec(3.0, 0.0, 100.0, "1/rad", "travel error normalising gain"),
-                    "kde": GainSpec(20.0, 0.0, 200.0, "s/rad", "travel rate normalising gain"),
-                    "ko": GainSpec(1.0, 0.0, 2.0, "-", "output gain, times the 15° pitch limit"),
-                    "ki": GainSpec(0.0, 0.0, 10.0, "1/s", "integral of the fuzzy output")}
+            return {
+                "ke": GainSpec(3.0, 0.0, 100.0, "1/rad", "travel error normalising gain"),
+                "kde": GainSpec(20.0, 0.0, 200.0, "s/rad", "travel rate normalising gain"),
+                "ko": GainSpec(1.0, 0.0, 2.0, "-", "output gain, times the 15° pitch limit"),
+                "ki": GainSpec(0.0, 0.0, 10.0, "1/s", "integral of the fuzzy output"),
+            }
         raise ValueError(f"unknown travel controller {kind_name!r}; valid: {list(TRAVEL_KINDS)}")
     return dict(kind(kind_name).specs(axis))
 
@@ -91,8 +113,16 @@ def gain_specs(kind: str, axis: str = "elevation") -> dict[str, GainSpec]:
 def _fuzzy(linear: bool):
     def build(g, anti, axis, rule_table, rows):
         surface = rule_base(axis, rule_table)
-        return FuzzyAxis(LinearSurface(surface) if linear else surface, g["ke"], g["kde"], g["ko"], g["ki"],
-                         anti_windup=anti, name=f"{axis} {'flc-linear' if linear else 'flc'}")
+        return FuzzyAxis(
+            LinearSurface(surface) if linear else surface,
+            g["ke"],
+            g["kde"],
+            g["ko"],
+            g["ki"],
+            anti_windup=anti,
+            name=f"{axis} {'flc-linear' if linear else 'flc'}",
+        )
+
     return build
 
 
@@ -101,8 +131,16 @@ def _build_pid(g, anti, axis, rule_table, rows):
 
 
 def _build_pid2dof(g, anti, axis, rule_table, rows):
-    return PID2DOF(g["kp"], g["ki"], g["kd"], g["tf"], rows_or_one(anti, rows, g["tt"], TRACKING_OFF), g["b"], g["c"],
-                   name=f"{axis} pid2dof")
+    return PID2DOF(
+        g["kp"],
+        g["ki"],
+        g["kd"],
+        g["tf"],
+        rows_or_one(anti, rows, g["tt"], TRACKING_OFF),
+        g["b"],
+        g["c"],
+        name=f"{axis} pid2dof",
+    )
 
 
 def _manual_block(axis, period):
@@ -115,15 +153,23 @@ for _entry in (
     AxisKind("flc-linear", "FLC's linear twin", lambda axis: FLC_SPECS[axis], _fuzzy(True), fuzzy_linear_block),
     AxisKind("pid", "PID", lambda axis: pid_specs(**_pid_gains(axis)), _build_pid, pid_linear_block),
     # the paper's PD is its PID without the integral: the same kp, kd (tuning.py)
-    AxisKind("pd", "PD", lambda axis: pid_specs(_pid_gains(axis)["kp"], 0.0, _pid_gains(axis)["kd"], with_integral=False),
-             lambda g, anti, axis, rule_table, rows: PID(g["kp"], 0.0, g["kd"], g["tf"], name=f"{axis} pd"),
-             pid_linear_block),
+    AxisKind(
+        "pd",
+        "PD",
+        lambda axis: pid_specs(_pid_gains(axis)["kp"], 0.0, _pid_gains(axis)["kd"], with_integral=False),
+        lambda g, anti, axis, rule_table, rows: PID(g["kp"], 0.0, g["kd"], g["tf"], name=f"{axis} pd"),
+        pid_linear_block,
+    ),
     # the same loop gains as the PID; only the setpoint weights differ
     AxisKind("pid2dof", "2-DOF PID", lambda axis: pid2dof_specs(**_pid_gains(axis)), _build_pid2dof, pid_linear_block),
     AxisKind("lqr", "LQR (both axes)", lambda axis: LQR_SPECS),  # built from both axes by build_controller
-    AxisKind("manual", "manual", lambda axis: {"u": GainSpec(0.0, -2.0, 2.0, "N", f"{axis} command (collective or "
-                                                                                     "differential)")},
-             lambda g, anti, axis, rule_table, rows: ManualAxis(g["u"]), _manual_block),
+    AxisKind(
+        "manual",
+        "manual",
+        lambda axis: {"u": GainSpec(0.0, -2.0, 2.0, "N", f"{axis} command (collective or differential)")},
+        lambda g, anti, axis, rule_table, rows: ManualAxis(g["u"]),
+        _manual_block,
+    ),
 ):
     register(_entry)
 
@@ -151,8 +197,11 @@ class ControllerConfig:
     anti_windup: bool = True
 
     def __post_init__(self):
-        for axis, kind, valid in (("elevation", self.elevation, AXIS_KINDS), ("pitch", self.pitch, AXIS_KINDS),
-                                  ("travel", self.travel, TRAVEL_KINDS)):
+        for axis, kind, valid in (
+            ("elevation", self.elevation, AXIS_KINDS),
+            ("pitch", self.pitch, AXIS_KINDS),
+            ("travel", self.travel, TRAVEL_KINDS),
+        ):
             if kind not in valid:
                 raise ValueError(f"unknown {axis} controller {kind!r}; valid: {list(valid)}")
         if (self.elevation == "lqr") != (self.pitch == "lqr"):
@@ -164,10 +213,16 @@ class ControllerConfig:
                 raise ValueError(f"unknown rule table {self.rule_table!r}; valid: 'mvw', 'paper' or a 7x7 table")
         else:
             table = np.asarray(self.rule_table)
-            if table.shape != (7, 7) or not np.issubdtype(table.dtype, np.integer) \
-                    or table.min() < -1 or table.max() > 6:
-                raise ValueError("a custom rule table must be 7x7 integers in -1..6 (-1 = no rule), "
-                                 f"got {np.asarray(self.rule_table).tolist()!r}")
+            if (
+                table.shape != (7, 7)
+                or not np.issubdtype(table.dtype, np.integer)
+                or table.min() < -1
+                or table.max() > 6
+            ):
+                raise ValueError(
+                    "a custom rule table must be 7x7 integers in -1..6 (-1 = no rule), "
+                    f"got {np.asarray(self.rule_table).tolist()!r}"
+                )
         unknown = sorted(set(self.gains) - {"elevation", "pitch", "travel", "lqr"})
         if unknown:
             raise ValueError(f"unknown gain group(s) {unknown}; valid: elevation, pitch, travel, lqr")
@@ -203,8 +258,9 @@ def _rows(params, config):
     return params * (n // len(params)), configs * (n // len(configs))
 
 
-def build_controller(params, config: ControllerConfig = ControllerConfig(), *,
-                     saturation: Saturation | None = None, initial_thrust=0.0):
+def build_controller(
+    params, config: ControllerConfig = ControllerConfig(), *, saturation: Saturation | None = None, initial_thrust=0.0
+):
     """The controller ``config`` describes, for the rig ``params``.
 
     ``params`` and ``config`` may also be sequences of n rigs and configs (or one of them
@@ -217,23 +273,45 @@ def build_controller(params, config: ControllerConfig = ControllerConfig(), *,
     rigs, configs = _rows(params, config)
     c0 = configs[0]
     if c0.elevation == "lqr":
-        return LQRController(rigs if len(rigs) > 1 else rigs[0], [c.gains.get("lqr", {}) for c in configs],
-                             travel=c0.travel == "lqr", saturation=saturation, period=c0.period)
+        return LQRController(
+            rigs if len(rigs) > 1 else rigs[0],
+            [c.gains.get("lqr", {}) for c in configs],
+            travel=c0.travel == "lqr",
+            saturation=saturation,
+            period=c0.period,
+        )
     elevation = _axis(c0.elevation, "elevation", configs, c0.rule_table)
     pitch = _axis(c0.pitch, "pitch", configs, c0.rule_table)
     travel = None
     if c0.travel != "off":
-        tg = stack_rows([check_gains(f"travel {c0.travel}", c.gains.get("travel", {}), _specs(c0.travel, "travel"))
-                         for c in configs])
+        tg = stack_rows(
+            [
+                check_gains(f"travel {c0.travel}", c.gains.get("travel", {}), _specs(c0.travel, "travel"))
+                for c in configs
+            ]
+        )
         if c0.travel == "flc":
-            axis = FuzzyAxis(rule_base("elevation", c0.rule_table), tg["ke"], tg["kde"], tg["ko"], tg["ki"],
-                             scale=TRAVEL_PITCH_LIMIT, name="travel flc")
+            axis = FuzzyAxis(
+                rule_base("elevation", c0.rule_table),
+                tg["ke"],
+                tg["kde"],
+                tg["ko"],
+                tg["ki"],
+                scale=TRAVEL_PITCH_LIMIT,
+                name="travel flc",
+            )
         else:
             axis = PID(tg["kp"], tg["ki"], tg["kd"], tg["tf"], tg["tt"], name="travel pid")
         axis.kind = c0.travel
         travel = TravelCascade(axis, TRAVEL_PITCH_LIMIT)
     share = np.array([c.share for c in configs]) if len(configs) > 1 else c0.share
-    return HelicopterController(elevation, pitch, travel=travel, mixer=Mixer(share), saturation=saturation,
-                                feedforward=rigs if c0.feedforward else None, period=c0.period,
-                                initial_thrust=initial_thrust)
-
+    return HelicopterController(
+        elevation,
+        pitch,
+        travel=travel,
+        mixer=Mixer(share),
+        saturation=saturation,
+        feedforward=rigs if c0.feedforward else None,
+        period=c0.period,
+        initial_thrust=initial_thrust,
+    )

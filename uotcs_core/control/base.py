@@ -44,8 +44,10 @@ def check_gains(kind: str, gains: dict, specs: dict[str, GainSpec]) -> dict[str,
         if not math.isfinite(value):
             raise ValueError(f"{kind} gain {name} must be finite, got {value!r}")
         if not spec.lo <= value <= spec.hi:
-            raise ValueError(f"{kind} gain {name} = {value!r} is out of range: allowed "
-                             f"[{spec.lo:g}, {spec.hi:g}] {spec.unit} ({spec.label})")
+            raise ValueError(
+                f"{kind} gain {name} = {value!r} is out of range: allowed "
+                f"[{spec.lo:g}, {spec.hi:g}] {spec.unit} ({spec.label})"
+            )
         out[name] = value
     return out
 
@@ -65,8 +67,10 @@ def check_gain_rows(kind: str, gains: dict, specs: dict[str, GainSpec]) -> dict:
         bad = ~np.isfinite(arr) | (arr < spec.lo) | (arr > spec.hi)
         if bad.any():
             k = int(np.argmax(bad))
-            raise ValueError(f"{kind} gain {name} = {float(arr[k])!r} (row {k}) is out of range: allowed "
-                             f"[{spec.lo:g}, {spec.hi:g}] {spec.unit} ({spec.label})")
+            raise ValueError(
+                f"{kind} gain {name} = {float(arr[k])!r} (row {k}) is out of range: allowed "
+                f"[{spec.lo:g}, {spec.hi:g}] {spec.unit} ({spec.label})"
+            )
         out[name] = arr
     return out
 

@@ -81,16 +81,20 @@ class LinearSurface:
         self.rulebase = rulebase
 
         def slope(step):
-            return ((rulebase.evaluate(step, 0.0) - rulebase.evaluate(-step, 0.0)) / (2 * step),
-                    (rulebase.evaluate(0.0, step) - rulebase.evaluate(0.0, -step)) / (2 * step))
+            return (
+                (rulebase.evaluate(step, 0.0) - rulebase.evaluate(-step, 0.0)) / (2 * step),
+                (rulebase.evaluate(0.0, step) - rulebase.evaluate(0.0, -step)) / (2 * step),
+            )
 
         (self.a, self.b), coarse = slope(h), slope(10 * h)
         # A table with a gap at ZR/ZR (the paper's "none") jumps at the origin, like a
         # relay: its difference quotients grow as the step shrinks, and there is no slope.
         if not all(abs(f - c) <= 0.05 * abs(c) for f, c in zip((self.a, self.b), coarse)):
-            raise ValueError("this rule table's surface has no slope at the origin (it jumps there, as the "
-                             "paper's table with 'none' at ZR/ZR does), so it has no linear twin; use a table "
-                             "without that gap, e.g. 'mvw'")
+            raise ValueError(
+                "this rule table's surface has no slope at the origin (it jumps there, as the "
+                "paper's table with 'none' at ZR/ZR does), so it has no linear twin; use a table "
+                "without that gap, e.g. 'mvw'"
+            )
 
     def evaluate(self, e, de):
         return self.a * e + self.b * de
@@ -103,8 +107,9 @@ class FuzzyAxis:
     """Fuzzy controller for one axis (the interface of ``pid.PID``; gains, inputs and
     state floats or arrays of rows, one rule base for all rows)."""
 
-    def __init__(self, rulebase, ke, kde, ko, ki=0.5, *,
-                 scale: float = ACTUATOR_SCALE, anti_windup=True, name: str = "flc"):
+    def __init__(
+        self, rulebase, ke, kde, ko, ki=0.5, *, scale: float = ACTUATOR_SCALE, anti_windup=True, name: str = "flc"
+    ):
         g = check_gain_rows(name, {"ke": ke, "kde": kde, "ko": ko, "ki": ki}, _specs(0, 0, 0))
         if not scale > 0:
             raise ValueError(f"actuator scale must be > 0 N, got {scale!r}")

@@ -57,8 +57,15 @@ import numba
 import numpy as np
 
 __all__ = [
-    "SET_NAMES", "ELEVATION_CENTERS", "PITCH_CENTERS", "PAPER_TABLE", "MACVICAR_WHELAN",
-    "RuleBase", "membership", "output_membership", "table_to_text",
+    "SET_NAMES",
+    "ELEVATION_CENTERS",
+    "PITCH_CENTERS",
+    "PAPER_TABLE",
+    "MACVICAR_WHELAN",
+    "RuleBase",
+    "membership",
+    "output_membership",
+    "table_to_text",
 ]
 
 SET_NAMES: tuple[str, ...] = ("NB", "NM", "NS", "ZR", "PS", "PM", "PB")
@@ -81,15 +88,17 @@ _NB, _NM, _NS, _ZR, _PS, _PM, _PB = range(7)
 #: so u(e, e) ~ 0; u(e, 0) reaches +-1/3 but falls back to 0 for e >= 2/3 and at e = -1;
 #: u(0, de) is a relay (+-1/3 with elevation centres); u(e, -e) mostly has the sign of -e.
 #: (ZR, ZR) is "none" (-1), so the surface jumps at the origin.
-PAPER_TABLE: np.ndarray = _frozen([
-    [_ZR, _NS, _NS, _ZR, _PS, _PM, _PM],  # e = NB
-    [_NM, _ZR, _NS, _NS, _PS, _PS, _PM],  # e = NM
-    [_NM, _NM, _ZR, _NS, _PS, _PS, _PS],  # e = NS
-    [_NS, _NS, _NS, _NO_RULE, _PS, _PS, _PS],  # e = ZR
-    [_NB, _NM, _NM, _PS, _ZR, _PB, _PS],  # e = PS
-    [_NB, _NM, _ZR, _ZR, _PB, _ZR, _PB],  # e = PM
-    [_NB, _NB, _ZR, _ZR, _PB, _PB, _ZR],  # e = PB
-])
+PAPER_TABLE: np.ndarray = _frozen(
+    [
+        [_ZR, _NS, _NS, _ZR, _PS, _PM, _PM],  # e = NB
+        [_NM, _ZR, _NS, _NS, _PS, _PS, _PM],  # e = NM
+        [_NM, _NM, _ZR, _NS, _PS, _PS, _PS],  # e = NS
+        [_NS, _NS, _NS, _NO_RULE, _PS, _PS, _PS],  # e = ZR
+        [_NB, _NM, _NM, _PS, _ZR, _PB, _PS],  # e = PS
+        [_NB, _NM, _ZR, _ZR, _PB, _ZR, _PB],  # e = PM
+        [_NB, _NB, _ZR, _ZR, _PB, _PB, _ZR],  # e = PB
+    ]
+)
 #: The standard MacVicar-Whelan table: output index = clip(i + j - 3, 0, 6). Antisymmetric.
 MACVICAR_WHELAN: np.ndarray = _frozen(np.clip(np.add.outer(range(7), range(7)) - 3, 0, 6))
 
@@ -148,22 +157,22 @@ def _check_centers(centers) -> np.ndarray:
     if c[0] != -1.0 or c[-1] != 1.0:
         raise ValueError(
             f"output centres must start at -1 and end at 1 (the universe ends), got "
-            f"first {c[0].item()!r}, last {c[-1].item()!r}")
+            f"first {c[0].item()!r}, last {c[-1].item()!r}"
+        )
     steps = np.diff(c)
     if (steps <= 0).any():
         k = int(np.argmax(steps <= 0))
         raise ValueError(
             f"output centres must be strictly increasing, but {SET_NAMES[k]} = {c[k].item()!r} "
-            f">= {SET_NAMES[k + 1]} = {c[k + 1].item()!r}")
+            f">= {SET_NAMES[k + 1]} = {c[k + 1].item()!r}"
+        )
     return c
 
 
 def _check_table(table) -> np.ndarray:
     arr = np.asarray(table)
     if arr.shape != (7, 7):
-        raise ValueError(
-            f"rule table must have shape (7, 7) (rows e NB..PB, columns de NB..PB), "
-            f"got shape {arr.shape}")
+        raise ValueError(f"rule table must have shape (7, 7) (rows e NB..PB, columns de NB..PB), got shape {arr.shape}")
     allowed = "output-set indices 0..6 (NB..PB) or -1 for no rule"
     if arr.dtype.kind not in "iuf":
         raise ValueError(f"rule table entries must be integers, {allowed}; got dtype {arr.dtype}")
@@ -172,11 +181,13 @@ def _check_table(table) -> np.ndarray:
         i, j = (int(k) for k in np.argwhere(bad)[0])
         raise ValueError(
             f"rule table entry [e={SET_NAMES[i]}, de={SET_NAMES[j]}] = {arr[i, j].item()!r} is not "
-            f"allowed; entries must be {allowed}")
+            f"allowed; entries must be {allowed}"
+        )
     return np.ascontiguousarray(arr, dtype=np.int64)
 
 
 # --- compiled kernels -------------------------------------------------------------------
+
 
 @numba.njit(cache=True)
 def _locate(x):
@@ -201,13 +212,13 @@ def _segment(a, b):
         moment = 0.5 * a * ts * ts
     else:
         area = a * p + 0.5 * (a * a - (1.0 - ts) ** 2)
-        moment = 0.5 * a * p * p + (ts * ts / 2 - ts ** 3 / 3) - (p * p / 2 - p ** 3 / 3)
+        moment = 0.5 * a * p * p + (ts * ts / 2 - ts**3 / 3) - (p * p / 2 - p**3 / 3)
     if ts >= b:  # the rising set is flat (= b) on [b, 1]
         area += b * (1.0 - ts)
         moment += 0.5 * b * (1.0 - ts * ts)
     else:
         area += 0.5 * (b * b - ts * ts) + b * (1.0 - b)
-        moment += (b ** 3 - ts ** 3) / 3 + 0.5 * b * (1.0 - b * b)
+        moment += (b**3 - ts**3) / 3 + 0.5 * b * (1.0 - b * b)
     return area, moment
 
 
@@ -247,6 +258,7 @@ def _infer_batch(e, de, table, centers, out):
 
 
 # --- public API -------------------------------------------------------------------------
+
 
 class RuleBase:
     """A 7x7 Mamdani rule base, compiled once, evaluated exactly.
@@ -334,8 +346,13 @@ class RuleBase:
             return _infer_scalar(float(e), float(de), self._table, self._centers)
         ea, da = np.broadcast_arrays(_as_float_array(e, "e"), _as_float_array(de, "de"))
         out = np.empty(ea.shape)
-        _infer_batch(np.ascontiguousarray(ea).ravel(), np.ascontiguousarray(da).ravel(),
-                     self._table, self._centers, out.reshape(-1))
+        _infer_batch(
+            np.ascontiguousarray(ea).ravel(),
+            np.ascontiguousarray(da).ravel(),
+            self._table,
+            self._centers,
+            out.reshape(-1),
+        )
         return float(out) if out.ndim == 0 else out
 
 
@@ -351,8 +368,8 @@ def _set_index(name: str, var: str, lineno: int, allow_none: bool = False) -> in
     if upper not in SET_NAMES:
         extra = " or none" if allow_none else ""
         raise ValueError(
-            f"line {lineno}: unknown set {name!r} for {var}; expected one of "
-            f"{', '.join(SET_NAMES)}{extra}")
+            f"line {lineno}: unknown set {name!r} for {var}; expected one of {', '.join(SET_NAMES)}{extra}"
+        )
     return SET_NAMES.index(upper)
 
 
@@ -373,18 +390,17 @@ def _parse_rules(text: str) -> np.ndarray:
         if names == ("de", "e"):  # allow either order of the two premises
             (v1, s1), (v2, s2) = (v2, s2), (v1, s1)
         elif names != ("e", "de"):
-            raise ValueError(f"line {lineno}: premises must be about e and de, got "
-                             f"{v1!r} and {v2!r}; {_EXPECTED}")
+            raise ValueError(f"line {lineno}: premises must be about e and de, got {v1!r} and {v2!r}; {_EXPECTED}")
         if v3.lower() != "u":
-            raise ValueError(f"line {lineno}: the consequent must be about u, got {v3!r}; "
-                             f"{_EXPECTED}")
+            raise ValueError(f"line {lineno}: the consequent must be about u, got {v3!r}; {_EXPECTED}")
         i, j = _set_index(s1, "e", lineno), _set_index(s2, "de", lineno)
         o = _set_index(s3, "u", lineno, allow_none=True)
         if (i, j) in seen and seen[(i, j)][0] != o:
             prev, prev_line = seen[(i, j)]
             raise ValueError(
                 f"line {lineno}: e IS {SET_NAMES[i]} AND de IS {SET_NAMES[j]} already has "
-                f"output {_output_name(prev)} (line {prev_line}); a pair takes one output")
+                f"output {_output_name(prev)} (line {prev_line}); a pair takes one output"
+            )
         seen[(i, j)] = (o, lineno)
         table[i, j] = o
     if (table == _NO_RULE).all():
@@ -405,6 +421,5 @@ def table_to_text(table) -> str:
     arr = _check_table(table)
     lines = ["# e: error, de: change of error, u: output; sets " + " ".join(SET_NAMES)]
     for (i, j), o in np.ndenumerate(arr):
-        lines.append(f"IF e IS {SET_NAMES[i]} AND de IS {SET_NAMES[j]} "
-                     f"THEN u IS {_output_name(int(o))}")
+        lines.append(f"IF e IS {SET_NAMES[i]} AND de IS {SET_NAMES[j]} THEN u IS {_output_name(int(o))}")
     return "\n".join(lines) + "\n"

@@ -97,16 +97,26 @@ class HelicopterController:
     whose eq. (8) trim thrust is added; ``initial_thrust`` a float or one per row.
     """
 
-    def __init__(self, elevation, pitch, *, travel: TravelCascade | None = None, mixer: Mixer = Mixer(),
-                 saturation: Saturation = Saturation(), feedforward=None,
-                 period: float = 0.01, initial_thrust=0.0):
+    def __init__(
+        self,
+        elevation,
+        pitch,
+        *,
+        travel: TravelCascade | None = None,
+        mixer: Mixer = Mixer(),
+        saturation: Saturation = Saturation(),
+        feedforward=None,
+        period: float = 0.01,
+        initial_thrust=0.0,
+    ):
         if not (math.isfinite(period) and 0 < period <= 0.1):
             raise ValueError(f"controller period must be in (0, 0.1] s, got {period!r}")
         self.elevation, self.pitch, self.travel = elevation, pitch, travel
         self.mixer, self.saturation, self.period = mixer, saturation, float(period)
         self._ff_params = [feedforward] if isinstance(feedforward, Params) else feedforward
-        self.initial_thrust = np.asarray(initial_thrust, dtype=float) if np.ndim(initial_thrust) \
-            else float(initial_thrust)
+        self.initial_thrust = (
+            np.asarray(initial_thrust, dtype=float) if np.ndim(initial_thrust) else float(initial_thrust)
+        )
         self.reset()
 
     def reset(self) -> None:

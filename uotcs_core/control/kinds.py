@@ -45,7 +45,9 @@ class AxisKind:
 
     def __post_init__(self):
         if not self.name or not isinstance(self.name, str) or any(c.isspace() or c in ",:" for c in self.name):
-            raise ValueError(f"a kind's name is one word without ',' or ':' (the CLI reads 'pid,pd'), got {self.name!r}")
+            raise ValueError(
+                f"a kind's name is one word without ',' or ':' (the CLI reads 'pid,pd'), got {self.name!r}"
+            )
 
 
 _KINDS: dict[str, AxisKind] = {}

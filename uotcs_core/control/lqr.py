@@ -78,8 +78,9 @@ class LQRController:
     ``update(t, x, ref)`` takes one state (6,) or n rows (n, 6), like ``HelicopterController``.
     """
 
-    def __init__(self, params, gains=None, *, travel: bool = True,
-                 saturation: Saturation = Saturation(), period: float = 0.01):
+    def __init__(
+        self, params, gains=None, *, travel: bool = True, saturation: Saturation = Saturation(), period: float = 0.01
+    ):
         self.params = [params] if isinstance(params, Params) else list(params)
         rows = gains if isinstance(gains, (list, tuple)) else [gains or {}] * len(self.params)
         if len(rows) != len(self.params):
@@ -112,8 +113,9 @@ class LQRController:
         # with travel control the pitch is the travel loop's means: its setpoint is level
         ref_pitch = ref_pitch if math.isfinite(ref_pitch) and not self.travel else 0.0
         K, F0 = self._design(ref_elev)
-        dx = np.asarray(x, dtype=float) - np.array([ref_travel if math.isfinite(ref_travel) else 0.0,
-                                                      ref_elev, ref_pitch, 0.0, 0.0, 0.0])
+        dx = np.asarray(x, dtype=float) - np.array(
+            [ref_travel if math.isfinite(ref_travel) else 0.0, ref_elev, ref_pitch, 0.0, 0.0, 0.0]
+        )
         if not math.isfinite(ref_travel):
             dx[..., 0] = 0.0  # no travel setpoint: no travel error
         state = dx if self.travel else dx[..., _NO_TRAVEL]

@@ -43,9 +43,11 @@ def pid_specs(kp: float, ki: float, kd: float, *, with_integral: bool = True) ->
 
 def pid2dof_specs(kp: float, ki: float, kd: float) -> dict[str, GainSpec]:
     """Gain table of a 2-DOF PID: the PID's, plus the setpoint weights b (P) and c (D)."""
-    return {**pid_specs(kp, ki, kd),
-            "b": GainSpec(0.5, 0.0, 1.0, "-", "setpoint weight of the P term (1 = plain PID)"),
-            "c": GainSpec(0.0, 0.0, 1.0, "-", "setpoint weight of the D term (0 = derivative on measurement)")}
+    return {
+        **pid_specs(kp, ki, kd),
+        "b": GainSpec(0.5, 0.0, 1.0, "-", "setpoint weight of the P term (1 = plain PID)"),
+        "c": GainSpec(0.0, 0.0, 1.0, "-", "setpoint weight of the D term (0 = derivative on measurement)"),
+    }
 
 
 class PID:
@@ -100,8 +102,9 @@ class PID2DOF(PID):
 
     def __init__(self, kp, ki=0.0, kd=0.0, tf=0.02, tt=1.0, b=0.5, c=0.0, *, name="pid2dof"):
         super().__init__(kp, ki, kd, tf, tt, name=name)
-        w = check_gain_rows(name, {"b": b, "c": c}, {k: v for k, v in pid2dof_specs(0, 0, 0).items()
-                                                      if k in ("b", "c")})
+        w = check_gain_rows(
+            name, {"b": b, "c": c}, {k: v for k, v in pid2dof_specs(0, 0, 0).items() if k in ("b", "c")}
+        )
         self.b, self.c = w["b"], w["c"]
         self.reset()
 
@@ -138,5 +141,10 @@ def pid_linear_block(axis: PID, period: float):
     else:
         D = D + np.array([0.0, 0.0, -axis.kd])
     n = len(A)
-    return (np.diag(A) if n else np.zeros((0, 0)), np.array(B).reshape(n, 3), np.array(C).reshape(1, n),
-            D[None, :], tuple(names))
+    return (
+        np.diag(A) if n else np.zeros((0, 0)),
+        np.array(B).reshape(n, 3),
+        np.array(C).reshape(1, n),
+        D[None, :],
+        tuple(names),
+    )

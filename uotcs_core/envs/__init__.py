@@ -22,16 +22,28 @@ from __future__ import annotations
 try:
     import gymnasium
 except ImportError as exc:  # the lab never gets here; say what to install
-    raise ImportError("uotcs_core.envs needs Gymnasium, which the lab does not install: "
-                      "pip install 'uotcs-lab[gym]'  (or: pip install 'gymnasium>=1.0')") from exc
+    raise ImportError(
+        "uotcs_core.envs needs Gymnasium, which the lab does not install: "
+        "pip install 'uotcs-lab[gym]'  (or: pip install 'gymnasium>=1.0')"
+    ) from exc
 
 from .helicopter import HelicopterEnv
 from .rigs import DEFAULT_WEIGHTS, OBSERVATION_NAMES, OBSERVATION_UNITS, EnvConfig, observation
 from .tasks import TASKS
 from .vector import HelicopterVectorEnv
 
-__all__ = ["ENV_ID", "HelicopterEnv", "HelicopterVectorEnv", "register_envs", "EnvConfig", "observation",
-           "OBSERVATION_NAMES", "OBSERVATION_UNITS", "DEFAULT_WEIGHTS", "TASKS"]
+__all__ = [
+    "ENV_ID",
+    "HelicopterEnv",
+    "HelicopterVectorEnv",
+    "register_envs",
+    "EnvConfig",
+    "observation",
+    "OBSERVATION_NAMES",
+    "OBSERVATION_UNITS",
+    "DEFAULT_WEIGHTS",
+    "TASKS",
+]
 
 ENV_ID = "UOTCS/Helicopter-v0"
 
@@ -41,8 +53,11 @@ def register_envs() -> None:
     if ENV_ID in gymnasium.registry:
         return
     # No max_episode_steps: the environment truncates at its own time limit (an option).
-    gymnasium.register(id=ENV_ID, entry_point="uotcs_core.envs.helicopter:HelicopterEnv",
-                       vector_entry_point="uotcs_core.envs.vector:HelicopterVectorEnv")
+    gymnasium.register(
+        id=ENV_ID,
+        entry_point="uotcs_core.envs.helicopter:HelicopterEnv",
+        vector_entry_point="uotcs_core.envs.vector:HelicopterVectorEnv",
+    )
 
 
 register_envs()

@@ -80,10 +80,19 @@ class HelicopterEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, plant="paper", task="fig11", period: float = 0.01, time_limit: float | None = None,
-                 f_max: float = DEFAULT_FMAX, weights: dict | None = None, params=None):
-        self.config = EnvConfig(plant=plant, task=task, period=period, time_limit=time_limit, f_max=f_max,
-                                weights=weights, params=params)
+    def __init__(
+        self,
+        plant="paper",
+        task="fig11",
+        period: float = 0.01,
+        time_limit: float | None = None,
+        f_max: float = DEFAULT_FMAX,
+        weights: dict | None = None,
+        params=None,
+    ):
+        self.config = EnvConfig(
+            plant=plant, task=task, period=period, time_limit=time_limit, f_max=f_max, weights=weights, params=params
+        )
         low, high = observation_bounds()
         self.observation_space = spaces.Box(low, high, dtype=np.float64)
         self.action_space = spaces.Box(0.0, self.config.f_max, shape=(2,), dtype=np.float64)

@@ -27,11 +27,26 @@ from ..signals import DEFAULT_DT, DEFAULT_FMAX, ELEVATION_STOP_DEG, LIMITS, PITC
 from ..stepper import RigState, advance
 from .tasks import Task, task as get_task
 
-__all__ = ["EnvConfig", "Rigs", "observation", "OBSERVATION_NAMES", "OBSERVATION_UNITS", "observation_bounds",
-           "DEFAULT_WEIGHTS"]
+__all__ = [
+    "EnvConfig",
+    "Rigs",
+    "observation",
+    "OBSERVATION_NAMES",
+    "OBSERVATION_UNITS",
+    "observation_bounds",
+    "DEFAULT_WEIGHTS",
+]
 
-OBSERVATION_NAMES = ("travel", "elevation", "pitch", "travel_rate", "elevation_rate", "pitch_rate",
-                     "elevation_error", "pitch_error")
+OBSERVATION_NAMES = (
+    "travel",
+    "elevation",
+    "pitch",
+    "travel_rate",
+    "elevation_rate",
+    "pitch_rate",
+    "elevation_error",
+    "pitch_error",
+)
 OBSERVATION_UNITS = ("rad",) * 3 + ("rad/s",) * 3 + ("rad",) * 2
 
 #: Reward weights (module docstring of ``helicopter``): tracking [1/rad²], effort [1/N²],
@@ -80,8 +95,7 @@ def _observe(m, sp, out):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _score(x, x_before, u, sp, steps, max_steps, period, w_e, w_p, w_u, w_stop, lo, hi,
-           reward, terminated, truncated):
+def _score(x, x_before, u, sp, steps, max_steps, period, w_e, w_p, w_u, w_stop, lo, hi, reward, terminated, truncated):
     """One controller step's bookkeeping of every row, in place: a row whose state is not
     finite keeps its last finite state; steps + 1; the reward (tracking and effort cost over
     the period, minus the stop's cost of the time the episode loses); the two flags."""
@@ -137,8 +151,9 @@ class EnvConfig:
         period = _positive("period", self.period)
         n_hold = int(round(period / DEFAULT_DT))
         if n_hold < 1 or abs(period / DEFAULT_DT - n_hold) > 1e-9 * max(1.0, n_hold):
-            raise ValueError(f"period = {self.period!r} s must be a whole multiple of the RK4 step "
-                             f"{DEFAULT_DT} s (e.g. 0.002, 0.01)")
+            raise ValueError(
+                f"period = {self.period!r} s must be a whole multiple of the RK4 step {DEFAULT_DT} s (e.g. 0.002, 0.01)"
+            )
         set_("period", n_hold * DEFAULT_DT)
         set_("n_hold", n_hold)
         limit = self.task.duration_s if self.time_limit is None else _positive("time_limit", self.time_limit)
@@ -183,9 +198,16 @@ class Rigs:
         self.obs = np.zeros((self.n, 8))
         plant = config.plant
         # the plant side of the loop (uotcs_core.stepper): saturation, rotors, encoders, stops
-        self._rigs = RigState(config.params, np.tile(config.task.start(), (self.n, 1)), dt=DEFAULT_DT,
-                              friction=plant.friction, stops=LAB_STOPS, saturation=Saturation(f_max=config.f_max),
-                              actuators=plant.actuators, sensors=plant.sensors)
+        self._rigs = RigState(
+            config.params,
+            np.tile(config.task.start(), (self.n, 1)),
+            dt=DEFAULT_DT,
+            friction=plant.friction,
+            stops=LAB_STOPS,
+            saturation=Saturation(f_max=config.f_max),
+            actuators=plant.actuators,
+            sensors=plant.sensors,
+        )
 
     @property
     def x(self) -> np.ndarray:
@@ -234,8 +256,24 @@ class Rigs:
         x = rigs.x
         w = cfg.weights
         reward, terminated, truncated = np.empty(self.n), np.empty(self.n, dtype=bool), np.empty(self.n, dtype=bool)
-        _score(x, x_before, rigs.u, sp, self.steps, cfg.max_steps, cfg.period, w["elevation"], w["pitch"],
-               w["effort"], w["stop"], _LO, _HI, reward, terminated, truncated)
+        _score(
+            x,
+            x_before,
+            rigs.u,
+            sp,
+            self.steps,
+            cfg.max_steps,
+            cfg.period,
+            w["elevation"],
+            w["pitch"],
+            w["effort"],
+            w["stop"],
+            _LO,
+            _HI,
+            reward,
+            terminated,
+            truncated,
+        )
         if self.setpoints.shape[1] > 1:  # fig11 has one setpoint an episode: nothing to look up
             self._look_up_setpoints()
         measured = rigs.read(0.0, cfg.period)  # (the time is a fault's clock: none here)

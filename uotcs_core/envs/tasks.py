@@ -71,13 +71,24 @@ class Task:
 
 
 TASKS: dict[str, Task] = {
-    "fig11": Task("fig11", "the paper's fig. 11: elevation step −30° → 0° from rest, pitch 0°",
-                  duration_s=_FIG11.duration, start_elevation_deg=_FIG11.start_elevation,
-                  hold_s=_FIG11.duration, elevation_deg=(_FIG11.elevation_ref,) * 2,
-                  pitch_deg=(_FIG11.pitch_ref,) * 2),
-    "random": Task("random", "random setpoints: elevation −30…30°, pitch −10…10°, a new one every 5 s",
-                   duration_s=20.0, start_elevation_deg=_FIG11.start_elevation, hold_s=5.0,
-                   elevation_deg=(-30.0, 30.0), pitch_deg=(-10.0, 10.0)),
+    "fig11": Task(
+        "fig11",
+        "the paper's fig. 11: elevation step −30° → 0° from rest, pitch 0°",
+        duration_s=_FIG11.duration,
+        start_elevation_deg=_FIG11.start_elevation,
+        hold_s=_FIG11.duration,
+        elevation_deg=(_FIG11.elevation_ref,) * 2,
+        pitch_deg=(_FIG11.pitch_ref,) * 2,
+    ),
+    "random": Task(
+        "random",
+        "random setpoints: elevation −30…30°, pitch −10…10°, a new one every 5 s",
+        duration_s=20.0,
+        start_elevation_deg=_FIG11.start_elevation,
+        hold_s=5.0,
+        elevation_deg=(-30.0, 30.0),
+        pitch_deg=(-10.0, 10.0),
+    ),
 }
 
 

@@ -39,18 +39,29 @@ class HelicopterVectorEnv(VectorEnv):
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
 
-    def __init__(self, num_envs: int = 1, plant="paper", task="fig11", period: float = 0.01,
-                 time_limit: float | None = None, f_max: float = DEFAULT_FMAX, weights: dict | None = None,
-                 params=None, autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP):
-        self.config = EnvConfig(plant=plant, task=task, period=period, time_limit=time_limit, f_max=f_max,
-                                weights=weights, params=params)
+    def __init__(
+        self,
+        num_envs: int = 1,
+        plant="paper",
+        task="fig11",
+        period: float = 0.01,
+        time_limit: float | None = None,
+        f_max: float = DEFAULT_FMAX,
+        weights: dict | None = None,
+        params=None,
+        autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+    ):
+        self.config = EnvConfig(
+            plant=plant, task=task, period=period, time_limit=time_limit, f_max=f_max, weights=weights, params=params
+        )
         self._rigs = Rigs(num_envs, self.config)
         self.num_envs = self._rigs.n
         try:
             self.autoreset_mode = AutoresetMode(autoreset_mode)
         except ValueError:
-            raise ValueError(f"unknown autoreset_mode {autoreset_mode!r}; valid: "
-                             f"{[m.value for m in AutoresetMode]}") from None
+            raise ValueError(
+                f"unknown autoreset_mode {autoreset_mode!r}; valid: {[m.value for m in AutoresetMode]}"
+            ) from None
         self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
         low, high = observation_bounds()
         self.single_observation_space = spaces.Box(low, high, dtype=np.float64)
@@ -86,10 +97,16 @@ class HelicopterVectorEnv(VectorEnv):
         rows = np.ones(self.num_envs, dtype=bool)
         if "reset_mask" in options:
             rows = options.pop("reset_mask")
-            if not isinstance(rows, np.ndarray) or rows.dtype != np.bool_ or rows.shape != (self.num_envs,) \
-                    or not rows.any():
-                raise ValueError(f"options['reset_mask'] must be a numpy bool array of shape ({self.num_envs},) "
-                                 "with at least one True")
+            if (
+                not isinstance(rows, np.ndarray)
+                or rows.dtype != np.bool_
+                or rows.shape != (self.num_envs,)
+                or not rows.any()
+            ):
+                raise ValueError(
+                    f"options['reset_mask'] must be a numpy bool array of shape ({self.num_envs},) "
+                    "with at least one True"
+                )
             if not self._started and not rows.all():
                 raise ValueError("the first reset must reset every row (no reset_mask)")
         if options:
@@ -109,8 +126,10 @@ class HelicopterVectorEnv(VectorEnv):
         rigs, ended = self._rigs, self._ended
         mode = self.autoreset_mode
         if mode == AutoresetMode.DISABLED and ended.any():
-            raise RuntimeError(f"rows {np.flatnonzero(ended).tolist()} have ended: reset them with "
-                               "reset(options={'reset_mask': ...}) before stepping (autoreset_mode DISABLED)")
+            raise RuntimeError(
+                f"rows {np.flatnonzero(ended).tolist()} have ended: reset them with "
+                "reset(options={'reset_mask': ...}) before stepping (autoreset_mode DISABLED)"
+            )
         restart = ended if mode == AutoresetMode.NEXT_STEP else np.zeros(self.num_envs, dtype=bool)
         if restart.any():  # their actions are ignored: they only must not trip the finiteness check
             actions = np.where(restart[:, None], 0.0, actions)
@@ -126,8 +145,12 @@ class HelicopterVectorEnv(VectorEnv):
                 final_obs = np.full(self.num_envs, None, dtype=object)
                 for k in np.flatnonzero(done):
                     final_obs[k] = rigs.obs[k].copy()
-                infos = {"final_obs": final_obs, "_final_obs": done.copy(),
-                         "final_info": self._info(done), "_final_info": done.copy()}
+                infos = {
+                    "final_obs": final_obs,
+                    "_final_obs": done.copy(),
+                    "final_info": self._info(done),
+                    "_final_info": done.copy(),
+                }
                 rigs.restart(done, self._rngs)
         self._ended = terminated | truncated
         infos.update(self._info(np.ones(self.num_envs, dtype=bool)))

@@ -27,8 +27,17 @@ from ..control.flc import ACTUATOR_SCALE, FuzzyAxis, rule_base
 from ..control.helicopter import HelicopterController, Mixer
 from .scenarios import get_scenario, run_curve
 
-__all__ = ["KINDS", "PLANT_NAMES", "SCALES", "INTEGRAL_GAINS", "Row", "comparison", "scale_ki_table",
-           "conclusions", "section"]
+__all__ = [
+    "KINDS",
+    "PLANT_NAMES",
+    "SCALES",
+    "INTEGRAL_GAINS",
+    "Row",
+    "comparison",
+    "scale_ki_table",
+    "conclusions",
+    "section",
+]
 
 KINDS = ("flc", "flc-linear", "pid", "pid2dof")
 PLANT_NAMES = ("paper", "bench")
@@ -66,8 +75,9 @@ def comparison(plants=PLANT_NAMES, progress=None) -> list[Row]:
                 progress(f"advantage: {fig} on the {plant} rig")
             for kind in KINDS:
                 for saturation in (True, False):
-                    curve = replace(a1, controller=replace(a1.controller, elevation=kind, pitch=kind),
-                                    saturation=saturation)
+                    curve = replace(
+                        a1, controller=replace(a1.controller, elevation=kind, pitch=kind), saturation=saturation
+                    )
                     res = run_curve(sc, curve, plant=plant)
                     rows.append(Row(fig, kind, plant, saturation, _metrics(res, axes), res.trajectory))
     return rows
@@ -75,10 +85,14 @@ def comparison(plants=PLANT_NAMES, progress=None) -> list[Row]:
 
 def _flc_with(scale: float, ki: float):
     """The fig. 11 a1 FLC with another actuator scale S and integral gain ki (unbuilt)."""
+
     def build(params, saturation, initial_thrust):
-        axes = [FuzzyAxis(rule_base(a), **{**PAPER_GAINS[a], "ki": ki}, scale=scale, anti_windup=False)
-                for a in ("elevation", "pitch")]
+        axes = [
+            FuzzyAxis(rule_base(a), **{**PAPER_GAINS[a], "ki": ki}, scale=scale, anti_windup=False)
+            for a in ("elevation", "pitch")
+        ]
         return HelicopterController(*axes, mixer=Mixer(0.5), saturation=saturation, initial_thrust=initial_thrust)
+
     return build
 
 
@@ -86,8 +100,11 @@ def scale_ki_table() -> dict:
     """fig. 11 a1 elevation (overshoot %, settling s) for every S × ki (the paper rig)."""
     sc = get_scenario("fig11")
     a1 = sc.curve("a1")
-    return {(s, k): _metrics(run_curve(sc, a1, controller=_flc_with(s, k)), ("elevation",))["elevation"]
-            for s in SCALES for k in INTEGRAL_GAINS}
+    return {
+        (s, k): _metrics(run_curve(sc, a1, controller=_flc_with(s, k)), ("elevation",))["elevation"]
+        for s in SCALES
+        for k in INTEGRAL_GAINS
+    }
 
 
 def _pick(rows, fig, kind, plant, saturation=True, axis="elevation", index=0):
@@ -99,6 +116,7 @@ def _pick(rows, fig, kind, plant, saturation=True, axis="elevation", index=0):
 
 def conclusions(rows) -> list[str]:
     """What survives, in words decided by the numbers of ``rows``."""
+
     def os(fig, kind, plant, sat=True, axis="elevation"):
         return _pick(rows, fig, kind, plant, sat, axis)
 
@@ -111,14 +129,22 @@ def conclusions(rows) -> list[str]:
             f"**{plant} rig, fig. 11:** the FLC overshoots {flc:.1f} % against the PID's {pid:.1f} % — the paper's "
             f"claim {'holds' if beats_pid else 'does not hold'} here. Its linear twin overshoots {twin:.1f} % with "
             f"saturation and {twin_free:.1f} % without (FLC {flc_free:.1f} %): "
-            + ("without saturation the twin does what the FLC does, so there the advantage is the structure, "
-               "not the rules; " if abs(twin_free - flc_free) < 2.0 else "the rules matter even without saturation; ")
+            + (
+                "without saturation the twin does what the FLC does, so there the advantage is the structure, "
+                "not the rules; "
+                if abs(twin_free - flc_free) < 2.0
+                else "the rules matter even without saturation; "
+            )
             + ("with saturation the rules help. " if twin > flc + 1.0 else "with saturation too the rules add little. ")
             + f"The 2-DOF PID (b = 0.5) overshoots {pid2:.1f} %"
-            + (" — setpoint weighting alone removes the PID's overshoot." if pid2 < min(pid, 2.0) else "."))
+            + (" — setpoint weighting alone removes the PID's overshoot." if pid2 < min(pid, 2.0) else ".")
+        )
     flc13 = {p: (os("fig13", "flc", p), os("fig13", "pid", p), os("fig13", "pid2dof", p)) for p in PLANT_NAMES}
-    out.append("**fig. 13 (elevation with a pitch step, saturation on):** " + "; ".join(
-        f"{p}: FLC {a:.1f} %, PID {b:.1f} %, 2-DOF PID {c:.1f} %" for p, (a, b, c) in flc13.items()) + ".")
+    out.append(
+        "**fig. 13 (elevation with a pitch step, saturation on):** "
+        + "; ".join(f"{p}: FLC {a:.1f} %, PID {b:.1f} %, 2-DOF PID {c:.1f} %" for p, (a, b, c) in flc13.items())
+        + "."
+    )
     return out
 
 
@@ -134,8 +160,13 @@ def plot(rows, path) -> Path:
             ax = axes[i, j]
             for r in rows:
                 if (r.figure, r.plant, r.saturation) == (figure, plant, True):
-                    ax.plot(r.trajectory.t, np.degrees(r.trajectory.x[:, 1]), styles[r.kind], lw=1.3,
-                            label=KIND_TITLES[r.kind])
+                    ax.plot(
+                        r.trajectory.t,
+                        np.degrees(r.trajectory.x[:, 1]),
+                        styles[r.kind],
+                        lw=1.3,
+                        label=KIND_TITLES[r.kind],
+                    )
             ax.axhline(0.0, color="k", lw=0.6)
             ax.set_title(f"{figure} a1, {plant} rig", fontsize=9)
             ax.grid(alpha=0.3)
@@ -157,14 +188,18 @@ def section(img_dir=None, progress=None) -> str:
     if progress is not None:
         progress("advantage: the S × ki table")
     table = scale_ki_table()
-    lines = ["## Where the FLC's advantage comes from", "",
-             "Curve a1 of figs 11 and 13 with the controller swapped, all else equal (the paper's gains, no "
-             "anti-windup as in its fig. 3b, saturation [0, 0.5] N per motor unless marked *free*): the FLC, its "
-             "linear twin `flc-linear` (the rule surface replaced by its slope at the origin), the PID (pole "
-             "placement) and the 2-DOF PID `pid2dof` (the same gains, setpoint weight b = 0.5). `paper` is the "
-             "paper's ideal rig; `bench` adds a 50 ms rotor lag, a 0.01 N dead zone and 4096-count encoders with "
-             "a filtered-difference rate (docs/controllers.md, \"The bench rig\"). Overshoot / undershoot in % of "
-             "the step, 2 % settling time in s (∞: never settles).", ""]
+    lines = [
+        "## Where the FLC's advantage comes from",
+        "",
+        "Curve a1 of figs 11 and 13 with the controller swapped, all else equal (the paper's gains, no "
+        "anti-windup as in its fig. 3b, saturation [0, 0.5] N per motor unless marked *free*): the FLC, its "
+        "linear twin `flc-linear` (the rule surface replaced by its slope at the origin), the PID (pole "
+        "placement) and the 2-DOF PID `pid2dof` (the same gains, setpoint weight b = 0.5). `paper` is the "
+        "paper's ideal rig; `bench` adds a 50 ms rotor lag, a 0.01 N dead zone and 4096-count encoders with "
+        'a filtered-difference rate (docs/controllers.md, "The bench rig"). Overshoot / undershoot in % of '
+        "the step, 2 % settling time in s (∞: never settles).",
+        "",
+    ]
     for fig, axes in FIGURES.items():
         head = " | ".join(f"{a} ({'sat' if s else 'free'})" for a in axes for s in (True, False))
         lines += [f"### {fig}", "", f"| controller | rig | {head} |", "|---|---|" + "---:|" * (2 * len(axes))]
@@ -177,21 +212,38 @@ def section(img_dir=None, progress=None) -> str:
                         cells.append(f"{o:.1f} / {u:.1f} % · {_fmt_s(ts)}")
                 lines.append(f"| {KIND_TITLES[kind]} | {plant} | " + " | ".join(cells) + " |")
         lines.append("")
-    lines += ["### How S and ki were chosen", "",
-              "Our reading of fig. 4 has two constants the paper does not print: the actuator scale S (N per "
-              f"controller unit; we use S = {ACTUATOR_SCALE:g}) and the integral gain ki of the fuzzy output "
-              "(we use 0.5 1/s). Both were chosen by scoring candidates on fig. 11 a1 — the figure the headline "
-              "comparison is made on. Elevation overshoot % / settling s on fig. 11 a1 (paper rig):", "",
-              "| S \\ ki | " + " | ".join(f"{k:g} 1/s" for k in INTEGRAL_GAINS) + " |",
-              "|---:|" + "---:|" * len(INTEGRAL_GAINS)]
+    lines += [
+        "### How S and ki were chosen",
+        "",
+        "Our reading of fig. 4 has two constants the paper does not print: the actuator scale S (N per "
+        f"controller unit; we use S = {ACTUATOR_SCALE:g}) and the integral gain ki of the fuzzy output "
+        "(we use 0.5 1/s). Both were chosen by scoring candidates on fig. 11 a1 — the figure the headline "
+        "comparison is made on. Elevation overshoot % / settling s on fig. 11 a1 (paper rig):",
+        "",
+        "| S \\ ki | " + " | ".join(f"{k:g} 1/s" for k in INTEGRAL_GAINS) + " |",
+        "|---:|" + "---:|" * len(INTEGRAL_GAINS),
+    ]
     for s in SCALES:
-        lines.append(f"| {s:g} N | " + " | ".join(f"{table[(s, k)][0]:.1f} % · {_fmt_s(table[(s, k)][2])}"
-                                                 for k in INTEGRAL_GAINS) + " |")
+        lines.append(
+            f"| {s:g} N | "
+            + " | ".join(f"{table[(s, k)][0]:.1f} % · {_fmt_s(table[(s, k)][2])}" for k in INTEGRAL_GAINS)
+            + " |"
+        )
     zero = [s for s in SCALES if table[(s, 0.5)][0] == 0.0]
-    lines += ["", (f"With ki = 0.5, S ≤ {max(zero):g} N gives exactly 0.0 % overshoot and larger S do not; with "
-                   "ki ≥ 1 the FLC overshoots about as much as the PID. " if zero else "")
-              + "The 0.0 % of fig. 11 a1 depends on these choices: read it as a property of our reading of fig. 4, "
-                "not of fuzzy control.", "", "### What survives", ""]
+    lines += [
+        "",
+        (
+            f"With ki = 0.5, S ≤ {max(zero):g} N gives exactly 0.0 % overshoot and larger S do not; with "
+            "ki ≥ 1 the FLC overshoots about as much as the PID. "
+            if zero
+            else ""
+        )
+        + "The 0.0 % of fig. 11 a1 depends on these choices: read it as a property of our reading of fig. 4, "
+        "not of fuzzy control.",
+        "",
+        "### What survives",
+        "",
+    ]
     lines += [f"- {c}" for c in conclusions(rows)] + [""]
     if img_dir is not None:
         Path(img_dir).mkdir(parents=True, exist_ok=True)

@@ -117,10 +117,33 @@ from ..model.limits import LAB_STOPS, Stops
 from ..model.params import Params
 from ..signals import AXES, DEFAULT_FMAX
 
-__all__ = ["RigLog", "SensorNoise", "fly", "rig_log", "read_log", "trajectory_log", "Model", "thrust_model",
-           "residuals", "Residuals", "ObserverState", "Thresholds", "Fault", "Report", "Hypothesis", "HYPOTHESES", "diagnose",
-           "detect_jumps", "signature", "calibrate", "NoiseStats", "expected_faults", "score",
-           "OBSERVER_GAIN", "POST_TAU_S"]
+__all__ = [
+    "RigLog",
+    "SensorNoise",
+    "fly",
+    "rig_log",
+    "read_log",
+    "trajectory_log",
+    "Model",
+    "thrust_model",
+    "residuals",
+    "Residuals",
+    "ObserverState",
+    "Thresholds",
+    "Fault",
+    "Report",
+    "Hypothesis",
+    "HYPOTHESES",
+    "diagnose",
+    "detect_jumps",
+    "signature",
+    "calibrate",
+    "NoiseStats",
+    "expected_faults",
+    "score",
+    "OBSERVER_GAIN",
+    "POST_TAU_S",
+]
 
 
 # ---------------------------------------------------------------------------- what the rig logs
@@ -151,11 +174,22 @@ class RigLog:
         ref = self.ref if self.ref is not None else np.full_like(self.q, np.nan)
         sent = np.clip(self.u_cmd, 0.0, f_max)
         deg = np.degrees
-        cols = {"t_s": self.t, "travel_deg": deg(self.q[:, 0]), "elevation_deg": deg(self.q[:, 1]),
-                "pitch_deg": deg(self.q[:, 2]), "travel_ref_deg": deg(ref[:, 0]), "elevation_ref_deg": deg(ref[:, 1]),
-                "pitch_ref_deg": deg(ref[:, 2]), "Ff_N": sent[:, 0], "Fb_N": sent[:, 1],
-                "travel_rate_deg_s": deg(rate[:, 0]), "elevation_rate_deg_s": deg(rate[:, 1]),
-                "pitch_rate_deg_s": deg(rate[:, 2]), "Ff_cmd_N": self.u_cmd[:, 0], "Fb_cmd_N": self.u_cmd[:, 1]}
+        cols = {
+            "t_s": self.t,
+            "travel_deg": deg(self.q[:, 0]),
+            "elevation_deg": deg(self.q[:, 1]),
+            "pitch_deg": deg(self.q[:, 2]),
+            "travel_ref_deg": deg(ref[:, 0]),
+            "elevation_ref_deg": deg(ref[:, 1]),
+            "pitch_ref_deg": deg(ref[:, 2]),
+            "Ff_N": sent[:, 0],
+            "Fb_N": sent[:, 1],
+            "travel_rate_deg_s": deg(rate[:, 0]),
+            "elevation_rate_deg_s": deg(rate[:, 1]),
+            "pitch_rate_deg_s": deg(rate[:, 2]),
+            "Ff_cmd_N": self.u_cmd[:, 0],
+            "Fb_cmd_N": self.u_cmd[:, 1],
+        }
         path = Path(path)
         path.write_text(csv_text({c: cols[c] for c in CSV_COLUMNS}), encoding="utf-8")
         return path
@@ -189,8 +223,16 @@ class SensorNoise:
         return fr if self.inner is None else self.inner.friction(t, fr)
 
 
-def fly(test, controller="flc", *, plant="bench", noise_counts: float = 0.5, seed: int = 0,
-        params: Params | None = None, duration: float | None = None):
+def fly(
+    test,
+    controller="flc",
+    *,
+    plant="bench",
+    noise_counts: float = 0.5,
+    seed: int = 0,
+    params: Params | None = None,
+    duration: float | None = None,
+):
     """Fly a studio test as ``studio_run.run_test`` does, with angle noise of ``noise_counts``
     encoder counts (standard deviation, before the encoders; 0.05° for an exact encoder)
     in the loop, for ``duration`` [s] (default the test's); returns the trajectory (the
@@ -209,10 +251,21 @@ def fly(test, controller="flc", *, plant="bench", noise_counts: float = 0.5, see
     T = test.duration_s if duration is None else float(duration)
     sensors = test.plant.sensors
     hook = _noise_hook(test, built.period, T, noise_counts, seed)
-    traj = simulate(rig, test.x0(), T, controller=built, reference=_sampled(test, built.period, T),
-                    saturation=test.saturation, friction=test.total_friction(), stops=test.stops,
-                    actuators=test.plant.actuators, sensors=sensors, rotor_start=(F0, F0),
-                    disturbance=test.disturbance(), fault=hook)
+    traj = simulate(
+        rig,
+        test.x0(),
+        T,
+        controller=built,
+        reference=_sampled(test, built.period, T),
+        saturation=test.saturation,
+        friction=test.total_friction(),
+        stops=test.stops,
+        actuators=test.plant.actuators,
+        sensors=sensors,
+        rotor_start=(F0, F0),
+        disturbance=test.disturbance(),
+        fault=hook,
+    )
     traj.meta.update(test=test.name)
     return traj, rig_log(traj, sensors, _noise_hook(test, built.period, T, noise_counts, seed))
 
@@ -239,8 +292,13 @@ def rig_log(traj, sensors: Sensors, hook=None) -> RigLog:
     for n, i in enumerate(idx):
         seen = traj.x[i].copy() if hook is None else np.asarray(hook.measure(traj.t[i], traj.x[i].copy()))
         q[n] = state.measure(seen, period)[:3]
-    return RigLog(traj.t[idx].copy(), q, traj.u_cmd[idx].copy(), traj.ref[idx].copy(),
-                  {"period": period, "test": traj.meta.get("test")})
+    return RigLog(
+        traj.t[idx].copy(),
+        q,
+        traj.u_cmd[idx].copy(),
+        traj.ref[idx].copy(),
+        {"period": period, "test": traj.meta.get("test")},
+    )
 
 
 # ---------------------------------------------------------------------------- the residual generator
@@ -331,14 +389,14 @@ class Residuals:
     dt: float
     r: np.ndarray
     rf: np.ndarray
-    q: np.ndarray          # readings [rad]
-    rate: np.ndarray       # the bench's rate estimate [rad/s]
-    qm: np.ndarray         # interval midpoints [rad] (row k: the interval k-1 -> k)
-    qd: np.ndarray         # interval mean rates [rad/s]
-    thrust: np.ndarray     # modelled mean thrust over the interval [N]
+    q: np.ndarray  # readings [rad]
+    rate: np.ndarray  # the bench's rate estimate [rad/s]
+    qm: np.ndarray  # interval midpoints [rad] (row k: the interval k-1 -> k)
+    qd: np.ndarray  # interval mean rates [rad/s]
+    thrust: np.ndarray  # modelled mean thrust over the interval [N]
     model: "Model" = None
     gains: tuple = (OBSERVER_GAIN, POST_TAU_S)
-    B: np.ndarray = None     # thrust matrix at the midpoints (n, 3, 2) [m]
+    B: np.ndarray = None  # thrust matrix at the midpoints (n, 3, 2) [m]
     beta: np.ndarray = None  # the model's torque tau + C^T qd - g - friction qd (n, 3) [N m]
     state: "ObserverState" = None  # where the observer stands after the last row (to go on)
 
@@ -382,27 +440,35 @@ class ObserverState:
     the same recursions from the same numbers). Each field (..., 3) or (..., 2) [SI]."""
 
     dt: float
-    q: np.ndarray        # the last reading
-    fstart: np.ndarray   # the rotors' thrust at the next interval's start (..., 1, 2)
-    thrust: np.ndarray   # the last interval's mean thrust
-    rate: np.ndarray     # the filters' last outputs: the bench's rate estimate ...
-    smooth: np.ndarray   # ... the quadratic term's smoothed rate, the momentum's angle,
+    q: np.ndarray  # the last reading
+    fstart: np.ndarray  # the rotors' thrust at the next interval's start (..., 1, 2)
+    thrust: np.ndarray  # the last interval's mean thrust
+    rate: np.ndarray  # the filters' last outputs: the bench's rate estimate ...
+    smooth: np.ndarray  # ... the quadratic term's smoothed rate, the momentum's angle,
     angle: np.ndarray
     momentum: np.ndarray  # ... the momentum, the integrand and its filtered half-sample average,
     beta: np.ndarray
     beta_f: np.ndarray
-    r: np.ndarray        # ... the residual and its two post-filter lags
+    r: np.ndarray  # ... the residual and its two post-filter lags
     post: np.ndarray
     rf: np.ndarray
-    rows: int            # rows seen so far
+    rows: int  # rows seen so far
 
 
 def _prev(state, name, first):
     return first if state is None else getattr(state, name)[..., None, :]
 
 
-def residuals(model: Model, t, q, u_cmd, gains=(OBSERVER_GAIN, POST_TAU_S), rotor_start=None,
-              jumps=(), state: ObserverState | None = None) -> Residuals:
+def residuals(
+    model: Model,
+    t,
+    q,
+    u_cmd,
+    gains=(OBSERVER_GAIN, POST_TAU_S),
+    rotor_start=None,
+    jumps=(),
+    state: ObserverState | None = None,
+) -> Residuals:
     """The generalized-momentum observer on a log (module docstring), array-native: ``q``
     (..., n, 3) readings [rad], ``u_cmd`` (..., n, 2) commands [N], ``t`` (n,) evenly spaced.
     ``jumps`` [(axis, sample, size [rad])] (one log): encoder jumps left out of the rates.
@@ -451,9 +517,22 @@ def residuals(model: Model, t, q, u_cmd, gains=(OBSERVER_GAIN, POST_TAU_S), roto
     post = _lowpass(res.r, aP, None if first else state.post)
     res.rf = _lowpass(post, aP, None if first else state.rf)
     last = lambda a: a[..., -1, :].copy()  # noqa: E731
-    res.state = ObserverState(dt, last(q), fstart.copy(), last(F), last(rate), last(sm), last(qL), last(P),
-                              last(beta), last(beta_f), last(res.r), last(post), last(res.rf),
-                              q.shape[-2] + (0 if first else state.rows))
+    res.state = ObserverState(
+        dt,
+        last(q),
+        fstart.copy(),
+        last(F),
+        last(rate),
+        last(sm),
+        last(qL),
+        last(P),
+        last(beta),
+        last(beta_f),
+        last(res.r),
+        last(post),
+        last(res.rf),
+        q.shape[-2] + (0 if first else state.rows),
+    )
     return res
 
 
@@ -498,26 +577,26 @@ def _fmt(x: float) -> str:
     return f"{x:.3g}" if abs(x) < 1000 else f"{x:.0f}"
 
 
-WARMUP_S = 2.0        # no alarm before this: the filters settle, the rotors' start is unknown
+WARMUP_S = 2.0  # no alarm before this: the filters settle, the rotors' start is unknown
 STOP_MARGIN_DEG = 0.5  # a reading this close to a mechanical stop: the stop's force is not modelled
-STOP_GATE_S = 2.0     # ... nor for this long after (the residual's filters forget the contact)
-FIT_S = 2.0           # the hypotheses are fitted over this much of the event
-FINAL_S = 2.0         # a rotor's loss is sized over the log's last FINAL_S
-FADE_S = 2.0          # a loss that takes longer than this from 10 % to 90 % of its size is a fade
-EXPLAINED_MIN = 0.8   # a hypothesis must explain this share of the event's residual (weighted) ...
-NOISE_LEFT = 2.0      # ... or leave no more than this many times the noise's mean square
-GLITCH_S = 1.0        # an encoder jump undone within this long is a glitch, not a bias
+STOP_GATE_S = 2.0  # ... nor for this long after (the residual's filters forget the contact)
+FIT_S = 2.0  # the hypotheses are fitted over this much of the event
+FINAL_S = 2.0  # a rotor's loss is sized over the log's last FINAL_S
+FADE_S = 2.0  # a loss that takes longer than this from 10 % to 90 % of its size is a fade
+EXPLAINED_MIN = 0.8  # a hypothesis must explain this share of the event's residual (weighted) ...
+NOISE_LEFT = 2.0  # ... or leave no more than this many times the noise's mean square
+GLITCH_S = 1.0  # an encoder jump undone within this long is a glitch, not a bias
 ONSET_SEARCH_S = 1.5  # a fault's onset is searched from this long before the residual left the noise
-MAX_PERIOD_S = 0.02   # a log sampled more coarsely does not show the commands as they were sent
+MAX_PERIOD_S = 0.02  # a log sampled more coarsely does not show the commands as they were sent
 
 
 @dataclass(frozen=True)
 class Hypothesis:
-    name: str          # "front rotor thrust loss"
+    name: str  # "front rotor thrust loss"
     component: str
     kind: str
     unit: str
-    scale: float       # size unit per model unit (e.g. 100 for %)
+    scale: float  # size unit per model unit (e.g. 100 for %)
     axis: int | None = None
 
 
@@ -554,7 +633,7 @@ def _stop_valid(model: Model, t, q, dt):
     near = np.any((q <= lo + m) | (q >= hi - m), axis=-1)
     if near.any():
         gate = int(round(STOP_GATE_S / dt))
-        last = np.where(near, np.arange(len(t)), -10 ** 9)
+        last = np.where(near, np.arange(len(t)), -(10**9))
         last = np.maximum.accumulate(last)
         valid &= np.arange(len(t)) - last > gate
     return valid
@@ -584,7 +663,7 @@ def _small_jump(y, dt, k_on, size, count):
     k_lo = max(2, k_on - int(round(SMALL_JUMP_S / dt)))
     if k_on - k_lo < 2:
         return []
-    d2 = y[k_lo:k_on + 1] - 2 * y[k_lo - 1:k_on] + y[k_lo - 2:k_on - 1]
+    d2 = y[k_lo : k_on + 1] - 2 * y[k_lo - 1 : k_on] + y[k_lo - 2 : k_on - 1]
     k = k_lo + int(np.argmax(np.sign(size) * d2))
     jump = _jump_size(y, k, dt)
     if abs(jump - size) <= 0.4 * abs(size) and abs(jump) >= SMALL_JUMP_COUNTS * count:
@@ -606,8 +685,12 @@ def detect_jumps(model: Model, q, dt, thresholds: Thresholds):
     near = (q <= lo + m) | (q >= hi - m)
     found = []
     for j in range(3):
-        ks = np.flatnonzero((np.abs(d2[:, j]) > thresholds.jump_counts * step[j]) & ~near[:, j]
-                            & ~np.roll(near[:, j], 1) & ~np.roll(near[:, j], 2))
+        ks = np.flatnonzero(
+            (np.abs(d2[:, j]) > thresholds.jump_counts * step[j])
+            & ~near[:, j]
+            & ~np.roll(near[:, j], 1)
+            & ~np.roll(near[:, j], 2)
+        )
         last = -10
         for k in ks:
             if k == last + 1:  # the second difference after a jump is the jump undone
@@ -617,10 +700,8 @@ def detect_jumps(model: Model, q, dt, thresholds: Thresholds):
     keep = []
     glitch = int(round(GLITCH_S / dt))
     for i, (j, k, size) in enumerate(found):
-        undone = any(j2 == j and 0 < k2 - k <= glitch and abs(size + s2) < 0.3 * abs(size)
-                     for j2, k2, s2 in found)
-        redone = any(j2 == j and 0 < k - k2 <= glitch and abs(size + s2) < 0.3 * abs(size)
-                     for j2, k2, s2 in found)
+        undone = any(j2 == j and 0 < k2 - k <= glitch and abs(size + s2) < 0.3 * abs(size) for j2, k2, s2 in found)
+        redone = any(j2 == j and 0 < k - k2 <= glitch and abs(size + s2) < 0.3 * abs(size) for j2, k2, s2 in found)
         if not (undone or redone):
             keep.append((j, k, size))
     return keep
@@ -633,7 +714,7 @@ def signature(res: Residuals, hyp: Hypothesis) -> np.ndarray:
     d = np.zeros((n, 3))
     if hyp.name in ("front", "back"):
         i = 0 if hyp.name == "front" else 1
-        return -res.B[:, :, i] * res.thrust[:, i:i + 1]
+        return -res.B[:, :, i] * res.thrust[:, i : i + 1]
     j = hyp.axis
     if hyp.kind == "friction":
         d[:, j] = -res.qd[:, j]
@@ -680,13 +761,13 @@ def _onset_fit(res, d, rf, W, k_lo, k_hi, k_end, shapes=("step",), stride=1, mas
     tt = res.t[seg]
     sub = replace(res, t=tt)
     keep = np.ones(k_end - k_lo, dtype=bool) if mask is None else mask[k_lo:k_end]
-    y = ((rf[seg] * W)[k_lo - a:])[keep].reshape(-1)
+    y = ((rf[seg] * W)[k_lo - a :])[keep].reshape(-1)
     best = None
     for k0 in list(range(k_lo, k_hi + 1, stride)) + ([k_hi] if (k_hi - k_lo) % stride else []):
         cols = []
         for shape in shapes:
             f = (tt >= res.t[k0] - 1e-9).astype(float) if shape == "step" else np.maximum(0.0, tt - res.t[k0])
-            cols.append(((_filters(sub, d[seg] * f[:, None]) * W)[k_lo - a:])[keep].reshape(-1))
+            cols.append(((_filters(sub, d[seg] * f[:, None]) * W)[k_lo - a :])[keep].reshape(-1))
         A = np.stack(cols, axis=1)
         if not np.any(A):
             continue
@@ -697,8 +778,13 @@ def _onset_fit(res, d, rf, W, k_lo, k_hi, k_end, shapes=("step",), stride=1, mas
     return best
 
 
-def diagnose(log: RigLog, model: Model, thresholds: Thresholds | None = None, gains=(OBSERVER_GAIN, POST_TAU_S),
-             max_faults: int = 3) -> Report:
+def diagnose(
+    log: RigLog,
+    model: Model,
+    thresholds: Thresholds | None = None,
+    gains=(OBSERVER_GAIN, POST_TAU_S),
+    max_faults: int = 3,
+) -> Report:
     """Detect, isolate and size faults in a log (module docstring)."""
     th = thresholds or Thresholds()
     t, q, u = np.asarray(log.t, float), np.asarray(log.q, float), np.asarray(log.u_cmd, float)
@@ -755,21 +841,21 @@ def diagnose(log: RigLog, model: Model, thresholds: Thresholds | None = None, ga
         if best is not None and best[0].kind != "friction":
             # a fault stays: at the window's end its residual is still at least half its peak
             S = sigs[best[0].name]
-            proj = np.abs(np.sum(S * rf * W ** 2, axis=1)) / np.sqrt(np.maximum(np.sum(S ** 2 * W ** 2, axis=1),
-                                                                                 1e-300))
+            proj = np.abs(np.sum(S * rf * W**2, axis=1)) / np.sqrt(np.maximum(np.sum(S**2 * W**2, axis=1), 1e-300))
             persistent = proj[kend - 1] >= 0.5 * np.max(proj[ko:kend])
         if not fits or not persistent:
             # not a fault of the list: a push (it passes) or something else
             back = np.flatnonzero(z[ka:].max(axis=1) < th.h)
             end = ka + (int(back[0]) if back.size else n - ka)
             j = int(np.argmax(z[ka]))
-            seg = rf[ka:end + 1, j]
+            seg = rf[ka : end + 1, j]
             disturbances.append((AXES[j], float(t[ko]), float(seg[np.argmax(np.abs(seg))])))
             k0 = end + 1
             continue
         hyp = best[0]
-        fault, contribution = _describe(res, hyp, raw_sigs[hyp.name], sigs[hyp.name], rf, W, valid, ko, ka, kend,
-                                        k_lo, jumps, explained, count_step)
+        fault, contribution = _describe(
+            res, hyp, raw_sigs[hyp.name], sigs[hyp.name], rf, W, valid, ko, ka, kend, k_lo, jumps, explained, count_step
+        )
         if fault is None:  # gone by the end of the log: a transient after all
             j = int(np.argmax(z[ka]))
             disturbances.append((AXES[j], float(t[ko]), float(rf[ka, j])))
@@ -785,8 +871,20 @@ def diagnose(log: RigLog, model: Model, thresholds: Thresholds | None = None, ga
     # encoder jumps the model cannot see (travel: gravity does not depend on it)
     for j, k, size in jumps:
         if not any(f.axis == j and f.kind in ("bias", "stuck") for f in faults):
-            faults.append(Fault(f"{AXES[j]} encoder", "bias", float(t[k]), math.degrees(size), "deg", float(t[k]),
-                                float(t[min(n - 1, k + int(round(GLITCH_S / dt)))]), 1.0, j, math.degrees(size)))
+            faults.append(
+                Fault(
+                    f"{AXES[j]} encoder",
+                    "bias",
+                    float(t[k]),
+                    math.degrees(size),
+                    "deg",
+                    float(t[k]),
+                    float(t[min(n - 1, k + int(round(GLITCH_S / dt)))]),
+                    1.0,
+                    j,
+                    math.degrees(size),
+                )
+            )
     faults.sort(key=lambda f: f.t_s)
     return Report(faults, disturbances, res, jumps, valid)
 
@@ -798,10 +896,11 @@ def _describe(res, hyp, d, S, rf, W, valid, ko, ka, kend, k_lo, jumps, explained
     alarm_s, detected = float(t[ka]), float(t[kend - 1])
     if hyp.kind == "stuck":
         j = hyp.axis
-        moved = np.flatnonzero(q[1:ka + 1, j] != q[:ka, j])
+        moved = np.flatnonzero(q[1 : ka + 1, j] != q[:ka, j])
         onset = float(t[moved[-1] + 1]) if moved.size else float(t[0])
-        return Fault(hyp.component, "stuck", onset, math.degrees(q[ka, j]), "deg", alarm_s, detected, explained,
-                     j), None
+        return Fault(
+            hyp.component, "stuck", onset, math.degrees(q[ka, j]), "deg", alarm_s, detected, explained, j
+        ), None
     if hyp.kind == "thrust loss":
         step = _onset_fit(res, d, rf, W, k_lo, ka, kend, ("step",), mask=valid)
         ramp = _onset_fit(res, d, rf, W, k_lo, ka, kend, ("ramp",), mask=valid)
@@ -809,8 +908,8 @@ def _describe(res, hyp, d, S, rf, W, valid, ko, ka, kend, k_lo, jumps, explained
         kind, k_on = ("thrust fade", ramp[0]) if fade else ("thrust loss", step[0])
         after = valid & (np.arange(n) >= k_on)
         # the loss at every sample (a fade grows): the residual projected on the rotor's direction
-        num = np.sum(S * rf * W ** 2, axis=1)
-        den = np.sum(S * S * W ** 2, axis=1)
+        num = np.sum(S * rf * W**2, axis=1)
+        den = np.sum(S * S * W**2, axis=1)
         frac = np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
         tail = after & (t >= t[-1] - FINAL_S)
         size = float(np.median(frac[tail])) if tail.any() else float(frac[kend - 1])
@@ -842,8 +941,7 @@ def _describe(res, hyp, d, S, rf, W, valid, ko, ka, kend, k_lo, jumps, explained
         if near:  # the jump dates it (its size is ±1 count: gravity's least squares sizes it better)
             k, s = near[0]
             onset, jump = float(t[k]), s * hyp.scale
-    fault = Fault(hyp.component, kind, onset, size * hyp.scale, hyp.unit, alarm_s, detected, explained, hyp.axis,
-                  jump)
+    fault = Fault(hyp.component, kind, onset, size * hyp.scale, hyp.unit, alarm_s, detected, explained, hyp.axis, jump)
     return fault, contribution
 
 
@@ -875,11 +973,11 @@ def trajectory_log(traj) -> RigLog:
 class NoiseStats:
     """The fault-free residual statistics ``calibrate`` draws the thresholds from."""
 
-    sigma: np.ndarray        # (3,) RMS of rf per joint [N m]
-    nu0: np.ndarray          # (3,) zero upcrossings of rf per second (Rice's nu0)
-    hours: float             # valid monitored time [h]
-    crossings: dict          # level (in sigma) -> upcrossings of max_j |rf_j| / sigma_j counted
-    peak: float              # largest |rf_j| / sigma_j seen
+    sigma: np.ndarray  # (3,) RMS of rf per joint [N m]
+    nu0: np.ndarray  # (3,) zero upcrossings of rf per second (Rice's nu0)
+    hours: float  # valid monitored time [h]
+    crossings: dict  # level (in sigma) -> upcrossings of max_j |rf_j| / sigma_j counted
+    peak: float  # largest |rf_j| / sigma_j seen
     jump_peak_counts: float  # largest encoder second difference [counts]
 
     def designed_rate(self, h: float) -> float:
@@ -905,14 +1003,14 @@ def calibrate(logs, h: float = 6.0, sigma=None, counts_per_rev=(8192, 4096, 4096
         dt = float(t[1] - t[0])
         res = residuals(model, t, q, log.u_cmd)
         valid = _stop_valid(model, t, q, dt)
-        for t0, t1 in (skip[0] if skip else ()):
+        for t0, t1 in skip[0] if skip else ():
             valid &= (t < t0) | (t > t1)
         rows.append(res.rf[valid])
         T += np.count_nonzero(valid) * dt
         d2 = np.abs(q[2:] - 2 * q[1:-1] + q[:-2]) / step
         jump = max(jump, float(d2.max()))
     allrf = np.concatenate(rows)
-    sig = np.sqrt(np.mean(allrf ** 2, axis=0)) if sigma is None else np.asarray(sigma, dtype=float)
+    sig = np.sqrt(np.mean(allrf**2, axis=0)) if sigma is None else np.asarray(sigma, dtype=float)
     for r in rows:
         z = r / sig
         nu.append([_upcrossings(z[:, j], 0.0) for j in range(3)])
@@ -937,11 +1035,19 @@ def expected_faults(test, traj=None) -> list[dict]:
         if isinstance(f, ThrustLoss):  # sized as the loss reached at the log's end
             end = math.inf if traj is None else float(traj.t[-1])
             reached = f.loss * (min(1.0, (end - f.t_s) / f.ramp_s) if f.ramp_s else 1.0)
-            out.append(dict(component=f"{f.rotor} rotor", kind="thrust fade" if f.ramp_s else "thrust loss",
-                            t_s=f.t_s, size=100.0 * reached, unit="%"))
+            out.append(
+                dict(
+                    component=f"{f.rotor} rotor",
+                    kind="thrust fade" if f.ramp_s else "thrust loss",
+                    t_s=f.t_s,
+                    size=100.0 * reached,
+                    unit="%",
+                )
+            )
         elif isinstance(f, ExtraFriction):
-            out.append(dict(component=f"{f.axis} bearing", kind="friction", t_s=f.t_s, size=f.friction,
-                            unit="N m s/rad"))
+            out.append(
+                dict(component=f"{f.axis} bearing", kind="friction", t_s=f.t_s, size=f.friction, unit="N m s/rad")
+            )
         elif isinstance(f, EncoderBias):
             out.append(dict(component=f"{f.axis} encoder", kind="bias", t_s=f.t_s, size=f.bias_deg, unit="deg"))
         elif isinstance(f, EncoderStuck):
@@ -957,15 +1063,26 @@ def score(report: Report, expected: list[dict]) -> dict:
     faults reported that were not injected (false alarms)."""
     rows, used = [], set()
     for e in expected:
-        match = next((i for i, f in enumerate(report.faults)
-                      if i not in used and f.component == e["component"] and f.kind == e["kind"]), None)
+        match = next(
+            (
+                i
+                for i, f in enumerate(report.faults)
+                if i not in used and f.component == e["component"] and f.kind == e["kind"]
+            ),
+            None,
+        )
         same_part = next((f for f in report.faults if f.component == e["component"]), None)
         row = dict(expected=e, found=match is not None, fault=None, reported=[f.line() for f in report.faults])
         if match is not None:
             used.add(match)
             f = report.faults[match]
-            row.update(fault=f, alarm_delay_s=f.alarm_s - e["t_s"], isolation_delay_s=f.detected_s - e["t_s"],
-                       onset_error_s=f.t_s - e["t_s"], size_error=f.size - e["size"])
+            row.update(
+                fault=f,
+                alarm_delay_s=f.alarm_s - e["t_s"],
+                isolation_delay_s=f.detected_s - e["t_s"],
+                onset_error_s=f.t_s - e["t_s"],
+                size_error=f.size - e["size"],
+            )
         elif same_part is not None:
             row.update(fault=same_part)
         rows.append(row)

@@ -61,32 +61,84 @@ from ..signals import CONTROLLED_AXES
 from ..simulation import DEFAULT_DT, Saturation
 from ..stepper import RigState, advance
 
-__all__ = ["BatchRun", "batch_closed_loop", "manoeuvre", "run_manoeuvre", "manoeuvre_metrics", "objective",
-           "TuneResult", "tune", "perturbed_rigs", "robustness", "fair_fight", "MANOEUVRE", "OVERSHOOT_WEIGHT", "EFFORT_WEIGHT",
-           "VARIED", "TUNED_GAINS", "SEARCH_BOUNDS", "SEEDS", "BUDGETS", "flc_gains", "effective_gains"]
+__all__ = [
+    "BatchRun",
+    "batch_closed_loop",
+    "manoeuvre",
+    "run_manoeuvre",
+    "manoeuvre_metrics",
+    "objective",
+    "TuneResult",
+    "tune",
+    "perturbed_rigs",
+    "robustness",
+    "fair_fight",
+    "MANOEUVRE",
+    "OVERSHOOT_WEIGHT",
+    "EFFORT_WEIGHT",
+    "VARIED",
+    "TUNED_GAINS",
+    "SEARCH_BOUNDS",
+    "SEEDS",
+    "BUDGETS",
+    "flc_gains",
+    "effective_gains",
+]
 
 MANOEUVRE = "fig13"
 OVERSHOOT_WEIGHT = 1.0  # deg s² per %², overshoot and undershoot alike
 EFFORT_WEIGHT = 100.0  # deg s² per N/s of mean thrust rate (the default PID's ~0.05 N/s costs ~5)
 SEEDS = (0, 1, 2)  # the published study is repeated for each; its spread is reported
 PENALTY = 1e9  # J of a diverged run: finite, so that DE's population statistics stay finite
-VARIED = ("mp", "mc", "ma", "mh", "Ixc", "Izc", "Ixp", "Izp", "Ixa", "Iya", "Iza", "Ixh", "Iyh", "Izh",
-          "Laf", "Lc", "Lh", "h")
+VARIED = (
+    "mp",
+    "mc",
+    "ma",
+    "mh",
+    "Ixc",
+    "Izc",
+    "Ixp",
+    "Izp",
+    "Ixa",
+    "Iya",
+    "Iza",
+    "Ixh",
+    "Iyh",
+    "Izh",
+    "Laf",
+    "Lc",
+    "Lh",
+    "h",
+)
 #: What the search moves per axis: the same effective gains for all, one more shape pair each
 #: (the FLC's linear twin the FLC's; the 2-DOF PID the PID's and its setpoint weights b, c).
-TUNED_GAINS = {"pid": ("kp", "ki", "kd", "tf", "tt"), "flc": ("kp", "ki", "kd", "ko"),
-               "flc-linear": ("kp", "ki", "kd", "ko"), "pid2dof": ("kp", "ki", "kd", "tf", "tt", "b", "c")}
+TUNED_GAINS = {
+    "pid": ("kp", "ki", "kd", "tf", "tt"),
+    "flc": ("kp", "ki", "kd", "ko"),
+    "flc-linear": ("kp", "ki", "kd", "ko"),
+    "pid2dof": ("kp", "ki", "kd", "tf", "tt", "b", "c"),
+}
 #: Search bounds: log10 (four decades below the PID's own cap of 50 for the effective gains),
 #: except the setpoint weights (``LINEAR_GAINS``), searched on their own range [0, 1].
-SEARCH_BOUNDS = {"kp": (math.log10(50) - 4, math.log10(50)), "ki": (math.log10(50) - 4, math.log10(50)),
-                 "kd": (math.log10(50) - 4, math.log10(50)), "tf": (-3.0, 0.0), "tt": (-2.0, 2.0),
-                 "ko": (math.log10(200) - 4, math.log10(200)), "b": (0.0, 1.0), "c": (0.0, 1.0)}
+SEARCH_BOUNDS = {
+    "kp": (math.log10(50) - 4, math.log10(50)),
+    "ki": (math.log10(50) - 4, math.log10(50)),
+    "kd": (math.log10(50) - 4, math.log10(50)),
+    "tf": (-3.0, 0.0),
+    "tt": (-2.0, 2.0),
+    "ko": (math.log10(200) - 4, math.log10(200)),
+    "b": (0.0, 1.0),
+    "c": (0.0, 1.0),
+}
 LINEAR_GAINS = frozenset({"b", "c"})  # searched as they are (0 is allowed), not on a log scale
 _PID_LIKE = ("pid", "pid2dof")  # kinds whose gains are the effective gains themselves
 # The same budget for both kinds: ~40 members (DE's popsize is per dimension, so it is
 # derived) for 40 generations, ~1700 evaluations; measured 30-50 s each on the 2-core box.
-BUDGETS = {"full": {"members": 40, "maxiter": 40}, "quick": {"members": 12, "maxiter": 6},
-           "smoke": {"members": 6, "maxiter": 2}}  # smoke: the reproducibility test's reduced study
+BUDGETS = {
+    "full": {"members": 40, "maxiter": 40},
+    "quick": {"members": 12, "maxiter": 6},
+    "smoke": {"members": 6, "maxiter": 2},
+}  # smoke: the reproducibility test's reduced study
 _RUNAWAY = 1e6  # rad, rad/s (as simulation)
 
 
@@ -110,8 +162,10 @@ def _row_configs(configs, gains: dict) -> list[ControllerConfig]:
     if unknown:
         raise ValueError(f"unknown gain group(s) {unknown}; valid: elevation, pitch, lqr")
     n = len(configs)
-    arrays = {group: {name: np.broadcast_to(np.asarray(v, dtype=float), (n,)) for name, v in values.items()}
-              for group, values in gains.items()}
+    arrays = {
+        group: {name: np.broadcast_to(np.asarray(v, dtype=float), (n,)) for name, v in values.items()}
+        for group, values in gains.items()
+    }
     out = []
     for k, c in enumerate(configs):
         merged = {group: dict(c.gains.get(group, {})) for group in set(c.gains) | set(arrays)}
@@ -121,10 +175,23 @@ def _row_configs(configs, gains: dict) -> list[ControllerConfig]:
     return out
 
 
-def batch_closed_loop(param_rows, controller, x0, ref, t_final: float, *, saturation: Saturation,
-                      gains: dict | None = None, dt: float = DEFAULT_DT, period: float | None = None,
-                      initial_thrust=0.0, design: Params | None = None, threads: int | None = 1,
-                      plant: Plant | None = None, bench_rows: dict | None = None) -> BatchRun:
+def batch_closed_loop(
+    param_rows,
+    controller,
+    x0,
+    ref,
+    t_final: float,
+    *,
+    saturation: Saturation,
+    gains: dict | None = None,
+    dt: float = DEFAULT_DT,
+    period: float | None = None,
+    initial_thrust=0.0,
+    design: Params | None = None,
+    threads: int | None = 1,
+    plant: Plant | None = None,
+    bench_rows: dict | None = None,
+) -> BatchRun:
     """Simulate n helicopters in closed loop at once (the vectorised ``simulate``).
 
     Parameters
@@ -167,25 +234,32 @@ def batch_closed_loop(param_rows, controller, x0, ref, t_final: float, *, satura
     gains = gains or {}
     c0 = configs[0]
     if c0.travel != "off" or "manual" in (c0.elevation, c0.pitch):
-        raise ValueError(f"batch_closed_loop supports axes flc, pid, pd, lqr with travel 'off'; got elevation "
-                         f"{c0.elevation!r}, pitch {c0.pitch!r}, travel {c0.travel!r}")
+        raise ValueError(
+            f"batch_closed_loop supports axes flc, pid, pd, lqr with travel 'off'; got elevation "
+            f"{c0.elevation!r}, pitch {c0.pitch!r}, travel {c0.travel!r}"
+        )
     if period is not None:
         configs = [replace(c, period=float(period)) for c in configs]
     period = float(configs[0].period)
     hold, steps = int(round(period / dt)), int(round(t_final / period))
     if hold < 1 or abs(hold * dt - period) > 1e-9 * period or steps < 1 or abs(steps * period - t_final) > 1e-9:
-        raise ValueError(f"need period = k dt and t_final = m period (k, m >= 1), got dt={dt!r}, "
-                         f"period={period!r}, t_final={t_final!r}")
+        raise ValueError(
+            f"need period = k dt and t_final = m period (k, m >= 1), got dt={dt!r}, "
+            f"period={period!r}, t_final={t_final!r}"
+        )
     ref = np.asarray(ref, dtype=float).reshape(3)
     if not math.isfinite(ref[1]):
         raise ValueError(f"elevation setpoint must be finite, got {float(ref[1])!r}")
     # The same controllers the scenarios and the lab fly, for n rows at once.
     designs = [design] * n if design is not None else [Params(**dict(zip(PARAM_NAMES, map(float, row)))) for row in P]
-    controller = build_controller(designs, _row_configs(configs, gains), saturation=saturation,
-                                  initial_thrust=np.broadcast_to(np.asarray(initial_thrust, dtype=float), (n,)))
+    controller = build_controller(
+        designs,
+        _row_configs(configs, gains),
+        saturation=saturation,
+        initial_thrust=np.broadcast_to(np.asarray(initial_thrust, dtype=float), (n,)),
+    )
     controller.reset()
-    return _fly(controller, P, X, ref, saturation, period, dt, hold, steps, threads, plant, bench_rows,
-                initial_thrust)
+    return _fly(controller, P, X, ref, saturation, period, dt, hold, steps, threads, plant, bench_rows, initial_thrust)
 
 
 def _batch_rows(controller, param_rows, x0, gains):
@@ -198,8 +272,10 @@ def _batch_rows(controller, param_rows, x0, gains):
     sizes = {len(configs), len(P) if P.ndim == 2 else 1, len(X)}
     sizes |= {np.size(v) for group in gains.values() for v in group.values()}
     if len(sizes - {1}) > 1:
-        raise ValueError(f"batch sizes disagree: {len(configs)} configs, param_rows {P.shape}, x0 {X.shape}, "
-                         f"gain arrays {sorted(sizes)}")
+        raise ValueError(
+            f"batch sizes disagree: {len(configs)} configs, param_rows {P.shape}, x0 {X.shape}, "
+            f"gain arrays {sorted(sizes)}"
+        )
     sizes -= {1}
     n = sizes.pop() if sizes else 1
     if X.shape not in ((1, 6), (n, 6)) or not np.isfinite(X).all():
@@ -222,10 +298,18 @@ def _fly(controller, P, X, ref, saturation, period, dt, hold, steps, threads, pl
         rows = bench_rows or {}  # per-rig rotor lag and encoder counts (a Monte Carlo of benches)
         # The bench's rotors start at the held thrust (0 from rest), its encoders count.
         start = np.repeat(np.broadcast_to(np.asarray(initial_thrust, float), (n,))[:, None], 2, axis=1)
-        rigs = RigState(P, X, dt=dt, friction=None if plant is None else plant.friction, saturation=saturation,
-                        actuators=None if plant is None else plant.actuators,
-                        sensors=None if plant is None else plant.sensors, rotor_start=start,
-                        rotor_tau=rows.get("rotor_tau_s"), counts=rows.get("counts_per_rev"))
+        rigs = RigState(
+            P,
+            X,
+            dt=dt,
+            friction=None if plant is None else plant.friction,
+            saturation=saturation,
+            actuators=None if plant is None else plant.actuators,
+            sensors=None if plant is None else plant.sensors,
+            rotor_start=start,
+            rotor_tau=rows.get("rotor_tau_s"),
+            counts=rows.get("counts_per_rev"),
+        )
         for j in range(steps):
             rigs.hold(controller.update(j * period, rigs.read(j * period, period), ref))
             rec_u[:, j] = rigs.u
@@ -245,6 +329,7 @@ def _fly(controller, P, X, ref, saturation, period, dt, hold, steps, threads, pl
 
 # --- the manoeuvre and the objective ----------------------------------------------------------
 
+
 def manoeuvre(base: Params | None = None):
     """(rig, x0, ref, duration) of the fig. 11/13 manoeuvre: rest at −30° → (0°, 5°)."""
     sc = get_scenario(MANOEUVRE)
@@ -253,13 +338,23 @@ def manoeuvre(base: Params | None = None):
     return rig(sc, base=base), x0, ref, sc.duration
 
 
-def run_manoeuvre(controller, param_rows=None, *, gains=None, design=None, plant: Plant | None = None,
-                  bench_rows: dict | None = None) -> BatchRun:
+def run_manoeuvre(
+    controller, param_rows=None, *, gains=None, design=None, plant: Plant | None = None, bench_rows: dict | None = None
+) -> BatchRun:
     """The manoeuvre for a batch (default: the nominal rig), saturation [0, ``DEFAULT_FMAX``]."""
     params, x0, ref, duration = manoeuvre()
-    return batch_closed_loop(params if param_rows is None else param_rows, controller, x0, ref, duration,
-                             gains=gains, design=design, saturation=Saturation(f_max=DEFAULT_FMAX), plant=plant,
-                             bench_rows=bench_rows)
+    return batch_closed_loop(
+        params if param_rows is None else param_rows,
+        controller,
+        x0,
+        ref,
+        duration,
+        gains=gains,
+        design=design,
+        saturation=Saturation(f_max=DEFAULT_FMAX),
+        plant=plant,
+        bench_rows=bench_rows,
+    )
 
 
 def manoeuvre_metrics(run: BatchRun) -> dict[str, np.ndarray]:
@@ -289,12 +384,16 @@ def objective(run: BatchRun) -> np.ndarray:
 
 def _step_metrics(run: BatchRun, k: int) -> dict:
     """``step_metrics`` of row k on both axes (the report's definitions), JSON-ready."""
-    return {axis: step_metrics(run.t, np.degrees(run.x[k, :, idx]), t_step=0.0,
-                               y_final_ref=math.degrees(run.ref[idx])).as_dict()
-            for axis, idx in (("elevation", 1), ("pitch", 2))}
+    return {
+        axis: step_metrics(
+            run.t, np.degrees(run.x[k, :, idx]), t_step=0.0, y_final_ref=math.degrees(run.ref[idx])
+        ).as_dict()
+        for axis, idx in (("elevation", 1), ("pitch", 2))
+    }
 
 
 # --- tuning --------------------------------------------------------------------------------------
+
 
 @dataclass
 class TuneResult:
@@ -324,8 +423,12 @@ def flc_gains(axis: str, kp, ki, kd, ko) -> dict:
     a, b = _slopes(axis)
     spec = gain_specs("flc", axis)
     unit = ACTUATOR_SCALE * ko
-    return {"ke": np.minimum(kp / (unit * a), spec["ke"].hi), "kde": np.minimum(kd / (unit * b), spec["kde"].hi),
-            "ko": ko, "ki": np.minimum(ki / kp, spec["ki"].hi)}
+    return {
+        "ke": np.minimum(kp / (unit * a), spec["ke"].hi),
+        "kde": np.minimum(kd / (unit * b), spec["kde"].hi),
+        "ko": ko,
+        "ki": np.minimum(ki / kp, spec["ki"].hi),
+    }
 
 
 def effective_gains(kind: str, axis: str, gains: dict) -> dict:
@@ -363,11 +466,18 @@ def _to_search(name: str, value):
 
 
 def _from_search(name: str, value):
-    return value if name in LINEAR_GAINS else 10.0 ** value
+    return value if name in LINEAR_GAINS else 10.0**value
 
 
-def tune(kind: str = "pid", *, members: int | None = None, maxiter: int | None = None, seed: int = 0,
-         progress: Callable[[str], None] | None = print, plant="paper") -> TuneResult:
+def tune(
+    kind: str = "pid",
+    *,
+    members: int | None = None,
+    maxiter: int | None = None,
+    seed: int = 0,
+    progress: Callable[[str], None] | None = print,
+    plant="paper",
+) -> TuneResult:
     """Tune the elevation and pitch loops of a kind of ``TUNED_GAINS`` on the manoeuvre.
 
     Differential evolution with ``vectorized=True`` (each generation is ONE batch run),
@@ -389,8 +499,7 @@ def tune(kind: str = "pid", *, members: int | None = None, maxiter: int | None =
     start = ControllerConfig(kind, kind)
     names = [(axis, name) for axis in CONTROLLED_AXES for name in TUNED_GAINS[kind]]
     bounds = [SEARCH_BOUNDS[name] for _, name in names]
-    x0 = np.clip([_to_search(g, _start(kind, a)[g]) for a, g in names], [b[0] for b in bounds],
-                 [b[1] for b in bounds])
+    x0 = np.clip([_to_search(g, _start(kind, a)[g]) for a, g in names], [b[0] for b in bounds], [b[1] for b in bounds])
     count, t0, history = [0], time.perf_counter(), []
 
     def gains_of(S):  # (n_vars, m) search values -> per-row controller gain arrays
@@ -404,29 +513,58 @@ def tune(kind: str = "pid", *, members: int | None = None, maxiter: int | None =
     def cost(S):
         gains, m = gains_of(S)
         count[0] += m
-        return objective(run_manoeuvre(start, np.broadcast_to(manoeuvre()[0].as_array(), (m, N_PARAMS)), gains=gains,
-                                       plant=rig_plant))
+        return objective(
+            run_manoeuvre(
+                start, np.broadcast_to(manoeuvre()[0].as_array(), (m, N_PARAMS)), gains=gains, plant=rig_plant
+            )
+        )
 
     def callback(intermediate_result):
         history.append(float(intermediate_result.fun))
         if progress is not None:
-            progress(f"tune {kind}: generation {len(history)}/{maxiter}  best J = {history[-1]:.2f}  "
-                     f"({count[0]} evaluations, {time.perf_counter() - t0:.1f} s)")
+            progress(
+                f"tune {kind}: generation {len(history)}/{maxiter}  best J = {history[-1]:.2f}  "
+                f"({count[0]} evaluations, {time.perf_counter() - t0:.1f} s)"
+            )
 
-    res = differential_evolution(cost, bounds, popsize=math.ceil(members / len(names)), maxiter=maxiter, rng=seed,
-                                 x0=x0, vectorized=True, updating="deferred", polish=False, callback=callback)
+    res = differential_evolution(
+        cost,
+        bounds,
+        popsize=math.ceil(members / len(names)),
+        maxiter=maxiter,
+        rng=seed,
+        x0=x0,
+        vectorized=True,
+        updating="deferred",
+        polish=False,
+        callback=callback,
+    )
     best = gains_of(res.x)[0]
-    best = ControllerConfig(kind, kind, gains={a: {k: float(np.asarray(v).reshape(-1)[0]) for k, v in best[a].items()}
-                                               for a in CONTROLLED_AXES})
+    best = ControllerConfig(
+        kind,
+        kind,
+        gains={a: {k: float(np.asarray(v).reshape(-1)[0]) for k, v in best[a].items()} for a in CONTROLLED_AXES},
+    )
     runs = run_manoeuvre([best, start], plant=rig_plant)
     J = objective(runs)
     if J[0] > J[1]:  # never hand back worse than the start (the start's log10 round trip is off by an ulp)
         best, J[0] = start, J[1]
-    return TuneResult(kind, best, float(J[0]), _step_metrics(runs, 0), start, float(J[1]), _step_metrics(runs, 1),
-                      history, count[0], time.perf_counter() - t0)
+    return TuneResult(
+        kind,
+        best,
+        float(J[0]),
+        _step_metrics(runs, 0),
+        start,
+        float(J[1]),
+        _step_metrics(runs, 1),
+        history,
+        count[0],
+        time.perf_counter() - t0,
+    )
 
 
 # --- robustness ---------------------------------------------------------------------------------------
+
 
 def perturbed_rigs(n_rigs: int = 200, spread: float = 0.2, seed: int = 0) -> np.ndarray:
     """(n_rigs, n_params) rows: ``VARIED`` × U(1 ± spread), Lw re-balanced by eq. (8) at −30°."""
@@ -442,8 +580,14 @@ def perturbed_rigs(n_rigs: int = 200, spread: float = 0.2, seed: int = 0) -> np.
     return np.array(rows)
 
 
-def robustness(configs: dict[str, ControllerConfig], n_rigs: int = 200, spread: float = 0.2, seed: int = 0,
-               progress: Callable[[str], None] | None = None, plant: str = "paper") -> dict:
+def robustness(
+    configs: dict[str, ControllerConfig],
+    n_rigs: int = 200,
+    spread: float = 0.2,
+    seed: int = 0,
+    progress: Callable[[str], None] | None = None,
+    plant: str = "paper",
+) -> dict:
     """Fly every controller over the same ``perturbed_rigs``, one batch per controller.
 
     Returns ``{name: {"values": {metric: [n_rigs]}, "percentiles": {metric: [p5, p50, p95]},
@@ -460,8 +604,10 @@ def robustness(configs: dict[str, ControllerConfig], n_rigs: int = 200, spread: 
         # every bench its own rotor lag and encoders (a stream of its own: the rigs stay the same)
         rng = np.random.default_rng([seed, 1])
         counts = rng.choice([2048, 4096, 8192], size=(n_rigs, 1))
-        bench_rows = {"rotor_tau_s": rig_plant.actuators.rotor_tau_s * rng.uniform(1 - spread, 1 + spread, n_rigs),
-                      "counts_per_rev": np.hstack([2 * counts, counts, counts])}
+        bench_rows = {
+            "rotor_tau_s": rig_plant.actuators.rotor_tau_s * rng.uniform(1 - spread, 1 + spread, n_rigs),
+            "counts_per_rev": np.hstack([2 * counts, counts, counts]),
+        }
     for name, cfg in configs.items():
         t0 = time.perf_counter()
         run = run_manoeuvre(cfg, P, design=nominal, plant=rig_plant, bench_rows=bench_rows)
@@ -472,17 +618,24 @@ def robustness(configs: dict[str, ControllerConfig], n_rigs: int = 200, spread: 
                     v = m[key]
                     values[f"{a}_{key}"][k] = math.inf if run.diverged[k] or v is None else v
         failed = ~np.isfinite(values["elevation_settling_time_s"]) | ~np.isfinite(values["pitch_settling_time_s"])
-        out[name] = {"values": {k: v.tolist() for k, v in values.items()},
-                     "percentiles": {k: np.percentile(v, (5, 50, 95), method="inverted_cdf").tolist()
-                                     for k, v in values.items()},
-                     "failures": int(failed.sum()), "diverged": int(run.diverged.sum())}
+        out[name] = {
+            "values": {k: v.tolist() for k, v in values.items()},
+            "percentiles": {
+                k: np.percentile(v, (5, 50, 95), method="inverted_cdf").tolist() for k, v in values.items()
+            },
+            "failures": int(failed.sum()),
+            "diverged": int(run.diverged.sum()),
+        }
         if progress is not None:
-            progress(f"robustness {name}: {n_rigs} rigs in {time.perf_counter() - t0:.1f} s, "
-                     f"{out[name]['failures']} failures")
+            progress(
+                f"robustness {name}: {n_rigs} rigs in {time.perf_counter() - t0:.1f} s, "
+                f"{out[name]['failures']} failures"
+            )
     return out
 
 
 # --- the whole study, its report section, plots and CLI ---------------------------------------------
+
 
 def _jsonable(obj):
     """inf and NaN as None (JSON has neither); tuples as lists."""
@@ -495,9 +648,17 @@ def _jsonable(obj):
     return obj
 
 
-def fair_fight(kinds=("pid", "flc"), *, n_rigs: int = 200, spread: float = 0.2, seed: int = 0,
-               budget: str = "full", progress: Callable[[str], None] | None = print, plant="paper",
-               seeds=None) -> dict:
+def fair_fight(
+    kinds=("pid", "flc"),
+    *,
+    n_rigs: int = 200,
+    spread: float = 0.2,
+    seed: int = 0,
+    budget: str = "full",
+    progress: Callable[[str], None] | None = print,
+    plant="paper",
+    seeds=None,
+) -> dict:
     """Tune ``kinds``, compare every controller on the nominal manoeuvre, run ``robustness``.
 
     ``seeds`` (default ``(seed,)``): the tuning is repeated for each, and its spread kept
@@ -511,40 +672,84 @@ def fair_fight(kinds=("pid", "flc"), *, n_rigs: int = 200, spread: float = 0.2, 
     kinds = tuple(kinds)
     bad = [k for k in kinds if k not in TUNED_GAINS]
     if bad or budget not in BUDGETS:
-        raise ValueError(f"unknown kind(s) {bad} or budget {budget!r}; valid kinds {list(TUNED_GAINS)}, "
-                         f"budgets {list(BUDGETS)}")
+        raise ValueError(
+            f"unknown kind(s) {bad} or budget {budget!r}; valid kinds {list(TUNED_GAINS)}, budgets {list(BUDGETS)}"
+        )
     perturbed_rigs(n_rigs, spread, seed)  # fail on bad inputs before the long tuning
     bench_plant(plant)
     t0 = time.perf_counter()
-    by_seed = {s: {kind: tune(kind, seed=s, progress=progress, plant=plant, **BUDGETS[budget]) for kind in kinds}
-               for s in seeds}
+    by_seed = {
+        s: {kind: tune(kind, seed=s, progress=progress, plant=plant, **BUDGETS[budget]) for kind in kinds}
+        for s in seeds
+    }
     tuned = by_seed[seed]
-    configs = {"FLC (paper gains)": ControllerConfig("flc", "flc"), "FLC (tuned)": tuned.get("flc"),
-               "PID (default)": ControllerConfig("pid", "pid"), "PID (tuned)": tuned.get("pid"),
-               "LQR": ControllerConfig("lqr", "lqr")}
+    configs = {
+        "FLC (paper gains)": ControllerConfig("flc", "flc"),
+        "FLC (tuned)": tuned.get("flc"),
+        "PID (default)": ControllerConfig("pid", "pid"),
+        "PID (tuned)": tuned.get("pid"),
+        "LQR": ControllerConfig("lqr", "lqr"),
+    }
     configs = {k: getattr(c, "config", c) for k, c in configs.items() if c is not None}
     nominal = {}
     for name, cfg in configs.items():
         run = run_manoeuvre(cfg, plant=bench_plant(plant))
-        nominal[name] = {"config": {k: v for k, v in asdict(cfg).items() if k in ("elevation", "pitch", "gains")},
-                         "objective": float(objective(run)[0]), "metrics": _step_metrics(run, 0),
-                         "thrust_rate": float(manoeuvre_metrics(run)["thrust_rate"][0])}
+        nominal[name] = {
+            "config": {k: v for k, v in asdict(cfg).items() if k in ("elevation", "pitch", "gains")},
+            "objective": float(objective(run)[0]),
+            "metrics": _step_metrics(run, 0),
+            "thrust_rate": float(manoeuvre_metrics(run)["thrust_rate"][0]),
+        }
     t1 = time.perf_counter()
     robust = robustness(configs, n_rigs, spread, seed, progress=progress, plant=plant)
-    return _jsonable({
-        "manoeuvre": f"{MANOEUVRE}: elevation −30° → 0° with pitch 0 → 5°, Lw by eq. (8) at −30°, "
-                     f"saturation [0, {DEFAULT_FMAX}] N, 25 s", "overshoot_weight": OVERSHOOT_WEIGHT,
-        "budget": budget, "seed": seed, "seeds": list(seeds), "plant": bench_plant(plant).name,
-        "weights": {"overshoot_undershoot": OVERSHOOT_WEIGHT, "thrust_rate": EFFORT_WEIGHT},
-        "search": {k: {"variables": list(TUNED_GAINS[k]), "bounds_log10": {g: list(SEARCH_BOUNDS[g])
-                                                                         for g in TUNED_GAINS[k]}} for k in kinds},
-        "tune_by_seed": {str(s): {k: {"objective": r.objective, "evaluations": r.evaluations,
-                                      "effective": {a: _effective_of(k, r.config, a) for a in CONTROLLED_AXES}}
-                                  for k, r in res.items()} for s, res in by_seed.items()},
-        "tune": {k: {"gains": r.config.gains, "objective": r.objective, "start_objective": r.start_objective,
-                     "evaluations": r.evaluations, "generations": len(r.history), "seconds": r.seconds,
-                     "history": r.history} for k, r in tuned.items()},
-        "controllers": nominal,
-        "robustness": {"n_rigs": n_rigs, "spread": spread, "seed": seed, "seconds": time.perf_counter() - t1,
-                       "controllers": robust},
-        "seconds": time.perf_counter() - t0})
+    return _jsonable(
+        {
+            "manoeuvre": f"{MANOEUVRE}: elevation −30° → 0° with pitch 0 → 5°, Lw by eq. (8) at −30°, "
+            f"saturation [0, {DEFAULT_FMAX}] N, 25 s",
+            "overshoot_weight": OVERSHOOT_WEIGHT,
+            "budget": budget,
+            "seed": seed,
+            "seeds": list(seeds),
+            "plant": bench_plant(plant).name,
+            "weights": {"overshoot_undershoot": OVERSHOOT_WEIGHT, "thrust_rate": EFFORT_WEIGHT},
+            "search": {
+                k: {
+                    "variables": list(TUNED_GAINS[k]),
+                    "bounds_log10": {g: list(SEARCH_BOUNDS[g]) for g in TUNED_GAINS[k]},
+                }
+                for k in kinds
+            },
+            "tune_by_seed": {
+                str(s): {
+                    k: {
+                        "objective": r.objective,
+                        "evaluations": r.evaluations,
+                        "effective": {a: _effective_of(k, r.config, a) for a in CONTROLLED_AXES},
+                    }
+                    for k, r in res.items()
+                }
+                for s, res in by_seed.items()
+            },
+            "tune": {
+                k: {
+                    "gains": r.config.gains,
+                    "objective": r.objective,
+                    "start_objective": r.start_objective,
+                    "evaluations": r.evaluations,
+                    "generations": len(r.history),
+                    "seconds": r.seconds,
+                    "history": r.history,
+                }
+                for k, r in tuned.items()
+            },
+            "controllers": nominal,
+            "robustness": {
+                "n_rigs": n_rigs,
+                "spread": spread,
+                "seed": seed,
+                "seconds": time.perf_counter() - t1,
+                "controllers": robust,
+            },
+            "seconds": time.perf_counter() - t0,
+        }
+    )

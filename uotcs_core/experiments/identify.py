@@ -11,7 +11,7 @@ Gauss–Newton inside each evaluation and projected out of the parameters' Jacob
 read off quantised angles would be off by a count and its rate by degrees per second, and
 over a window that error is larger than the parameters' effect. Windows, not one replay of
 the whole run: the channels are nearly undamped, and a 60 s open-loop replay drifts away for
-any parameter error. All windows are simulated side by side (``_kernels.rk4_batch_serial``).
+any parameter error. All windows are simulated side by side (``stepper.step_rows``).
 
 Only what the angles can tell apart is free (``FREE``; the rest keep the base rig's values):
 the counterweight arm ``Lw`` (the elevation's gravity balance), the elevation inertia
@@ -44,11 +44,30 @@ from ..model.limits import LAB_STOPS
 from ..model.params import Params
 from ..signals import DEFAULT_FMAX
 from ..simulation import DEFAULT_DT
-from .identify_uncertainty import (LOOSE_TOLERANCE, REL_TOLERANCE, Estimate, channel_intervals, correlated, covariance, t95,
-                                   table2)
+from .identify_uncertainty import (
+    LOOSE_TOLERANCE,
+    REL_TOLERANCE,
+    Estimate,
+    channel_intervals,
+    correlated,
+    covariance,
+    t95,
+    table2,
+)
 
-__all__ = ["Run", "Identified", "Free", "read_run", "check_run", "identify", "FREE", "WINDOW_S", "HOLDOUT",
-           "describe", "plot"]
+__all__ = [
+    "Run",
+    "Identified",
+    "Free",
+    "read_run",
+    "check_run",
+    "identify",
+    "FREE",
+    "WINDOW_S",
+    "HOLDOUT",
+    "describe",
+    "plot",
+]
 
 
 @dataclass(frozen=True)
@@ -68,13 +87,15 @@ class Free:
     tolerance: float = REL_TOLERANCE  # determined: the 95 % interval within ±this fraction of the value
 
 
-FREE = (Free("Lw", 0.05, 0.6, 0.2, "m", "elevation"),
-        Free("Ixa", 1e-3, 0.5, 0.03, "kg m²", "elevation"),
-        Free("h", 1e-4, 0.1, 0.01, "m", "pitch"),
-        Free("Izh", 1e-4, 0.1, 0.005, "kg m²", "pitch"),
-        Free("friction_elevation", 0.0, 0.5, 0.01, "N m s/rad", "elevation", 0.002, True, LOOSE_TOLERANCE),
-        Free("friction_pitch", 0.0, 0.5, 0.01, "N m s/rad", "pitch", 0.001, True, LOOSE_TOLERANCE),
-        Free("rotor_tau_s", 0.0, 0.5, 0.05, "s", "rotors", 0.005, True, LOOSE_TOLERANCE))
+FREE = (
+    Free("Lw", 0.05, 0.6, 0.2, "m", "elevation"),
+    Free("Ixa", 1e-3, 0.5, 0.03, "kg m²", "elevation"),
+    Free("h", 1e-4, 0.1, 0.01, "m", "pitch"),
+    Free("Izh", 1e-4, 0.1, 0.005, "kg m²", "pitch"),
+    Free("friction_elevation", 0.0, 0.5, 0.01, "N m s/rad", "elevation", 0.002, True, LOOSE_TOLERANCE),
+    Free("friction_pitch", 0.0, 0.5, 0.01, "N m s/rad", "pitch", 0.001, True, LOOSE_TOLERANCE),
+    Free("rotor_tau_s", 0.0, 0.5, 0.05, "s", "rotors", 0.005, True, LOOSE_TOLERANCE),
+)
 NAMES = tuple(f.name for f in FREE)
 LABELS = {"Ixa": "Ixa = Iya", "Izh": "Izh = Ixh"}
 
@@ -136,8 +157,10 @@ def read_run(path) -> Run:
     need = ("t_s", "elevation_deg", "pitch_deg") + thrust
     missing = [c for c in need if c not in header]
     if missing:
-        raise ValueError(f"{path}: no column(s) {missing}; a run needs t_s, elevation_deg, pitch_deg and "
-                         "Ff_cmd_N, Fb_cmd_N (or Ff_N, Fb_N)")
+        raise ValueError(
+            f"{path}: no column(s) {missing}; a run needs t_s, elevation_deg, pitch_deg and "
+            "Ff_cmd_N, Fb_cmd_N (or Ff_N, Fb_N)"
+        )
     optional = tuple(c for c in ("travel_deg", "Ff_N", "Fb_N") if c in header and c not in need)
     cols = {c: header.index(c) for c in need + optional}
     try:  # every field a number: one conversion (a 60 s log at 2 ms is 30000 rows)
@@ -150,8 +173,10 @@ def read_run(path) -> Run:
                 try:
                     data[c][k] = float(row[i])
                 except (ValueError, IndexError):
-                    raise ValueError(f"{path}: line {k + 2 + skip}, column {c}: "
-                                     f"{row[i] if i < len(row) else '(missing)'!r} is not a number") from None
+                    raise ValueError(
+                        f"{path}: line {k + 2 + skip}, column {c}: "
+                        f"{row[i] if i < len(row) else '(missing)'!r} is not a number"
+                    ) from None
     t = data["t_s"] - data["t_s"][0]
     step = np.diff(t)
     if not (np.all(step > 0) and np.ptp(step) < 1e-6 * max(step[0], 1e-9)):
@@ -195,34 +220,47 @@ def check_run(run: Run, f_max: float = DEFAULT_FMAX, counts=(0, 0, 0)) -> tuple[
     e, p = np.degrees(run.q[:, 1]), np.degrees(run.q[:, 2])
     peak = max(float(np.max(np.abs(e))), float(np.max(np.abs(p))))
     if peak <= math.pi / 2 + 1e-9 and max(np.ptp(e), np.ptp(p)) > 0.01:
-        raise ValueError(f"{where}: elevation_deg and pitch_deg stay within ±{peak:.3g}: these look like radians "
-                         f"(as degrees elevation {np.degrees(e.min()):.1f}…{np.degrees(e.max()):.1f}°, pitch "
-                         f"{np.degrees(p.min()):.1f}…{np.degrees(p.max()):.1f}°); the _deg columns need degrees")
+        raise ValueError(
+            f"{where}: elevation_deg and pitch_deg stay within ±{peak:.3g}: these look like radians "
+            f"(as degrees elevation {np.degrees(e.min()):.1f}…{np.degrees(e.max()):.1f}°, pitch "
+            f"{np.degrees(p.min()):.1f}…{np.degrees(p.max()):.1f}°); the _deg columns need degrees"
+        )
     names = ("Ff_cmd_N", "Fb_cmd_N") if run.has_commands else ("Ff_N", "Fb_N")
     big = float(np.max(np.abs(run.u)))
     if big > 10.0 * f_max:
-        raise ValueError(f"{where}: {names[0]}/{names[1]} reach {big:.4g}, {big / f_max:.0f}× the thrust limit "
-                         f"{f_max:g} N: not newtons (grams, millinewtons, percent?)")
+        raise ValueError(
+            f"{where}: {names[0]}/{names[1]} reach {big:.4g}, {big / f_max:.0f}× the thrust limit "
+            f"{f_max:g} N: not newtons (grams, millinewtons, percent?)"
+        )
     if run.thrust is not None and np.any(np.isfinite(run.thrust)):
         top = float(np.nanmax(run.thrust))
         if top > f_max * 1.02 + 1e-6:
-            warnings.append(f"Ff_N/Fb_N (the thrust applied) reach {top:.3g} N, beyond the limit {f_max:g} N the "
-                            "commands are clipped to: give the rig's --fmax")
+            warnings.append(
+                f"Ff_N/Fb_N (the thrust applied) reach {top:.3g} N, beyond the limit {f_max:g} N the "
+                "commands are clipped to: give the rig's --fmax"
+            )
     beyond = float(np.mean((run.u > f_max + 1e-9) | (run.u < -1e-9)))
     if beyond > 0.5:
-        warnings.append(f"{names[0]}/{names[1]} are outside the motors' range 0…{f_max:g} N in {100 * beyond:.0f} % "
-                        "of the samples (clipped to it): is the thrust limit (--fmax) the rig's?")
+        warnings.append(
+            f"{names[0]}/{names[1]} are outside the motors' range 0…{f_max:g} N in {100 * beyond:.0f} % "
+            "of the samples (clipped to it): is the thrust limit (--fmax) the rig's?"
+        )
     e_moves, e_span = _moves(run, 1, counts[1])
     p_moves, p_span = _moves(run, 2, counts[2])
     if not e_moves and not p_moves:
-        raise ValueError(f"{where}: neither the elevation (range {e_span:.2g}°) nor the pitch (range {p_span:.2g}°) "
-                         "moves: there is nothing to identify (fly uotcs test identification)")
-    for moves, span, axis, what in ((e_moves, e_span, "elevation", "Lw, Ixa and the elevation friction"),
-                                    (p_moves, p_span, "pitch", "h, Izh and the pitch friction")):
+        raise ValueError(
+            f"{where}: neither the elevation (range {e_span:.2g}°) nor the pitch (range {p_span:.2g}°) "
+            "moves: there is nothing to identify (fly uotcs test identification)"
+        )
+    for moves, span, axis, what in (
+        (e_moves, e_span, "elevation", "Lw, Ixa and the elevation friction"),
+        (p_moves, p_span, "pitch", "h, Izh and the pitch friction"),
+    ):
         if not moves:
             frozen.add(axis)
-            warnings.append(f"the {axis} never moves (range {span:.2g}°): {what} cannot be seen and keep the base "
-                            "rig's values")
+            warnings.append(
+                f"the {axis} never moves (range {span:.2g}°): {what} cannot be seen and keep the base rig's values"
+            )
     if run.has_commands and float(np.max(np.ptp(run.u, axis=0))) < 1e-6:
         frozen.add("rotors")
         warnings.append("the commands never change: the rotors' lag cannot be seen and keeps the base rig's value")
@@ -269,8 +307,9 @@ class _Replay:
     """The windows of one run (or one part of it), simulated side by side for parameter
     vectors ``theta`` (``FREE`` order)."""
 
-    def __init__(self, run: Run, base: Params, actuators: Actuators, first: int, last: int, window_s: float,
-                 counts=(0, 0, 0)):
+    def __init__(
+        self, run: Run, base: Params, actuators: Actuators, first: int, last: int, window_s: float, counts=(0, 0, 0)
+    ):
         self.run, self.base, self.actuators = run, base, actuators
         self.period = float(run.t[1] - run.t[0])
         self.every = int(round(self.period / DEFAULT_DT))
@@ -283,14 +322,17 @@ class _Replay:
         starts, self.left_out = [], []
         first = max(first, int(math.ceil(SETTLE_S / self.period - 1e-9)))
         for s in range(first, last - self.w, self.w):
-            seg = run.q[s:s + self.w + 1, 1:3]
+            seg = run.q[s : s + self.w + 1, 1:3]
             if np.any(seg < lo[1:] + margin) or np.any(seg > hi[1:] - margin):
                 self.left_out.append((float(run.t[s]), float(run.t[s + self.w]), "on or near a mechanical stop"))
                 continue
             starts.append(s)
         self.starts = np.array(starts, dtype=int)
-        self.meas = np.degrees(run.q[self.starts[:, None] + self.offsets[None, :]][:, :, 1:3]) if starts else \
-            np.empty((0, len(self.offsets), 2))
+        self.meas = (
+            np.degrees(run.q[self.starts[:, None] + self.offsets[None, :]][:, :, 1:3])
+            if starts
+            else np.empty((0, len(self.offsets), 2))
+        )
         # A sample is not compared where its angle stays within QUIET_COUNTS encoder counts over
         # QUIET_S around it: the encoder reads a motion below a count as none, so the fit would
         # add damping or inertia to explain a stillness that is the encoder's (this error is not
@@ -298,8 +340,12 @@ class _Replay:
         from scipy.ndimage import maximum_filter1d, minimum_filter1d
 
         deg = np.degrees(run.q[:, 1:3])
-        count = np.array([360.0 / c if c and _on_grid(deg[:, k], 360.0 / c) else QUIET_EXACT_DEG / QUIET_COUNTS
-                          for k, c in enumerate(counts[1:3])])  # exact angles (a simulated log): no encoder steps
+        count = np.array(
+            [
+                360.0 / c if c and _on_grid(deg[:, k], 360.0 / c) else QUIET_EXACT_DEG / QUIET_COUNTS
+                for k, c in enumerate(counts[1:3])
+            ]
+        )  # exact angles (a simulated log): no encoder steps
         span = max(1, int(round(QUIET_S / self.period)))
         local = maximum_filter1d(deg, span, axis=0) - minimum_filter1d(deg, span, axis=0)
         sample = self.starts[:, None] + self.offsets[None, :]
@@ -307,8 +353,13 @@ class _Replay:
         moving = moving_at.any(axis=1)  # (W, 2): the axis moves somewhere in the window
         quiet = ~moving.any(axis=1)
         if quiet.any():
-            self.left_out.append((math.nan, math.nan, f"{int(quiet.sum())} window(s) in which neither angle moves "
-                                  f"{QUIET_COUNTS} encoder counts"))
+            self.left_out.append(
+                (
+                    math.nan,
+                    math.nan,
+                    f"{int(quiet.sum())} window(s) in which neither angle moves {QUIET_COUNTS} encoder counts",
+                )
+            )
             self.starts, self.meas = self.starts[~quiet], self.meas[~quiet]
             moving, moving_at = moving[~quiet], moving_at[~quiet]
         self.weight = moving_at.reshape(len(self.starts), 2 * len(self.offsets)).astype(float)
@@ -342,8 +393,11 @@ class _Replay:
     def params_row(self, theta) -> tuple[np.ndarray, np.ndarray, float]:
         g = dict(zip(NAMES, (float(v) for v in theta)))
         p = self.base.replace(Lw=g["Lw"], Ixa=g["Ixa"], Iya=g["Ixa"], h=g["h"], Izh=g["Izh"], Ixh=g["Izh"])
-        return p.as_array(), np.array([self.travel_friction, g["friction_elevation"], g["friction_pitch"]]), \
-            g["rotor_tau_s"]
+        return (
+            p.as_array(),
+            np.array([self.travel_friction, g["friction_elevation"], g["friction_pitch"]]),
+            g["rotor_tau_s"],
+        )
 
     travel_friction = 0.0
 
@@ -351,7 +405,7 @@ class _Replay:
         """Predicted (elevation, pitch) [deg] (R, m, 2) of R rows: parameters ``thetas`` (R, 7),
         start offsets ``starts`` (R, 4) [deg, deg, deg/s, deg/s], windows ``windows`` (R,). A
         row that diverges is NaN."""
-        from ..model import _kernels
+        from ..stepper import step_rows
 
         R = len(thetas)
         self.rows += R
@@ -381,7 +435,7 @@ class _Replay:
         with np.errstate(all="ignore"):
             for j in range(self.w * self.every):
                 np.take(flat, first + j, axis=0, out=U)
-                _kernels.rk4_batch_serial(P, X, U, FR, DEFAULT_DT, 1, LO, HI)
+                step_rows(P, X, U, FR, DEFAULT_DT, 1, LO, HI)
                 k = record.get(j + 1)
                 if k is not None:
                     out[:, k] = X[:, 1:3]
@@ -401,7 +455,7 @@ class _Replay:
         rows_t = np.tile(theta, (5 * W, 1))
         offs = np.zeros((5 * W, 4))
         for k in range(4):
-            offs[(k + 1) * W:(k + 2) * W, k] = _NUIS_STEP[k]
+            offs[(k + 1) * W : (k + 2) * W, k] = _NUIS_STEP[k]
         sim = self.simulate(rows_t, offs, np.tile(idx, 5)).reshape(5, W, -1, 2)
         r0 = (sim[0] - self.meas).reshape(W, -1) * self.weight
         S = np.stack([((sim[k + 1] - sim[0]) / _NUIS_STEP[k]).reshape(W, -1) for k in range(4)], axis=2)
@@ -424,12 +478,14 @@ class _Replay:
         w = self.weight.reshape(-1, 2)
         r = r.reshape(-1, 2)
         n = w.sum(axis=0)  # an axis with no sample compared: nan
-        return {axis: float(np.sqrt(np.sum(r[:, k] ** 2) / n[k])) if n[k] else math.nan
-                for k, axis in enumerate(("elevation", "pitch"))}
+        return {
+            axis: float(np.sqrt(np.sum(r[:, k] ** 2) / n[k])) if n[k] else math.nan
+            for k, axis in enumerate(("elevation", "pitch"))
+        }
 
     def window_rms(self, r: np.ndarray) -> np.ndarray:
         """(W,) rms of each window's residuals over its samples compared."""
-        return np.sqrt(np.sum(r ** 2, axis=1) / np.maximum(self.weight.sum(axis=1), 1.0))
+        return np.sqrt(np.sum(r**2, axis=1) / np.maximum(self.weight.sum(axis=1), 1.0))
 
     def residual(self, theta: np.ndarray) -> np.ndarray:
         """(W, m·2) residuals [deg] with each window's start fitted (0 where not compared); a
@@ -451,8 +507,9 @@ class _Replay:
             th[j] = theta[j] + h if theta[j] + h <= f.hi else theta[j] - h
             steps.append(th[j] - theta[j])
             rows.append(np.tile(th, (W, 1)))
-        sim = self.simulate(np.concatenate(rows), np.tile(starts, (len(rows), 1)),
-                            np.tile(np.arange(W), len(rows))).reshape(len(rows), W, -1)
+        sim = self.simulate(
+            np.concatenate(rows), np.tile(starts, (len(rows), 1)), np.tile(np.arange(W), len(rows))
+        ).reshape(len(rows), W, -1)
         J = np.stack([(sim[k + 1] - sim[0]) / steps[k] for k in range(len(cols))], axis=2)
         J = np.where(np.isfinite(J), J, 0.0) * self.weight[:, :, None]
         Q = np.linalg.qr(S)[0]  # (W, m2, 4)
@@ -515,7 +572,7 @@ def _fit(replay: _Replay, theta0: np.ndarray, free: np.ndarray, progress, count:
         cache.update(z=z.copy(), starts=starts, S=S)
         count[0] += 1
         if progress is not None and count[0] % 5 == 0:
-            progress(f"identify: {count[0]} evaluations, rms {math.sqrt(float(np.mean(r ** 2))):.3f}°")
+            progress(f"identify: {count[0]} evaluations, rms {math.sqrt(float(np.mean(r**2))):.3f}°")
         return r.ravel()
 
     def jac(z):
@@ -526,8 +583,7 @@ def _fit(replay: _Replay, theta0: np.ndarray, free: np.ndarray, progress, count:
 
     if len(cols):
         z0 = np.clip(theta0[cols] / scale, lo + 1e-9, hi - 1e-9)
-        least_squares(fun, z0, jac=jac, bounds=(lo, hi), method="trf", x_scale=1.0, max_nfev=60,
-                      xtol=1e-6, ftol=1e-8)
+        least_squares(fun, z0, jac=jac, bounds=(lo, hi), method="trf", x_scale=1.0, max_nfev=60, xtol=1e-6, ftol=1e-8)
         theta = theta_of(cache["z"]) if "z" in cache else theta0
     else:
         theta = theta0
@@ -553,21 +609,37 @@ def _classify(theta, free, cov, dof):
         at_lo = v <= f.lo + near and not f.physical_lo
         at_hi = v >= f.hi - near
         if at_lo or at_hi:
-            out[j] = ("on bound", hw, f"it ends on the search's {'lower' if at_lo else 'upper'} bound "
-                                      f"{f.lo if at_lo else f.hi:g} {f.unit}: this run cannot determine it")
+            out[j] = (
+                "on bound",
+                hw,
+                f"it ends on the search's {'lower' if at_lo else 'upper'} bound "
+                f"{f.lo if at_lo else f.hi:g} {f.unit}: this run cannot determine it",
+            )
         elif hw <= tol:
             out[j] = ("determined", hw, "")
         else:
             rel = f"±{100 * hw / abs(v):.0f} %" if v else f"±{hw:.2g} {f.unit}"
-            out[j] = ("undetermined", hw, f"this run does not determine it ({rel} at 95 %, more than "
-                                          f"±{100 * f.tolerance:.0f} %)")
+            out[j] = (
+                "undetermined",
+                hw,
+                f"this run does not determine it ({rel} at 95 %, more than ±{100 * f.tolerance:.0f} %)",
+            )
     return out
 
 
-def identify(run: Run, base: Params | None = None, progress=None, f_max: float = DEFAULT_FMAX, *,
-             plant: Plant | None = None, base_source: str = "the calibrated default rig",
-             bench_source: str = "none given: an ideal bench assumed", validate: Run | None = None,
-             holdout: float = HOLDOUT, window_s: float = WINDOW_S) -> Identified:
+def identify(
+    run: Run,
+    base: Params | None = None,
+    progress=None,
+    f_max: float = DEFAULT_FMAX,
+    *,
+    plant: Plant | None = None,
+    base_source: str = "the calibrated default rig",
+    bench_source: str = "none given: an ideal bench assumed",
+    validate: Run | None = None,
+    holdout: float = HOLDOUT,
+    window_s: float = WINDOW_S,
+) -> Identified:
     """Fit ``FREE`` to ``run`` (module docstring).
 
     ``base`` is the rig the fit starts from and whose values the parameters it cannot
@@ -584,12 +656,14 @@ def identify(run: Run, base: Params | None = None, progress=None, f_max: float =
     warnings, frozen = check_run(run, f_max, counts)
     if not run.has_commands:
         frozen.add("rotors")
-        warnings.append("the log has no commands (Ff_cmd_N, Fb_cmd_N): Ff_N, Fb_N are replayed as the thrust, so the "
-                        "rotors' lag is not fitted")
+        warnings.append(
+            "the log has no commands (Ff_cmd_N, Fb_cmd_N): Ff_N, Fb_N are replayed as the thrust, so the "
+            "rotors' lag is not fitted"
+        )
     if validate is not None:
         vw, _ = check_run(validate, f_max, counts)
         warnings += [f"validation run: {w}" for w in vw]
-    clip = (lambda r: Run(r.t, r.q, np.clip(r.u, 0.0, f_max), r.has_commands, r.columns, r.rig, r.source, r.thrust))
+    clip = lambda r: Run(r.t, r.q, np.clip(r.u, 0.0, f_max), r.has_commands, r.columns, r.rig, r.source, r.thrust)
     run = clip(run)
     n = len(run.t)
     split = n if validate is not None or holdout <= 0 else int(round((1.0 - holdout) * n))
@@ -599,10 +673,13 @@ def identify(run: Run, base: Params | None = None, progress=None, f_max: float =
     replay = _Replay(run, base, actuators, 0, split, window_s, counts)
     replay.travel_friction = plant.friction[0]
     if replay.W < 2:
-        raise ValueError(f"{run.source or 'the run'}: {fit_s:.1f} s to fit leave {replay.W} window(s) of "
-                         f"{window_s:g} s off the stops with an angle moving; identify needs a longer run")
-    base_theta = np.array([base.Lw, base.Ixa, base.h, base.Izh, plant.friction[1], plant.friction[2],
-                           plant.actuators.rotor_tau_s])
+        raise ValueError(
+            f"{run.source or 'the run'}: {fit_s:.1f} s to fit leave {replay.W} window(s) of "
+            f"{window_s:g} s off the stops with an angle moving; identify needs a longer run"
+        )
+    base_theta = np.array(
+        [base.Lw, base.Ixa, base.h, base.Izh, plant.friction[1], plant.friction[2], plant.actuators.rotor_tau_s]
+    )
     free = np.array([FREE[j].axis not in frozen for j in range(len(FREE))])
     start = base_theta.copy()
     start[NAMES.index("Ixa")] = max(start[NAMES.index("Ixa")], 2 * FREE[1].lo)
@@ -624,9 +701,14 @@ def identify(run: Run, base: Params | None = None, progress=None, f_max: float =
     if bad.any() and (~bad).sum() >= 2:
         times = replay.times()
         for w in np.flatnonzero(bad):
-            left_out.append((float(run.t[replay.starts[w]]), float(times[w, -1]),
-                             f"its error ({wrms[w]:.3g}° rms) is {wrms[w] / med:.0f}× the median window's: something "
-                             "the log does not record (a push, a contact, a fault)"))
+            left_out.append(
+                (
+                    float(run.t[replay.starts[w]]),
+                    float(times[w, -1]),
+                    f"its error ({wrms[w]:.3g}° rms) is {wrms[w] / med:.0f}× the median window's: something "
+                    "the log does not record (a push, a contact, a fault)",
+                )
+            )
         replay.keep(~bad)
         start_rms = replay.rms(replay.residual(base_theta))
         theta, starts, r, J, r_red, S, sim = _fit(replay, theta, free, progress, count)
@@ -683,16 +765,23 @@ def identify(run: Run, base: Params | None = None, progress=None, f_max: float =
         theta = theta.copy()
         theta[drop] = base_theta[drop]
         if progress is not None:
-            progress(f"identify: {', '.join(NAMES[j] for j in drop)} not determined: kept at the base rig's value; "
-                     "fitting the others again")
+            progress(
+                f"identify: {', '.join(NAMES[j] for j in drop)} not determined: kept at the base rig's value; "
+                "fitting the others again"
+            )
         theta, starts, r, J, r_red, S, sim = _fit(replay, theta, free, progress, count)
 
     estimates = []
     for j, f in enumerate(FREE):
         if f.axis in frozen:
-            reason = {"rotors": "the log has no commands, or they never change"}.get(f.axis, f"the {f.axis} never moves")
-            estimates.append(Estimate(f.name, f.unit, float(base_theta[j]), float(base_theta[j]), None, math.nan,
-                                      "not fitted", reason))
+            reason = {"rotors": "the log has no commands, or they never change"}.get(
+                f.axis, f"the {f.axis} never moves"
+            )
+            estimates.append(
+                Estimate(
+                    f.name, f.unit, float(base_theta[j]), float(base_theta[j]), None, math.nan, "not fitted", reason
+                )
+            )
             continue
         st, hw, why = statuses[j]
         fitted, hw = said[f.name]
@@ -714,8 +803,17 @@ def identify(run: Run, base: Params | None = None, progress=None, f_max: float =
 
     sd = channel_intervals(params_of, value, full, np.array([f.scale * 1e-4 for f in FREE]))
     fit_ch, base_ch = table2(params), table2(base)
-    channels = {ax: {"K": fit_ch[ax][0], "T": fit_ch[ax][1], "dK": tq * sd[ax][0], "dT": tq * sd[ax][1],
-                     "base_K": base_ch[ax][0], "base_T": base_ch[ax][1]} for ax in fit_ch}
+    channels = {
+        ax: {
+            "K": fit_ch[ax][0],
+            "T": fit_ch[ax][1],
+            "dK": tq * sd[ax][0],
+            "dT": tq * sd[ax][1],
+            "base_K": base_ch[ax][0],
+            "base_T": base_ch[ax][1],
+        }
+        for ax in fit_ch
+    }
 
     # -- the data not fitted to
     fit_sim = {"t": replay.times(), "meas": replay.meas, "sim": sim}
@@ -738,83 +836,137 @@ def identify(run: Run, base: Params | None = None, progress=None, f_max: float =
             if odd.any() and (~odd).any():  # what the log does not record cannot be predicted either
                 times = held.times()
                 for w in np.flatnonzero(odd):
-                    left_out.append((float(other.t[held.starts[w]]), float(times[w, -1]),
-                                     f"held out, not counted: its error ({hrms[w]:.3g}° rms) is {hrms[w] / med:.0f}× "
-                                     "the median fitted window's: something the log does not record (a push, a "
-                                     "contact, a fault)"))
+                    left_out.append(
+                        (
+                            float(other.t[held.starts[w]]),
+                            float(times[w, -1]),
+                            f"held out, not counted: its error ({hrms[w]:.3g}° rms) is {hrms[w] / med:.0f}× "
+                            "the median fitted window's: something the log does not record (a push, a "
+                            "contact, a fault)",
+                        )
+                    )
                 held.keep(~odd)
                 rh = rh[~odd]
             held_w = held.W
             heldout = held.rms(rh)
-            held_sim = {"t": held.times(), "meas": held.meas, "sim": held.last_sim[~odd] if odd.any() and
-                        (~odd).any() else held.last_sim}
+            held_sim = {
+                "t": held.times(),
+                "meas": held.meas,
+                "sim": held.last_sim[~odd] if odd.any() and (~odd).any() else held.last_sim,
+            }
             base_heldout = held.rms(held.residual(base_theta))
             left_out += [(a, b, f"held out: {why}") for a, b, why in held.left_out]
         else:
-            warnings.append(f"the held-out part ({held_what}) has no window to compare (off the stops, an angle "
-                            "moving): nothing was predicted")
+            warnings.append(
+                f"the held-out part ({held_what}) has no window to compare (off the stops, an angle "
+                "moving): nothing was predicted"
+            )
     rms_fit = replay.rms(r)
 
     # -- the bench: the fitted lag and friction, the other fields as given
     a, s = plant.actuators, plant.sensors
-    bench = Plant("identified", "the rig identified from a logged run",
-                  Actuators(min(tau, 1.0), a.dead_zone_N, a.thrust_curve, a.full_scale_N),
-                  Sensors(s.counts_per_rev, s.rate_filter_s), friction)
+    bench = Plant(
+        "identified",
+        "the rig identified from a logged run",
+        Actuators(min(tau, 1.0), a.dead_zone_N, a.thrust_curve, a.full_scale_N),
+        Sensors(s.counts_per_rev, s.rate_filter_s),
+        friction,
+    )
 
     verdict = _verdict(estimates, correlations)
     plot_data = {"fit": fit_sim, "heldout": held_sim}
-    return Identified(params, friction, tau, estimates, correlations, channels, rms_fit, start_rms, heldout,
-                      base_heldout, held_what, bench, bench_source, base_source, verdict, warnings, left_out,
-                      replay.rows, time.perf_counter() - t_start, window_s, replay.W, held_w, plot_data)
+    return Identified(
+        params,
+        friction,
+        tau,
+        estimates,
+        correlations,
+        channels,
+        rms_fit,
+        start_rms,
+        heldout,
+        base_heldout,
+        held_what,
+        bench,
+        bench_source,
+        base_source,
+        verdict,
+        warnings,
+        left_out,
+        replay.rows,
+        time.perf_counter() - t_start,
+        window_s,
+        replay.W,
+        held_w,
+        plot_data,
+    )
 
 
 def _verdict(estimates, correlations) -> list[str]:
     yes = [LABELS.get(e.name, e.name) for e in estimates if e.determined]
     no = [LABELS.get(e.name, e.name) for e in estimates if e.status in ("undetermined", "on bound")]
     unseen = [LABELS.get(e.name, e.name) for e in estimates if e.status == "not fitted"]
-    lines = [f"verdict: this run determines {', '.join(yes) if yes else 'none of the parameters'}"
-             + (f"; it does not determine {', '.join(no)}: they keep the base rig's values" if no else "")
-             + (f"; not fitted (nothing in the run shows them): {', '.join(unseen)}" if unseen else "")]
+    lines = [
+        f"verdict: this run determines {', '.join(yes) if yes else 'none of the parameters'}"
+        + (f"; it does not determine {', '.join(no)}: they keep the base rig's values" if no else "")
+        + (f"; not fitted (nothing in the run shows them): {', '.join(unseen)}" if unseen else "")
+    ]
     unsure = {e.name for e in estimates if e.status in ("undetermined", "on bound")}
     for a, b, rho in correlations:
         pair = f"{LABELS.get(a, a)} and {LABELS.get(b, b)}"
         if a in unsure or b in unsure:
             lines.append(f"{pair} cannot be told apart by this run (correlation {rho:+.2f})")
         else:
-            lines.append(f"{pair} are correlated in this run ({rho:+.2f}); each is still determined (its interval "
-                         "allows for the other)")
+            lines.append(
+                f"{pair} are correlated in this run ({rho:+.2f}); each is still determined (its interval "
+                "allows for the other)"
+            )
     for e in estimates:
         if e.status == "on bound":
-            lines.append(f"{LABELS.get(e.name, e.name)} ends on a bound of the search ({e.fitted:.4g} {e.unit}): kept "
-                         f"at the base rig's {e.base:.4g} {e.unit}")
+            lines.append(
+                f"{LABELS.get(e.name, e.name)} ends on a bound of the search ({e.fitted:.4g} {e.unit}): kept "
+                f"at the base rig's {e.base:.4g} {e.unit}"
+            )
     return lines
 
 
 # ---------------------------------------------------------------------------- what it says
 def describe(result: Identified) -> list[str]:
     """The lines ``uotcs identify`` prints."""
-    out = [f"fit: {result.fit_windows} windows of {result.window_s:g} s (each from its own fitted start), "
-           f"{result.evaluations} window simulations in {result.seconds:.1f} s"]
+    out = [
+        f"fit: {result.fit_windows} windows of {result.window_s:g} s (each from its own fitted start), "
+        f"{result.evaluations} window simulations in {result.seconds:.1f} s"
+    ]
     out.append(f"{'parameter':20s} {'the run says (95 %)':>32s} {'base rig':>10s}  written")
     for e in result.estimates:
         label = LABELS.get(e.name, e.name)
         said = e.interval_text() if e.fitted is not None else "not fitted"
-        written = (f"{e.value:.4g} (fitted)" if e.determined else
-                   f"{e.value:.4g} (base: {'not fitted' if e.fitted is None else e.status})")
+        written = (
+            f"{e.value:.4g} (fitted)"
+            if e.determined
+            else f"{e.value:.4g} (base: {'not fitted' if e.fitted is None else e.status})"
+        )
         out.append(f"{label:20s} {said:>32s} {e.base:>10.4g}  {written}")
     for axis, c in result.channels.items():
-        out.append(f"Table 2 {axis} (−15°): K = {c['K']:.4g} ± {c['dK']:.2g} rad/N, T = {c['T']:.4g} ± {c['dT']:.2g} s² "
-                   f"(base rig K = {c['base_K']:.4g}, T = {c['base_T']:.4g})")
+        out.append(
+            f"Table 2 {axis} (−15°): K = {c['K']:.4g} ± {c['dK']:.2g} rad/N, T = {c['T']:.4g} ± {c['dT']:.2g} s² "
+            f"(base rig K = {c['base_K']:.4g}, T = {c['base_T']:.4g})"
+        )
+
     def deg(v):
         return f"{v:.3f}" if math.isfinite(v) else "– (not compared)"
 
     f, b = result.rms_deg, result.start_rms_deg
-    out.append(f"rms error [deg]: on the data fitted to elevation {deg(f['elevation'])}, pitch {deg(f['pitch'])} "
-               f"(base rig {deg(b['elevation'])}, {deg(b['pitch'])})")
+    out.append(
+        f"rms error [deg]: on the data fitted to elevation {deg(f['elevation'])}, pitch {deg(f['pitch'])} "
+        f"(base rig {deg(b['elevation'])}, {deg(b['pitch'])})"
+    )
     if result.heldout_rms_deg is not None:
         h, hb = result.heldout_rms_deg, result.base_heldout_rms_deg
-        out.append(f"rms error [deg]: on {result.heldout_what}, not fitted to: elevation {deg(h['elevation'])}, "
-                   f"pitch {deg(h['pitch'])} (base rig {deg(hb['elevation'])}, {deg(hb['pitch'])})")
+        out.append(
+            f"rms error [deg]: on {result.heldout_what}, not fitted to: elevation {deg(h['elevation'])}, "
+            f"pitch {deg(h['pitch'])} (base rig {deg(hb['elevation'])}, {deg(hb['pitch'])})"
+        )
     elif result.heldout_what != "none":
         out.append(f"rms error on {result.heldout_what}, not fitted to: nothing to compare there")
     else:
@@ -849,8 +1001,14 @@ def plot(run: Run, result: Identified, path, validate: Run | None = None) -> Pat
                 rms = (result.rms_deg if key == "fit" else result.heldout_rms_deg)[name]
                 said = f"rms {rms:.3f}°" if math.isfinite(rms) else "not compared: it does not move"
                 for w in range(len(data["t"])):
-                    ax.plot(data["t"][w], data["sim"][w][:, idx - 1], "--", color=colour, lw=1.1,
-                            label=f"{label} ({said})" if w == 0 else None)
+                    ax.plot(
+                        data["t"][w],
+                        data["sim"][w][:, idx - 1],
+                        "--",
+                        color=colour,
+                        lw=1.1,
+                        label=f"{label} ({said})" if w == 0 else None,
+                    )
                 if key == "heldout" and validate is None:
                     ax.axvspan(float(data["t"][0][0]) - 0.05, float(r.t[-1]), color="C2", alpha=0.08)
             ax.set_ylabel(f"{name} [deg]")
@@ -858,8 +1016,11 @@ def plot(run: Run, result: Identified, path, validate: Run | None = None) -> Pat
             ax.legend(fontsize=7, loc="lower left", framealpha=0.8)
         axes[0, c].set_title(r.source or ("the run" if c == 0 else "the validation run"), fontsize=8)
         axes[-1, c].set_xlabel("time (s)")
-    fig.suptitle(f"uotcs identify: each {result.window_s:g} s window flies the logged commands from its start; "
-                 f"held out: {result.heldout_what}", fontsize=9)
+    fig.suptitle(
+        f"uotcs identify: each {result.window_s:g} s window flies the logged commands from its start; "
+        f"held out: {result.heldout_what}",
+        fontsize=9,
+    )
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=110)

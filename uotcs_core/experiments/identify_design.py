@@ -44,8 +44,13 @@ ELEVATION_BIT_S = 2.0
 PITCH_AMP_DEG = 8.0
 PITCH_BIT_S = 1.0
 #: (axis, t_s, to_deg) of the validation manoeuvre: the verification test's steps, no push
-VALIDATION = (("elevation", 60.0, 15.0), ("pitch", 64.0, 5.0), ("pitch", 68.0, 0.0), ("elevation", 70.0, -10.0),
-              ("elevation", 76.0, 0.0))
+VALIDATION = (
+    ("elevation", 60.0, 15.0),
+    ("pitch", 64.0, 5.0),
+    ("pitch", 68.0, 0.0),
+    ("elevation", 70.0, -10.0),
+    ("elevation", 76.0, 0.0),
+)
 
 
 def prbs(n: int, bits: int = 7, tap: int = 6, seed: int = 0b1011011) -> list[int]:
@@ -73,8 +78,9 @@ def changes() -> tuple[tuple[str, float, float], ...]:
 
     for k, bit in enumerate(prbs(int(span / ELEVATION_BIT_S))):
         t = START_S + k * ELEVATION_BIT_S
-        level = ELEVATION_LEVELS_DEG[min(int((t - START_S) / (span / len(ELEVATION_LEVELS_DEG))),
-                                         len(ELEVATION_LEVELS_DEG) - 1)]
+        level = ELEVATION_LEVELS_DEG[
+            min(int((t - START_S) / (span / len(ELEVATION_LEVELS_DEG))), len(ELEVATION_LEVELS_DEG) - 1)
+        ]
         add("elevation", t, level + (ELEVATION_AMP_DEG if bit else -ELEVATION_AMP_DEG))
     for k, bit in enumerate(prbs(int(span / PITCH_BIT_S), bits=9, tap=5, seed=0b110100111)):
         add("pitch", START_S + k * PITCH_BIT_S, PITCH_AMP_DEG if bit else -PITCH_AMP_DEG)

@@ -51,18 +51,26 @@ def _num(v: float) -> float:
     return float(f"{float(v):.12g}")
 
 
-def rig_header(params: Params, plant: Plant, *, friction=None, f_max: float | None = 0.5, noise_deg: float = 0.0,
-               source: str = "") -> str:
+def rig_header(
+    params: Params, plant: Plant, *, friction=None, f_max: float | None = 0.5, noise_deg: float = 0.0, source: str = ""
+) -> str:
     """The header line (with its newline) recording that a run was flown on ``params`` and
     ``plant``; ``friction`` (3,) [N m s/rad], when given, replaces the plant's (the rig's
     total: a test's own plus its plant's, or the lab's friction sliders)."""
     table = plant.as_table()
     if friction is not None:
         table["friction"] = [_num(v) for v in friction]
-    table = {k: ([_num(x) if not isinstance(x, int) else x for x in v] if isinstance(v, list) else _num(v))
-             for k, v in table.items()}
-    data = {"source": source, "params": {n: _num(getattr(params, n)) for n in PARAM_NAMES}, "bench": table,
-            "f_max_N": None if f_max is None else _num(f_max), "noise_deg": _num(noise_deg)}
+    table = {
+        k: ([_num(x) if not isinstance(x, int) else x for x in v] if isinstance(v, list) else _num(v))
+        for k, v in table.items()
+    }
+    data = {
+        "source": source,
+        "params": {n: _num(getattr(params, n)) for n in PARAM_NAMES},
+        "bench": table,
+        "f_max_N": None if f_max is None else _num(f_max),
+        "noise_deg": _num(noise_deg),
+    }
     return RIG_PREFIX + json.dumps(data, separators=(", ", ": "), allow_nan=False) + "\n"
 
 
@@ -70,8 +78,13 @@ def rig_header_of_test(test) -> str:
     """The header line of a run of a studio test (``studio_tests.StudioTest``): its rig (the
     model and eq. (8) balance applied), plant, total friction and thrust limit."""
     sat = test.saturation
-    return rig_header(test.rig(), test.plant, friction=test.total_friction(), f_max=sat.f_max if sat.enabled else None,
-                      source=f"uotcs test {test.name}")
+    return rig_header(
+        test.rig(),
+        test.plant,
+        friction=test.total_friction(),
+        f_max=sat.f_max if sat.enabled else None,
+        source=f"uotcs test {test.name}",
+    )
 
 
 def parse_rig(line: str, where: str = "the run's header") -> RunRig:
@@ -79,10 +92,14 @@ def parse_rig(line: str, where: str = "the run's header") -> RunRig:
     if not line.startswith(RIG_PREFIX):
         raise ValueError(f"{where}: not a rig line (it starts {line[:20]!r}, not {RIG_PREFIX!r})")
     try:
-        data = json.loads(line[len(RIG_PREFIX):])
+        data = json.loads(line[len(RIG_PREFIX) :])
     except json.JSONDecodeError as exc:
         raise ValueError(f"{where}: the rig line is not JSON ({exc.msg} at character {exc.pos})") from None
-    if not isinstance(data, dict) or not isinstance(data.get("params"), dict) or not isinstance(data.get("bench"), dict):
+    if (
+        not isinstance(data, dict)
+        or not isinstance(data.get("params"), dict)
+        or not isinstance(data.get("bench"), dict)
+    ):
         raise ValueError(f"{where}: the rig line needs 'params' and 'bench' tables")
     unknown = sorted(set(data) - {"source", "params", "bench", "f_max_N", "noise_deg"})
     if unknown:
@@ -93,14 +110,23 @@ def parse_rig(line: str, where: str = "the run's header") -> RunRig:
         raise ValueError(str(exc)) from None
     plant = bench_of(data["bench"], f"{where} (bench)")
     f_max = data.get("f_max_N", 0.5)
-    if f_max is not None and (isinstance(f_max, bool) or not isinstance(f_max, (int, float))
-                              or not math.isfinite(f_max) or not 0.0 < f_max <= 5.0):
+    if f_max is not None and (
+        isinstance(f_max, bool)
+        or not isinstance(f_max, (int, float))
+        or not math.isfinite(f_max)
+        or not 0.0 < f_max <= 5.0
+    ):
         raise ValueError(f"{where}: f_max_N must be a number from 0 to 5 N or null, got {f_max!r}")
     noise = data.get("noise_deg", 0.0)
     if isinstance(noise, bool) or not isinstance(noise, (int, float)) or not math.isfinite(noise) or noise < 0:
         raise ValueError(f"{where}: noise_deg must be a number >= 0, got {noise!r}")
-    return RunRig(params, Plant("header", f"the rig of {where}", plant.actuators, plant.sensors, plant.friction),
-                  None if f_max is None else float(f_max), float(noise), str(data.get("source", "")))
+    return RunRig(
+        params,
+        Plant("header", f"the rig of {where}", plant.actuators, plant.sensors, plant.friction),
+        None if f_max is None else float(f_max),
+        float(noise),
+        str(data.get("source", "")),
+    )
 
 
 def _toml_value(v) -> str:
@@ -120,8 +146,7 @@ def _bench_note(result, key: str, fitted: dict) -> str:
     if key == "rotor_tau_s":
         return f"s; {note('rotor_tau_s')}"
     if key == "friction":
-        return (f"N m s/rad; travel {assumed}; elevation {note('friction_elevation')}; "
-                f"pitch {note('friction_pitch')}")
+        return f"N m s/rad; travel {assumed}; elevation {note('friction_elevation')}; pitch {note('friction_pitch')}"
     unit = {"dead_zone_N": "N; ", "counts_per_rev": "counts; ", "rate_filter_s": "s; ", "full_scale_N": "N; "}
     return unit.get(key, "") + assumed
 
@@ -132,9 +157,11 @@ def write_identified(path, result, command: str = "uotcs identify") -> Path:
     interval) or assumed (and where it comes from)."""
     path = Path(path)
     fitted = {e.name: e for e in result.estimates}
-    lines = [f"# UOTCS helicopter parameters identified by `{command}` (SI units; uotcs_core/model/params.py).",
-             "# Each value says where it comes from: 'fitted' (this run determined it; 95 % interval from the fit)",
-             "# or 'assumed' (this run did not fit it, or could not determine it: the value of the source named)."]
+    lines = [
+        f"# UOTCS helicopter parameters identified by `{command}` (SI units; uotcs_core/model/params.py).",
+        "# Each value says where it comes from: 'fitted' (this run determined it; 95 % interval from the fit)",
+        "# or 'assumed' (this run did not fit it, or could not determine it: the value of the source named).",
+    ]
     lines += [f"# {line}" for line in result.verdict]
     lines.append("[params]")
     twins = {"Iya": "Ixa", "Ixh": "Izh"}
@@ -148,9 +175,12 @@ def write_identified(path, result, command: str = "uotcs identify") -> Path:
         else:
             note = f"assumed: {result.base_source}"
         lines.append(f"{name} = {value!r}  # {PARAM_UNITS[name]}; {note}")
-    lines += ["", "# the bench: rotor lag [s], dead zone [N], encoder counts per rev (travel, elevation, pitch), rate",
-              "# filter [s], viscous friction [N m s/rad] (travel, elevation, pitch), thrust curve, full scale [N]",
-              "[bench]"]
+    lines += [
+        "",
+        "# the bench: rotor lag [s], dead zone [N], encoder counts per rev (travel, elevation, pitch), rate",
+        "# filter [s], viscous friction [N m s/rad] (travel, elevation, pitch), thrust curve, full scale [N]",
+        "[bench]",
+    ]
     table = result.bench.as_table()
     for key in BENCH_KEYS:
         lines.append(f"{key} = {_toml_value(table[key])}  # {_bench_note(result, key, fitted)}")

@@ -26,8 +26,18 @@ from ..model.params import Params
 from .identify import FREE, NAMES, Run, _Replay, identify
 from .identify_uncertainty import table2
 
-__all__ = ["Case", "TRUTH", "TRUTH_FRICTION", "TRUTH_LAG_S", "fly", "fit", "errors", "study", "fisher",
-           "study_markdown"]
+__all__ = [
+    "Case",
+    "TRUTH",
+    "TRUTH_FRICTION",
+    "TRUTH_LAG_S",
+    "fly",
+    "fit",
+    "errors",
+    "study",
+    "fisher",
+    "study_markdown",
+]
 
 TRUTH = Params().replace(Lw=0.218, h=0.0135, Ixa=0.040, Iya=0.040, Izh=0.0066, Ixh=0.0066)
 TRUTH_FRICTION = (0.0, 0.01, 0.005)
@@ -53,14 +63,23 @@ class Case:
 
 
 def truth_plant(case: Case) -> Plant:
-    return Plant("truth", "the study's bench", Actuators(rotor_tau_s=case.lag_s, dead_zone_N=DEAD_ZONE_N),
-                 Sensors((2 * case.counts, case.counts, case.counts), RATE_FILTER_S), TRUTH_FRICTION)
+    return Plant(
+        "truth",
+        "the study's bench",
+        Actuators(rotor_tau_s=case.lag_s, dead_zone_N=DEAD_ZONE_N),
+        Sensors((2 * case.counts, case.counts, case.counts), RATE_FILTER_S),
+        TRUTH_FRICTION,
+    )
 
 
 def known_plant(case: Case) -> Plant:
     """What the lab knows of its bench: dead zone, encoders, rate filter; no friction, no lag."""
-    return Plant("known", "the bench's data sheet", Actuators(dead_zone_N=DEAD_ZONE_N),
-                 Sensors((2 * case.counts, case.counts, case.counts), RATE_FILTER_S))
+    return Plant(
+        "known",
+        "the bench's data sheet",
+        Actuators(dead_zone_N=DEAD_ZONE_N),
+        Sensors((2 * case.counts, case.counts, case.counts), RATE_FILTER_S),
+    )
 
 
 def fly(case: Case, controller="pid") -> tuple[Run, Params, object]:
@@ -76,15 +95,29 @@ def fly(case: Case, controller="pid") -> tuple[Run, Params, object]:
     step = 2 * math.pi / counts
     q[:, 1:] += rng.normal(0.0, math.radians(case.noise_deg), q[:, 1:].shape)
     q = np.round(q / step) * step
-    run = Run(traj.t[::LOG_EVERY] - traj.t[0], q, traj.u_cmd[::LOG_EVERY].copy(), True,
-              ("t_s", "travel_deg", "elevation_deg", "pitch_deg", "Ff_cmd_N", "Fb_cmd_N"), None, case.label(),
-              traj.u[::LOG_EVERY].copy())
+    run = Run(
+        traj.t[::LOG_EVERY] - traj.t[0],
+        q,
+        traj.u_cmd[::LOG_EVERY].copy(),
+        True,
+        ("t_s", "travel_deg", "elevation_deg", "pitch_deg", "Ff_cmd_N", "Fb_cmd_N"),
+        None,
+        case.label(),
+        traj.u[::LOG_EVERY].copy(),
+    )
     return run, traj.meta["params"], traj
 
 
 def truth_values(flown: Params, case: Case) -> dict:
-    return {"Lw": flown.Lw, "Ixa": flown.Ixa, "h": flown.h, "Izh": flown.Izh,
-            "friction_elevation": TRUTH_FRICTION[1], "friction_pitch": TRUTH_FRICTION[2], "rotor_tau_s": case.lag_s}
+    return {
+        "Lw": flown.Lw,
+        "Ixa": flown.Ixa,
+        "h": flown.h,
+        "Izh": flown.Izh,
+        "friction_elevation": TRUTH_FRICTION[1],
+        "friction_pitch": TRUTH_FRICTION[2],
+        "rotor_tau_s": case.lag_s,
+    }
 
 
 def fit(case: Case, run: Run | None = None, **kwargs):
@@ -98,18 +131,30 @@ def errors(result, flown: Params, case: Case) -> dict:
     """Per parameter: the written value's and the fit's error [%] against the truth, its status and
     whether the truth lies in its 95 % interval; per Table 2 channel: K's and T's errors [%]."""
     truth = truth_values(flown, case)
-    out = {"case": case, "params": {}, "channels": {}, "rms": result.rms_deg, "heldout": result.heldout_rms_deg,
-           "seconds": result.seconds}
+    out = {
+        "case": case,
+        "params": {},
+        "channels": {},
+        "rms": result.rms_deg,
+        "heldout": result.heldout_rms_deg,
+        "seconds": result.seconds,
+    }
     for e in result.estimates:
         t = truth[e.name]
         fitted = e.fitted if e.fitted is not None else math.nan
-        out["params"][e.name] = {"written_pct": 100.0 * (e.value / t - 1.0), "fitted_pct": 100.0 * (fitted / t - 1.0),
-                                 "half_pct": 100.0 * e.half_width / t, "status": e.status,
-                                 "covered": bool(e.fitted is not None and abs(e.fitted - t) <= e.half_width)}
+        out["params"][e.name] = {
+            "written_pct": 100.0 * (e.value / t - 1.0),
+            "fitted_pct": 100.0 * (fitted / t - 1.0),
+            "half_pct": 100.0 * e.half_width / t,
+            "status": e.status,
+            "covered": bool(e.fitted is not None and abs(e.fitted - t) <= e.half_width),
+        }
     fit_ch, true_ch = table2(result.params), table2(flown)
     for axis in ("elevation", "pitch"):
-        out["channels"][axis] = {"K_pct": 100.0 * (fit_ch[axis][0] / true_ch[axis][0] - 1.0),
-                                 "T_pct": 100.0 * (fit_ch[axis][1] / true_ch[axis][1] - 1.0)}
+        out["channels"][axis] = {
+            "K_pct": 100.0 * (fit_ch[axis][0] / true_ch[axis][0] - 1.0),
+            "T_pct": 100.0 * (fit_ch[axis][1] / true_ch[axis][1] - 1.0),
+        }
     return out
 
 
@@ -121,13 +166,22 @@ def study(cases, progress=None) -> list[dict]:
         result = fit(case, run)
         rows.append(errors(result, flown, case))
         if progress is not None:
-            progress(f"[{i + 1}/{len(cases)}] {case.label()} (seed {case.seed}): {result.seconds:.1f} s; "
-                     + "; ".join(result.verdict[:1]))
+            progress(
+                f"[{i + 1}/{len(cases)}] {case.label()} (seed {case.seed}): {result.seconds:.1f} s; "
+                + "; ".join(result.verdict[:1])
+            )
     return rows
 
 
-_SHORT = {"Lw": "Lw", "Ixa": "Ixa", "h": "h", "Izh": "Izh", "friction_elevation": "b_ε", "friction_pitch": "b_θ",
-          "rotor_tau_s": "lag"}
+_SHORT = {
+    "Lw": "Lw",
+    "Ixa": "Ixa",
+    "h": "h",
+    "Izh": "Izh",
+    "friction_elevation": "b_ε",
+    "friction_pitch": "b_θ",
+    "rotor_tau_s": "lag",
+}
 
 
 def _cell(p: dict) -> str:
@@ -144,15 +198,20 @@ def study_markdown(rows: list[dict]) -> str:
     for row in rows:
         c = row["case"]
         groups.setdefault((c.experiment, c.noise_deg, c.counts, c.lag_s), []).append(row)
-    head = ["experiment", "noise", "counts", "lag"] + [_SHORT[n] for n in NAMES] + \
-        ["K_ε", "T_ε", "K_θ", "T_θ", "in 95 %", "rms fit / held out [°]"]
+    head = (
+        ["experiment", "noise", "counts", "lag"]
+        + [_SHORT[n] for n in NAMES]
+        + ["K_ε", "T_ε", "K_θ", "T_θ", "in 95 %", "rms fit / held out [°]"]
+    )
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for (exp, noise, counts, lag), group in groups.items():
         worst = max(group, key=lambda r: max(abs(p["written_pct"]) for p in r["params"].values()))
         cells = [exp, f"{noise:g}°", str(counts), f"{lag * 1e3:g} ms"]
         cells += [_cell(worst["params"][n]) for n in NAMES]
-        cells += [f"{max((abs(r['channels'][a][k]) for r in group), default=0):.1f}"
-                  for a, k in (("elevation", "K_pct"), ("elevation", "T_pct"), ("pitch", "K_pct"), ("pitch", "T_pct"))]
+        cells += [
+            f"{max((abs(r['channels'][a][k]) for r in group), default=0):.1f}"
+            for a, k in (("elevation", "K_pct"), ("elevation", "T_pct"), ("pitch", "K_pct"), ("pitch", "T_pct"))
+        ]
         det = [p for r in group for p in r["params"].values() if p["status"] == "determined"]
         cells.append(f"{sum(p['covered'] for p in det)}/{len(det)}")
         rms = [(r["rms"]["elevation"] + r["rms"]["pitch"]) / 2 for r in group]
@@ -184,22 +243,30 @@ def fisher(case: Case, *, fit_s: float | None = None, window_s: float | None = N
         n = min(len(t), int(round(fit_s / (t[1] - t[0]))) + 1)
     span = float(t[n - 1] - t[0])
     ws = window_s or max(MIN_WINDOW_S, min(WINDOW_S, span / MIN_WINDOWS))
-    replay = _Replay(run, flown, Actuators(dead_zone_N=DEAD_ZONE_N), 0, n, ws,
-                     (2 * case.counts, case.counts, case.counts))
+    replay = _Replay(
+        run, flown, Actuators(dead_zone_N=DEAD_ZONE_N), 0, n, ws, (2 * case.counts, case.counts, case.counts)
+    )
     truth = truth_values(flown, case)
     theta = np.array([truth[nm] for nm in NAMES])
     _, _, S = replay.solve(theta)
     J = replay.jacobian(theta, np.ones(len(FREE), bool), np.zeros((replay.W, 4)), S)
     sigma = math.hypot(360.0 / case.counts / math.sqrt(12.0), case.noise_deg)
-    A = np.einsum("wmi,wmj->ij", J, J) / sigma ** 2
+    A = np.einsum("wmi,wmj->ij", J, J) / sigma**2
     sd = np.sqrt(np.diag(np.linalg.inv(A)))
     flat = J.reshape(-1, len(FREE))
-    effect = np.sqrt(np.mean(flat ** 2, axis=0)) * 0.1 * theta
-    return {"sd_pct": {nm: float(100 * s / v) for nm, s, v in zip(NAMES, sd, theta)},
-            "effect_deg": {nm: float(e) for nm, e in zip(NAMES, effect)}, "sigma_deg": sigma, "windows": replay.W,
-            "range_deg": (float(np.degrees(x[:, 1].min())), float(np.degrees(x[:, 1].max())),
-                          float(np.degrees(np.abs(x[:, 2]).max()))),
-            "saturated": float(np.mean((traj.u_cmd > 0.5) | (traj.u_cmd < 0.0)))}
+    effect = np.sqrt(np.mean(flat**2, axis=0)) * 0.1 * theta
+    return {
+        "sd_pct": {nm: float(100 * s / v) for nm, s, v in zip(NAMES, sd, theta)},
+        "effect_deg": {nm: float(e) for nm, e in zip(NAMES, effect)},
+        "sigma_deg": sigma,
+        "windows": replay.W,
+        "range_deg": (
+            float(np.degrees(x[:, 1].min())),
+            float(np.degrees(x[:, 1].max())),
+            float(np.degrees(np.abs(x[:, 2]).max())),
+        ),
+        "saturated": float(np.mean((traj.u_cmd > 0.5) | (traj.u_cmd < 0.0))),
+    }
 
 
 def with_excitation(test, scale: float):

@@ -27,8 +27,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Estimate", "covariance", "correlated", "REL_TOLERANCE", "LOOSE_TOLERANCE", "CORRELATION_LIMIT", "table2",
-           "channel_intervals", "t95"]
+__all__ = [
+    "Estimate",
+    "covariance",
+    "correlated",
+    "REL_TOLERANCE",
+    "LOOSE_TOLERANCE",
+    "CORRELATION_LIMIT",
+    "table2",
+    "channel_intervals",
+    "t95",
+]
 
 REL_TOLERANCE = 0.25  # a determined length or inertia: its 95 % interval is within ±25 % of its value
 LOOSE_TOLERANCE = 0.5  # a determined friction or lag: within ±50 % (a factor that varies most between rigs)
@@ -111,8 +120,12 @@ def covariance(blocks) -> tuple[np.ndarray, dict]:
     cov = corr * np.outer(np.sqrt(var), np.sqrt(var))
     cov[zero, :] = cov[:, zero] = 0.0
     cov[zero, zero] = np.inf
-    return cov, {"classical": np.sqrt(var_c), "sandwich": np.sqrt(np.maximum(var_s, 0.0)), "windows": G,
-                 "dof": max(G - 1, 1)}
+    return cov, {
+        "classical": np.sqrt(var_c),
+        "sandwich": np.sqrt(np.maximum(var_s, 0.0)),
+        "windows": G,
+        "dof": max(G - 1, 1),
+    }
 
 
 def correlated(cov: np.ndarray, names, limit: float = CORRELATION_LIMIT) -> list[tuple[str, str, float]]:

@@ -34,11 +34,28 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..signals import AXES
-from .diagnosis import (FIT_S, STOP_GATE_S, STOP_MARGIN_DEG, WARMUP_S, Model, Report, RigLog, Thresholds, diagnose,
-                        residuals)
+from .diagnosis import (
+    FIT_S,
+    STOP_GATE_S,
+    STOP_MARGIN_DEG,
+    WARMUP_S,
+    Model,
+    Report,
+    RigLog,
+    Thresholds,
+    diagnose,
+    residuals,
+)
 
-__all__ = ["LogRecorder", "LogSegment", "LiveMonitor", "REDIAGNOSE_S", "MAX_REDIAGNOSE_S", "MONITOR_SECONDS",
-           "MAX_ROWS"]
+__all__ = [
+    "LogRecorder",
+    "LogSegment",
+    "LiveMonitor",
+    "REDIAGNOSE_S",
+    "MAX_REDIAGNOSE_S",
+    "MONITOR_SECONDS",
+    "MAX_ROWS",
+]
 
 REDIAGNOSE_S = 5.0  # s of new log before the second diagnosis; the gap doubles each time ...
 MAX_REDIAGNOSE_S = 60.0  # ... up to this: a verdict that stands costs less and less to keep
@@ -104,7 +121,7 @@ class LogRecorder:
     def read(self, start: int = 0) -> tuple[LogSegment | None, np.ndarray]:
         """(the segment, a copy of its rows from ``start``)."""
         with self._lock:
-            return self.segment, self._rows[start:self._n].copy()
+            return self.segment, self._rows[start : self._n].copy()
 
     def __len__(self) -> int:
         return self._n
@@ -188,7 +205,7 @@ class LiveMonitor:
         if len(qx) > 2:
             d2 = np.abs(qx[2:] - 2 * qx[1:-1] + qx[:-2]) / self._count
             calm = ~(nx[2:] | nx[1:-1] | nx[:-2])
-            jump[len(t) - len(d2):] = ((d2 > self.th.jump_counts) & calm).any(axis=1)
+            jump[len(t) - len(d2) :] = ((d2 > self.th.jump_counts) & calm).any(axis=1)
         hit = np.flatnonzero(alarm | jump)
         if hit.size:
             k = int(hit[0])
@@ -213,7 +230,7 @@ class LiveMonitor:
 
     @property
     def state(self) -> str:
-        """"warming up", "watching" (no event), "isolating" (an event, no report yet) or "reported"."""
+        """ "warming up", "watching" (no event), "isolating" (an event, no report yet) or "reported"."""
         if self.rows == 0 or self.t_end < self.t_first + WARMUP_S:
             return "warming up"
         if self.first_event is None:
@@ -227,10 +244,12 @@ class LiveMonitor:
             return self.report.lines()
         return ["no fault detected"] if self.first_event is None else []
 
+
 def log_of(segment: LogSegment, rows: np.ndarray) -> RigLog:
     """The recorder's rows of a segment as a ``RigLog`` (what ``diagnose`` reads)."""
-    return RigLog(rows[:, 0].copy(), rows[:, 1:4].copy(), rows[:, 4:6].copy(), None,
-                  {"period": segment.period, "t0": segment.t0})
+    return RigLog(
+        rows[:, 0].copy(), rows[:, 1:4].copy(), rows[:, 4:6].copy(), None, {"period": segment.period, "t0": segment.t0}
+    )
 
 
 __all__ += ["log_of"]

@@ -33,9 +33,26 @@ import numpy as np
 
 from .studio.faults import EncoderBias, ExtraFriction, ThrustLoss
 
-__all__ = ["Choice", "CHOICES", "NONE", "NO_FAULT", "COMPONENTS", "KINDS", "FAULT_NAMES", "SIZE_KEYS",
-           "Assignment", "Draw", "Diagnosis", "Score", "score", "MysteryError", "ONSET_TOLERANCE_S",
-           "SIZE_TOLERANCE", "MAX_ONSET_S", "UNITS"]
+__all__ = [
+    "Choice",
+    "CHOICES",
+    "NONE",
+    "NO_FAULT",
+    "COMPONENTS",
+    "KINDS",
+    "FAULT_NAMES",
+    "SIZE_KEYS",
+    "Assignment",
+    "Draw",
+    "Diagnosis",
+    "Score",
+    "score",
+    "MysteryError",
+    "ONSET_TOLERANCE_S",
+    "SIZE_TOLERANCE",
+    "MAX_ONSET_S",
+    "UNITS",
+]
 
 ONSET_TOLERANCE_S = 1.0  # a diagnosis' onset within this of the truth is right [s]
 SIZE_TOLERANCE = 0.30  # ... and its size within this share of the true size
@@ -64,25 +81,37 @@ class Choice:
 
 
 CHOICES: dict[str, Choice] = {
-    "front rotor thrust loss": Choice("front rotor", "thrust loss", "%", "loss_pct", False,
-                                      lambda size, t: ThrustLoss("front", size / 100.0, t)),
-    "back rotor thrust loss": Choice("back rotor", "thrust loss", "%", "loss_pct", False,
-                                     lambda size, t: ThrustLoss("back", size / 100.0, t)),
-    "travel bearing friction": Choice("travel bearing", "friction", "N m s/rad", "friction_Nms", False,
-                                      lambda size, t: ExtraFriction(size, t, "travel")),
-    "elevation encoder bias": Choice("elevation encoder", "bias", "deg", "bias_deg", True,
-                                     lambda size, t: EncoderBias("elevation", size, t)),
-    "pitch encoder bias": Choice("pitch encoder", "bias", "deg", "bias_deg", True,
-                                 lambda size, t: EncoderBias("pitch", size, t)),
+    "front rotor thrust loss": Choice(
+        "front rotor", "thrust loss", "%", "loss_pct", False, lambda size, t: ThrustLoss("front", size / 100.0, t)
+    ),
+    "back rotor thrust loss": Choice(
+        "back rotor", "thrust loss", "%", "loss_pct", False, lambda size, t: ThrustLoss("back", size / 100.0, t)
+    ),
+    "travel bearing friction": Choice(
+        "travel bearing",
+        "friction",
+        "N m s/rad",
+        "friction_Nms",
+        False,
+        lambda size, t: ExtraFriction(size, t, "travel"),
+    ),
+    "elevation encoder bias": Choice(
+        "elevation encoder", "bias", "deg", "bias_deg", True, lambda size, t: EncoderBias("elevation", size, t)
+    ),
+    "pitch encoder bias": Choice(
+        "pitch encoder", "bias", "deg", "bias_deg", True, lambda size, t: EncoderBias("pitch", size, t)
+    ),
 }
 FAULT_NAMES = (*CHOICES, NONE)  # what an assignment may list
 COMPONENTS = (NO_FAULT, *dict.fromkeys(c.component for c in CHOICES.values()))  # what a student may answer
 KINDS = tuple(dict.fromkeys(c.kind for c in CHOICES.values()))
 UNITS = {c.kind: c.unit for c in CHOICES.values()}  # a kind's size unit
 #: Size keys -> (allowed range, default range, unit, how it is rounded when drawn).
-SIZE_KEYS = {"loss_pct": ((1.0, 90.0), (15.0, 40.0), "%", 0),
-             "friction_Nms": ((0.005, 0.5), (0.02, 0.08), "N m s/rad", 3),
-             "bias_deg": ((0.2, 30.0), (1.0, 3.0), "deg", 1)}
+SIZE_KEYS = {
+    "loss_pct": ((1.0, 90.0), (15.0, 40.0), "%", 0),
+    "friction_Nms": ((0.005, 0.5), (0.02, 0.08), "N m s/rad", 3),
+    "bias_deg": ((0.2, 30.0), (1.0, 3.0), "deg", 1),
+}
 _SIZE_LIMITS = {"thrust loss": (0.0, 100.0), "friction": (0.0, 0.5), "bias": (-30.0, 30.0)}  # a diagnosis' sizes
 
 
@@ -167,10 +196,12 @@ class Assignment:
         for key in given:
             if key not in SIZE_KEYS:
                 raise MysteryError(f"size range {_word(key)!r} is unknown; allowed: {', '.join(SIZE_KEYS)}")
-        ranges = tuple((key, *_pair(key, given.get(key, default), *allowed, unit))
-                       for key, (allowed, default, unit, _) in SIZE_KEYS.items())
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= int(seed) < 2 ** 32:
-            raise MysteryError(f"seed {seed!r}; allowed: a whole number from 0 to {2 ** 32 - 1}")
+        ranges = tuple(
+            (key, *_pair(key, given.get(key, default), *allowed, unit))
+            for key, (allowed, default, unit, _) in SIZE_KEYS.items()
+        )
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= int(seed) < 2**32:
+            raise MysteryError(f"seed {seed!r}; allowed: a whole number from 0 to {2**32 - 1}")
         if lesson is not None and not isinstance(lesson, str):
             raise MysteryError(f"lesson {lesson!r}; allowed: a lesson's name")
         if not isinstance(round, str) or len(round) > 40:
@@ -198,7 +229,7 @@ class Assignment:
 
     def words(self) -> str:
         """The set, for the instructor and the lesson panel (never a tab's draw)."""
-        return (f"{', '.join(self.faults)}; onset {self.onset_s[0]:g} to {self.onset_s[1]:g} s")
+        return f"{', '.join(self.faults)}; onset {self.onset_s[0]:g} to {self.onset_s[1]:g} s"
 
 
 @dataclass(frozen=True)
@@ -250,10 +281,14 @@ class Score:
         (+0.5 s); size beyond ±30 % (+42 %)" (the verdict itself is ``correct``)."""
         if math.isnan(self.onset_error_s) and math.isnan(self.size_error):
             return "no fault, rightly" if self.correct else f"component {'right' if self.component else 'wrong'}"
-        return "; ".join([
-            "component right", f"kind {'right' if self.kind else 'wrong'}",
-            f"onset {'within' if self.onset else 'beyond'} ±{ONSET_TOLERANCE_S:g} s ({self.onset_error_s:+.1f} s)",
-            f"size {'within' if self.size else 'beyond'} ±{SIZE_TOLERANCE:.0%} ({self.size_error:+.0%})"])
+        return "; ".join(
+            [
+                "component right",
+                f"kind {'right' if self.kind else 'wrong'}",
+                f"onset {'within' if self.onset else 'beyond'} ±{ONSET_TOLERANCE_S:g} s ({self.onset_error_s:+.1f} s)",
+                f"size {'within' if self.size else 'beyond'} ±{SIZE_TOLERANCE:.0%} ({self.size_error:+.0%})",
+            ]
+        )
 
 
 def score(truth: Draw, answer: Diagnosis) -> Score:

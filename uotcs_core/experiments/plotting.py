@@ -14,8 +14,10 @@ def _pyplot():
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError as exc:
-        raise ImportError("plots need matplotlib, a dependency of uotcs-lab: reinstall it "
-                          "(pip install uotcs-lab) or pip install matplotlib") from exc
+        raise ImportError(
+            "plots need matplotlib, a dependency of uotcs-lab: reinstall it "
+            "(pip install uotcs-lab) or pip install matplotlib"
+        ) from exc
     return plt
 
 
@@ -31,8 +33,7 @@ def plot_scenario(scenario, results, path: str | Path) -> Path:
         idx, ylabel = _AXES[name]
         for label, res in results.items():
             tr = res.trajectory
-            ax.plot(tr.t, np.degrees(tr.x[:, idx]), res.curve.style, lw=1.4,
-                    label=f"({label}) {res.curve.description}")
+            ax.plot(tr.t, np.degrees(tr.x[:, idx]), res.curve.style, lw=1.4, label=f"({label}) {res.curve.description}")
         ref = next(iter(results.values())).trajectory.ref[:, idx]
         ax.plot(tr.t, np.degrees(ref), "k--", lw=0.8, label="setpoint")
         ax.set_ylabel(ylabel)

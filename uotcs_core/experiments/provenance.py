@@ -26,8 +26,14 @@ __all__ = ["environment"]
 _FLAGS = ("sse4.2", "avx", "avx2", "fma", "avx512f")
 # Settings that override those choices (recorded when set): glibc's CPU features (its libm
 # variant), OpenBLAS's core, numba's target, numpy's dispatch.
-_SETTINGS = ("GLIBC_TUNABLES", "OPENBLAS_CORETYPE", "NUMBA_CPU_NAME", "NUMBA_CPU_FEATURES",
-             "NPY_DISABLE_CPU_FEATURES", "NPY_ENABLE_CPU_FEATURES")
+_SETTINGS = (
+    "GLIBC_TUNABLES",
+    "OPENBLAS_CORETYPE",
+    "NUMBA_CPU_NAME",
+    "NUMBA_CPU_FEATURES",
+    "NPY_DISABLE_CPU_FEATURES",
+    "NPY_ENABLE_CPU_FEATURES",
+)
 
 
 def _cpu_model() -> str:
@@ -48,17 +54,38 @@ def _openblas() -> list[dict]:
     except OSError:
         return []
     out = []
-    for path in sorted({line.split()[-1] for line in maps if "openblas" in line.rsplit("/", 1)[-1].lower()
-                        and line.split()[-1].startswith("/")}):
+    for path in sorted(
+        {
+            line.split()[-1]
+            for line in maps
+            if "openblas" in line.rsplit("/", 1)[-1].lower() and line.split()[-1].startswith("/")
+        }
+    ):
         try:
             lib = ctypes.CDLL(path)
         except OSError:
             continue
         entry = {"library": Path(path).name}
-        for key, names in (("core", ("scipy_openblas_get_corename64_", "scipy_openblas_get_corename",
-                                     "openblas_get_corename64_", "openblas_get_corename")),
-                           ("config", ("scipy_openblas_get_config64_", "scipy_openblas_get_config",
-                                       "openblas_get_config64_", "openblas_get_config"))):
+        for key, names in (
+            (
+                "core",
+                (
+                    "scipy_openblas_get_corename64_",
+                    "scipy_openblas_get_corename",
+                    "openblas_get_corename64_",
+                    "openblas_get_corename",
+                ),
+            ),
+            (
+                "config",
+                (
+                    "scipy_openblas_get_config64_",
+                    "scipy_openblas_get_config",
+                    "openblas_get_config64_",
+                    "openblas_get_config",
+                ),
+            ),
+        ):
             for name in names:
                 func = getattr(lib, name, None)
                 if func is not None:

@@ -16,8 +16,15 @@ from typing import Callable
 
 from ..model.params import Params
 
-__all__ = ["SECTIONS", "REPORT_FILE", "write_report", "table2_section", "figures_section", "fairfight_section",
-           "verdict_section"]
+__all__ = [
+    "SECTIONS",
+    "REPORT_FILE",
+    "write_report",
+    "table2_section",
+    "figures_section",
+    "fairfight_section",
+    "verdict_section",
+]
 
 REPORT_FILE = "reproduction.md"
 
@@ -43,15 +50,27 @@ def table2_section() -> str:
         point = f"ε = {target.elevation_deg:g}°, F = {target.thrust:g} N"
         lines.append(f"| {target.quantity} | {point} | {target.paper:.4g} | {value:.4g} | {err:+.2f} % |")
     worst = max(abs(e) for _, _, e in rows)
-    lines += ["", f"Largest deviation: {worst:.2f} % (tolerance 5 %, `tests/test_linearization.py`).", "",
-              "Left out on purpose (SPEC §3):", ""]
+    lines += [
+        "",
+        f"Largest deviation: {worst:.2f} % (tolerance 5 %, `tests/test_linearization.py`).",
+        "",
+        "Left out on purpose (SPEC §3):",
+        "",
+    ]
     lines += [f"- **{what}**: {why}." for what, why in LEFT_OUT]
-    lines += ["", "What the model gives there (for the record, not a target):", "",
-              "| operating point | quantity | paper | ours |", "|---|---|---:|---:|"]
+    lines += [
+        "",
+        "What the model gives there (for the record, not a target):",
+        "",
+        "| operating point | quantity | paper | ours |",
+        "|---|---|---:|---:|",
+    ]
     for elevation, thrust, printed in _LEFT_OUT_VALUES:
         values = model_values(Params(), elevation, thrust)
         for quantity, paper in printed.items():
-            lines.append(f"| ε = {elevation:g}°, F = {thrust:g} N | {quantity} | {paper:.4g} | {values[quantity]:.4g} |")
+            lines.append(
+                f"| ε = {elevation:g}°, F = {thrust:g} N | {quantity} | {paper:.4g} | {values[quantity]:.4g} |"
+            )
     return "\n".join(lines) + "\n"
 
 
@@ -62,6 +81,7 @@ _LEFT_OUT_VALUES = (
     (0.0, 0.045, {"elevation T": 2.22}),
 )
 
+
 def _fmt(value, unit=""):
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return "never" if unit == " s" else "—"
@@ -71,30 +91,30 @@ def _fmt(value, unit=""):
 # Why our reproduction differs where it does (no numbers here: they are in the tables).
 DISCUSSION = {
     "fig6": "The paper's linear-tuned gains with the same actuator scale as the nonlinear runs do not "
-            "reproduce fig. 6 for a 1 rad elevation step: the FLC saturates its normalised inputs and the "
-            "integral of the fuzzy output winds up on the undamped channel. The pitch loop behaves. One "
-            "global scale cannot serve both tunings (docs/controllers.md).",
+    "reproduce fig. 6 for a 1 rad elevation step: the FLC saturates its normalised inputs and the "
+    "integral of the fuzzy output winds up on the undamped channel. The pitch loop behaves. One "
+    "global scale cannot serve both tunings (docs/controllers.md).",
     "fig7a": "Started level and held by the trim thrust; the pitch settles slowly into the 2 % band because "
-             "the zero lower thrust limit clips the motor that must slow down.",
+    "the zero lower thrust limit clips the motor that must slow down.",
     "fig8": "The paper's main trend holds: pitching raises the elevation overshoot only when the thrust "
-            "saturates. Its other claim does not: the paper sees no change from gain ½ to gain 1 (a1 against "
-            "a2), ours overshoots more with gain 1. Our overshoots with pitching are lower than the printed "
-            "28.5 %/30 %: the size of the paper's pitch step is not given (we use 5°).",
+    "saturates. Its other claim does not: the paper sees no change from gain ½ to gain 1 (a1 against "
+    "a2), ours overshoots more with gain 1. Our overshoots with pitching are lower than the printed "
+    "28.5 %/30 %: the size of the paper's pitch step is not given (we use 5°).",
     "fig11": "FLC: no overshoot and level within the paper's 8–9 s, with and without saturation, gain ½ "
-             "and 1 close — as the paper reports. Our PID (pole placement, documented) never reaches "
-             "the 0.5 N limit here, so saturation does not change it; the paper's PID (gains not given) did. "
-             "Both fly untuned gains, and the FLC's scale S and integral ki were chosen on this very figure: "
-             "see \"Where the FLC's advantage comes from\" and, for both tuned alike, \"The verdict\" below.",
+    "and 1 close — as the paper reports. Our PID (pole placement, documented) never reaches "
+    "the 0.5 N limit here, so saturation does not change it; the paper's PID (gains not given) did. "
+    "Both fly untuned gains, and the FLC's scale S and integral ki were chosen on this very figure: "
+    'see "Where the FLC\'s advantage comes from" and, for both tuned alike, "The verdict" below.',
     "fig12": "At −30° with zero thrust a zero lower thrust limit leaves no way to make a differential "
-             "thrust without also lifting the rig, and the elevation loop fights it: every controller "
-             "keeps a pitch error. The paper's claim that the FLC is robust here is not reproduced.",
+    "thrust without also lifting the rig, and the elevation loop fights it: every controller "
+    "keeps a pitch error. The paper's claim that the FLC is robust here is not reproduced.",
     "fig13": "The coupling under saturation is reproduced (the FLC's elevation overshoots only with "
-             "saturation); our overshoots are smaller than the printed ones. The second model (dotted) "
-             "settles faster, as in the paper. The settling order is reversed: the paper's FLC settles before "
-             "its PID (9.5 s against 13.5 s), ours after (a1 against b1 in the table).",
+    "saturation); our overshoots are smaller than the printed ones. The second model (dotted) "
+    "settles faster, as in the paper. The settling order is reversed: the paper's FLC settles before "
+    "its PID (9.5 s against 13.5 s), ours after (a1 against b1 in the table).",
     "fig14": "A PD pitch controller lowers the PID's elevation overshoot, as in the paper.",
     "fig15": "PD pitch control leaves a steady-state pitch error (the paper's point); the second model "
-             "behaves the same.",
+    "behaves the same.",
     "fig16": "With a PID pitch controller the steady-state error is gone, as the paper says.",
 }
 
@@ -106,11 +126,14 @@ def figures_section(img_dir: Path, progress: Callable[[str], None] | None = None
 
     img_dir = Path(img_dir)
     img_dir.mkdir(parents=True, exist_ok=True)
-    lines = ["## Figures 6–16: the paper's experiments",
-             "",
-             "Every curve below is `uotcs run <fig> --out DIR` (saturation at 0.5 N per motor, controller "
-             "sampled every 10 ms, RK4 at 2 ms, no anti-windup as in the paper's fig. 3b). Overshoot in %, "
-             "2 % settling time in s (band relative to the step), steady-state error in degrees.", ""]
+    lines = [
+        "## Figures 6–16: the paper's experiments",
+        "",
+        "Every curve below is `uotcs run <fig> --out DIR` (saturation at 0.5 N per motor, controller "
+        "sampled every 10 ms, RK4 at 2 ms, no anti-windup as in the paper's fig. 3b). Overshoot in %, "
+        "2 % settling time in s (band relative to the step), steady-state error in degrees.",
+        "",
+    ]
     for i, (name, scenario) in enumerate(SCENARIOS.items()):
         if progress is not None:
             progress(f"report figures: [{i + 1}/{len(SCENARIOS)}] {name}")
@@ -118,19 +141,28 @@ def figures_section(img_dir: Path, progress: Callable[[str], None] | None = None
         plot_scenario(scenario, results, img_dir / f"{name}.png")
         image = f"![{name}](img/{name}.png)"
         lines += [f"### {name}: {scenario.title}", "", image, ""]
-        lines += ["| curve | description | axis | overshoot | settling | steady-state error | paper |",
-                  "|---|---|---|---:|---:|---:|---|"]
+        lines += [
+            "| curve | description | axis | overshoot | settling | steady-state error | paper |",
+            "|---|---|---|---:|---:|---:|---|",
+        ]
         for label, res in results.items():
             paper = scenario.paper.get(label, {})
-            names = {"overshoot_pct": ("overshoot", " %"), "settling_time_s": ("settling", " s"),
-                     "steady_state_error": ("steady-state error", "")}
-            paper_text = ", ".join(f"{names[k][0]} {v:g}{names[k][1]}" if isinstance(v, (int, float))
-                                   else f"{names[k][0]} {v}" for k, v in paper.items())
+            names = {
+                "overshoot_pct": ("overshoot", " %"),
+                "settling_time_s": ("settling", " s"),
+                "steady_state_error": ("steady-state error", ""),
+            }
+            paper_text = ", ".join(
+                f"{names[k][0]} {v:g}{names[k][1]}" if isinstance(v, (int, float)) else f"{names[k][0]} {v}"
+                for k, v in paper.items()
+            )
             for axis, m in res.metrics.items():
                 if axis not in scenario.measure:
                     continue
-                lines.append(f"| {label} | {res.curve.description} | {axis} | {_fmt(m.overshoot_pct, ' %')} | "
-                             f"{_fmt(m.settling_time_s, ' s')} | {_fmt(m.steady_state_error, '°')} | {paper_text} |")
+                lines.append(
+                    f"| {label} | {res.curve.description} | {axis} | {_fmt(m.overshoot_pct, ' %')} | "
+                    f"{_fmt(m.settling_time_s, ' s')} | {_fmt(m.steady_state_error, '°')} | {paper_text} |"
+                )
         if scenario.notes:
             lines += ["", f"Set-up: {scenario.notes}"]
         if name in DISCUSSION:
@@ -164,32 +196,41 @@ def verdict_section(img_dir: Path, progress: Callable[[str], None] | None = None
     folder = Path(img_dir).parent / "verdict"
     source = folder / "verdict.json"
     if not source.exists():  # a report outside the repository: say how to make the study
-        return ("## The verdict: FLC vs PID\n\n"
-                f"Not in this report: it renders `{folder.name}/verdict.json`, made by `uotcs verdict --out {folder}` "
-                "(about 20 minutes on 2 cores; `--quick` for a one-minute preview).\n")
+        return (
+            "## The verdict: FLC vs PID\n\n"
+            f"Not in this report: it renders `{folder.name}/verdict.json`, made by `uotcs verdict --out {folder}` "
+            "(about 20 minutes on 2 cores; `--quick` for a one-minute preview).\n"
+        )
     result = json.loads(source.read_text(encoding="utf-8"))
     Path(img_dir).mkdir(parents=True, exist_ok=True)
     shutil.copyfile(folder / "verdict.png", Path(img_dir) / "verdict.png")
-    return ("## The verdict: FLC vs PID on the paper rig and the bench, tuned alike, on held-out manoeuvres\n\n"
-            f"Generated from `{folder.name}/verdict.json` (`uotcs verdict --out docs/verdict`, "
-            f"{result['seconds']['total'] / 60:.0f} min; `uotcs_core/experiments/verdict.py` says how it decides). "
-            "Every design has anti-windup on. The manoeuvres are the studio's standard tests of those names "
-            "(`uotcs test --list`), scored with the tuning objective's form; fig13 is the fair fight's manoeuvre.\n\n"
-            "![verdict](img/verdict.png)\n\n" + verdict_markdown(result))
+    return (
+        "## The verdict: FLC vs PID on the paper rig and the bench, tuned alike, on held-out manoeuvres\n\n"
+        f"Generated from `{folder.name}/verdict.json` (`uotcs verdict --out docs/verdict`, "
+        f"{result['seconds']['total'] / 60:.0f} min; `uotcs_core/experiments/verdict.py` says how it decides). "
+        "Every design has anti-windup on. The manoeuvres are the studio's standard tests of those names "
+        "(`uotcs test --list`), scored with the tuning objective's form; fig13 is the fair fight's manoeuvre.\n\n"
+        "![verdict](img/verdict.png)\n\n" + verdict_markdown(result)
+    )
 
 
 # Each section is built from (img_dir, progress, plant); table2 has no images and is instant.
-SECTIONS: dict[str, Callable[..., str]] = {"table2": lambda img_dir, progress=None, plant="paper": table2_section(),
-                                           "figures": figures_section, "advantage": advantage_section,
-                                           "fairfight": fairfight_section, "verdict": verdict_section}
+SECTIONS: dict[str, Callable[..., str]] = {
+    "table2": lambda img_dir, progress=None, plant="paper": table2_section(),
+    "figures": figures_section,
+    "advantage": advantage_section,
+    "fairfight": fairfight_section,
+    "verdict": verdict_section,
+}
 
 
 def _fence(name: str, body: str) -> str:
     return f"<!-- section:{name} -->\n{body}<!-- /section:{name} -->\n"
 
 
-def write_report(out_dir: str | Path, sections=None, progress: Callable[[str], None] | None = None,
-                 plant: str = "paper") -> Path:
+def write_report(
+    out_dir: str | Path, sections=None, progress: Callable[[str], None] | None = None, plant: str = "paper"
+) -> Path:
     """Regenerate ``sections`` (default all) of ``out_dir/reproduction.md``, images in ``out_dir/img``.
 
     Returns the markdown's path. ``progress`` gets a line per section (and per figure).

@@ -47,8 +47,24 @@ from ..model.bench import PLANTS, Plant
 from ..signals import CONTROLLED_AXES
 from . import fairfight as ff
 
-__all__ = ["KINDS", "REFERENCE", "TUNED_ON", "HELD_OUT", "SEEDS", "LAGS_MS", "QUICK", "study_plants", "score_run",
-           "measured_gains", "winner", "verdict", "conclusions", "verdict_markdown", "plot_verdict", "write_verdict"]
+__all__ = [
+    "KINDS",
+    "REFERENCE",
+    "TUNED_ON",
+    "HELD_OUT",
+    "SEEDS",
+    "LAGS_MS",
+    "QUICK",
+    "study_plants",
+    "score_run",
+    "measured_gains",
+    "winner",
+    "verdict",
+    "conclusions",
+    "verdict_markdown",
+    "plot_verdict",
+    "write_verdict",
+]
 
 KINDS = ("flc", "flc-linear", "pid", "pid2dof")
 REFERENCE = "lqr"
@@ -61,11 +77,18 @@ LAGS_MS = (0, 50, 100, 150, 200)
 TUNING_PLANTS = ("paper", "bench")
 #: The quick form (the tests'): a smoke budget on two seeds, two plants (one per family:
 #: the bench designs fly the 200 ms lag), two manoeuvres; about a minute of one core.
-QUICK = {"budget": "smoke", "seeds": (0, 1), "plants": ("paper", "bench, lag 200 ms"),
-         "manoeuvres": (TUNED_ON, "step_m30_0")}
+QUICK = {
+    "budget": "smoke",
+    "seeds": (0, 1),
+    "plants": ("paper", "bench, lag 200 ms"),
+    "manoeuvres": (TUNED_ON, "step_m30_0"),
+}
 #: The pairs the verdict is about: (A, B, what the comparison asks).
-PAIRS = (("flc", "pid", "FLC vs PID"), ("flc", "pid2dof", "FLC vs 2-DOF PID"),
-         ("flc", "flc-linear", "FLC vs its linear twin (do the rules help?)"))
+PAIRS = (
+    ("flc", "pid", "FLC vs PID"),
+    ("flc", "pid2dof", "FLC vs 2-DOF PID"),
+    ("flc", "flc-linear", "FLC vs its linear twin (do the rules help?)"),
+)
 _DELTA = 1e-4  # rad (rad/s): the error used to measure a controller's gains (FLC surface linear there)
 _SETTLE = 1000  # samples of a constant rate before kd is read (10 s: the PID's tf <= 1 s has settled)
 
@@ -75,9 +98,12 @@ def study_plants() -> dict[str, tuple[Plant, str]]:
     bench = PLANTS["bench"]
 
     def variant(name, description, **changes):
-        actuators = replace(bench.actuators, **{k: v for k, v in changes.items()
-                                                if k in ("rotor_tau_s", "thrust_curve", "dead_zone_N")})
-        sensors = replace(bench.sensors, **{k: v for k, v in changes.items() if k in ("counts_per_rev", "rate_filter_s")})
+        actuators = replace(
+            bench.actuators, **{k: v for k, v in changes.items() if k in ("rotor_tau_s", "thrust_curve", "dead_zone_N")}
+        )
+        sensors = replace(
+            bench.sensors, **{k: v for k, v in changes.items() if k in ("counts_per_rev", "rate_filter_s")}
+        )
         return replace(bench, name=name, description=description, actuators=actuators, sensors=sensors)
 
     out = {"paper": (PLANTS["paper"], "paper"), "bench": (bench, "bench")}
@@ -85,21 +111,36 @@ def study_plants() -> dict[str, tuple[Plant, str]]:
         if lag / 1000.0 != bench.actuators.rotor_tau_s:
             name = f"bench, lag {lag} ms"
             out[name] = (variant(name, f"the bench with a {lag} ms rotor lag", rotor_tau_s=lag / 1000.0), "bench")
-    out["bench, 1024 counts"] = (variant("bench, 1024 counts", "the bench with 1024-count encoders (2048 on travel)",
-                                         counts_per_rev=(2048, 1024, 1024)), "bench")
-    out["bench, voltage map"] = (variant("bench, voltage map", "the bench with the quadratic voltage→thrust map",
-                                         thrust_curve=1.0), "bench")
+    out["bench, 1024 counts"] = (
+        variant(
+            "bench, 1024 counts",
+            "the bench with 1024-count encoders (2048 on travel)",
+            counts_per_rev=(2048, 1024, 1024),
+        ),
+        "bench",
+    )
+    out["bench, voltage map"] = (
+        variant("bench, voltage map", "the bench with the quadratic voltage→thrust map", thrust_curve=1.0),
+        "bench",
+    )
     # The ends of every estimated number of the preset (model.bench.BENCH_SOURCES) not covered above.
-    out["bench, no dead zone"] = (variant("bench, no dead zone", "the bench without its dead zone", dead_zone_N=0.0),
-                                  "bench")
-    out["bench, dead zone 0.02 N"] = (variant("bench, dead zone 0.02 N", "the bench with a 0.02 N dead zone",
-                                              dead_zone_N=0.02), "bench")
-    out["bench, rate filter 20 ms"] = (variant("bench, rate filter 20 ms", "the bench with a 20 ms rate filter",
-                                               rate_filter_s=0.02), "bench")
+    out["bench, no dead zone"] = (
+        variant("bench, no dead zone", "the bench without its dead zone", dead_zone_N=0.0),
+        "bench",
+    )
+    out["bench, dead zone 0.02 N"] = (
+        variant("bench, dead zone 0.02 N", "the bench with a 0.02 N dead zone", dead_zone_N=0.02),
+        "bench",
+    )
+    out["bench, rate filter 20 ms"] = (
+        variant("bench, rate filter 20 ms", "the bench with a 20 ms rate filter", rate_filter_s=0.02),
+        "bench",
+    )
     return out
 
 
 # --- scoring ------------------------------------------------------------------------------------
+
 
 def score_run(run) -> float:
     """The score of a studio test run (``studio_run.TestRun``): the objective's form on
@@ -118,7 +159,7 @@ def score_run(run) -> float:
             for key in ("overshoot_pct", "undershoot_pct"):
                 v = m.get(key)
                 if v is not None and math.isfinite(v):
-                    J += ff.OVERSHOOT_WEIGHT * v ** 2
+                    J += ff.OVERSHOOT_WEIGHT * v**2
     # mean |dF/dt| of both motors: total variation over the run's length (the thrust is held between samples)
     J += ff.EFFORT_WEIGHT * float(np.mean(np.sum(np.abs(np.diff(tr.u, axis=0)), axis=0)) / (t[-1] - t[0]))
     return J if math.isfinite(J) else ff.PENALTY
@@ -140,6 +181,7 @@ def measured_gains(config: ControllerConfig) -> dict:
     rig = ff.manoeuvre()[0]
     out = {}
     for axis in CONTROLLED_AXES:
+
         def fresh():
             c = getattr(build_controller(rig, config), axis)
             c.reset()
@@ -162,6 +204,7 @@ def measured_gains(config: ControllerConfig) -> dict:
 
 
 # --- the study ------------------------------------------------------------------------------------
+
 
 def _tune_job(args):
     kind, plant, seed, budget = args
@@ -194,7 +237,7 @@ def _map(fn, jobs, workers: int, progress, what: str):
 
 
 def winner(a: list[float], b: list[float]) -> str:
-    """"A", "B" or "none": A wins when all its scores are below all of B's (lower is
+    """ "A", "B" or "none": A wins when all its scores are below all of B's (lower is
     better), and the other way round; overlapping seed ranges are no clear winner."""
     if max(a) < min(b):
         return "A"
@@ -203,8 +246,16 @@ def winner(a: list[float], b: list[float]) -> str:
     return "none"
 
 
-def verdict(*, quick: bool = False, budget: str | None = None, seeds=None, plants=None, manoeuvres=None,
-            workers: int | None = None, progress: Callable[[str], None] | None = print) -> dict:
+def verdict(
+    *,
+    quick: bool = False,
+    budget: str | None = None,
+    seeds=None,
+    plants=None,
+    manoeuvres=None,
+    workers: int | None = None,
+    progress: Callable[[str], None] | None = print,
+) -> dict:
     """Run the study (module docstring); returns a JSON-ready dict (``write_verdict``)."""
     from .provenance import environment
 
@@ -216,8 +267,10 @@ def verdict(*, quick: bool = False, budget: str | None = None, seeds=None, plant
     manoeuvres = tuple(manoeuvres or q.get("manoeuvres", (TUNED_ON,) + HELD_OUT))
     bad = [p for p in plants if p not in all_plants]
     if bad or budget not in ff.BUDGETS or not seeds or TUNED_ON not in manoeuvres:
-        raise ValueError(f"plants {bad} unknown (allowed: {', '.join(all_plants)}), or budget {budget!r} not one of "
-                         f"{list(ff.BUDGETS)}, or no seeds, or the manoeuvres {manoeuvres} lack {TUNED_ON!r}")
+        raise ValueError(
+            f"plants {bad} unknown (allowed: {', '.join(all_plants)}), or budget {budget!r} not one of "
+            f"{list(ff.BUDGETS)}, or no seeds, or the manoeuvres {manoeuvres} lack {TUNED_ON!r}"
+        )
     from .studio.tests import STANDARD_TESTS
 
     unknown = [m for m in manoeuvres if m != TUNED_ON and m not in STANDARD_TESTS]
@@ -226,15 +279,20 @@ def verdict(*, quick: bool = False, budget: str | None = None, seeds=None, plant
     workers = workers or min(2, os.cpu_count() or 1)
     t0 = time.perf_counter()
     families = sorted({all_plants[p][1] for p in plants}, key=TUNING_PLANTS.index)
-    tuned = _map(_tune_job, [(k, f, s, budget) for f in families for k in KINDS for s in seeds], workers, progress,
-                 "tuning")
+    tuned = _map(
+        _tune_job, [(k, f, s, budget) for f in families for k in KINDS for s in seeds], workers, progress, "tuning"
+    )
     designs = {}  # name -> (config, family or None for every family, kind, seed or None)
     for kind in KINDS + (REFERENCE,):
         designs[f"{kind} (paper gains)"] = (ControllerConfig(kind, kind), None, kind, None)
     for kind, family, seed, config, J, seconds in tuned:
         designs[f"{kind} (tuned on {family}, seed {seed})"] = (config, family, kind, seed)
-    jobs = [(name, cfg, p, manoeuvres) for name, (cfg, family, _, _) in designs.items() for p in plants
-            if family is None or all_plants[p][1] == family]
+    jobs = [
+        (name, cfg, p, manoeuvres)
+        for name, (cfg, family, _, _) in designs.items()
+        for p in plants
+        if family is None or all_plants[p][1] == family
+    ]
     scored = _map(_score_job, jobs, workers, progress, "scoring")
     scores = {}
     for name, p, by_m in scored:
@@ -250,26 +308,53 @@ def verdict(*, quick: bool = False, budget: str | None = None, seeds=None, plant
             pairs = {}
             for a, b, _ in PAIRS:
                 w = winner(tuned_scores[a], tuned_scores[b])
-                pairs[f"{a}|{b}"] = {"winner": {"A": a, "B": b, "none": None}[w],
-                                     "ratio": float(np.median(tuned_scores[b]) / np.median(tuned_scores[a]))}
+                pairs[f"{a}|{b}"] = {
+                    "winner": {"A": a, "B": b, "none": None}[w],
+                    "ratio": float(np.median(tuned_scores[b]) / np.median(tuned_scores[a])),
+                }
             best = min(KINDS, key=lambda k: float(np.median(tuned_scores[k])))
             clear = all(winner(tuned_scores[best], tuned_scores[k]) == "A" for k in KINDS if k != best)
-            cells[f"{p}|{m}"] = {"plant": p, "manoeuvre": m, "tuned": tuned_scores, "paper_gains": paper,
-                                 "pairs": pairs, "best": best if clear else None, "best_median": best}
-    gains = {name: measured_gains(cfg) for name, (cfg, family, kind, seed) in designs.items()
-             if seed in (None, seeds[0]) and kind != REFERENCE}
+            cells[f"{p}|{m}"] = {
+                "plant": p,
+                "manoeuvre": m,
+                "tuned": tuned_scores,
+                "paper_gains": paper,
+                "pairs": pairs,
+                "best": best if clear else None,
+                "best_median": best,
+            }
+    gains = {
+        name: measured_gains(cfg)
+        for name, (cfg, family, kind, seed) in designs.items()
+        if seed in (None, seeds[0]) and kind != REFERENCE
+    }
     result = {
-        "kinds": list(KINDS), "reference": REFERENCE, "seeds": list(seeds), "budget": budget,
-        "plants": {p: {"description": all_plants[p][0].description, "tuned_on": all_plants[p][1],
-                       "bench": all_plants[p][0].as_table()} for p in plants},
+        "kinds": list(KINDS),
+        "reference": REFERENCE,
+        "seeds": list(seeds),
+        "budget": budget,
+        "plants": {
+            p: {
+                "description": all_plants[p][0].description,
+                "tuned_on": all_plants[p][1],
+                "bench": all_plants[p][0].as_table(),
+            }
+            for p in plants
+        },
         "manoeuvres": {m: ("tuned on" if m == TUNED_ON else "held out") for m in manoeuvres},
         "pairs": [{"a": a, "b": b, "question": q} for a, b, q in PAIRS],
         "rule": "A wins a cell when every seed of A scores below every seed of B (lower is better); "
-                "otherwise no clear winner. Margin: median score of B / median score of A.",
+        "otherwise no clear winner. Margin: median score of B / median score of A.",
         "cells": cells,
-        "designs": {name: {"kind": kind, "tuned_on": family, "seed": seed,
-                           "config": {k: v for k, v in asdict(cfg).items() if k in ("elevation", "pitch", "gains")}}
-                    for name, (cfg, family, kind, seed) in designs.items()},
+        "designs": {
+            name: {
+                "kind": kind,
+                "tuned_on": family,
+                "seed": seed,
+                "config": {k: v for k, v in asdict(cfg).items() if k in ("elevation", "pitch", "gains")},
+            }
+            for name, (cfg, family, kind, seed) in designs.items()
+        },
         "measured_gains": gains,
         "seconds": {"tuning_and_scoring": t1 - t0, "total": time.perf_counter() - t0},
         "environment": environment(),
@@ -279,6 +364,7 @@ def verdict(*, quick: bool = False, budget: str | None = None, seeds=None, plant
 
 
 # --- words from the numbers ----------------------------------------------------------------------------
+
 
 def _title(kind: str) -> str:
     return KIND_TITLES.get(kind, kind)
@@ -297,12 +383,16 @@ def conclusions(result: dict) -> list[str]:
         ties = n - len(wins_a) - len(wins_b)
 
         def where(cs):
-            return "; ".join(f"{c['plant']} / {c['manoeuvre']} ({max(c['pairs'][key]['ratio'], 1 / c['pairs'][key]['ratio']):.2f}×)"
-                             for c in cs)
+            return "; ".join(
+                f"{c['plant']} / {c['manoeuvre']} ({max(c['pairs'][key]['ratio'], 1 / c['pairs'][key]['ratio']):.2f}×)"
+                for c in cs
+            )
 
-        s = (f"{pair['question']}, both tuned alike over {len(result['seeds'])} seeds: the {_title(a)} wins "
-             f"{len(wins_a)} of {n} plant/manoeuvre cells, the {_title(b)} {len(wins_b)}, and {ties} "
-             f"have no clear winner (the seeds' ranges overlap).")
+        s = (
+            f"{pair['question']}, both tuned alike over {len(result['seeds'])} seeds: the {_title(a)} wins "
+            f"{len(wins_a)} of {n} plant/manoeuvre cells, the {_title(b)} {len(wins_b)}, and {ties} "
+            f"have no clear winner (the seeds' ranges overlap)."
+        )
         if wins_a:
             s += f" The {_title(a)} wins on: {where(wins_a)}."
         if wins_b:
@@ -311,28 +401,42 @@ def conclusions(result: dict) -> list[str]:
     bests = [c["best"] for c in cells.values() if c["best"] is not None]
     if bests:
         counts = {k: bests.count(k) for k in result["kinds"] if bests.count(k)}
-        out.append("Best of all four tuned kinds, where one beats every other on every seed: "
-                   + ", ".join(f"{_title(k)} in {v} cell{'s' if v != 1 else ''}" for k, v in counts.items())
-                   + f"; {n - len(bests)} of {n} cells have no single clear best.")
+        out.append(
+            "Best of all four tuned kinds, where one beats every other on every seed: "
+            + ", ".join(f"{_title(k)} in {v} cell{'s' if v != 1 else ''}" for k, v in counts.items())
+            + f"; {n - len(bests)} of {n} cells have no single clear best."
+        )
     else:
         out.append(f"No tuned kind beats all the others on every seed in any of the {n} cells.")
     g = result["measured_gains"]
-    lo, hi = (10.0 ** v for v in ff.SEARCH_BOUNDS["kp"])  # the same range for kp, ki and kd
-    outside = [f"{name} {axis} {k} = {v:.3g}" for name, by_axis in g.items() if "(tuned" in name
-               for axis, gains in by_axis.items() for k, v in gains.items() if not lo <= v <= hi]
+    lo, hi = (10.0**v for v in ff.SEARCH_BOUNDS["kp"])  # the same range for kp, ki and kd
+    outside = [
+        f"{name} {axis} {k} = {v:.3g}"
+        for name, by_axis in g.items()
+        if "(tuned" in name
+        for axis, gains in by_axis.items()
+        for k, v in gains.items()
+        if not lo <= v <= hi
+    ]
     tuned_names = [name for name in g if "(tuned" in name]
     if tuned_names:
-        out.append(f"Equal reach: the search gave every kind the same range of effective gains, {lo:.3g} to {hi:.3g}; "
-                   + (f"measured on the controllers, all {len(tuned_names)} tuned designs (first seed) lie inside it."
-                      if not outside else "measured on the controllers, these lie outside it: " + "; ".join(outside)
-                      + "."))
+        out.append(
+            f"Equal reach: the search gave every kind the same range of effective gains, {lo:.3g} to {hi:.3g}; "
+            + (
+                f"measured on the controllers, all {len(tuned_names)} tuned designs (first seed) lie inside it."
+                if not outside
+                else "measured on the controllers, these lie outside it: " + "; ".join(outside) + "."
+            )
+        )
     fl = [k for k in g if k.startswith("flc (tuned")]
     pi = [k for k in g if k.startswith("pid (tuned")]
     if fl and pi:
         f0, p0 = g[fl[0]]["elevation"], g[pi[0]]["elevation"]
-        out.append(f"Measured on the controllers themselves (elevation, first seed, tuned on {result['designs'][fl[0]]['tuned_on']}): "
-                   f"the tuned FLC's proportional gain is {f0['kp']:.3g} N/rad and its derivative gain "
-                   f"{f0['kd']:.3g} N s/rad, the tuned PID's {p0['kp']:.3g} and {p0['kd']:.3g}.")
+        out.append(
+            f"Measured on the controllers themselves (elevation, first seed, tuned on {result['designs'][fl[0]]['tuned_on']}): "
+            f"the tuned FLC's proportional gain is {f0['kp']:.3g} N/rad and its derivative gain "
+            f"{f0['kd']:.3g} N s/rad, the tuned PID's {p0['kp']:.3g} and {p0['kd']:.3g}."
+        )
     return out
 
 
@@ -351,32 +455,50 @@ def verdict_markdown(result: dict) -> str:
     """The study as markdown: the rule, one matrix per question, the conclusions."""
     plants = list(result["plants"])
     manoeuvres = list(result["manoeuvres"])
-    head = "| plant | " + " | ".join(f"{m}{' (tuned on)' if result['manoeuvres'][m] == 'tuned on' else ''}"
-                                      for m in manoeuvres) + " |\n|---|" + "---|" * len(manoeuvres) + "\n"
-    lines = [f"Budget {result['budget']}, seeds {', '.join(map(str, result['seeds']))}. {result['rule']} "
-             "A cell reads winner and margin, or ≈ (no clear winner) and the ratio B/A of the medians.", ""]
+    head = (
+        "| plant | "
+        + " | ".join(f"{m}{' (tuned on)' if result['manoeuvres'][m] == 'tuned on' else ''}" for m in manoeuvres)
+        + " |\n|---|"
+        + "---|" * len(manoeuvres)
+        + "\n"
+    )
+    lines = [
+        f"Budget {result['budget']}, seeds {', '.join(map(str, result['seeds']))}. {result['rule']} "
+        "A cell reads winner and margin, or ≈ (no clear winner) and the ratio B/A of the medians.",
+        "",
+    ]
     for pair in result["pairs"]:
         a, b = pair["a"], pair["b"]
         key = f"{a}|{b}"
         lines.append(f"**{pair['question']}** (A = {_title(a)}, B = {_title(b)})\n")
-        rows = [f"| {p} | " + " | ".join(_cell_text(result["cells"][f"{p}|{m}"], key) for m in manoeuvres) + " |"
-                for p in plants]
+        rows = [
+            f"| {p} | " + " | ".join(_cell_text(result["cells"][f"{p}|{m}"], key) for m in manoeuvres) + " |"
+            for p in plants
+        ]
         lines.append(head + "\n".join(rows) + "\n")
     lines.append("**Median scores** (lower is better; tuned kinds: median over seeds; LQR at its design)\n")
     kinds = result["kinds"]
-    lines.append("| plant | manoeuvre | " + " | ".join(_title(k) for k in kinds) + " | LQR | FLC (paper gains) | "
-                 "PID (default) |\n|---|---|" + "---|" * (len(kinds) + 3))
+    lines.append(
+        "| plant | manoeuvre | " + " | ".join(_title(k) for k in kinds) + " | LQR | FLC (paper gains) | "
+        "PID (default) |\n|---|---|" + "---|" * (len(kinds) + 3)
+    )
     for p in plants:
         for m in manoeuvres:
             c = result["cells"][f"{p}|{m}"]
             vals = [float(np.median(c["tuned"][k])) for k in kinds]
-            lines.append(f"| {p} | {m} | " + " | ".join(f"{v:.1f}" for v in vals) + f" | {c['paper_gains']['lqr']:.1f} | "
-                         f"{c['paper_gains']['flc']:.1f} | {c['paper_gains']['pid']:.1f} |")
-    lines.append("\n**Measured feedback gains** (on the axis controllers, first seed; kp N/rad, ki N/(rad s), kd N s/rad)\n")
+            lines.append(
+                f"| {p} | {m} | " + " | ".join(f"{v:.1f}" for v in vals) + f" | {c['paper_gains']['lqr']:.1f} | "
+                f"{c['paper_gains']['flc']:.1f} | {c['paper_gains']['pid']:.1f} |"
+            )
+    lines.append(
+        "\n**Measured feedback gains** (on the axis controllers, first seed; kp N/rad, ki N/(rad s), kd N s/rad)\n"
+    )
     lines.append("| design | elevation kp | ki | kd | pitch kp | ki | kd |\n|---|---|---|---|---|---|---|")
     for name, g in result["measured_gains"].items():
         e, p = g["elevation"], g["pitch"]
-        lines.append(f"| {name} | {e['kp']:.3g} | {e['ki']:.3g} | {e['kd']:.3g} | {p['kp']:.3g} | {p['ki']:.3g} | {p['kd']:.3g} |")
+        lines.append(
+            f"| {name} | {e['kp']:.3g} | {e['ki']:.3g} | {e['kd']:.3g} | {p['kp']:.3g} | {p['ki']:.3g} | {p['kd']:.3g} |"
+        )
     lines.append("\n**What the study concludes** (sentences written by `uotcs verdict` from the numbers above)\n")
     lines.extend(f"- {s}" for s in result["conclusions"])
     env = result.get("environment") or {}
@@ -402,8 +524,11 @@ def plot_verdict(result: dict, path) -> Path:
                 text = "≈" if c["winner"] is None else f"{_short(c['winner'])}\n{max(c['ratio'], 1 / c['ratio']):.2f}×"
                 ax.text(j, i, text, ha="center", va="center", fontsize=7)
         ax.imshow(grid, cmap="coolwarm_r", vmin=-1.5, vmax=1.5, aspect="auto")
-        ax.set_xticks(range(len(manoeuvres)), [m + ("*" if result["manoeuvres"][m] == "tuned on" else "")
-                                               for m in manoeuvres], fontsize=8)
+        ax.set_xticks(
+            range(len(manoeuvres)),
+            [m + ("*" if result["manoeuvres"][m] == "tuned on" else "") for m in manoeuvres],
+            fontsize=8,
+        )
         ax.set_yticks(range(len(plants)), plants, fontsize=8)
         ax.set_title(f"{question}\nblue: {_short(a)} wins, red: {_short(b)} wins, white: no clear winner", fontsize=9)
     fig.suptitle(f"Who wins where (tuned, {len(result['seeds'])} seeds; * = the manoeuvre tuned on)", fontsize=10)
@@ -429,6 +554,7 @@ def write_verdict(result: dict, out_dir) -> dict[str, Path]:
 
 # --- what the docs and lessons say, generated ------------------------------------------------------
 
+
 def headline(result: dict) -> str:
     """The README's first caption: fig. 11 a1 at the paper's gains, FLC against PID and the
     2-DOF PID, with the caveats and the study's count of wins (numbers computed here)."""
@@ -443,12 +569,14 @@ def headline(result: dict) -> str:
     cells = result["cells"].values()
     flc = sum(c["pairs"]["flc|pid"]["winner"] == "flc" for c in cells)
     pid = sum(c["pairs"]["flc|pid"]["winner"] == "pid" for c in cells)
-    return (f"Fig. 11 by hand: the FLC (solid) against a PID ghost on the same −30° → 0° step — "
-            f"{os['flc']:.1f} % vs {os['pid']:.1f} % overshoot, shown live beside the plots. Both fly the paper's "
-            f"gains, and the FLC's scale S and integral ki were chosen on this very figure; a 2-DOF PID (setpoint "
-            f"weight b = 0.5, the PID's own gains) overshoots {os['pid2dof']:.1f} %. Tuned alike, the FLC beats the "
-            f"PID in {flc} and the PID the FLC in {pid} of the verdict study's {len(result['cells'])} rig/manoeuvre "
-            f"cells (docs/reproduction.md, \"The verdict\").")
+    return (
+        f"Fig. 11 by hand: the FLC (solid) against a PID ghost on the same −30° → 0° step — "
+        f"{os['flc']:.1f} % vs {os['pid']:.1f} % overshoot, shown live beside the plots. Both fly the paper's "
+        f"gains, and the FLC's scale S and integral ki were chosen on this very figure; a 2-DOF PID (setpoint "
+        f"weight b = 0.5, the PID's own gains) overshoots {os['pid2dof']:.1f} %. Tuned alike, the FLC beats the "
+        f"PID in {flc} and the PID the FLC in {pid} of the verdict study's {len(result['cells'])} rig/manoeuvre "
+        f'cells (docs/reproduction.md, "The verdict").'
+    )
 
 
 def short_summary(result: dict) -> str:
@@ -475,19 +603,27 @@ def short_summary(result: dict) -> str:
             sides.append(text)
         ties = len(cells) - sum(c["pairs"][key]["winner"] is not None for c in cells)
         parts.append(f"**{pair['question']}**: {sides[0]}, {sides[1]}, no clear winner {ties}")
-    return (f"The verdict study (`uotcs verdict`; {len(cells)} cells: the paper rig and {n_bench} bench variants × "
-            f"{len(result['manoeuvres'])} manoeuvres; every kind tuned alike on fig13 with {len(result['seeds'])} "
-            f"seeds, anti-windup on; a cell is won only when every seed of one side beats every seed of the other) "
-            f"counts these wins — " + "; ".join(parts) + ". Cell by cell: docs/reproduction.md, \"The verdict\".")
+    return (
+        f"The verdict study (`uotcs verdict`; {len(cells)} cells: the paper rig and {n_bench} bench variants × "
+        f"{len(result['manoeuvres'])} manoeuvres; every kind tuned alike on fig13 with {len(result['seeds'])} "
+        f"seeds, anti-windup on; a cell is won only when every seed of one side beats every seed of the other) "
+        f"counts these wins — " + "; ".join(parts) + '. Cell by cell: docs/reproduction.md, "The verdict".'
+    )
 
 
 #: The generated blocks of the docs, the README and the lessons: file -> block names; ``publish`` writes them.
-GENERATED = {"README.md": ("verdict-caption", "verdict-summary"), "docs/controllers.md": ("verdict-summary",),
-             "lessons/fair_fight.toml": ("verdict-summary",), "lessons/flc_advantage.toml": ("verdict-summary",)}
+GENERATED = {
+    "README.md": ("verdict-caption", "verdict-summary"),
+    "docs/controllers.md": ("verdict-summary",),
+    "lessons/fair_fight.toml": ("verdict-summary",),
+    "lessons/flc_advantage.toml": ("verdict-summary",),
+}
 
 
 def block(name: str, result: dict) -> str:
-    return {"verdict-caption": lambda: f"*{headline(result)}*", "verdict-summary": lambda: short_summary(result)}[name]()
+    return {"verdict-caption": lambda: f"*{headline(result)}*", "verdict-summary": lambda: short_summary(result)}[
+        name
+    ]()
 
 
 def _markers(name: str, path: str | None) -> tuple[str, str]:
@@ -513,7 +649,7 @@ def read_block(text: str, name: str, path: str | None = None) -> str:
     """The body of block ``name`` in ``text``."""
     start, end = _markers(name, path)
     i, j = text.index(start) + len(start) + 1, text.index(end)
-    return text[i:j - 1]
+    return text[i : j - 1]
 
 
 def publish(result: dict, root) -> list[Path]:

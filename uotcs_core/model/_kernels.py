@@ -39,8 +39,9 @@ def _serial_twin(func):
     parallel dispatcher of one function shared one cache entry, so whichever was compiled
     first served both (the "serial" batch kernel woke threads; the parallel one ran at the
     serial one's speed)."""
-    twin = types.FunctionType(func.__code__, func.__globals__, func.__name__ + "_serial", func.__defaults__,
-                              func.__closure__)
+    twin = types.FunctionType(
+        func.__code__, func.__globals__, func.__name__ + "_serial", func.__defaults__, func.__closure__
+    )
     twin.__qualname__ = func.__qualname__ + "_serial"
     twin.__doc__ = func.__doc__
     return twin
@@ -50,9 +51,11 @@ def _serial_twin(func):
 def _rhs(t, u0, u1, f0, f1, f2, x3, x4, x5):
     """B u − C q̇ − g − b q̇ from the terms ``t`` (``all_terms``), the thrusts, the joint
     friction and the rates (shared by every kernel, so all of them do the same operations)."""
-    return (t[12] * u0 + t[13] * u1 - t[6] - t[9] - f0 * x3,
-            t[14] * u0 + t[15] * u1 - t[7] - t[10] - f1 * x4,
-            t[16] * u0 + t[17] * u1 - t[8] - t[11] - f2 * x5)
+    return (
+        t[12] * u0 + t[13] * u1 - t[6] - t[9] - f0 * x3,
+        t[14] * u0 + t[15] * u1 - t[7] - t[10] - f1 * x4,
+        t[16] * u0 + t[17] * u1 - t[8] - t[11] - f2 * x5,
+    )
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=_FASTMATH, inline="always")
@@ -67,9 +70,11 @@ def _solve(t, r0, r1, r2):
     c12 = d01 * d02 - d00 * d12
     c22 = d00 * d11 - d01 * d01
     inv_det = 1.0 / (d00 * c00 + d01 * c01 + d02 * c02)
-    return ((c00 * r0 + c01 * r1 + c02 * r2) * inv_det,
-            (c01 * r0 + c11 * r1 + c12 * r2) * inv_det,
-            (c02 * r0 + c12 * r1 + c22 * r2) * inv_det)
+    return (
+        (c00 * r0 + c01 * r1 + c02 * r2) * inv_det,
+        (c01 * r0 + c11 * r1 + c12 * r2) * inv_det,
+        (c02 * r0 + c12 * r1 + c22 * r2) * inv_det,
+    )
 
 
 @_jit
@@ -251,8 +256,7 @@ _STAGE = _TRIG + 4  # the stage state (6 rows)
 _U = _STAGE + 6  # the thrusts (2 rows)
 _FR = _U + 2  # the joint friction (3 rows)
 _ROWS = _FR + 3
-_all_terms_lane = numba.njit(cache=True, error_model="numpy", fastmath=_FASTMATH, inline="always")(
-    gen.all_terms_lane)
+_all_terms_lane = numba.njit(cache=True, error_model="numpy", fastmath=_FASTMATH, inline="always")(gen.all_terms_lane)
 
 
 # Compiled as functions of their own, called four times a step: inlined into each caller
@@ -274,8 +278,17 @@ def _lanes_slope(a, k):
         x4 = a[(_STAGE + 4) * LANES + j]
         x5 = a[(_STAGE + 5) * LANES + j]
         t = _all_terms_lane(a, j, x3, x4, x5)
-        r0, r1, r2 = _rhs(t, a[_U * LANES + j], a[(_U + 1) * LANES + j], a[_FR * LANES + j],
-                          a[(_FR + 1) * LANES + j], a[(_FR + 2) * LANES + j], x3, x4, x5)
+        r0, r1, r2 = _rhs(
+            t,
+            a[_U * LANES + j],
+            a[(_U + 1) * LANES + j],
+            a[_FR * LANES + j],
+            a[(_FR + 1) * LANES + j],
+            a[(_FR + 2) * LANES + j],
+            x3,
+            x4,
+            x5,
+        )
         acc = _solve(t, r0, r1, r2)
         k[j] = x3
         k[LANES + j] = x4
@@ -311,7 +324,8 @@ def _lanes_step(a, x, k1, k2, k3, k4, dt, lo, hi):
     for i in range(6):
         for j in range(LANES):
             x[i * LANES + j] = x[i * LANES + j] + w * (
-                k1[i * LANES + j] + 2.0 * k2[i * LANES + j] + 2.0 * k3[i * LANES + j] + k4[i * LANES + j])
+                k1[i * LANES + j] + 2.0 * k2[i * LANES + j] + 2.0 * k3[i * LANES + j] + k4[i * LANES + j]
+            )
     for i in range(3):
         for j in range(LANES):
             if x[i * LANES + j] < lo[i * LANES + j]:
@@ -375,4 +389,6 @@ rk4_batch = _pjit(_rk4_rows)
 # Before the first call loads any of them from disk (see _numba_cache for why).
 _numba_cache.forget_if_stale(
     [v for v in list(globals().values()) if isinstance(v, numba.core.registry.CPUDispatcher)],
-    stamp="uotcs_kernels", extra=f"fastmath={_FASTMATH}")
+    stamp="uotcs_kernels",
+    extra=f"fastmath={_FASTMATH}",
+)

@@ -43,11 +43,29 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Actuators", "Sensors", "Plant", "PLANTS", "plant", "bench_of", "load_bench", "BENCH_KEYS", "Source",
-           "BENCH_SOURCES"]
+__all__ = [
+    "Actuators",
+    "Sensors",
+    "Plant",
+    "PLANTS",
+    "plant",
+    "bench_of",
+    "load_bench",
+    "BENCH_KEYS",
+    "Source",
+    "BENCH_SOURCES",
+]
 
-BENCH_KEYS = ("rotor_tau_s", "dead_zone_N", "counts_per_rev", "rate_filter_s", "friction", "thrust_curve",
-              "full_scale_N", "thrust_asymmetry")
+BENCH_KEYS = (
+    "rotor_tau_s",
+    "dead_zone_N",
+    "counts_per_rev",
+    "rate_filter_s",
+    "friction",
+    "thrust_curve",
+    "full_scale_N",
+    "thrust_asymmetry",
+)
 
 
 @dataclass(frozen=True)
@@ -63,16 +81,25 @@ class Actuators:
     thrust_asymmetry: float = 0.0
 
     def __post_init__(self):
-        for name, lo, hi in (("rotor_tau_s", 0.0, 1.0), ("dead_zone_N", 0.0, 0.5), ("thrust_curve", 0.0, 1.0),
-                             ("full_scale_N", 0.01, 5.0), ("thrust_asymmetry", -0.5, 0.5)):
+        for name, lo, hi in (
+            ("rotor_tau_s", 0.0, 1.0),
+            ("dead_zone_N", 0.0, 0.5),
+            ("thrust_curve", 0.0, 1.0),
+            ("full_scale_N", 0.01, 5.0),
+            ("thrust_asymmetry", -0.5, 0.5),
+        ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
                 raise ValueError(f"actuators.{name} must be a number from {lo:g} to {hi:g}, got {v!r}")
 
     @property
     def ideal(self) -> bool:
-        return self.rotor_tau_s == 0.0 and self.dead_zone_N == 0.0 and self.thrust_curve == 0.0 \
+        return (
+            self.rotor_tau_s == 0.0
+            and self.dead_zone_N == 0.0
+            and self.thrust_curve == 0.0
             and self.thrust_asymmetry == 0.0
+        )
 
     @property
     def motor_gains(self) -> np.ndarray:
@@ -146,10 +173,13 @@ class Sensors:
 
     def __post_init__(self):
         counts = tuple(self.counts_per_rev)
-        if len(counts) != 3 or any(isinstance(c, bool) or not isinstance(c, int) or not 0 <= c <= 1 << 24
-                                   for c in counts):
-            raise ValueError("sensors.counts_per_rev must be 3 whole numbers from 0 (exact) to 16777216 "
-                             f"(travel, elevation, pitch), got {self.counts_per_rev!r}")
+        if len(counts) != 3 or any(
+            isinstance(c, bool) or not isinstance(c, int) or not 0 <= c <= 1 << 24 for c in counts
+        ):
+            raise ValueError(
+                "sensors.counts_per_rev must be 3 whole numbers from 0 (exact) to 16777216 "
+                f"(travel, elevation, pitch), got {self.counts_per_rev!r}"
+            )
         object.__setattr__(self, "counts_per_rev", counts)
         v = self.rate_filter_s
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not 0 <= v <= 1.0:
@@ -239,19 +269,32 @@ class Plant:
     def as_table(self) -> dict:
         """The ``[bench]`` table of a parameter file (``bench_of`` reads it back)."""
         a = self.actuators
-        return {"rotor_tau_s": a.rotor_tau_s, "dead_zone_N": a.dead_zone_N,
-                "counts_per_rev": list(self.sensors.counts_per_rev), "rate_filter_s": self.sensors.rate_filter_s,
-                "friction": list(self.friction), "thrust_curve": a.thrust_curve, "full_scale_N": a.full_scale_N,
-                "thrust_asymmetry": a.thrust_asymmetry}
+        return {
+            "rotor_tau_s": a.rotor_tau_s,
+            "dead_zone_N": a.dead_zone_N,
+            "counts_per_rev": list(self.sensors.counts_per_rev),
+            "rate_filter_s": self.sensors.rate_filter_s,
+            "friction": list(self.friction),
+            "thrust_curve": a.thrust_curve,
+            "full_scale_N": a.full_scale_N,
+            "thrust_asymmetry": a.thrust_asymmetry,
+        }
 
 
 PLANTS: dict[str, Plant] = {
-    "paper": Plant("paper", "the paper's ideal rig: thrust follows the command at once, exact angles and rates",
-                   label="paper (ideal)"),
-    "bench": Plant("bench", "a table-top bench: 50 ms rotor lag, 0.01 N dead zone, 4096-count encoders "
-                   "(8192 on travel), rate by a filtered difference (10 ms)",
-                   Actuators(rotor_tau_s=0.05, dead_zone_N=0.01),
-                   Sensors(counts_per_rev=(8192, 4096, 4096), rate_filter_s=0.01), label="bench (rotor lag, encoders)"),
+    "paper": Plant(
+        "paper",
+        "the paper's ideal rig: thrust follows the command at once, exact angles and rates",
+        label="paper (ideal)",
+    ),
+    "bench": Plant(
+        "bench",
+        "a table-top bench: 50 ms rotor lag, 0.01 N dead zone, 4096-count encoders "
+        "(8192 on travel), rate by a filtered difference (10 ms)",
+        Actuators(rotor_tau_s=0.05, dead_zone_N=0.01),
+        Sensors(counts_per_rev=(8192, 4096, 4096), rate_filter_s=0.01),
+        label="bench (rotor lag, encoders)",
+    ),
 }
 
 
@@ -273,36 +316,74 @@ class Source:
         return self.estimate_range is not None
 
 
-_QUANSER_SPEC = ("Quanser 3 DOF Helicopter, product specification (as listed by its distributors, e.g. "
-                 "https://www.yottavolt.com/shop/3-dof-helicopter/), and Quanser Inc., \"3 DOF Helicopter User "
-                 "Manual: Experiment Set Up and Configuration\" (2012), section 2, system specifications")
+_QUANSER_SPEC = (
+    "Quanser 3 DOF Helicopter, product specification (as listed by its distributors, e.g. "
+    'https://www.yottavolt.com/shop/3-dof-helicopter/), and Quanser Inc., "3 DOF Helicopter User '
+    'Manual: Experiment Set Up and Configuration" (2012), section 2, system specifications'
+)
 #: Every number of the ``bench`` preset, sourced (docs/controllers.md, "The bench rig", shows this table).
 BENCH_SOURCES: tuple[Source, ...] = (
-    Source("counts_per_rev", (8192, 4096, 4096), "counts/rev (travel, elevation, pitch)",
-           cites=_QUANSER_SPEC + ": pitch and elevation encoders 4096 counts/rev in quadrature, travel 8192",
-           reasoning="the rig class the paper's is modelled on; a lab with cheaper encoders: the study also flies "
-                     "1024 counts"),
-    Source("rotor_tau_s", 0.05, "s", estimate_range=(0.05, 0.125),
-           reasoning="the motor's mechanical time constant J R / (Kt Ke) with R = 0.83 Ω and Kt = Ke = 0.0182 N m/A "
-                     "(the Pittman motors of " + "the Quanser 3 DOF Helicopter, same specification) and a rotor-plus-"
-                     "propeller inertia J we estimate at 2e-5 to 5e-5 kg m² (a 20.3 cm propeller of 10-15 g as a rod, "
-                     "plus the rotor): 0.05-0.125 s; the study sweeps 0-0.2 s"),
-    Source("dead_zone_N", 0.01, "N", estimate_range=(0.0, 0.02),
-           reasoning="a brush motor's start-up threshold, 0-4 % of Fmax; no datasheet gives it"),
-    Source("rate_filter_s", 0.01, "s", estimate_range=(0.01, 0.02),
-           reasoning="our choice for the rate estimate (difference of two encoder readings per sample through a "
-                     "first-order low-pass), of the order of the 10 ms sample period"),
-    Source("thrust_curve", 0.0, "-", estimate_range=(0.0, 1.0),
-           reasoning="off in the preset (the controller commands thrust as calibrated); a propeller's thrust grows "
-                     "with the square of its speed, so 1 (the quadratic map) is the other end"),
-    Source("full_scale_N", 0.5, "N",
-           cites="the paper's Fmax = 0.5 N per motor (SPEC §3), the end point of the voltage map; the map's K_f = "
-                 "full_scale_N / V_max enters only through the map's shape, so V_max is no parameter"),
-    Source("thrust_asymmetry", 0.0, "-",
-           cites="none in the preset: the paper's rotors are twins (SPEC §3); a lab whose motors differ sets it "
-                 "in a parameter file's [bench] table or a test's [rig]"),
-    Source("friction", (0.0, 0.0, 0.0), "N m s/rad",
-           cites="the paper's model has no joint friction (its eq. 9-11); identified per rig by `uotcs identify`"),
+    Source(
+        "counts_per_rev",
+        (8192, 4096, 4096),
+        "counts/rev (travel, elevation, pitch)",
+        cites=_QUANSER_SPEC + ": pitch and elevation encoders 4096 counts/rev in quadrature, travel 8192",
+        reasoning="the rig class the paper's is modelled on; a lab with cheaper encoders: the study also flies "
+        "1024 counts",
+    ),
+    Source(
+        "rotor_tau_s",
+        0.05,
+        "s",
+        estimate_range=(0.05, 0.125),
+        reasoning="the motor's mechanical time constant J R / (Kt Ke) with R = 0.83 Ω and Kt = Ke = 0.0182 N m/A "
+        "(the Pittman motors of " + "the Quanser 3 DOF Helicopter, same specification) and a rotor-plus-"
+        "propeller inertia J we estimate at 2e-5 to 5e-5 kg m² (a 20.3 cm propeller of 10-15 g as a rod, "
+        "plus the rotor): 0.05-0.125 s; the study sweeps 0-0.2 s",
+    ),
+    Source(
+        "dead_zone_N",
+        0.01,
+        "N",
+        estimate_range=(0.0, 0.02),
+        reasoning="a brush motor's start-up threshold, 0-4 % of Fmax; no datasheet gives it",
+    ),
+    Source(
+        "rate_filter_s",
+        0.01,
+        "s",
+        estimate_range=(0.01, 0.02),
+        reasoning="our choice for the rate estimate (difference of two encoder readings per sample through a "
+        "first-order low-pass), of the order of the 10 ms sample period",
+    ),
+    Source(
+        "thrust_curve",
+        0.0,
+        "-",
+        estimate_range=(0.0, 1.0),
+        reasoning="off in the preset (the controller commands thrust as calibrated); a propeller's thrust grows "
+        "with the square of its speed, so 1 (the quadratic map) is the other end",
+    ),
+    Source(
+        "full_scale_N",
+        0.5,
+        "N",
+        cites="the paper's Fmax = 0.5 N per motor (SPEC §3), the end point of the voltage map; the map's K_f = "
+        "full_scale_N / V_max enters only through the map's shape, so V_max is no parameter",
+    ),
+    Source(
+        "thrust_asymmetry",
+        0.0,
+        "-",
+        cites="none in the preset: the paper's rotors are twins (SPEC §3); a lab whose motors differ sets it "
+        "in a parameter file's [bench] table or a test's [rig]",
+    ),
+    Source(
+        "friction",
+        (0.0, 0.0, 0.0),
+        "N m s/rad",
+        cites="the paper's model has no joint friction (its eq. 9-11); identified per rig by `uotcs identify`",
+    ),
 )
 
 
@@ -321,12 +402,19 @@ def bench_of(table: dict, source: str = "[bench]") -> Plant:
     if unknown:
         raise ValueError(f"{source}: unknown key(s) {unknown}; valid keys are {list(BENCH_KEYS)}")
     try:
-        return Plant("file", f"the rig of {source}",
-                     Actuators(table.get("rotor_tau_s", 0.0), table.get("dead_zone_N", 0.0),
-                               table.get("thrust_curve", 0.0), table.get("full_scale_N", 0.5),
-                               table.get("thrust_asymmetry", 0.0)),
-                     Sensors(tuple(table.get("counts_per_rev", (0, 0, 0))), table.get("rate_filter_s", 0.0)),
-                     tuple(table.get("friction", (0.0, 0.0, 0.0))))
+        return Plant(
+            "file",
+            f"the rig of {source}",
+            Actuators(
+                table.get("rotor_tau_s", 0.0),
+                table.get("dead_zone_N", 0.0),
+                table.get("thrust_curve", 0.0),
+                table.get("full_scale_N", 0.5),
+                table.get("thrust_asymmetry", 0.0),
+            ),
+            Sensors(tuple(table.get("counts_per_rev", (0, 0, 0))), table.get("rate_filter_s", 0.0)),
+            tuple(table.get("friction", (0.0, 0.0, 0.0))),
+        )
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{source}: {exc}") from None
 

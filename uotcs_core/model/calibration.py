@@ -56,10 +56,14 @@ TABLE2: tuple[Target, ...] = (
 )
 
 LEFT_OUT = (
-    ("(−30°, 0.001 N) and (−15°, 0.001 N) columns",
-     "a 1 mN thrust changes the channels by < 1 % under eq. (8), not the printed 10–18 %"),
-    ("elevation T at (0°, 0.045 N) = 2.22",
-     "with K = 2.95 it needs D_εε 25 % below its −15° value, but only Lw moves (< 1 %)"),
+    (
+        "(−30°, 0.001 N) and (−15°, 0.001 N) columns",
+        "a 1 mN thrust changes the channels by < 1 % under eq. (8), not the printed 10–18 %",
+    ),
+    (
+        "elevation T at (0°, 0.045 N) = 2.22",
+        "with K = 2.95 it needs D_εε 25 % below its −15° value, but only Lw moves (< 1 %)",
+    ),
 )
 
 
@@ -71,8 +75,10 @@ def model_values(params: Params, elevation_deg: float, thrust: float) -> dict[st
     ch = channels(A, B)
     return {
         "Lw": counterweight_length(params, e, thrust, thrust),
-        "elevation K": ch["elevation"].K, "elevation T": ch["elevation"].T,
-        "pitch K": abs(ch["pitch"].K), "pitch T": ch["pitch"].T,
+        "elevation K": ch["elevation"].K,
+        "elevation T": ch["elevation"].T,
+        "pitch K": abs(ch["pitch"].K),
+        "pitch T": ch["pitch"].T,
     }
 
 
@@ -94,10 +100,17 @@ def compare(params: Params) -> list[tuple[Target, float, float]]:
 # transverse inertias are equal (Ixa = Iya, Ixh = Izh).
 _FREE = (
     # name, lower, upper, nominal
-    ("Laf", 0.40, 0.80, 0.60), ("Lc", 0.0, 0.25, 0.08), ("Lh", 0.10, 0.30, 0.18),
-    ("h", 0.005, 0.08, 0.02), ("mp", 0.10, 0.60, 0.30), ("mc", 1.0, 5.0, 2.8),
-    ("ma", 0.20, 1.00, 0.45), ("mh", 0.10, 0.80, 0.35),
-    ("Ixa", 0.005, 0.10, 0.035), ("Izh", 5e-4, 0.02, 0.004), ("Izc", 5e-4, 0.02, 0.003),
+    ("Laf", 0.40, 0.80, 0.60),
+    ("Lc", 0.0, 0.25, 0.08),
+    ("Lh", 0.10, 0.30, 0.18),
+    ("h", 0.005, 0.08, 0.02),
+    ("mp", 0.10, 0.60, 0.30),
+    ("mc", 1.0, 5.0, 2.8),
+    ("ma", 0.20, 1.00, 0.45),
+    ("mh", 0.10, 0.80, 0.35),
+    ("Ixa", 0.005, 0.10, 0.035),
+    ("Izh", 5e-4, 0.02, 0.004),
+    ("Izc", 5e-4, 0.02, 0.003),
     ("Ixp", 5e-5, 2e-3, 2e-4),
 )
 
@@ -135,8 +148,10 @@ def rounded(params: Params, digits: int = 3) -> Params:
     then set Lc (to four figures) so that eq. (8) still gives the paper's Lw = 0.2235 m at
     −15°: the resting angle moves by ~3° per 0.3 mm of Lw (the rotor body hangs only h
     below the beam axis), so the rounding must not be allowed to shift it."""
+
     def r(x, n=digits):
         return float(f"{x:.{n}g}") if x else 0.0
+
     p = params.replace(**{k: r(v) for k, v in params.as_dict().items()})
     e = math.radians(-15.0)
     m_rotor = 2 * p.mp + p.mh

@@ -20,8 +20,18 @@ from . import _generated_dynamics as gen
 from . import _kernels
 from .params import PARAM_NAMES, Params
 
-__all__ = ["mass_matrix", "coriolis", "gravity", "thrust_matrix", "generalized_forces",
-           "accelerations", "energy", "kinetic_energy", "potential_energy", "param_rows"]
+__all__ = [
+    "mass_matrix",
+    "coriolis",
+    "gravity",
+    "thrust_matrix",
+    "generalized_forces",
+    "accelerations",
+    "energy",
+    "kinetic_energy",
+    "potential_energy",
+    "param_rows",
+]
 
 N_PARAMS = len(PARAM_NAMES)
 
@@ -33,8 +43,9 @@ def param_rows(params, batch_shape=()) -> np.ndarray:
     else:
         rows = np.asarray(params, dtype=float)
         if rows.shape[-1:] != (N_PARAMS,):
-            raise ValueError(f"params must be a Params or rows of {N_PARAMS} values {PARAM_NAMES}, "
-                             f"got shape {rows.shape}")
+            raise ValueError(
+                f"params must be a Params or rows of {N_PARAMS} values {PARAM_NAMES}, got shape {rows.shape}"
+            )
     return np.broadcast_to(rows, tuple(batch_shape) + (N_PARAMS,))
 
 
@@ -126,8 +137,10 @@ def accelerations(params, q, qd, u, friction=None) -> np.ndarray:
     if np.issubdtype(dtype, np.complexfloating):
         return _accelerations_numpy(params, q, qd, u, fr)
     n = int(np.prod(shape, dtype=int))
-    flat = [np.ascontiguousarray(np.broadcast_to(a, shape + a.shape[-1:]).reshape(n, -1))
-            for a in (param_rows(params, shape), q, qd, u, fr)]
+    flat = [
+        np.ascontiguousarray(np.broadcast_to(a, shape + a.shape[-1:]).reshape(n, -1))
+        for a in (param_rows(params, shape), q, qd, u, fr)
+    ]
     out = np.empty((n, 3))
     if n >= _kernels.PARALLEL_MIN:
         with numba.parallel_chunksize(_kernels.PARALLEL_CHUNK):  # see simulation.step_batch

@@ -21,8 +21,10 @@ _LIMIT = math.radians(89.0)
 def _check_elevation(elevation: float) -> float:
     elevation = float(elevation)
     if not math.isfinite(elevation) or abs(elevation) > _LIMIT:
-        raise ValueError(f"elevation must be finite and within ±89° (±{_LIMIT:.4f} rad), "
-                         f"got {elevation!r} rad ({math.degrees(elevation):.1f}°)")
+        raise ValueError(
+            f"elevation must be finite and within ±89° (±{_LIMIT:.4f} rad), "
+            f"got {elevation!r} rad ({math.degrees(elevation):.1f}°)"
+        )
     return elevation
 
 
@@ -39,11 +41,12 @@ def counterweight_length(params: Params, elevation: float, Ff: float = 0.0, Fb: 
             raise ValueError(f"{name} must be finite, got {value!r}")
     p = params
     m_rotor = 2.0 * p.mp + p.mh
-    lw = (p.h * m_rotor * math.tan(e) + m_rotor * p.Laf + p.ma * p.Lc
-          - p.Laf * (Ff + Fb) / (p.g * math.cos(e))) / p.mc
+    lw = (p.h * m_rotor * math.tan(e) + m_rotor * p.Laf + p.ma * p.Lc - p.Laf * (Ff + Fb) / (p.g * math.cos(e))) / p.mc
     if lw <= 0.0:
-        raise ValueError(f"no counterweight position balances {math.degrees(e):.2f}° with Ff + Fb = {Ff + Fb} N "
-                         f"(eq. 8 gives Lw = {lw:.4f} m <= 0): reduce the thrust")
+        raise ValueError(
+            f"no counterweight position balances {math.degrees(e):.2f}° with Ff + Fb = {Ff + Fb} N "
+            f"(eq. 8 gives Lw = {lw:.4f} m <= 0): reduce the thrust"
+        )
     return lw
 
 
@@ -72,6 +75,7 @@ def resting_elevation(params: Params) -> float:
     The root of the elevation gravity torque in (−90°, 90°); it is unique and stable
     because the rotor body hangs h below the beam axis.
     """
+
     def torque(e: float) -> float:
         return float(gravity(params, np.array([0.0, e, 0.0]))[1])
 

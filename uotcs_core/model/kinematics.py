@@ -50,15 +50,15 @@ class DHRow:
 # counterweight from O1 with the elevation angle plus pi (it sits on the far side).
 DH_TABLE: tuple[DHRow, ...] = (
     DHRow("O1", "O0", "travel joint", lambda s: 0, lambda s: s.pi / 2, lambda s: 0, lambda s: s.travel),
-    DHRow("O2", "O1", "elevation joint", lambda s: 0, lambda s: s.pi / 2, lambda s: 0,
-          lambda s: s.elevation + s.pi / 2),
+    DHRow(
+        "O2", "O1", "elevation joint", lambda s: 0, lambda s: s.pi / 2, lambda s: 0, lambda s: s.elevation + s.pi / 2
+    ),
     # Row 3, interpreted (SPEC section 1): the main beam's centre of mass on the beam axis.
     DHRow("O3", "O2", "main beam COM", lambda s: 0, lambda s: 0, lambda s: s.Lc, lambda s: 0),
     DHRow("O4", "O2", "arm (pitch)", lambda s: -s.h, lambda s: 0, lambda s: s.Laf, lambda s: s.pitch),
     DHRow("O5", "O4", "front motor", lambda s: s.Lh, lambda s: s.pi / 2, lambda s: 0, lambda s: s.pi / 2),
     DHRow("O6", "O4", "back motor", lambda s: -s.Lh, lambda s: s.pi / 2, lambda s: 0, lambda s: s.pi / 2),
-    DHRow("O7", "O1", "counterweight", lambda s: s.Lw, lambda s: s.pi / 2, lambda s: 0,
-          lambda s: s.elevation + s.pi),
+    DHRow("O7", "O1", "counterweight", lambda s: s.Lw, lambda s: s.pi / 2, lambda s: 0, lambda s: s.elevation + s.pi),
 )
 
 FRAME_NAMES = ("O0",) + tuple(row.name for row in DH_TABLE)

@@ -26,8 +26,9 @@ class Saturation:
 
     def __post_init__(self):
         if not (math.isfinite(self.f_max) and math.isfinite(self.f_min)) or self.f_max <= self.f_min:
-            raise ValueError(f"saturation needs finite f_min < f_max [N], got f_min={self.f_min!r}, "
-                             f"f_max={self.f_max!r}")
+            raise ValueError(
+                f"saturation needs finite f_min < f_max [N], got f_min={self.f_min!r}, f_max={self.f_max!r}"
+            )
 
     def apply(self, u):
         u = np.asarray(u, dtype=float)

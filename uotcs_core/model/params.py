@@ -46,11 +46,25 @@ from pathlib import Path
 __all__ = ["Params", "PARAM_NAMES", "PARAM_UNITS", "load_params", "save_params"]
 
 PARAM_UNITS: dict[str, str] = {
-    "Laf": "m", "Lc": "m", "Lw": "m", "Lh": "m", "h": "m",
-    "mp": "kg", "mc": "kg", "ma": "kg", "mh": "kg",
-    "Ixc": "kg m^2", "Izc": "kg m^2", "Ixp": "kg m^2", "Izp": "kg m^2",
-    "Ixa": "kg m^2", "Iya": "kg m^2", "Iza": "kg m^2",
-    "Ixh": "kg m^2", "Iyh": "kg m^2", "Izh": "kg m^2",
+    "Laf": "m",
+    "Lc": "m",
+    "Lw": "m",
+    "Lh": "m",
+    "h": "m",
+    "mp": "kg",
+    "mc": "kg",
+    "ma": "kg",
+    "mh": "kg",
+    "Ixc": "kg m^2",
+    "Izc": "kg m^2",
+    "Ixp": "kg m^2",
+    "Izp": "kg m^2",
+    "Ixa": "kg m^2",
+    "Iya": "kg m^2",
+    "Iza": "kg m^2",
+    "Ixh": "kg m^2",
+    "Iyh": "kg m^2",
+    "Izh": "kg m^2",
     "g": "m/s^2",
 }
 
@@ -183,6 +197,9 @@ def save_params(params: Params, path: str | Path, bench: dict | None = None) -> 
     for name in PARAM_NAMES:
         lines.append(f"{name} = {getattr(params, name)!r}  # {PARAM_UNITS[name]}")
     if bench:
-        lines += ["", "# rotor lag [s], dead zone [N], encoder counts per rev, rate filter [s], friction [N m s/rad]",
-                  "[bench]"] + [f"{k} = {v!r}" for k, v in bench.items()]
+        lines += [
+            "",
+            "# rotor lag [s], dead zone [N], encoder counts per rev, rate filter [s], friction [N m s/rad]",
+            "[bench]",
+        ] + [f"{k} = {v!r}" for k, v in bench.items()]
     Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")

@@ -41,17 +41,58 @@ import numpy as np
 from ...control import ControllerConfig, Mixer, build_controller
 from ...model.bench import plant as bench_plant
 from ...model.equilibrium import resting_elevation, trim_thrust
-from .schema import MAX_LESSON_CHARS, AXES, CONTROL_NAMES, EPS, METRICS, MISSING, TOP_KEYS, Compare, Controls, InitialState, LessonError, Outcome, ScheduleEntry, check_table, checked_outcomes, compare_config, controller_config, inherited_defaults, rig_params, schedule_entries
+from .schema import (
+    MAX_LESSON_CHARS,
+    AXES,
+    CONTROL_NAMES,
+    EPS,
+    METRICS,
+    MISSING,
+    TOP_KEYS,
+    Compare,
+    Controls,
+    InitialState,
+    LessonError,
+    Outcome,
+    ScheduleEntry,
+    check_table,
+    checked_outcomes,
+    compare_config,
+    controller_config,
+    inherited_defaults,
+    rig_params,
+    schedule_entries,
+)
 from ...metrics import step_metrics
 from ...model.limits import LAB_STOPS
 from ...model.params import Params
 from ...signals import LIMITS
 from ...simulation import Saturation, Trajectory, simulate, simulate_linear
 
-__all__ = ["LESSON_DIR", "shipped_lessons_dir", "check_lesson", "lesson_path", "CONTROL_NAMES", "METRICS", "LessonError", "Lesson", "ScheduleEntry", "Outcome",
-           "Controls", "Compare", "InitialState", "OutcomeStatus", "LessonRun", "load_lesson", "load_lessons",
-           "list_lessons", "parse_lesson", "run_lesson", "outcome_status", "evaluate_outcomes"]
-
+__all__ = [
+    "LESSON_DIR",
+    "shipped_lessons_dir",
+    "check_lesson",
+    "lesson_path",
+    "CONTROL_NAMES",
+    "METRICS",
+    "LessonError",
+    "Lesson",
+    "ScheduleEntry",
+    "Outcome",
+    "Controls",
+    "Compare",
+    "InitialState",
+    "OutcomeStatus",
+    "LessonRun",
+    "load_lesson",
+    "load_lessons",
+    "list_lessons",
+    "parse_lesson",
+    "run_lesson",
+    "outcome_status",
+    "evaluate_outcomes",
+]
 
 
 def shipped_lessons_dir() -> Path:
@@ -62,8 +103,10 @@ def shipped_lessons_dir() -> Path:
     folder = files("uotcs_core.lesson_files")
     # A wheel installs unzipped, so this is a real folder; a zipped import would not be.
     if not isinstance(folder, Path):
-        raise RuntimeError(f"the shipped lessons are not in a folder on disk ({folder!r}); install the "
-                           "package unzipped (pip install uotcs-lab)")
+        raise RuntimeError(
+            f"the shipped lessons are not in a folder on disk ({folder!r}); install the "
+            "package unzipped (pip install uotcs-lab)"
+        )
     return folder
 
 
@@ -145,8 +188,11 @@ class Lesson:
         """The setpoints after 0, 1, … n entries, in one pass (linear in the schedule)."""
         travel_on = self.controller.travel != "off"
         i = self.initial
-        ref = [math.radians(i.travel_deg) if travel_on else math.nan, math.radians(i.elevation_deg),
-               math.nan if travel_on else math.radians(i.pitch_deg)]
+        ref = [
+            math.radians(i.travel_deg) if travel_on else math.nan,
+            math.radians(i.elevation_deg),
+            math.nan if travel_on else math.radians(i.pitch_deg),
+        ]
         out = [np.array(ref)]
         for entry in self.schedule:
             for j, axis in enumerate(AXES):
@@ -200,34 +246,60 @@ def parse_lesson(text: str, file="<lesson>", name: str = "lesson") -> Lesson:
     """
     try:
         if len(text) > MAX_LESSON_CHARS:
-            raise LessonError(file, "(file)", f"{len(text)} characters", "too large",
-                              f"at most {MAX_LESSON_CHARS} characters") from None
+            raise LessonError(
+                file, "(file)", f"{len(text)} characters", "too large", f"at most {MAX_LESSON_CHARS} characters"
+            ) from None
         data = tomllib.loads(text)
     except RecursionError:
-        raise LessonError(file, "(file)", "(nested arrays or tables)", "nested too deeply to read",
-                          "a lesson as docs/lessons.md describes: tables two or three levels deep") from None
+        raise LessonError(
+            file,
+            "(file)",
+            "(nested arrays or tables)",
+            "nested too deeply to read",
+            "a lesson as docs/lessons.md describes: tables two or three levels deep",
+        ) from None
     except tomllib.TOMLDecodeError as exc:
         m = re.search(r"line (\d+)", str(exc))
         line = int(m.group(1)) if m else 0
         lines = text.splitlines()
         value = lines[line - 1].strip() if 0 < line <= len(lines) else ""
-        raise LessonError(file, f"line {line}", value, f"not valid TOML ({exc})",
-                          'TOML syntax, e.g. duration_s = 20.0, title = "Text", [[schedule]]') from None
+        raise LessonError(
+            file,
+            f"line {line}",
+            value,
+            f"not valid TOML ({exc})",
+            'TOML syntax, e.g. duration_s = 20.0, title = "Text", [[schedule]]',
+        ) from None
     try:
         top = check_table(file, "", data, TOP_KEYS)
     except RecursionError:
-        raise LessonError(file, "(file)", "(nested arrays or tables)", "nested too deeply",
-                          "tables two or three levels deep, as docs/lessons.md describes") from None
+        raise LessonError(
+            file,
+            "(file)",
+            "(nested arrays or tables)",
+            "nested too deeply",
+            "tables two or three levels deep, as docs/lessons.md describes",
+        ) from None
     inh = inherited_defaults(file, top)
     if "title" not in top and inh["title"] is None:
         raise LessonError(file, "title", MISSING, "required key is missing", "a string")
     lw_given = "Lw" in top.get("params", {})
     if lw_given and "balance_at_deg" in top:
-        raise LessonError(file, "balance_at_deg", top["balance_at_deg"], "conflicts with params.Lw",
-                          "either params.Lw or balance_at_deg")
+        raise LessonError(
+            file,
+            "balance_at_deg",
+            top["balance_at_deg"],
+            "conflicts with params.Lw",
+            "either params.Lw or balance_at_deg",
+        )
     if top.get("plant", "paper") != "paper" and inh["linear"]:
-        raise LessonError(file, "plant", top["plant"], "a linearised-model lesson flies the paper's ideal rig",
-                          "'paper' (or leave it out) with this scenario")
+        raise LessonError(
+            file,
+            "plant",
+            top["plant"],
+            "a linearised-model lesson flies the paper's ideal rig",
+            "'paper' (or leave it out) with this scenario",
+        )
     model = top.get("model", inh["model"])
     # An explicit Lw replaces a balance inherited from the scenario.
     base, params = rig_params(file, top, model, top.get("balance_at_deg", None if lw_given else inh["balance"]))
@@ -240,19 +312,32 @@ def parse_lesson(text: str, file="<lesson>", name: str = "lesson") -> Lesson:
     duration = top.get("duration_s", inh["duration"])
     ctl = top.get("controls", {})
     lesson = Lesson(
-        name=name, path=None if file == "<lesson>" else Path(file), title=top.get("title", inh["title"]),
-        summary=top.get("summary", inh["summary"]), group=top.get("group", "Lessons"),
-        intro=top.get("intro", inh["intro"]), tasks=top.get("tasks", ()), questions=top.get("questions", ()),
-        scenario=top.get("scenario"), curve=inh["curve"].label if inh["curve"] else None, base_params=base,
-        model=model, params=params, initial=InitialState(**initial), controller=config,
+        name=name,
+        path=None if file == "<lesson>" else Path(file),
+        title=top.get("title", inh["title"]),
+        summary=top.get("summary", inh["summary"]),
+        group=top.get("group", "Lessons"),
+        intro=top.get("intro", inh["intro"]),
+        tasks=top.get("tasks", ()),
+        questions=top.get("questions", ()),
+        scenario=top.get("scenario"),
+        curve=inh["curve"].label if inh["curve"] else None,
+        base_params=base,
+        model=model,
+        params=params,
+        initial=InitialState(**initial),
+        controller=config,
         compare=compare_config(file, top, inh, config),
         saturation=Saturation(sat.get("enabled", sat_on), sat.get("f_max_N", f_max)),
         friction=tuple(top.get("friction", {}).get(a, 0.0) for a in AXES),
         schedule=schedule_entries(file, top["schedule"], duration, config) if "schedule" in top else inh["schedule"],
         duration_s=duration,
         controls=Controls(frozenset(ctl.get("shown", CONTROL_NAMES)), frozenset(ctl.get("locked", ()))),
-        outcomes=(), linear=inh["linear"], plant=top.get("plant", "paper"),
-        mystery=_mystery(file, top["mystery"], duration, name) if "mystery" in top else None)
+        outcomes=(),
+        linear=inh["linear"],
+        plant=top.get("plant", "paper"),
+        mystery=_mystery(file, top["mystery"], duration, name) if "mystery" in top else None,
+    )
     # Outcomes are checked against the built lesson: its schedule, setpoints and ghost.
     return replace(lesson, outcomes=checked_outcomes(file, top.get("outcomes", ()), lesson))
 
@@ -263,10 +348,19 @@ def _mystery(file, table: dict, duration: float, name: str):
 
     lo, hi = table["onset_s"]
     if hi >= duration:
-        raise LessonError(file, "mystery.onset_s", list(table["onset_s"]), "ends after the run",
-                          f"a range [from, to] with to < duration_s = {duration:g} s")
-    return Assignment.checked(table["faults"], (lo, hi), {k: v for k, v in table.items() if k in
-                                                          ("loss_pct", "friction_Nms", "bias_deg")}, lesson=name)
+        raise LessonError(
+            file,
+            "mystery.onset_s",
+            list(table["onset_s"]),
+            "ends after the run",
+            f"a range [from, to] with to < duration_s = {duration:g} s",
+        )
+    return Assignment.checked(
+        table["faults"],
+        (lo, hi),
+        {k: v for k, v in table.items() if k in ("loss_pct", "friction_Nms", "bias_deg")},
+        lesson=name,
+    )
 
 
 # --------------------------------------------------------------------------- loading
@@ -280,8 +374,13 @@ def lesson_path(name_or_path, directory: str | Path = LESSON_DIR) -> Path:
         return path
     path = Path(directory) / f"{text}.toml"
     if not path.is_file():
-        raise LessonError(directory, "lesson", text, "unknown lesson",
-                          "one of " + (", ".join(list_lessons(directory)) or "(none)") + ", or a path to a .toml file")
+        raise LessonError(
+            directory,
+            "lesson",
+            text,
+            "unknown lesson",
+            "one of " + (", ".join(list_lessons(directory)) or "(none)") + ", or a path to a .toml file",
+        )
     return path
 
 
@@ -318,8 +417,10 @@ def load_lesson(name_or_path, directory: str | Path = LESSON_DIR) -> Lesson:
 def list_lessons(directory: str | Path = LESSON_DIR) -> list[str]:
     """Names of the lesson files in ``directory`` (sorted; not validated)."""
     # natural order, so that the picker lists fig6, fig7a, ..., fig10 as the paper does
-    return sorted((p.stem for p in Path(directory).glob("*.toml")),
-                  key=lambda n: [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", n)])
+    return sorted(
+        (p.stem for p in Path(directory).glob("*.toml")),
+        key=lambda n: [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", n)],
+    )
 
 
 def load_lessons(directory: str | Path = LESSON_DIR) -> tuple[dict[str, Lesson], dict[str, LessonError]]:
@@ -341,8 +442,13 @@ def load_lessons(directory: str | Path = LESSON_DIR) -> tuple[dict[str, Lesson],
         except LessonError as exc:
             errors[name] = exc
         except Exception as exc:  # a bug must become an error card, not take the lab down
-            errors[name] = LessonError(path, "(lesson)", name, f"could not be loaded ({type(exc).__name__}: {exc})",
-                                       "a lesson as described in docs/lessons.md")
+            errors[name] = LessonError(
+                path,
+                "(lesson)",
+                name,
+                f"could not be loaded ({type(exc).__name__}: {exc})",
+                "a lesson as described in docs/lessons.md",
+            )
     return lessons, errors
 
 
@@ -396,8 +502,9 @@ def _measure(lesson: Lesson, o: Outcome, t, x, u, t0: float) -> float:
     ref = math.degrees(lesson.setpoints(o.after_step)[j])
     if o.metric in ("max_value", "min_value", "max_abs_error"):
         yw = y[at]
-        return float({"max_value": np.max(yw), "min_value": np.min(yw),
-                      "max_abs_error": np.max(np.abs(ref - yw))}[o.metric])
+        return float(
+            {"max_value": np.max(yw), "min_value": np.min(yw), "max_abs_error": np.max(np.abs(ref - yw))}[o.metric]
+        )
     # step_metrics needs a sample at or before t0 (it interpolates there)
     i0 = max(0, int(np.searchsorted(t, t0 + EPS, side="right")) - 1)
     tw, yw = t[i0:], y[i0:]
@@ -484,24 +591,41 @@ class LessonRun:
 
 def _simulate(lesson: Lesson, config: ControllerConfig, duration: float) -> Trajectory:
     params, x0 = lesson.params, lesson.x0()
-    controller = build_controller(params, config, saturation=lesson.saturation,
-                                  initial_thrust=lesson.initial_thrust())
+    controller = build_controller(params, config, saturation=lesson.saturation, initial_thrust=lesson.initial_thrust())
     if lesson.linear:
         from ...model.linearization import linearize
 
         A, B = linearize(params, x0, np.zeros(2))
-        traj = simulate_linear(A, B, x0, np.zeros(2), x0, duration, controller=controller,
-                               reference=lesson.reference, saturation=lesson.saturation)
+        traj = simulate_linear(
+            A,
+            B,
+            x0,
+            np.zeros(2),
+            x0,
+            duration,
+            controller=controller,
+            reference=lesson.reference,
+            saturation=lesson.saturation,
+        )
     else:
         rig = bench_plant(lesson.plant)  # the bench's friction adds to the lesson's (the lab's too)
         f0 = lesson.initial_thrust()
         test = lesson.flight  # a studio test's ramps, pulses and faults, as run_test plays them
-        traj = simulate(params, x0, duration, controller=controller,
-                        reference=lesson.reference if test is None else test.reference,
-                        saturation=lesson.saturation, friction=np.add(lesson.friction, rig.friction), stops=STOPS,
-                        actuators=rig.actuators, sensors=rig.sensors, rotor_start=(f0, f0),
-                        disturbance=None if test is None else test.disturbance(),
-                        fault=None if test is None else test.fault_hook())
+        traj = simulate(
+            params,
+            x0,
+            duration,
+            controller=controller,
+            reference=lesson.reference if test is None else test.reference,
+            saturation=lesson.saturation,
+            friction=np.add(lesson.friction, rig.friction),
+            stops=STOPS,
+            actuators=rig.actuators,
+            sensors=rig.sensors,
+            rotor_start=(f0, f0),
+            disturbance=None if test is None else test.disturbance(),
+            fault=None if test is None else test.fault_hook(),
+        )
     traj.meta.update(lesson=lesson.name)
     return traj
 
@@ -525,8 +649,14 @@ def run_lesson(lesson: Lesson, duration: float | None = None) -> LessonRun:
     T = lesson.duration_s if duration is None else float(duration)
     main_traj = _simulate(lesson, lesson.controller, T)
     ghost = _simulate(lesson, lesson.compare.config, T) if lesson.compare is not None else None
-    results = evaluate_outcomes(lesson, main_traj.t, main_traj.x, main_traj.u, t_now=T,
-                                compare=(ghost.x, ghost.u) if ghost is not None else None)
+    results = evaluate_outcomes(
+        lesson,
+        main_traj.t,
+        main_traj.x,
+        main_traj.u,
+        t_now=T,
+        compare=(ghost.x, ghost.u) if ghost is not None else None,
+    )
     return LessonRun(lesson, main_traj, ghost, results)
 
 
@@ -545,8 +675,7 @@ def check_lesson(target, directory: str | Path = LESSON_DIR) -> bool:
     except ValueError as exc:  # e.g. a simulation that diverges
         print(f"ERROR {lesson.name}: loaded, but the run failed: {exc}")
         return False
-    print(f"{lesson.name}: {lesson.title} ({lesson.duration_s:g} s simulated in "
-          f"{time.perf_counter() - t0:.2f} s)")
+    print(f"{lesson.name}: {lesson.title} ({lesson.duration_s:g} s simulated in {time.perf_counter() - t0:.2f} s)")
     for r in run.results:
         print(f"  {r.text()}")
     if not lesson.outcomes:

@@ -29,11 +29,39 @@ from ..scenarios import SCENARIOS
 
 _ELEV, _PITCH = LIMITS["elevation"], LIMITS["pitch"]  # setpoint and start ranges [deg]
 
-__all__ = ["LessonError", "Key", "CONTROL_NAMES", "METRICS", "METRIC_LABELS", "metric_label", "unit_text", "quantity",
-           "OP_TEXT", "STEP_METRICS", "WINDOW_METRICS", "THRUST_METRICS",
-           "OPS", "AXES", "OUTCOME_AXES", "TOP_KEYS", "MISSING", "ScheduleEntry", "InitialState", "Outcome",
-           "Controls", "Compare", "check_table", "check_value", "describe_allowed", "controller_config",
-           "schedule_entries", "checked_outcomes", "rig_params", "inherited_defaults", "compare_config"]
+__all__ = [
+    "LessonError",
+    "Key",
+    "CONTROL_NAMES",
+    "METRICS",
+    "METRIC_LABELS",
+    "metric_label",
+    "unit_text",
+    "quantity",
+    "OP_TEXT",
+    "STEP_METRICS",
+    "WINDOW_METRICS",
+    "THRUST_METRICS",
+    "OPS",
+    "AXES",
+    "OUTCOME_AXES",
+    "TOP_KEYS",
+    "MISSING",
+    "ScheduleEntry",
+    "InitialState",
+    "Outcome",
+    "Controls",
+    "Compare",
+    "check_table",
+    "check_value",
+    "describe_allowed",
+    "controller_config",
+    "schedule_entries",
+    "checked_outcomes",
+    "rig_params",
+    "inherited_defaults",
+    "compare_config",
+]
 
 # The lab's controls a lesson can show, hide or lock: the registry ``uotcs_core.controls``
 # (a live view: a control registered later is a valid lesson key too).
@@ -67,15 +95,28 @@ METRICS: dict[str, tuple[str, str]] = {**STEP_METRICS, **WINDOW_METRICS, **THRUS
 #: for the lessons' metrics and the studio's specification metrics
 #: (``studio_specs.SPEC_METRICS``), which share some names; a test keeps both covered.
 METRIC_LABELS: dict[str, str] = {
-    "overshoot_pct": "overshoot", "peak": "peak angle", "peak_time_s": "peak time", "rise_time_s": "rise time",
-    "settling_time_s": "settling time", "steady_state_error": "steady-state error",
-    "iae": "integral of |error| (IAE)", "itae": "integral of time × |error| (ITAE)", "step_size": "step size",
-    "final_value": "final angle", "max_value": "largest angle", "min_value": "smallest angle",
-    "max_abs_error": "largest |error|", "effort": "thrust effort ∫(Ff² + Fb²) dt",
-    "max_thrust_N": "largest thrust", "saturated_pct": "time at a thrust limit",
+    "overshoot_pct": "overshoot",
+    "peak": "peak angle",
+    "peak_time_s": "peak time",
+    "rise_time_s": "rise time",
+    "settling_time_s": "settling time",
+    "steady_state_error": "steady-state error",
+    "iae": "integral of |error| (IAE)",
+    "itae": "integral of time × |error| (ITAE)",
+    "step_size": "step size",
+    "final_value": "final angle",
+    "max_value": "largest angle",
+    "min_value": "smallest angle",
+    "max_abs_error": "largest |error|",
+    "effort": "thrust effort ∫(Ff² + Fb²) dt",
+    "max_thrust_N": "largest thrust",
+    "saturated_pct": "time at a thrust limit",
     # the studio's specification metrics
-    "steady_state_error_deg": "steady-state error", "max_deviation_deg": "largest deviation",
-    "recovery_time_s": "recovery time", "tracking_error_deg": "tracking error", "peak_thrust_N": "peak thrust",
+    "steady_state_error_deg": "steady-state error",
+    "max_deviation_deg": "largest deviation",
+    "recovery_time_s": "recovery time",
+    "tracking_error_deg": "tracking error",
+    "peak_thrust_N": "peak thrust",
     "time_on_stop_s": "time on a stop",
 }
 #: Units as they are printed for a reader (the tables above keep the ASCII names).
@@ -195,8 +236,11 @@ def _type_ok(key: Key, value) -> bool:
 
 
 def _pair_ok(value) -> bool:
-    return isinstance(value, list) and len(value) == 2 and all(
-        isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+    return (
+        isinstance(value, list)
+        and len(value) == 2
+        and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+    )
 
 
 #: Bounds that keep a hostile or broken file from tying up the server (issue 12).
@@ -215,7 +259,9 @@ def check_value(file, path: str, key: Key, value):
     for i, text in enumerate(texts):
         if len(text) > MAX_TEXT_CHARS:
             where = path if key.kind == "str" else f"{path}[{i}]"
-            raise LessonError(file, where, f"{len(text)} characters", "too long", f"at most {MAX_TEXT_CHARS} characters")
+            raise LessonError(
+                file, where, f"{len(text)} characters", "too long", f"at most {MAX_TEXT_CHARS} characters"
+            )
     if key.kind == "table_list":
         return tuple(check_table(file, f"{path}[{i}]", item, key.sub) for i, item in enumerate(value))
     if key.kind == "table":
@@ -256,8 +302,9 @@ def check_table(file, path: str, table: dict, keys: dict[str, Key]) -> dict:
     out = {}
     for name, value in table.items():
         if name not in keys:
-            raise LessonError(file, prefix + name, value, "unknown key",
-                              ("keys " + ", ".join(keys)) if keys else "no keys here")
+            raise LessonError(
+                file, prefix + name, value, "unknown key", ("keys " + ", ".join(keys)) if keys else "no keys here"
+            )
         out[name] = check_value(file, prefix + name, keys[name], value)
     for name, key in keys.items():
         if key.required and name not in table:
@@ -274,17 +321,17 @@ _CONTROLLER = {
     "elevation": Key("str", "elevation controller", "flc", choices=AXIS_KINDS),
     "pitch": Key("str", "pitch controller", "flc", choices=AXIS_KINDS),
     "travel": Key("str", "travel controller (a cascade that sets the pitch setpoint)", "off", choices=TRAVEL_KINDS),
-    "share": Key("float", "the paper's 'gain': share of the controller output per motor", 0.5, "", 0.0, 2.0,
-                 open_lo=True),
+    "share": Key(
+        "float", "the paper's 'gain': share of the controller output per motor", 0.5, "", 0.0, 2.0, open_lo=True
+    ),
     "feedforward": Key("bool", "add the eq. (8) trim thrust at the elevation setpoint", False),
     "anti_windup": Key("bool", "FLC conditional integration / PID back-calculation", True),
-    "rule_table": Key("str", "fuzzy rule table: MacVicar-Whelan or the paper's printed Table 3", "mvw",
-                      choices=("mvw", "paper")),
-    "period_s": Key("float", "controller sample period (a multiple of the 2 ms simulator step)", 0.01, "s",
-                    DT, 0.1),
+    "rule_table": Key(
+        "str", "fuzzy rule table: MacVicar-Whelan or the paper's printed Table 3", "mvw", choices=("mvw", "paper")
+    ),
+    "period_s": Key("float", "controller sample period (a multiple of the 2 ms simulator step)", 0.01, "s", DT, 0.1),
     # Which gain names exist depends on the controller kind: lessons.py checks them.
-    "gains": Key("table", "gain overrides per group: [controller.gains.elevation|pitch|travel|lqr]", {},
-                 sub=None),
+    "gains": Key("table", "gain overrides per group: [controller.gains.elevation|pitch|travel|lqr]", {}, sub=None),
 }
 
 TOP_KEYS: dict[str, Key] = {
@@ -296,65 +343,136 @@ TOP_KEYS: dict[str, Key] = {
     "questions": Key("str_list", "markdown, one item per question", ()),
     "scenario": Key("str", "take the rig, start, steps and controller from this scenario (uotcs list)"),
     "curve": Key("str", "the scenario's curve label (a1, b1 ...); default its first curve"),
-    "model": Key("str", "'second' = massless main beam and pendulum link (reference [1])", "first",
-                 choices=("first", "second")),
-    "plant": Key("str", "the rig flown: 'paper' = ideal, 'bench' = rotor lag, dead zone and encoders "
-                 "(uotcs_core.model.bench)", "paper", choices=tuple(PLANTS)),
+    "model": Key(
+        "str", "'second' = massless main beam and pendulum link (reference [1])", "first", choices=("first", "second")
+    ),
+    "plant": Key(
+        "str",
+        "the rig flown: 'paper' = ideal, 'bench' = rotor lag, dead zone and encoders (uotcs_core.model.bench)",
+        "paper",
+        choices=tuple(PLANTS),
+    ),
     "balance_at_deg": _deg("set Lw by eq. (8) so that the rig rests here with the motors off", _ELEV.lo, _ELEV.hi),
     "duration_s": Key("float", "length of the run", 25.0, "s", 0.0, MAX_DURATION, open_lo=True),
-    "params": Key("table", "parameter overrides, Params field names, SI units", {},
-                  sub={n: Key("float", f"Params.{n}", None, PARAM_UNITS[n]) for n in PARAM_NAMES}),
-    "initial": Key("table", "start state", {}, sub={
-        "travel_deg": _deg("travel angle", -180.0, 180.0, 0.0),
-        "elevation_deg": _deg("elevation angle (default: where the rig rests)", _ELEV.lo, _ELEV.hi),
-        "pitch_deg": _deg("pitch angle", _PITCH.lo, _PITCH.hi, 0.0),
-        "held": Key("bool", "start held by the trim thrust (the paper's 'initial thrust force')", False),
-    }),
+    "params": Key(
+        "table",
+        "parameter overrides, Params field names, SI units",
+        {},
+        sub={n: Key("float", f"Params.{n}", None, PARAM_UNITS[n]) for n in PARAM_NAMES},
+    ),
+    "initial": Key(
+        "table",
+        "start state",
+        {},
+        sub={
+            "travel_deg": _deg("travel angle", -180.0, 180.0, 0.0),
+            "elevation_deg": _deg("elevation angle (default: where the rig rests)", _ELEV.lo, _ELEV.hi),
+            "pitch_deg": _deg("pitch angle", _PITCH.lo, _PITCH.hi, 0.0),
+            "held": Key("bool", "start held by the trim thrust (the paper's 'initial thrust force')", False),
+        },
+    ),
     "controller": Key("table", "the main helicopter's controller", {}, sub=_CONTROLLER),
-    "compare": Key("table", "a second controller for the lab's ghost helicopter", None, sub={
-        **_CONTROLLER,
-        "curve": Key("str", "start from this curve of the lesson's scenario"),
-        "label": Key("str", "legend of the ghost", "compare"),
-    }),
-    "saturation": Key("table", "per-motor thrust limits [0, f_max_N]", {}, sub={
-        "enabled": Key("bool", "clip each motor's thrust", True),
-        "f_max_N": Key("float", "upper thrust limit per motor", DEFAULT_FMAX, "N", 0.05, 2.0),
-    }),
-    "friction": Key("table", "viscous joint friction (the paper's model has none)", {}, sub={
-        a: Key("float", f"{a} joint", 0.0, "N m s/rad", LIMITS["friction"].lo, LIMITS["friction"].hi) for a in AXES}),
-    "schedule": Key("table_list", "time-tagged setpoint changes; a field left out keeps its value", (), sub={
-        "t_s": Key("float", "time of the change (strictly increasing, < duration_s)", None, "s", 0.0, MAX_DURATION,
-                   required=True),
-        "elevation_deg": _deg("elevation setpoint", _ELEV.lo, _ELEV.hi),
-        "pitch_deg": _deg("pitch setpoint (not with a travel controller)", _PITCH.lo, _PITCH.hi),
-        "travel_deg": _deg("travel setpoint (needs a travel controller)", -180.0, 180.0),
-    }),
-    "controls": Key("table", "which of the lab's controls are shown and which are locked", {}, sub={
-        "shown": Key("str_list", "controls shown (default: all)", CONTROL_NAMES, choices=CONTROL_NAMES),
-        "locked": Key("str_list", "controls shown but not editable", (), choices=CONTROL_NAMES),
-    }),
-    "mystery": Key("table", "a hidden fault for each tab, drawn from this set (docs/diagnosis.md)", None, sub={
-        "faults": Key("str_list", "the faults a tab may get ('none': no fault)", None, choices=FAULT_NAMES,
-                      required=True),
-        "onset_s": Key("pair", "when the fault starts, drawn in this range (before duration_s)", None, "s", 0.0,
-                       MAX_ONSET_S, required=True),
-        **{k: Key("pair", f"the size of a {what}, drawn in this range", default, unit, *allowed)
-           for (k, (allowed, default, unit, _)), what in zip(SIZE_KEYS.items(), (
-               "rotor's thrust loss", "bearing's extra friction", "encoder's bias (either sign)"))},
-    }),
-    "outcomes": Key("table_list", "expected outcomes the student checks", (), sub={
-        "axis": Key("str", "angle axis, or 'motors' for the thrust metrics", None, choices=OUTCOME_AXES,
-                    required=True),
-        "metric": Key("str", "what is measured", None, choices=tuple(METRICS), required=True),
-        "op": Key("str", "comparison", None, choices=OPS, required=True),
-        "value": Key("number_or_pair", "threshold in the metric's unit ([lo, hi] for 'between')", None,
-                     required=True),
-        "after_step": Key("int", "1 = the first schedule entry's window, 0 = from the start to it", 1, "", 0,
-                          1000),
-        "of": Key("str", "which helicopter: the main one or the compare ghost", "main",
-                  choices=("main", "compare")),
-        "label": Key("str", "text shown to the student (default: generated)", ""),
-    }),
+    "compare": Key(
+        "table",
+        "a second controller for the lab's ghost helicopter",
+        None,
+        sub={
+            **_CONTROLLER,
+            "curve": Key("str", "start from this curve of the lesson's scenario"),
+            "label": Key("str", "legend of the ghost", "compare"),
+        },
+    ),
+    "saturation": Key(
+        "table",
+        "per-motor thrust limits [0, f_max_N]",
+        {},
+        sub={
+            "enabled": Key("bool", "clip each motor's thrust", True),
+            "f_max_N": Key("float", "upper thrust limit per motor", DEFAULT_FMAX, "N", 0.05, 2.0),
+        },
+    ),
+    "friction": Key(
+        "table",
+        "viscous joint friction (the paper's model has none)",
+        {},
+        sub={
+            a: Key("float", f"{a} joint", 0.0, "N m s/rad", LIMITS["friction"].lo, LIMITS["friction"].hi) for a in AXES
+        },
+    ),
+    "schedule": Key(
+        "table_list",
+        "time-tagged setpoint changes; a field left out keeps its value",
+        (),
+        sub={
+            "t_s": Key(
+                "float",
+                "time of the change (strictly increasing, < duration_s)",
+                None,
+                "s",
+                0.0,
+                MAX_DURATION,
+                required=True,
+            ),
+            "elevation_deg": _deg("elevation setpoint", _ELEV.lo, _ELEV.hi),
+            "pitch_deg": _deg("pitch setpoint (not with a travel controller)", _PITCH.lo, _PITCH.hi),
+            "travel_deg": _deg("travel setpoint (needs a travel controller)", -180.0, 180.0),
+        },
+    ),
+    "controls": Key(
+        "table",
+        "which of the lab's controls are shown and which are locked",
+        {},
+        sub={
+            "shown": Key("str_list", "controls shown (default: all)", CONTROL_NAMES, choices=CONTROL_NAMES),
+            "locked": Key("str_list", "controls shown but not editable", (), choices=CONTROL_NAMES),
+        },
+    ),
+    "mystery": Key(
+        "table",
+        "a hidden fault for each tab, drawn from this set (docs/diagnosis.md)",
+        None,
+        sub={
+            "faults": Key(
+                "str_list", "the faults a tab may get ('none': no fault)", None, choices=FAULT_NAMES, required=True
+            ),
+            "onset_s": Key(
+                "pair",
+                "when the fault starts, drawn in this range (before duration_s)",
+                None,
+                "s",
+                0.0,
+                MAX_ONSET_S,
+                required=True,
+            ),
+            **{
+                k: Key("pair", f"the size of a {what}, drawn in this range", default, unit, *allowed)
+                for (k, (allowed, default, unit, _)), what in zip(
+                    SIZE_KEYS.items(),
+                    ("rotor's thrust loss", "bearing's extra friction", "encoder's bias (either sign)"),
+                )
+            },
+        },
+    ),
+    "outcomes": Key(
+        "table_list",
+        "expected outcomes the student checks",
+        (),
+        sub={
+            "axis": Key(
+                "str", "angle axis, or 'motors' for the thrust metrics", None, choices=OUTCOME_AXES, required=True
+            ),
+            "metric": Key("str", "what is measured", None, choices=tuple(METRICS), required=True),
+            "op": Key("str", "comparison", None, choices=OPS, required=True),
+            "value": Key(
+                "number_or_pair", "threshold in the metric's unit ([lo, hi] for 'between')", None, required=True
+            ),
+            "after_step": Key("int", "1 = the first schedule entry's window, 0 = from the start to it", 1, "", 0, 1000),
+            "of": Key(
+                "str", "which helicopter: the main one or the compare ghost", "main", choices=("main", "compare")
+            ),
+            "label": Key("str", "text shown to the student (default: generated)", ""),
+        },
+    ),
 }
 
 
@@ -443,27 +561,44 @@ class Compare:
 # ---------------------------------------------------------------------------- cross-key checks
 def _gains(file, path, kinds: dict, given: dict, inherited: dict) -> dict:
     """Gain groups checked against the specs of the chosen controller kinds."""
-    groups = {"lqr": "lqr" if kinds["elevation"] == "lqr" else None,
-              "elevation": None if kinds["elevation"] == "lqr" else kinds["elevation"],
-              "pitch": None if kinds["pitch"] == "lqr" else kinds["pitch"],
-              "travel": kinds["travel"] if kinds["travel"] not in ("off", "lqr") else None}
+    groups = {
+        "lqr": "lqr" if kinds["elevation"] == "lqr" else None,
+        "elevation": None if kinds["elevation"] == "lqr" else kinds["elevation"],
+        "pitch": None if kinds["pitch"] == "lqr" else kinds["pitch"],
+        "travel": kinds["travel"] if kinds["travel"] not in ("off", "lqr") else None,
+    }
     valid = [g for g, k in groups.items() if k]
     out = {g: dict(v) for g, v in inherited.items() if groups.get(g)}
     for group, table in given.items():
         gpath = f"{path}.{group}"
         if group not in valid or not isinstance(table, dict):
-            raise LessonError(file, gpath, table, "no such gain group for these controllers",
-                              f"a table for one of {', '.join(valid) or '(none)'}")
+            raise LessonError(
+                file,
+                gpath,
+                table,
+                "no such gain group for these controllers",
+                f"a table for one of {', '.join(valid) or '(none)'}",
+            )
         specs = gain_specs(groups[group], "elevation" if group == "lqr" else group)
         for name, value in table.items():
             spec = specs.get(name)
             if spec is None:
-                raise LessonError(file, f"{gpath}.{name}", value, f"unknown gain of a {groups[group]} controller",
-                                  "gains " + ", ".join(specs))
+                raise LessonError(
+                    file,
+                    f"{gpath}.{name}",
+                    value,
+                    f"unknown gain of a {groups[group]} controller",
+                    "gains " + ", ".join(specs),
+                )
             ok = isinstance(value, (int, float)) and not isinstance(value, bool)
             if not ok or not (math.isfinite(value) and spec.lo <= value <= spec.hi):
-                raise LessonError(file, f"{gpath}.{name}", value, "wrong type" if not ok else "out of range",
-                                  f"a number, {spec.lo:g} <= x <= {spec.hi:g} {spec.unit} ({spec.label})")
+                raise LessonError(
+                    file,
+                    f"{gpath}.{name}",
+                    value,
+                    "wrong type" if not ok else "out of range",
+                    f"a number, {spec.lo:g} <= x <= {spec.hi:g} {spec.unit} ({spec.label})",
+                )
             out.setdefault(group, {})[name] = float(value)
     return out
 
@@ -476,11 +611,21 @@ def controller_config(file, path: str, given: dict, base: ControllerConfig) -> C
     gains = _gains(file, f"{path}.gains", kinds, given.get("gains", {}), kept)
     period = given.get("period_s", base.period)
     if abs(period / DT - round(period / DT)) > 1e-6:
-        raise LessonError(file, f"{path}.period_s", period, "not a whole number of simulator steps",
-                          f"a multiple of {DT * 1000:g} ms, e.g. 0.01")
+        raise LessonError(
+            file,
+            f"{path}.period_s",
+            period,
+            "not a whole number of simulator steps",
+            f"a multiple of {DT * 1000:g} ms, e.g. 0.01",
+        )
     try:
-        return replace(base, **kinds, gains=gains, period=period,
-                       **{k: given[k] for k in ("share", "feedforward", "anti_windup", "rule_table") if k in given})
+        return replace(
+            base,
+            **kinds,
+            gains=gains,
+            period=period,
+            **{k: given[k] for k in ("share", "feedforward", "anti_windup", "rule_table") if k in given},
+        )
     except ValueError as exc:  # e.g. LQR on one axis only
         raise LessonError(file, path, kinds, str(exc), "elevation and pitch both 'lqr', or neither") from None
 
@@ -493,17 +638,33 @@ def schedule_entries(file, entries, duration: float, config: ControllerConfig) -
         if len(e) == 1:
             raise LessonError(file, p, e, "the entry changes no setpoint", "t_s plus at least one *_deg key")
         if e["t_s"] <= last:
-            raise LessonError(file, f"{p}.t_s", e["t_s"], f"not after schedule[{i - 1}].t_s = {last:g}",
-                              "strictly increasing times")
+            raise LessonError(
+                file, f"{p}.t_s", e["t_s"], f"not after schedule[{i - 1}].t_s = {last:g}", "strictly increasing times"
+            )
         if e["t_s"] >= duration:
-            raise LessonError(file, f"{p}.t_s", e["t_s"], f"not before the end (duration_s = {duration:g})",
-                              f"0 <= t_s < {duration:g} s")
+            raise LessonError(
+                file,
+                f"{p}.t_s",
+                e["t_s"],
+                f"not before the end (duration_s = {duration:g})",
+                f"0 <= t_s < {duration:g} s",
+            )
         if "travel_deg" in e and config.travel == "off":
-            raise LessonError(file, f"{p}.travel_deg", e["travel_deg"], "no travel controller to follow it",
-                              "travel_deg with controller.travel = 'flc', 'pid' or 'lqr'")
+            raise LessonError(
+                file,
+                f"{p}.travel_deg",
+                e["travel_deg"],
+                "no travel controller to follow it",
+                "travel_deg with controller.travel = 'flc', 'pid' or 'lqr'",
+            )
         if "pitch_deg" in e and config.travel != "off":
-            raise LessonError(file, f"{p}.pitch_deg", e["pitch_deg"], "the travel controller sets the pitch setpoint",
-                              "pitch_deg only with controller.travel = 'off'")
+            raise LessonError(
+                file,
+                f"{p}.pitch_deg",
+                e["pitch_deg"],
+                "the travel controller sets the pitch setpoint",
+                "pitch_deg only with controller.travel = 'off'",
+            )
         last = e["t_s"]
         out.append(ScheduleEntry(**e))
     return tuple(out)
@@ -517,11 +678,21 @@ def checked_outcomes(file, items, lesson) -> tuple[Outcome, ...]:
         p = f"outcomes[{i}]"
         o = Outcome(**o)
         if o.after_step > n:
-            raise LessonError(file, f"{p}.after_step", o.after_step, f"the schedule has {n} entries",
-                              f"0 to {n} (1 = the window of schedule[0])")
+            raise LessonError(
+                file,
+                f"{p}.after_step",
+                o.after_step,
+                f"the schedule has {n} entries",
+                f"0 to {n} (1 = the window of schedule[0])",
+            )
         if (o.axis == "motors") != (o.metric in THRUST_METRICS):
-            raise LessonError(file, f"{p}.axis", o.axis, f"does not go with metric {o.metric!r}",
-                              "axis = 'motors' exactly for " + ", ".join(THRUST_METRICS))
+            raise LessonError(
+                file,
+                f"{p}.axis",
+                o.axis,
+                f"does not go with metric {o.metric!r}",
+                "axis = 'motors' exactly for " + ", ".join(THRUST_METRICS),
+            )
         if o.op == "between" and not (isinstance(o.value, tuple) and o.value[0] < o.value[1]):
             raise LessonError(file, f"{p}.value", o.value, "op 'between' needs two numbers", "[lo, hi] with lo < hi")
         if o.op != "between" and isinstance(o.value, tuple):
@@ -530,19 +701,26 @@ def checked_outcomes(file, items, lesson) -> tuple[Outcome, ...]:
             raise LessonError(file, f"{p}.of", o.of, "the lesson has no [compare] ghost", "'main' or add [compare]")
         start, end = lesson.window(o.after_step)
         if end <= start:
-            raise LessonError(file, f"{p}.after_step", 0, "schedule[0] is at t_s = 0: no time before it",
-                              f"1 to {n}")
+            raise LessonError(file, f"{p}.after_step", 0, "schedule[0] is at t_s = 0: no time before it", f"1 to {n}")
         if o.axis != "motors":
             j = AXES.index(o.axis)
             before, after = lesson.setpoints(max(o.after_step - 1, 0))[j], lesson.setpoints(o.after_step)[j]
             if o.metric in STEP_METRICS and not (o.after_step and abs(after - before) > EPS):
-                raise LessonError(file, f"{p}.metric", o.metric,
-                                  f"the {o.axis} setpoint does not change at step {o.after_step}",
-                                  "a step metric where that axis steps, or final_value, max_value, min_value, "
-                                  "max_abs_error")
+                raise LessonError(
+                    file,
+                    f"{p}.metric",
+                    o.metric,
+                    f"the {o.axis} setpoint does not change at step {o.after_step}",
+                    "a step metric where that axis steps, or final_value, max_value, min_value, max_abs_error",
+                )
             if o.metric == "max_abs_error" and not math.isfinite(after):
-                raise LessonError(file, f"{p}.metric", o.metric, f"the {o.axis} axis has no setpoint here",
-                                  "final_value, max_value or min_value")
+                raise LessonError(
+                    file,
+                    f"{p}.metric",
+                    o.metric,
+                    f"the {o.axis} axis has no setpoint here",
+                    "final_value, max_value or min_value",
+                )
         out.append(o)
     return tuple(out)
 
@@ -559,8 +737,9 @@ def rig_params(file, top: dict, model: str, balance: float | None) -> tuple[Para
                 Params().replace(**{name: value})
             except (TypeError, ValueError) as exc:
                 rule = re.search(r"must be (.*?), got", str(exc))
-                raise LessonError(file, f"params.{name}", value, "not a valid parameter value",
-                                  rule.group(1) if rule else str(exc)) from None
+                raise LessonError(
+                    file, f"params.{name}", value, "not a valid parameter value", rule.group(1) if rule else str(exc)
+                ) from None
         raise
     params = base.second_model() if model == "second" else base
     if balance is not None:
@@ -571,8 +750,13 @@ def rig_params(file, top: dict, model: str, balance: float | None) -> tuple[Para
         params = base.second_model() if model == "second" else base
     if not LW_RANGE[0] <= base.Lw <= LW_RANGE[1]:
         key, value = ("balance_at_deg", balance) if balance is not None else ("params.Lw", base.Lw)
-        raise LessonError(file, key, value, f"gives Lw = {base.Lw:.4f} m, outside the lab's counterweight range",
-                          f"Lw from {LW_RANGE[0]} to {LW_RANGE[1]} m")
+        raise LessonError(
+            file,
+            key,
+            value,
+            f"gives Lw = {base.Lw:.4f} m, outside the lab's counterweight range",
+            f"Lw from {LW_RANGE[0]} to {LW_RANGE[1]} m",
+        )
     return base, params
 
 
@@ -581,9 +765,20 @@ def inherited_defaults(file, top: dict) -> dict:
     if "curve" in top and "scenario" not in top:
         raise LessonError(file, "curve", top["curve"], "a curve needs a scenario", "scenario = 'fig11' and curve")
     if "scenario" not in top:
-        return dict(model="first", balance=None, initial={}, controller=ControllerConfig(),
-                    saturation=(True, DEFAULT_FMAX), schedule=(), duration=25.0, linear=False, title=None, curve=None,
-                    summary="", intro="")
+        return dict(
+            model="first",
+            balance=None,
+            initial={},
+            controller=ControllerConfig(),
+            saturation=(True, DEFAULT_FMAX),
+            schedule=(),
+            duration=25.0,
+            linear=False,
+            title=None,
+            curve=None,
+            summary="",
+            intro="",
+        )
     name = top["scenario"]
     if name not in SCENARIOS:
         raise LessonError(file, "scenario", name, "unknown scenario", "one of " + ", ".join(SCENARIOS))
@@ -594,10 +789,20 @@ def inherited_defaults(file, top: dict) -> dict:
         raise LessonError(file, "curve", label, f"{name} has no such curve", "one of " + ", ".join(labels))
     c = sc.curve(label)
     step = ScheduleEntry(0.0, sc.elevation_ref, sc.pitch_ref if c.pitch_step else 0.0)
-    return dict(model=c.model, balance=sc.balance_at, controller=c.config(), saturation=(c.saturation, DEFAULT_FMAX),
-                initial={"elevation_deg": sc.start_elevation, "held": sc.held_start}, schedule=(step,),
-                duration=sc.duration, linear=sc.linear, title=f"{sc.name}: {sc.title}", curve=c,
-                summary=f"curve {c.label}: {c.description}", intro=sc.notes)
+    return dict(
+        model=c.model,
+        balance=sc.balance_at,
+        controller=c.config(),
+        saturation=(c.saturation, DEFAULT_FMAX),
+        initial={"elevation_deg": sc.start_elevation, "held": sc.held_start},
+        schedule=(step,),
+        duration=sc.duration,
+        linear=sc.linear,
+        title=f"{sc.name}: {sc.title}",
+        curve=c,
+        summary=f"curve {c.label}: {c.description}",
+        intro=sc.notes,
+    )
 
 
 def compare_config(file, top: dict, inh: dict, main: ControllerConfig) -> Compare | None:
@@ -612,12 +817,18 @@ def compare_config(file, top: dict, inh: dict, main: ControllerConfig) -> Compar
         sc, main_curve = SCENARIOS[top["scenario"]], inh["curve"]
         labels = [c.label for c in sc.curves]
         if given["curve"] not in labels:
-            raise LessonError(file, "compare.curve", given["curve"], f"{sc.name} has no such curve",
-                              "one of " + ", ".join(labels))
+            raise LessonError(
+                file, "compare.curve", given["curve"], f"{sc.name} has no such curve", "one of " + ", ".join(labels)
+            )
         c = sc.curve(given.pop("curve"))
         # The lab's ghost shares the main helicopter's rig, saturation and setpoints.
         if (c.saturation, c.model, c.pitch_step) != (main_curve.saturation, main_curve.model, main_curve.pitch_step):
-            raise LessonError(file, "compare.curve", c.label, "the ghost shares the rig, saturation and setpoints",
-                              f"a curve of {sc.name} with the saturation, model and steps of {main_curve.label}")
+            raise LessonError(
+                file,
+                "compare.curve",
+                c.label,
+                "the ghost shares the rig, saturation and setpoints",
+                f"a curve of {sc.name} with the saturation, model and steps of {main_curve.label}",
+            )
         base, label = c.config(), label or c.description
     return Compare(controller_config(file, "compare", given, base), label or "compare")

@@ -9,11 +9,39 @@ would import the lesson format back while it is being imported.
 
 from __future__ import annotations
 
-__all__ = ["LoopAnalysis", "Margins", "analyze", "operating_point", "EncoderBias", "EncoderStuck", "ExtraFriction",
-           "ThrustLoss", "TorquePulse", "load_test", "parse_test", "RunList", "TestRun", "config_from_dict",
-           "config_to_dict", "run_test", "SPEC_METRICS", "Spec", "SpecResult", "evaluate_specs", "load_specs",
-           "spec_sheet_csv", "spec_sheet_markdown", "STANDARD_TESTS", "Event", "SetpointChange", "StudioTest",
-           "get_test", "ControllerFileError", "UserSpec", "load_user_spec"]
+__all__ = [
+    "LoopAnalysis",
+    "Margins",
+    "analyze",
+    "operating_point",
+    "EncoderBias",
+    "EncoderStuck",
+    "ExtraFriction",
+    "ThrustLoss",
+    "TorquePulse",
+    "load_test",
+    "parse_test",
+    "RunList",
+    "TestRun",
+    "config_from_dict",
+    "config_to_dict",
+    "run_test",
+    "SPEC_METRICS",
+    "Spec",
+    "SpecResult",
+    "evaluate_specs",
+    "load_specs",
+    "spec_sheet_csv",
+    "spec_sheet_markdown",
+    "STANDARD_TESTS",
+    "Event",
+    "SetpointChange",
+    "StudioTest",
+    "get_test",
+    "ControllerFileError",
+    "UserSpec",
+    "load_user_spec",
+]
 
 
 def __getattr__(name: str):

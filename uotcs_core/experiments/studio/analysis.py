@@ -44,8 +44,16 @@ from ...model.equilibrium import trim_thrust
 from ...model.linearization import linearize
 from .tests import StudioTest, get_test
 
-__all__ = ["LoopAnalysis", "Margins", "analyze", "operating_point", "margins", "twin_validity",
-           "twin_departure", "LOOPS"]
+__all__ = [
+    "LoopAnalysis",
+    "Margins",
+    "analyze",
+    "operating_point",
+    "margins",
+    "twin_validity",
+    "twin_departure",
+    "LOOPS",
+]
 
 LOOPS = ("elevation", "pitch")
 _EPS_T = 1e-9
@@ -78,7 +86,7 @@ def _blockdiag(*ms):
     out = np.zeros((rows, cols))
     i = j = 0
     for m in ms:
-        out[i:i + m.shape[0], j:j + m.shape[1]] = m
+        out[i : i + m.shape[0], j : j + m.shape[1]] = m
         i, j = i + m.shape[0], j + m.shape[1]
     return out
 
@@ -105,10 +113,14 @@ def _helicopter_block(ctrl: HelicopterController, rig, elevation: float) -> _SS:
         r_of_xt = -t_blk.C
         ne, npt, nt = e_blk.A.shape[0], p_blk.A.shape[0], t_blk.A.shape[0]
         A = _blockdiag(e_blk.A, p_blk.A, t_blk.A)
-        A[ne:ne + npt, ne + npt:] = p_blk.B[:, :1] @ r_of_xt
+        A[ne : ne + npt, ne + npt :] = p_blk.B[:, :1] @ r_of_xt
         B = np.vstack([e_blk.B @ Me, p_blk.B @ Mp, t_blk.B @ Mt])
-        C = np.vstack([np.hstack([e_blk.C, np.zeros((1, npt + nt))]),
-                       np.hstack([np.zeros((1, ne)), p_blk.C, p_blk.D[:, :1] @ r_of_xt])])
+        C = np.vstack(
+            [
+                np.hstack([e_blk.C, np.zeros((1, npt + nt))]),
+                np.hstack([np.zeros((1, ne)), p_blk.C, p_blk.D[:, :1] @ r_of_xt]),
+            ]
+        )
         D = np.vstack([e_blk.D @ Me, p_blk.D @ Mp])
         names = _named("elevation", e_blk) + _named("pitch", p_blk) + _named("travel", t_blk)
     else:
@@ -142,7 +154,7 @@ def _lqr_block(ctrl: LQRController, rig, elevation: float) -> _SS:
     S = dx[keep]
     errors = [1, 0] if ctrl.travel else [1, 2]
     Bz = dx[errors]
-    Kx, Kz = K[:, :len(keep)], K[:, len(keep):]
+    Kx, Kz = K[:, : len(keep)], K[:, len(keep) :]
     h = 1e-6
     slope = (max(0.0, trim_thrust(rig, elevation + h)) - max(0.0, trim_thrust(rig, elevation - h))) / (2 * h)
     to_cd = np.array([[0.5, 0.5], [-0.5, 0.5]])  # (Ff, Fb) -> (c, d)
@@ -182,7 +194,7 @@ def _trim(c) -> np.ndarray:
     (below 1e-12 of the largest), which would read as a high-order term."""
     c = np.asarray(c, dtype=float)
     big = np.flatnonzero(np.abs(c) > 1e-12 * np.max(np.abs(c))) if np.any(c) else []
-    return c[big[0]:] if len(big) else np.zeros(1)
+    return c[big[0] :] if len(big) else np.zeros(1)
 
 
 def _tf_eval(num, den, w):
@@ -236,8 +248,9 @@ def twin_validity(axis: FuzzyAxis, tolerance: float = 0.1) -> tuple[float, float
     out = []
     for which, gain, slope in ((0, axis.ke, twin.a), (1, axis.kde, twin.b)):
         xs = np.linspace(1e-3, 3.0, 3000)
-        F = np.array([float(axis.rulebase.evaluate(x, 0.0) if which == 0 else axis.rulebase.evaluate(0.0, x))
-                      for x in xs])
+        F = np.array(
+            [float(axis.rulebase.evaluate(x, 0.0) if which == 0 else axis.rulebase.evaluate(0.0, x)) for x in xs]
+        )
         bad = np.flatnonzero(np.abs(F - slope * xs) > tolerance * np.abs(slope * xs))
         x_ok = xs[bad[0] - 1] if bad.size and bad[0] > 0 else (0.0 if bad.size else xs[-1])
         out.append(x_ok / gain if gain > 0 else math.inf)
@@ -306,17 +319,31 @@ class LoopAnalysis:
 
     def to_dict(self) -> dict:
         """JSON-able summary: the operating point, poles (ωn, ζ), margins, notes."""
+
         def num(v):
             return float(v) if math.isfinite(v) else None
 
-        return {"test": self.test, "controller": self.label, "plant": self.plant,
-                "elevation_deg": self.elevation_deg, "pitch_deg": self.pitch_deg, "thrust_N": self.thrust_N,
-                "stable": self.stable,
-                "poles": [{"re": p.real, "im": abs(p.imag), "wn": wn, "zeta": num(z)} for p, wn, z in self.pole_rows()],
-                "margins": {k: {"gain": num(m.gain), "gain_db": num(m.gain_db), "w_gain": num(m.w_gain),
-                                "phase_deg": num(m.phase_deg), "w_phase": num(m.w_phase)}
-                            for k, m in self.loops.items()},
-                "notes": list(self.notes)}
+        return {
+            "test": self.test,
+            "controller": self.label,
+            "plant": self.plant,
+            "elevation_deg": self.elevation_deg,
+            "pitch_deg": self.pitch_deg,
+            "thrust_N": self.thrust_N,
+            "stable": self.stable,
+            "poles": [{"re": p.real, "im": abs(p.imag), "wn": wn, "zeta": num(z)} for p, wn, z in self.pole_rows()],
+            "margins": {
+                k: {
+                    "gain": num(m.gain),
+                    "gain_db": num(m.gain_db),
+                    "w_gain": num(m.w_gain),
+                    "phase_deg": num(m.phase_deg),
+                    "w_phase": num(m.w_phase),
+                }
+                for k, m in self.loops.items()
+            },
+            "notes": list(self.notes),
+        }
 
     @property
     def stable(self) -> bool:
@@ -324,21 +351,27 @@ class LoopAnalysis:
 
     def lines(self) -> list[str]:
         """What ``uotcs analyze`` prints."""
-        out = [f"{self.test}: {self.label} on the {self.plant} rig, linearised at elevation {self.elevation_deg:g}°, "
-               f"pitch {self.pitch_deg:g}°, {self.thrust_N:.4g} N per motor",
-               "closed-loop poles (one of each complex pair):",
-               f"  {'pole [1/s]':>26}  {'ωn [rad/s]':>10}  {'ζ':>7}"]
+        out = [
+            f"{self.test}: {self.label} on the {self.plant} rig, linearised at elevation {self.elevation_deg:g}°, "
+            f"pitch {self.pitch_deg:g}°, {self.thrust_N:.4g} N per motor",
+            "closed-loop poles (one of each complex pair):",
+            f"  {'pole [1/s]':>26}  {'ωn [rad/s]':>10}  {'ζ':>7}",
+        ]
         for p, wn, z in self.pole_rows():
             text = f"{p.real:.4g}" + (f" ± {abs(p.imag):.4g}j" if abs(p.imag) > 1e-9 else "")
             out.append(f"  {text:>26}  {wn:10.4g}  {z:7.3f}")
         out.append("stable" if self.stable else "NOT stable: a pole with real part >= 0")
         out.append("loop margins (broken at the rig's input, the other loop closed):")
         for name, m in self.loops.items():
-            gm = "inf (no phase crossover)" if math.isinf(m.gain) else \
-                f"{m.gain:.4g} ({m.gain_db:.2f} dB) at {m.w_gain:.4g} rad/s" + \
-                (" [a gain *reduction* margin: unstable if the loop gain falls below this]" if m.gain < 1 else "")
-            pm = "inf (no gain crossover)" if math.isinf(m.phase_deg) else \
-                f"{m.phase_deg:.2f}° at {m.w_phase:.4g} rad/s"
+            gm = (
+                "inf (no phase crossover)"
+                if math.isinf(m.gain)
+                else f"{m.gain:.4g} ({m.gain_db:.2f} dB) at {m.w_gain:.4g} rad/s"
+                + (" [a gain *reduction* margin: unstable if the loop gain falls below this]" if m.gain < 1 else "")
+            )
+            pm = (
+                "inf (no gain crossover)" if math.isinf(m.phase_deg) else f"{m.phase_deg:.2f}° at {m.w_phase:.4g} rad/s"
+            )
             out.append(f"  {name:9s} gain margin {gm}; phase margin {pm}")
         out += [f"note: {n}" for n in self.notes]
         return out
@@ -349,22 +382,27 @@ def _plant(test: StudioTest, plant, e_op: float, p_op: float):
     rig = test.rig()
     F0_raw = trim_thrust(rig, e_op, p_op)
     F0 = max(0.0, F0_raw)
-    A, B = linearize(rig, np.array([0.0, e_op, p_op, 0.0, 0.0, 0.0]), np.array([F0, F0]),
-                     friction=test.total_friction())
+    A, B = linearize(
+        rig, np.array([0.0, e_op, p_op, 0.0, 0.0, 0.0]), np.array([F0, F0]), friction=test.total_friction()
+    )
     B = B @ np.array([[1.0, -1.0], [1.0, 1.0]])  # inputs (c, d): Ff = c − d, Fb = c + d
     C = np.eye(6)
     travel_states = [0, 3]
     names = ["travel", "elevation", "pitch", "travel rate", "elevation rate", "pitch rate"]
     notes = []
     if F0_raw < 0:
-        notes.append(f"the counterweight holds {math.degrees(e_op):g}° down by itself: no trim thrust, "
-                     "so this point is not an equilibrium")
+        notes.append(
+            f"the counterweight holds {math.degrees(e_op):g}° down by itself: no trim thrust, "
+            "so this point is not an equilibrium"
+        )
     a, s = plant.actuators, plant.sensors
     if a.thrust_asymmetry:  # each motor's own gain, on its column (B's inputs are (c, d) since above)
         to_cd, from_cd = np.array([[1.0, -1.0], [1.0, 1.0]]), np.array([[0.5, 0.5], [-0.5, 0.5]])
         B = B @ from_cd @ np.diag(a.motor_gains) @ to_cd
-        notes.append(f"the front rotor gives {a.motor_gains[0]:.3g}, the back {a.motor_gains[1]:.3g} times its "
-                     "command (linearised at the twin rotors' trim)")
+        notes.append(
+            f"the front rotor gives {a.motor_gains[0]:.3g}, the back {a.motor_gains[1]:.3g} times its "
+            "command (linearised at the twin rotors' trim)"
+        )
     if a.thrust_curve:  # the voltage→thrust map, by its slope at the trim command
         k = a.slope(a.command_for(F0))
         B = B * k
@@ -383,8 +421,9 @@ def _plant(test: StudioTest, plant, e_op: float, p_op: float):
         C = np.vstack([np.hstack([np.eye(3), np.zeros((3, n))]), np.hstack([np.zeros((3, n)), np.eye(3)])])
         names += [f"sensor's {axis}-rate filter" for axis in ("travel", "elevation", "pitch")]
     if a.dead_zone_N > 0 or any(s.counts_per_rev):
-        notes.append("the bench's dead zone and encoder steps are left out (not linear); its rotor lag and "
-                     "rate filter are in")
+        notes.append(
+            "the bench's dead zone and encoder steps are left out (not linear); its rotor lag and rate filter are in"
+        )
     return A, B, C, rig, F0, notes, travel_states, names
 
 
@@ -409,8 +448,9 @@ def _origins(A: np.ndarray, poles: np.ndarray, names) -> tuple:
     return tuple(out)
 
 
-def analyze(test, controller="flc", *, plant=None, w_lo: float = 1e-3, w_hi: float = 1e3,
-            n_freq: int = 600) -> LoopAnalysis:
+def analyze(
+    test, controller="flc", *, plant=None, w_lo: float = 1e-3, w_hi: float = 1e3, n_freq: int = 600
+) -> LoopAnalysis:
     """Poles, margins and Bode data of ``controller`` flying ``test`` near its operating point.
 
     Parameters
@@ -429,8 +469,10 @@ def analyze(test, controller="flc", *, plant=None, w_lo: float = 1e-3, w_hi: flo
         test = replace(test, plant=bench_plant(plant))
     config = controller_of(controller)
     if not isinstance(config, ControllerConfig):
-        raise ValueError("linear analysis needs a built-in controller kind (flc, flc-linear, pid, pd, pid2dof, lqr, "
-                         "manual); a class of your own has no linear model here")
+        raise ValueError(
+            "linear analysis needs a built-in controller kind (flc, flc-linear, pid, pd, pid2dof, lqr, "
+            "manual); a class of your own has no linear model here"
+        )
     if test.travel and config.travel == "off":
         config = replace(config, travel=travel_kind_for(config))
     e_deg, p_deg = operating_point(test)
@@ -469,7 +511,7 @@ def analyze(test, controller="flc", *, plant=None, w_lo: float = 1e-3, w_hi: flo
         Ccl = np.zeros((1, n_p + n_c))
         Ccl[0, out_row[name]] = 1.0
         if r_in is not None:
-            cn, cd = signal.ss2tf(Acl, Bcl[:, r_in:r_in + 1], Ccl, np.zeros((1, 1)))
+            cn, cd = signal.ss2tf(Acl, Bcl[:, r_in : r_in + 1], Ccl, np.zeros((1, 1)))
             closed_tf[name] = (_trim(cn[0]), _trim(cd))
             T = _tf_eval(cn[0], cd, w)
         else:  # under travel control the pitch setpoint is the travel loop's: no r -> θ path
@@ -481,8 +523,21 @@ def analyze(test, controller="flc", *, plant=None, w_lo: float = 1e-3, w_hi: flo
         cn, cd = signal.ss2tf(Acl, Bcl[:, :1], Ccl, np.zeros((1, 1)))
         closed_tf["travel"] = (_trim(cn[0]), _trim(cd))
     notes += _validity_notes(test, config, ctrl, F0, e_deg)
-    return LoopAnalysis(test.name, _kind_label(config), test.plant.name, e_deg, p_deg, F0, poles, loops, bode,
-                        loop_tf, closed_tf, notes, origins)
+    return LoopAnalysis(
+        test.name,
+        _kind_label(config),
+        test.plant.name,
+        e_deg,
+        p_deg,
+        F0,
+        poles,
+        loops,
+        bode,
+        loop_tf,
+        closed_tf,
+        notes,
+        origins,
+    )
 
 
 def _kind_label(config: ControllerConfig) -> str:
@@ -495,8 +550,10 @@ def _validity_notes(test, config, ctrl, F0, e_deg) -> list[str]:
     sat = test.saturation
     notes = []
     if sat.enabled:
-        notes.append(f"linear while both motors stay in [{sat.f_min:g}, {sat.f_max:g}] N: each may move "
-                     f"{F0 - sat.f_min:.3g} N down and {sat.f_max - F0:.3g} N up from the trim {F0:.3g} N")
+        notes.append(
+            f"linear while both motors stay in [{sat.f_min:g}, {sat.f_max:g}] N: each may move "
+            f"{F0 - sat.f_min:.3g} N down and {sat.f_max - F0:.3g} N up from the trim {F0:.3g} N"
+        )
     steps = [abs(c.to_deg - test.start_deg()[1]) for c in test.changes if c.axis == "elevation"][:1]
     for name in ("elevation", "pitch"):
         axis = getattr(ctrl, name, None)
@@ -507,16 +564,24 @@ def _validity_notes(test, config, ctrl, F0, e_deg) -> list[str]:
                 x = min(1.0, axis.ke * math.radians(steps[0]))
                 twin = LinearSurface(axis.rulebase)
                 ratio = float(axis.rulebase.evaluate(x, 0.0)) / (twin.a * x) if x > 0 else 1.0
-                extra = (f"; the test's first {steps[0]:g}° step is " +
-                         ("inside" if steps[0] <= math.degrees(e_ok) else "beyond") +
-                         f" it: there the rules give {ratio:.2f} of the twin's output")
+                extra = (
+                    f"; the test's first {steps[0]:g}° step is "
+                    + ("inside" if steps[0] <= math.degrees(e_ok) else "beyond")
+                    + f" it: there the rules give {ratio:.2f} of the twin's output"
+                )
             dev, angle = twin_departure(axis.rulebase)
-            notes.append(f"{name} FLC = its linear twin within 10 % for |e| <= {math.degrees(e_ok):.3g}° and "
-                         f"|de/dt| <= {math.degrees(de_ok):.3g}°/s, each alone (inputs clipped at |e| = "
-                         f"{math.degrees(1 / axis.ke):.3g}°){extra}")
-            notes.append(f"{name} FLC near zero: with both inputs moving the rules differ from the twin by up to "
-                         f"{100 * dev:.0f} % of its output (normalised inputs at {angle:.0f}° from the error axis), "
-                         "however small they are: there the twin is a first guess, not a model")
-    notes.append(f"sampling every {config.period * 1000:g} ms adds about ω·{config.period / 2 * 1000:g} ms of phase "
-                 "lag (not in the margins)")
+            notes.append(
+                f"{name} FLC = its linear twin within 10 % for |e| <= {math.degrees(e_ok):.3g}° and "
+                f"|de/dt| <= {math.degrees(de_ok):.3g}°/s, each alone (inputs clipped at |e| = "
+                f"{math.degrees(1 / axis.ke):.3g}°){extra}"
+            )
+            notes.append(
+                f"{name} FLC near zero: with both inputs moving the rules differ from the twin by up to "
+                f"{100 * dev:.0f} % of its output (normalised inputs at {angle:.0f}° from the error axis), "
+                "however small they are: there the twin is a first guess, not a model"
+            )
+    notes.append(
+        f"sampling every {config.period * 1000:g} ms adds about ω·{config.period / 2 * 1000:g} ms of phase "
+        "lag (not in the margins)"
+    )
     return notes

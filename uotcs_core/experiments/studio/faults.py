@@ -27,8 +27,16 @@ import numpy as np
 
 from ...signals import AXES
 
-__all__ = ["TorquePulse", "ThrustLoss", "ExtraFriction", "EncoderBias", "EncoderStuck", "FAULT_KINDS",
-           "Disturbance", "Faults"]
+__all__ = [
+    "TorquePulse",
+    "ThrustLoss",
+    "ExtraFriction",
+    "EncoderBias",
+    "EncoderStuck",
+    "FAULT_KINDS",
+    "Disturbance",
+    "Faults",
+]
 
 ROTORS = ("front", "back")  # front = Ff (index 0), back = Fb (index 1)
 
@@ -40,10 +48,17 @@ def _axis_index(axis: str) -> int:
 
 
 def _check(name, value, lo, hi, unit, *, open_lo=False):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
-            or value < lo or value > hi or (open_lo and value == lo):
-        raise ValueError(f"{name} must be a number from {lo:g}{' (excluded)' if open_lo else ''} to {hi:g} {unit}, "
-                         f"got {value!r}")
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float))
+        or not math.isfinite(value)
+        or value < lo
+        or value > hi
+        or (open_lo and value == lo)
+    ):
+        raise ValueError(
+            f"{name} must be a number from {lo:g}{' (excluded)' if open_lo else ''} to {hi:g} {unit}, got {value!r}"
+        )
 
 
 @dataclass(frozen=True)
@@ -137,8 +152,12 @@ class EncoderStuck:
 
 
 #: Fault kinds of a test file's ``[[faults]]`` table -> class.
-FAULT_KINDS = {"thrust_loss": ThrustLoss, "travel_friction": ExtraFriction, "encoder_bias": EncoderBias,
-               "encoder_stuck": EncoderStuck}
+FAULT_KINDS = {
+    "thrust_loss": ThrustLoss,
+    "travel_friction": ExtraFriction,
+    "encoder_bias": EncoderBias,
+    "encoder_stuck": EncoderStuck,
+}
 
 
 class Disturbance:

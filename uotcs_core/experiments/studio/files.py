@@ -28,11 +28,18 @@ __all__ = ["TEST_KEYS", "FAULT_KEYS", "parse_test", "load_test"]
 _T = Key("float", "time from the start of the run", None, "s", 0.0, MAX_DURATION, required=True)
 
 #: Which optional fault keys each kind takes (besides kind and t_s).
-FAULT_KEYS: dict[str, tuple[str, ...]] = {"thrust_loss": ("rotor", "loss", "ramp_s"),
-                                          "travel_friction": ("friction", "axis"),
-                                          "encoder_bias": ("axis", "bias_deg"), "encoder_stuck": ("axis",)}
-_FAULT_REQUIRED = {"thrust_loss": ("rotor", "loss"), "travel_friction": ("friction",),
-                   "encoder_bias": ("axis", "bias_deg"), "encoder_stuck": ("axis",)}
+FAULT_KEYS: dict[str, tuple[str, ...]] = {
+    "thrust_loss": ("rotor", "loss", "ramp_s"),
+    "travel_friction": ("friction", "axis"),
+    "encoder_bias": ("axis", "bias_deg"),
+    "encoder_stuck": ("axis",),
+}
+_FAULT_REQUIRED = {
+    "thrust_loss": ("rotor", "loss"),
+    "travel_friction": ("friction",),
+    "encoder_bias": ("axis", "bias_deg"),
+    "encoder_stuck": ("axis",),
+}
 
 TEST_KEYS: dict[str, Key] = {
     "title": Key("str", "the test's title", required=True),
@@ -46,42 +53,80 @@ TEST_KEYS: dict[str, Key] = {
     "friction": LESSON_KEYS["friction"],
     "stops": Key("bool", "the rig's mechanical stops (elevation ±45°, pitch ±60°)", True),
     "plant": LESSON_KEYS["plant"],
-    "rig": Key("table", "the actuators and sensors, changing the plant's (model.bench)", {}, sub={
-        "rotor_tau_s": Key("float", "rotor thrust lag time constant", None, "s", 0.0, 1.0),
-        "dead_zone_N": Key("float", "commands below this give no thrust", None, "N", 0.0, 0.5),
-        "counts_per_rev": Key("table", "encoder counts per turn: travel, elevation, pitch", None, sub={
-            a: Key("int", f"{a} encoder (0 = exact)", 0, "counts", 0, 1 << 24) for a in AXES}),
-        "rate_filter_s": Key("float", "low-pass of the rate estimate", None, "s", 0.0, 1.0),
-        "thrust_curve": Key("float", "shape of the voltage→thrust map (0 linear, 1 quadratic)", None, "", 0.0, 1.0),
-        "full_scale_N": Key("float", "thrust at full voltage", None, "N", 0.01, 5.0),
-        "thrust_asymmetry": Key("float", "the front rotor gives 1 + a, the back 1 − a times the thrust", None, "",
-                                -0.5, 0.5),
-    }),
-    "reference": Key("table_list", "setpoint changes: a step, or a ramp over ramp_s", (), sub={
-        "axis": Key("str", "the axis whose setpoint changes", None, choices=AXES, required=True),
-        "t_s": _T,
-        "to_deg": Key("float", "the new setpoint (±180 travel, ±45 elevation and pitch)", None, "deg", -180.0, 180.0,
-                      required=True),
-        "ramp_s": Key("float", "0 = a step; > 0: a ramp of this length from the setpoint before", 0.0, "s", 0.0,
-                      MAX_DURATION),
-    }),
-    "disturbance": Key("table_list", "torque pulses on a joint", (), sub={
-        "axis": Key("str", "the joint pushed", None, choices=AXES, required=True),
-        "t_s": _T,
-        "duration_s": Key("float", "how long the push lasts", None, "s", 0.0, 60.0, open_lo=True, required=True),
-        "torque_Nm": Key("float", "the torque (> 0 turns the joint's angle up)", None, "N m", -2.0, 2.0,
-                         required=True),
-    }),
-    "faults": Key("table_list", "faults of the rig", (), sub={
-        "kind": Key("str", "what fails", None, choices=tuple(FAULT_KINDS), required=True),
-        "t_s": Key("float", "when it starts", 0.0, "s", 0.0, MAX_DURATION),
-        "rotor": Key("str", "thrust_loss: which rotor", None, choices=ROTORS),
-        "loss": Key("float", "thrust_loss: the fraction of thrust lost", None, "", 0.0, 1.0),
-        "ramp_s": Key("float", "thrust_loss: 0 = at once, > 0 = fading over this time", 0.0, "s", 0.0, MAX_DURATION),
-        "friction": Key("float", "travel_friction: viscous friction added", None, "N m s/rad", 0.0, 0.5),
-        "axis": Key("str", "encoder_*: the encoder (travel_friction: the joint, default travel)", None, choices=AXES),
-        "bias_deg": Key("float", "encoder_bias: what the encoder adds to the angle", None, "deg", -30.0, 30.0),
-    }),
+    "rig": Key(
+        "table",
+        "the actuators and sensors, changing the plant's (model.bench)",
+        {},
+        sub={
+            "rotor_tau_s": Key("float", "rotor thrust lag time constant", None, "s", 0.0, 1.0),
+            "dead_zone_N": Key("float", "commands below this give no thrust", None, "N", 0.0, 0.5),
+            "counts_per_rev": Key(
+                "table",
+                "encoder counts per turn: travel, elevation, pitch",
+                None,
+                sub={a: Key("int", f"{a} encoder (0 = exact)", 0, "counts", 0, 1 << 24) for a in AXES},
+            ),
+            "rate_filter_s": Key("float", "low-pass of the rate estimate", None, "s", 0.0, 1.0),
+            "thrust_curve": Key("float", "shape of the voltage→thrust map (0 linear, 1 quadratic)", None, "", 0.0, 1.0),
+            "full_scale_N": Key("float", "thrust at full voltage", None, "N", 0.01, 5.0),
+            "thrust_asymmetry": Key(
+                "float", "the front rotor gives 1 + a, the back 1 − a times the thrust", None, "", -0.5, 0.5
+            ),
+        },
+    ),
+    "reference": Key(
+        "table_list",
+        "setpoint changes: a step, or a ramp over ramp_s",
+        (),
+        sub={
+            "axis": Key("str", "the axis whose setpoint changes", None, choices=AXES, required=True),
+            "t_s": _T,
+            "to_deg": Key(
+                "float",
+                "the new setpoint (±180 travel, ±45 elevation and pitch)",
+                None,
+                "deg",
+                -180.0,
+                180.0,
+                required=True,
+            ),
+            "ramp_s": Key(
+                "float", "0 = a step; > 0: a ramp of this length from the setpoint before", 0.0, "s", 0.0, MAX_DURATION
+            ),
+        },
+    ),
+    "disturbance": Key(
+        "table_list",
+        "torque pulses on a joint",
+        (),
+        sub={
+            "axis": Key("str", "the joint pushed", None, choices=AXES, required=True),
+            "t_s": _T,
+            "duration_s": Key("float", "how long the push lasts", None, "s", 0.0, 60.0, open_lo=True, required=True),
+            "torque_Nm": Key(
+                "float", "the torque (> 0 turns the joint's angle up)", None, "N m", -2.0, 2.0, required=True
+            ),
+        },
+    ),
+    "faults": Key(
+        "table_list",
+        "faults of the rig",
+        (),
+        sub={
+            "kind": Key("str", "what fails", None, choices=tuple(FAULT_KINDS), required=True),
+            "t_s": Key("float", "when it starts", 0.0, "s", 0.0, MAX_DURATION),
+            "rotor": Key("str", "thrust_loss: which rotor", None, choices=ROTORS),
+            "loss": Key("float", "thrust_loss: the fraction of thrust lost", None, "", 0.0, 1.0),
+            "ramp_s": Key(
+                "float", "thrust_loss: 0 = at once, > 0 = fading over this time", 0.0, "s", 0.0, MAX_DURATION
+            ),
+            "friction": Key("float", "travel_friction: viscous friction added", None, "N m s/rad", 0.0, 0.5),
+            "axis": Key(
+                "str", "encoder_*: the encoder (travel_friction: the joint, default travel)", None, choices=AXES
+            ),
+            "bias_deg": Key("float", "encoder_bias: what the encoder adds to the angle", None, "deg", -30.0, 30.0),
+        },
+    ),
     "specs": Key("table_list", "pass/fail limits (docs/studio.md)", (), sub=SPEC_KEYS),
 }
 
@@ -89,8 +134,13 @@ TEST_KEYS: dict[str, Key] = {
 def _reference(file, i, r) -> SetpointChange:
     rng = LIMITS[r["axis"]]
     if not rng.lo <= r["to_deg"] <= rng.hi:
-        raise LessonError(file, f"reference[{i}].to_deg", r["to_deg"], f"out of range for {r['axis']}",
-                          f"a number, {rng.lo:g} <= x <= {rng.hi:g} deg")
+        raise LessonError(
+            file,
+            f"reference[{i}].to_deg",
+            r["to_deg"],
+            f"out of range for {r['axis']}",
+            f"a number, {rng.lo:g} <= x <= {rng.hi:g} deg",
+        )
     return SetpointChange(r["axis"], r["t_s"], r["to_deg"], r.get("ramp_s", 0.0))
 
 
@@ -99,8 +149,9 @@ def _fault(file, i, f):
     allowed = set(FAULT_KEYS[kind]) | {"kind", "t_s"}
     for key in f:
         if key not in allowed:
-            raise LessonError(file, f"{p}.{key}", f[key], f"not a key of a {kind} fault",
-                              "keys " + ", ".join(sorted(allowed)))
+            raise LessonError(
+                file, f"{p}.{key}", f[key], f"not a key of a {kind} fault", "keys " + ", ".join(sorted(allowed))
+            )
     for key in _FAULT_REQUIRED[kind]:
         if key not in f:
             raise LessonError(file, f"{p}.{key}", None, f"a {kind} fault needs it", describe_key(key))
@@ -138,12 +189,22 @@ def parse_test(text: str, file="<test>", name: str = "test") -> StudioTest:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         m = re.search(r"line (\d+)", str(exc))
-        raise LessonError(file, f"line {m.group(1) if m else 0}", "", f"not valid TOML ({exc})",
-                          'TOML syntax, e.g. duration_s = 20.0, [[reference]]') from None
+        raise LessonError(
+            file,
+            f"line {m.group(1) if m else 0}",
+            "",
+            f"not valid TOML ({exc})",
+            "TOML syntax, e.g. duration_s = 20.0, [[reference]]",
+        ) from None
     top = check_table(file, "", data, TEST_KEYS)
     if "Lw" in top.get("params", {}) and "balance_at_deg" in top:
-        raise LessonError(file, "balance_at_deg", top["balance_at_deg"], "conflicts with params.Lw",
-                          "either params.Lw or balance_at_deg")
+        raise LessonError(
+            file,
+            "balance_at_deg",
+            top["balance_at_deg"],
+            "conflicts with params.Lw",
+            "either params.Lw or balance_at_deg",
+        )
     model = top.get("model", "first")
     rig_params(file, top, model, top.get("balance_at_deg"))  # the lessons' checks: values, the Lw range
     # the balance stays a property of the test, so that another rig (run_test(params=…)) keeps it
@@ -153,16 +214,24 @@ def parse_test(text: str, file="<test>", name: str = "test") -> StudioTest:
     fr = top.get("friction", {})
     try:
         test = StudioTest(
-            name=name, title=top["title"], summary=top.get("summary", ""), duration_s=top.get("duration_s", 25.0),
-            params=base, model=model, balance_at_deg=top.get("balance_at_deg"),
+            name=name,
+            title=top["title"],
+            summary=top.get("summary", ""),
+            duration_s=top.get("duration_s", 25.0),
+            params=base,
+            model=model,
+            balance_at_deg=top.get("balance_at_deg"),
             initial=(initial.get("travel_deg", 0.0), initial.get("elevation_deg"), initial.get("pitch_deg", 0.0)),
-            held=initial.get("held", False), plant=_plant(file, top.get("plant", "paper"), top.get("rig", {})),
+            held=initial.get("held", False),
+            plant=_plant(file, top.get("plant", "paper"), top.get("rig", {})),
             saturation=Saturation(sat.get("enabled", True), sat.get("f_max_N", 0.5)),
-            friction=tuple(fr.get(a, 0.0) for a in AXES), stops=LAB_STOPS if top.get("stops", True) else None,
+            friction=tuple(fr.get(a, 0.0) for a in AXES),
+            stops=LAB_STOPS if top.get("stops", True) else None,
             changes=tuple(_reference(file, i, r) for i, r in enumerate(top.get("reference", ()))),
             pulses=tuple(TorquePulse(**d) for d in top.get("disturbance", ())),
             faults=tuple(_fault(file, i, f) for i, f in enumerate(top.get("faults", ()))),
-            specs=parse_specs(data.get("specs", ()), file))
+            specs=parse_specs(data.get("specs", ()), file),
+        )
     except LessonError:
         raise
     except ValueError as exc:  # checks across keys: ramps that overlap, items after the end

@@ -41,15 +41,27 @@ def lesson_as_test(lesson: Lesson) -> StudioTest:
     if lesson.linear:
         raise ValueError(f"lesson {lesson.name!r} runs on the linearised model; the studio tests the nonlinear rig")
     i = lesson.initial
-    changes = tuple(SetpointChange(axis, e.t_s, getattr(e, f"{axis}_deg"))
-                    for e in lesson.schedule for axis in ("travel", "elevation", "pitch")
-                    if getattr(e, f"{axis}_deg") is not None)
+    changes = tuple(
+        SetpointChange(axis, e.t_s, getattr(e, f"{axis}_deg"))
+        for e in lesson.schedule
+        for axis in ("travel", "elevation", "pitch")
+        if getattr(e, f"{axis}_deg") is not None
+    )
     if any(c.axis == "travel" for c in changes):  # the travel loop sets the pitch
         changes = tuple(c for c in changes if c.axis != "pitch")
-    test = StudioTest(f"lesson:{lesson.name}", lesson.title, lesson.summary, duration_s=lesson.duration_s,
-                      params=lesson.params, initial=(i.travel_deg, i.elevation_deg, i.pitch_deg), held=i.held,
-                      plant=bench_plant(lesson.plant), saturation=lesson.saturation,
-                      friction=tuple(lesson.friction), changes=changes)
+    test = StudioTest(
+        f"lesson:{lesson.name}",
+        lesson.title,
+        lesson.summary,
+        duration_s=lesson.duration_s,
+        params=lesson.params,
+        initial=(i.travel_deg, i.elevation_deg, i.pitch_deg),
+        held=i.held,
+        plant=bench_plant(lesson.plant),
+        saturation=lesson.saturation,
+        friction=tuple(lesson.friction),
+        changes=changes,
+    )
     return replace(test, specs=_lesson_specs(lesson, test))
 
 
@@ -61,8 +73,14 @@ def _lesson_specs(lesson: Lesson, test: StudioTest) -> tuple[Spec, ...]:
         if o.metric not in _SPEC_OF or o.op not in ("<", "<=") or o.of != "main" or o.after_step < 1:
             continue
         t_step = lesson.schedule[o.after_step - 1].t_s
-        event = next((e.index for e in events if isinstance(e.item, SetpointChange) and e.item.axis == o.axis
-                      and abs(e.t_s - t_step) < 1e-9), None)
+        event = next(
+            (
+                e.index
+                for e in events
+                if isinstance(e.item, SetpointChange) and e.item.axis == o.axis and abs(e.t_s - t_step) < 1e-9
+            ),
+            None,
+        )
         if event is None:
             continue
         spec = Spec(_SPEC_OF[o.metric], o.axis, float(o.value), event, o.describe())
@@ -100,19 +118,38 @@ def flight_lesson(test: StudioTest, design: ControllerConfig, *, title: str | No
     rig = test.rig()
     travel, elevation, pitch = test.start_deg()
     times = sorted({c.t_s for c in test.changes})
-    schedule = tuple(ScheduleEntry(t, **{f"{c.axis}_deg": c.to_deg for c in test.changes if c.t_s == t})
-                     for t in times)
+    schedule = tuple(ScheduleEntry(t, **{f"{c.axis}_deg": c.to_deg for c in test.changes if c.t_s == t}) for t in times)
     # The lab installs base_params turned into the model: the first model with the balanced
     # Lw is the rig itself; the second model's massless parts are set again, Lw kept.
     base = test.params.replace(Lw=rig.Lw)
-    return Lesson(name=FLIGHT_NAME, path=None, title=title or f"Studio flight: {test.title}",
-                  summary=test.summary, group="studio",
-                  intro=(f"The studio flies the test **{test.title}** live, exactly as its instant run: the same rig, "
-                         "start, setpoints and controller, sample for sample. Nothing is locked: pause, speed and reset "
-                         "(which flies it again) change nothing of the numbers; any other change makes it another "
-                         "run, and the studio's check of the flight says so."),
-                  tasks=(), questions=(), scenario=None, curve=None, base_params=base, model=test.model,
-                  params=rig, initial=InitialState(travel, elevation, pitch, test.held), controller=design,
-                  compare=None, saturation=test.saturation, friction=tuple(test.friction), schedule=schedule,
-                  duration_s=test.duration_s, controls=Controls(), outcomes=(),
-                  plant=test.plant.name, flight=test)
+    return Lesson(
+        name=FLIGHT_NAME,
+        path=None,
+        title=title or f"Studio flight: {test.title}",
+        summary=test.summary,
+        group="studio",
+        intro=(
+            f"The studio flies the test **{test.title}** live, exactly as its instant run: the same rig, "
+            "start, setpoints and controller, sample for sample. Nothing is locked: pause, speed and reset "
+            "(which flies it again) change nothing of the numbers; any other change makes it another "
+            "run, and the studio's check of the flight says so."
+        ),
+        tasks=(),
+        questions=(),
+        scenario=None,
+        curve=None,
+        base_params=base,
+        model=test.model,
+        params=rig,
+        initial=InitialState(travel, elevation, pitch, test.held),
+        controller=design,
+        compare=None,
+        saturation=test.saturation,
+        friction=tuple(test.friction),
+        schedule=schedule,
+        duration_s=test.duration_s,
+        controls=Controls(),
+        outcomes=(),
+        plant=test.plant.name,
+        flight=test,
+    )

@@ -28,8 +28,20 @@ from ...simulation import Trajectory, simulate
 from .specs import RECOVERY_BAND_DEG, SpecResult, check_specs, evaluate_specs
 from .tests import Event, SetpointChange, StudioTest, get_test
 
-__all__ = ["TestRun", "RunList", "run_test", "judge", "RunTimeout", "measured_metrics", "event_metrics", "run_metrics", "controller_of",
-           "config_to_dict", "config_from_dict", "travel_kind_for"]
+__all__ = [
+    "TestRun",
+    "RunList",
+    "run_test",
+    "judge",
+    "RunTimeout",
+    "measured_metrics",
+    "event_metrics",
+    "run_metrics",
+    "controller_of",
+    "config_to_dict",
+    "config_from_dict",
+    "travel_kind_for",
+]
 
 
 # ---------------------------------------------------------------------------- what each event measures
@@ -85,20 +97,30 @@ def event_metrics(test: StudioTest, event: Event, traj: Trajectory) -> dict[str,
             target = event.item.to_deg
             if abs(target - y[0]) > 1e-6:
                 sm = step_metrics(t, y, t_step=float(t[0]), y_final_ref=target)
-                m = {"overshoot_pct": sm.overshoot_pct, "settling_time_s": sm.settling_time_s,
-                     "rise_time_s": sm.rise_time_s, "steady_state_error_deg": abs(sm.steady_state_error)}
+                m = {
+                    "overshoot_pct": sm.overshoot_pct,
+                    "settling_time_s": sm.settling_time_s,
+                    "rise_time_s": sm.rise_time_s,
+                    "steady_state_error_deg": abs(sm.steady_state_error),
+                }
             else:  # a "change" to where the rig already is: nothing to overshoot or settle
-                m = {"overshoot_pct": 0.0, "settling_time_s": 0.0, "rise_time_s": 0.0,
-                     "steady_state_error_deg": abs(target - _final(t, y))}
+                m = {
+                    "overshoot_pct": 0.0,
+                    "settling_time_s": 0.0,
+                    "rise_time_s": 0.0,
+                    "steady_state_error_deg": abs(target - _final(t, y)),
+                }
             if event.kind == "ramp":
                 during = t <= event.t_s + event.item.ramp_s + 1e-9
                 m["tracking_error_deg"] = float(np.max(np.abs(e[during & own])))
             out[axis] = m
         elif not test.moving(axis, event.t_s, event.end_s):  # the axis holds its setpoint through the window
             tt, ee = t[own], e[own]
-            out[axis] = {"steady_state_error_deg": abs(_final(tt, ee)),
-                         "max_deviation_deg": float(np.max(np.abs(ee))),
-                         "recovery_time_s": _recovery(tt, ee, RECOVERY_BAND_DEG)}
+            out[axis] = {
+                "steady_state_error_deg": abs(_final(tt, ee)),
+                "max_deviation_deg": float(np.max(np.abs(ee))),
+                "recovery_time_s": _recovery(tt, ee, RECOVERY_BAND_DEG),
+            }
     return out
 
 
@@ -161,7 +183,7 @@ def controller_of(spec) -> ControllerConfig | object:
 
 
 def anti_windup_words(design) -> str:
-    """"anti-windup on" or "anti-windup off" for a config; "" for a student's own class.
+    """ "anti-windup on" or "anti-windup off" for a config; "" for a student's own class.
     Every table of a run says it: the paper's figures fly without it, a design by default
     with it, and the numbers of the same manoeuvre differ by it (issue 23)."""
     anti = getattr(design, "anti_windup", None)
@@ -209,11 +231,17 @@ class TestRun:
 
     def metric_rows(self) -> list[dict]:
         """Every measured metric: one row per (event, axis, metric); event 0 = the whole run."""
-        rows = [{"event": 0, "what": "whole run", "axis": a, "metric": k, "value": v}
-                for a, m in self.run_metrics.items() for k, v in m.items()]
+        rows = [
+            {"event": 0, "what": "whole run", "axis": a, "metric": k, "value": v}
+            for a, m in self.run_metrics.items()
+            for k, v in m.items()
+        ]
         for ev, m in zip(self.events, self.event_metrics):
-            rows += [{"event": ev.index, "what": ev.description, "axis": a, "metric": k, "value": v}
-                     for a, mm in m.items() for k, v in mm.items()]
+            rows += [
+                {"event": ev.index, "what": ev.description, "axis": a, "metric": k, "value": v}
+                for a, mm in m.items()
+                for k, v in mm.items()
+            ]
         return rows
 
     def to_dict(self) -> dict:
@@ -224,12 +252,29 @@ class TestRun:
             return float(v) if math.isfinite(v) else None
 
         design = {"user": self.design.label} if isinstance(self.design, UserSpec) else config_to_dict(self.design)
-        return {"test": self.test.name, "title": self.test.title, "label": self.label, "plant": self.plant,
-                "design": design, "passed": self.passed, "elapsed_s": self.elapsed_s,
-                "specs": [{"spec": r.spec.describe(), "metric": r.spec.metric, "axis": r.spec.axis,
-                           "max": num(r.spec.max), "event": r.spec.event, "measured": num(r.value), "at_event": r.event,
-                           "passed": r.passed} for r in self.results],
-                "metrics": [{**row, "value": num(row["value"])} for row in self.metric_rows()]}
+        return {
+            "test": self.test.name,
+            "title": self.test.title,
+            "label": self.label,
+            "plant": self.plant,
+            "design": design,
+            "passed": self.passed,
+            "elapsed_s": self.elapsed_s,
+            "specs": [
+                {
+                    "spec": r.spec.describe(),
+                    "metric": r.spec.metric,
+                    "axis": r.spec.axis,
+                    "max": num(r.spec.max),
+                    "event": r.spec.event,
+                    "measured": num(r.value),
+                    "at_event": r.event,
+                    "passed": r.passed,
+                }
+                for r in self.results
+            ],
+            "metrics": [{**row, "value": num(row["value"])} for row in self.metric_rows()],
+        }
 
 
 class RunTimeout(TimeoutError):
@@ -251,8 +296,10 @@ class _Deadline:
 
     def update(self, t, x, ref):
         if time.perf_counter() > self._end:
-            raise RunTimeout(f"{self.what} took longer than {self.seconds:g} s of wall time and was stopped at "
-                             f"t = {float(t):.2f} s of simulated time")
+            raise RunTimeout(
+                f"{self.what} took longer than {self.seconds:g} s of wall time and was stopped at "
+                f"t = {float(t):.2f} s of simulated time"
+            )
         return self.inner.update(t, x, ref)
 
 
@@ -271,8 +318,17 @@ def build_for(test: StudioTest, controller):
     return design, build_controller(rig, design, saturation=test.saturation, initial_thrust=F0)
 
 
-def run_test(test, controller="flc", *, params: Params | None = None, plant=None, specs=None,
-             duration: float | None = None, label: str | None = None, timeout_s: float | None = None) -> TestRun:
+def run_test(
+    test,
+    controller="flc",
+    *,
+    params: Params | None = None,
+    plant=None,
+    specs=None,
+    duration: float | None = None,
+    label: str | None = None,
+    timeout_s: float | None = None,
+) -> TestRun:
     """Run a studio test headless and judge it.
 
     Parameters
@@ -315,18 +371,36 @@ def run_test(test, controller="flc", *, params: Params | None = None, plant=None
     if timeout_s is not None:
         built = _Deadline(built, timeout_s, f"the run of {test.name!r} with {_label(design)}")
     t0 = time.perf_counter()
-    traj = simulate(rig, test.x0(), T, controller=built, reference=_sampled(test, built.period, T),
-                    saturation=test.saturation,
-                    friction=test.total_friction(), stops=test.stops, actuators=test.plant.actuators,
-                    sensors=test.plant.sensors, rotor_start=(F0, F0), disturbance=test.disturbance(),
-                    fault=test.fault_hook())
+    traj = simulate(
+        rig,
+        test.x0(),
+        T,
+        controller=built,
+        reference=_sampled(test, built.period, T),
+        saturation=test.saturation,
+        friction=test.total_friction(),
+        stops=test.stops,
+        actuators=test.plant.actuators,
+        sensors=test.plant.sensors,
+        rotor_start=(F0, F0),
+        disturbance=test.disturbance(),
+        fault=test.fault_hook(),
+    )
     elapsed = time.perf_counter() - t0
     traj.meta.update(test=test.name)
     return judge(test, traj, design, specs=specs, duration=duration, label=label, elapsed_s=elapsed)
 
 
-def judge(test: StudioTest, traj: Trajectory, design, *, specs=None, duration: float | None = None,
-          label: str | None = None, elapsed_s: float = 0.0) -> TestRun:
+def judge(
+    test: StudioTest,
+    traj: Trajectory,
+    design,
+    *,
+    specs=None,
+    duration: float | None = None,
+    label: str | None = None,
+    elapsed_s: float = 0.0,
+) -> TestRun:
     """Measure a trajectory of ``test`` (every event, the whole run) and check the specs:
     ``run_test``'s judgement of a run made elsewhere, e.g. flown live in the lab.
 
@@ -340,8 +414,18 @@ def judge(test: StudioTest, traj: Trajectory, design, *, specs=None, duration: f
         events = tuple(replace(e, end_s=min(e.end_s, T)) for e in events if e.t_s < T)
     em = [event_metrics(test, e, traj) for e in events]
     rm = run_metrics(test, traj)
-    return TestRun(test, design, label or _label(design), test.plant.name, traj, events, em, rm,
-                   evaluate_specs(specs, rm, em), elapsed_s)
+    return TestRun(
+        test,
+        design,
+        label or _label(design),
+        test.plant.name,
+        traj,
+        events,
+        em,
+        rm,
+        evaluate_specs(specs, rm, em),
+        elapsed_s,
+    )
 
 
 def _sampled(test: StudioTest, period: float, T: float):
@@ -360,8 +444,20 @@ def _sampled(test: StudioTest, period: float, T: float):
 
 
 # ---------------------------------------------------------------------------- the run list
-RUN_COLUMNS = ("run", "name", "test", "controller", "plant", "spec", "metric", "axis", "max", "measured",
-               "at_event", "result")
+RUN_COLUMNS = (
+    "run",
+    "name",
+    "test",
+    "controller",
+    "plant",
+    "spec",
+    "metric",
+    "axis",
+    "max",
+    "measured",
+    "at_event",
+    "result",
+)
 
 
 class RunList:
@@ -415,9 +511,18 @@ class RunList:
         for k, (name, run) in self._runs.items():
             base = {"run": k, "name": name, "test": run.test.name, "controller": run.label, "plant": run.plant}
             for r in run.results:
-                out.append({**base, "spec": r.spec.describe(), "metric": r.spec.metric, "axis": r.spec.axis,
-                            "max": r.spec.max, "measured": r.value, "at_event": "" if r.event is None else r.event,
-                            "result": "PASS" if r.passed else "FAIL"})
+                out.append(
+                    {
+                        **base,
+                        "spec": r.spec.describe(),
+                        "metric": r.spec.metric,
+                        "axis": r.spec.axis,
+                        "max": r.spec.max,
+                        "measured": r.value,
+                        "at_event": "" if r.event is None else r.event,
+                        "result": "PASS" if r.passed else "FAIL",
+                    }
+                )
             if not run.results:
                 out.append({**base, **{c: "" for c in RUN_COLUMNS[5:]}})
         return out
@@ -438,8 +543,17 @@ class RunList:
         "environment" key records where the numbers were made (``provenance.environment``)."""
         from ..provenance import environment
 
-        text = json.dumps({"runs": [{"id": k, "name": name, **run.to_dict()} for k, (name, run) in self._runs.items()],
-                           "environment": environment()}, indent=2, allow_nan=False) + "\n"
+        text = (
+            json.dumps(
+                {
+                    "runs": [{"id": k, "name": name, **run.to_dict()} for k, (name, run) in self._runs.items()],
+                    "environment": environment(),
+                },
+                indent=2,
+                allow_nan=False,
+            )
+            + "\n"
+        )
         if path is not None:
             Path(path).write_text(text, encoding="utf-8")
         return text

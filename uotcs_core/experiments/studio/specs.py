@@ -41,8 +41,20 @@ from pathlib import Path
 from ...signals import AXES
 from ..lessons.schema import Key, LessonError, check_table, metric_label, quantity
 
-__all__ = ["Spec", "SpecResult", "SPEC_METRICS", "SPEC_KEYS", "parse_specs", "load_specs", "check_specs",
-           "evaluate_specs", "spec_sheet_rows", "spec_sheet_csv", "spec_sheet_markdown", "RECOVERY_BAND_DEG"]
+__all__ = [
+    "Spec",
+    "SpecResult",
+    "SPEC_METRICS",
+    "SPEC_KEYS",
+    "parse_specs",
+    "load_specs",
+    "check_specs",
+    "evaluate_specs",
+    "spec_sheet_rows",
+    "spec_sheet_csv",
+    "spec_sheet_markdown",
+    "RECOVERY_BAND_DEG",
+]
 
 RECOVERY_BAND_DEG = 0.5
 
@@ -89,12 +101,14 @@ class Spec:
         if self.metric not in SPEC_METRICS:
             raise ValueError(f"unknown spec metric {self.metric!r}; valid: {', '.join(SPEC_METRICS)}")
         if self.axis not in _axes_of(self.metric):
-            raise ValueError(f"{self.metric} is not measured on {self.axis!r}; "
-                             f"valid: {', '.join(_axes_of(self.metric))}")
+            raise ValueError(
+                f"{self.metric} is not measured on {self.axis!r}; valid: {', '.join(_axes_of(self.metric))}"
+            )
         if isinstance(self.max, bool) or not isinstance(self.max, (int, float)) or math.isnan(self.max):
             raise ValueError(f"spec limit max must be a number, got {self.max!r}")
-        if self.event is not None and (isinstance(self.event, bool) or not isinstance(self.event, int)
-                                       or self.event < 1):
+        if self.event is not None and (
+            isinstance(self.event, bool) or not isinstance(self.event, int) or self.event < 1
+        ):
             raise ValueError(f"spec event must be a whole number >= 1 (or None for every event), got {self.event!r}")
         if self.event is not None and self.where == "run":
             raise ValueError(f"{self.metric} is measured over the whole run: it takes no event")
@@ -111,8 +125,17 @@ class Spec:
         """e.g. 'elevation overshoot_pct <= 10 % (every step/ramp)'."""
         if self.label:
             return self.label
-        scope = {"run": "whole run", "step": "every step/ramp", "ramp": "every ramp", "hold": "every hold",
-                 "any": "every event"}[self.where] if self.event is None else f"event {self.event}"
+        scope = (
+            {
+                "run": "whole run",
+                "step": "every step/ramp",
+                "ramp": "every ramp",
+                "hold": "every hold",
+                "any": "every event",
+            }[self.where]
+            if self.event is None
+            else f"event {self.event}"
+        )
         return f"{self.axis} {self.metric} <= {self.max:g} {self.unit} ({scope})"
 
     def words(self) -> str:
@@ -121,10 +144,20 @@ class Spec:
         identifiers of ``describe`` (its output is read by scripts)."""
         if self.label:
             return self.label
-        scope = {"run": "whole run", "step": "every step/ramp", "ramp": "every ramp", "hold": "every hold",
-                 "any": "every event"}[self.where] if self.event is None else f"event {self.event}"
+        scope = (
+            {
+                "run": "whole run",
+                "step": "every step/ramp",
+                "ramp": "every ramp",
+                "hold": "every hold",
+                "any": "every event",
+            }[self.where]
+            if self.event is None
+            else f"event {self.event}"
+        )
         what = {"motors": metric_label(self.metric), "any": f"{metric_label(self.metric)} (any joint)"}.get(
-            self.axis, f"{self.axis} {metric_label(self.metric)}")
+            self.axis, f"{self.axis} {metric_label(self.metric)}"
+        )
         return f"{what} ≤ {quantity(self.max, self.unit)} ({scope})"
 
 
@@ -165,8 +198,10 @@ def check_specs(specs, test, events=None) -> None:
         chosen = [events[s.event - 1]] if s.event is not None else events
         if not any(s.metric in test.measured_metrics(e).get(s.axis, ()) for e in chosen):
             where = f"event {s.event} ({chosen[0].description})" if s.event is not None else "any event of the test"
-            raise ValueError(f"spec '{s.describe()}': {s.metric} of {s.axis} is not measured at {where} "
-                             f"(it needs: {SPEC_METRICS[s.metric][1]})")
+            raise ValueError(
+                f"spec '{s.describe()}': {s.metric} of {s.axis} is not measured at {where} "
+                f"(it needs: {SPEC_METRICS[s.metric][1]})"
+            )
 
 
 def evaluate_specs(specs, run_metrics: dict, event_metrics: list[dict]) -> tuple[SpecResult, ...]:
@@ -177,11 +212,15 @@ def evaluate_specs(specs, run_metrics: dict, event_metrics: list[dict]) -> tuple
         if s.where == "run":
             value, event = run_metrics.get(s.axis, {}).get(s.metric, math.nan), None
         else:
-            found = [(m[s.axis][s.metric], k) for k, m in enumerate(event_metrics, start=1)
-                     if (s.event is None or s.event == k) and _applies(s, m)]
+            found = [
+                (m[s.axis][s.metric], k)
+                for k, m in enumerate(event_metrics, start=1)
+                if (s.event is None or s.event == k) and _applies(s, m)
+            ]
             # the worst event decides; NaN (not measurable) is worse than anything
-            value, event = max(found, key=lambda vk: math.inf if math.isnan(vk[0]) else vk[0]) if found \
-                else (math.nan, s.event)
+            value, event = (
+                max(found, key=lambda vk: math.inf if math.isnan(vk[0]) else vk[0]) if found else (math.nan, s.event)
+            )
         out.append(SpecResult(s, float(value), event, bool(value <= s.max)))
     return tuple(out)
 
@@ -189,8 +228,12 @@ def evaluate_specs(specs, run_metrics: dict, event_metrics: list[dict]) -> tuple
 # ---------------------------------------------------------------------------- files
 SPEC_KEYS: dict[str, Key] = {
     "metric": Key("str", "what is measured", None, choices=tuple(SPEC_METRICS), required=True),
-    "axis": Key("str", "the axis ('motors' for peak_thrust_N, 'any' or a joint for time_on_stop_s)", None,
-                choices=AXES + ("motors", "any")),
+    "axis": Key(
+        "str",
+        "the axis ('motors' for peak_thrust_N, 'any' or a joint for time_on_stop_s)",
+        None,
+        choices=AXES + ("motors", "any"),
+    ),
     "max": Key("float", "upper limit, in the metric's unit", None, required=True),
     "event": Key("int", "only at this event (1 = the first, in time order); default every event", None, "", 1, 1000),
     "label": Key("str", "text shown instead of the generated one", ""),
@@ -222,8 +265,9 @@ def load_specs(path) -> tuple[Spec, ...]:
         raise LessonError(path, "(file)", "", f"not valid TOML ({exc})", "[[specs]] tables") from None
     check_table(path, "", data, {"specs": Key("table_list", "the specifications", (), sub=SPEC_KEYS)})
     if not data.get("specs"):
-        raise LessonError(path, "specs", data.get("specs"), "no specification in the file",
-                          "one or more [[specs]] tables")
+        raise LessonError(
+            path, "specs", data.get("specs"), "no specification in the file", "one or more [[specs]] tables"
+        )
     return parse_specs(data["specs"], path)
 
 
@@ -236,10 +280,19 @@ def spec_sheet_rows(specs, results=None) -> list[dict]:
     rows = []
     for k, s in enumerate(specs):
         r = results[k] if results is not None else None
-        rows.append({"spec": s.describe(), "metric": s.metric, "axis": s.axis,
-                     "event": "all" if s.event is None else s.event, "max": s.max, "unit": s.unit,
-                     "measured": "" if r is None else r.value, "at_event": "" if r is None or r.event is None
-                     else r.event, "result": "" if r is None else ("PASS" if r.passed else "FAIL")})
+        rows.append(
+            {
+                "spec": s.describe(),
+                "metric": s.metric,
+                "axis": s.axis,
+                "event": "all" if s.event is None else s.event,
+                "max": s.max,
+                "unit": s.unit,
+                "measured": "" if r is None else r.value,
+                "at_event": "" if r is None or r.event is None else r.event,
+                "result": "" if r is None else ("PASS" if r.passed else "FAIL"),
+            }
+        )
     return rows
 
 
@@ -261,7 +314,10 @@ def spec_sheet_markdown(specs, results=None) -> str:
         cells = [row["spec"], f"≤ {row['max']:g} {row['unit']}"]
         if results is not None:
             m = row["measured"]
-            cells += [("n/a" if math.isnan(m) else f"{m:.4g} {row['unit']}") +
-                      (f" (event {row['at_event']})" if row["at_event"] != "" else ""), f"**{row['result']}**"]
+            cells += [
+                ("n/a" if math.isnan(m) else f"{m:.4g} {row['unit']}")
+                + (f" (event {row['at_event']})" if row["at_event"] != "" else ""),
+                f"**{row['result']}**",
+            ]
         lines.append("| " + " | ".join(str(c) for c in cells) + " |")
     return "\n".join(lines) + "\n"

@@ -99,15 +99,18 @@ class StudioTest:
             if c.axis not in AXES:
                 raise ValueError(f"unknown axis {c.axis!r} in a setpoint change; valid: {', '.join(AXES)}")
             if c.axis in last and c.t_s < last[c.axis] - EPS:
-                raise ValueError(f"{c.axis} setpoint change at {c.t_s:g} s starts before the ramp before it ends "
-                                 f"({last[c.axis]:g} s)")
+                raise ValueError(
+                    f"{c.axis} setpoint change at {c.t_s:g} s starts before the ramp before it ends "
+                    f"({last[c.axis]:g} s)"
+                )
             last[c.axis] = c.t_s + c.ramp_s
         if self.travel and any(c.axis == "pitch" for c in self.changes):
             raise ValueError("a test that moves the travel cannot set the pitch too: the travel loop sets it")
         for item in (*self.changes, *self.pulses, *self.faults):
             if item.t_s >= self.duration_s:
-                raise ValueError(f"{item.kind} at {item.t_s:g} s is not before the end of the test "
-                                 f"({self.duration_s:g} s)")
+                raise ValueError(
+                    f"{item.kind} at {item.t_s:g} s is not before the end of the test ({self.duration_s:g} s)"
+                )
         # Cached: the simulator asks for the setpoints every controller period.
         object.__setattr__(self, "_segments", {a: self._axis_segments(a) for a in AXES})
 
@@ -202,8 +205,9 @@ class StudioTest:
             if math.isnan(self.setpoint(axis, event.t_s)):
                 continue
             if isinstance(event.item, SetpointChange) and event.item.axis == axis:
-                out[axis] = ("overshoot_pct", "settling_time_s", "rise_time_s", "steady_state_error_deg") + \
-                    (("tracking_error_deg",) if event.kind == "ramp" else ())
+                out[axis] = ("overshoot_pct", "settling_time_s", "rise_time_s", "steady_state_error_deg") + (
+                    ("tracking_error_deg",) if event.kind == "ramp" else ()
+                )
             elif not self.moving(axis, event.t_s, event.end_s):
                 out[axis] = ("steady_state_error_deg", "max_deviation_deg", "recovery_time_s")
         return out
@@ -216,8 +220,9 @@ class StudioTest:
         for k, item in enumerate(items, start=1):
             later = [t for t in times if t > item.t_s + EPS]
             end = later[0] if later else self.duration_s
-            out.append(Event(k, item.kind, float(item.t_s), float(end), getattr(item, "axis", None), item,
-                             describe_item(item)))
+            out.append(
+                Event(k, item.kind, float(item.t_s), float(end), getattr(item, "axis", None), item, describe_item(item))
+            )
         return tuple(out)
 
 
@@ -245,94 +250,193 @@ def _specs(*items) -> tuple[Spec, ...]:
     return tuple(Spec(metric, axis, limit) for metric, axis, limit in items)
 
 
-_STEP = ("overshoot_pct", "elevation", 10.0), ("settling_time_s", "elevation", 10.0), \
-    ("steady_state_error_deg", "elevation", 0.5), ("peak_thrust_N", "motors", 0.5), ("time_on_stop_s", "any", 0.0)
+_STEP = (
+    ("overshoot_pct", "elevation", 10.0),
+    ("settling_time_s", "elevation", 10.0),
+    ("steady_state_error_deg", "elevation", 0.5),
+    ("peak_thrust_N", "motors", 0.5),
+    ("time_on_stop_s", "any", 0.0),
+)
 _HELD = dict(initial=(0.0, 0.0, 0.0), held=True)
 
 _STANDARD = (
-    StudioTest("takeoff", "Take-off from the ground",
-               "the rig sits on its lower stop (−45°, motors off; the counterweight would let it rest at −50°) "
-               "and lifts to level flight", balance_at_deg=-50.0,
-               changes=(SetpointChange("elevation", 0.0, 0.0),),
-               specs=_specs(("time_on_stop_s", "any", 2.0), ("overshoot_pct", "elevation", 10.0),
-                            ("settling_time_s", "elevation", 12.0), ("steady_state_error_deg", "elevation", 0.5),
-                            ("peak_thrust_N", "motors", 0.5))),
+    StudioTest(
+        "takeoff",
+        "Take-off from the ground",
+        "the rig sits on its lower stop (−45°, motors off; the counterweight would let it rest at −50°) "
+        "and lifts to level flight",
+        balance_at_deg=-50.0,
+        changes=(SetpointChange("elevation", 0.0, 0.0),),
+        specs=_specs(
+            ("time_on_stop_s", "any", 2.0),
+            ("overshoot_pct", "elevation", 10.0),
+            ("settling_time_s", "elevation", 12.0),
+            ("steady_state_error_deg", "elevation", 0.5),
+            ("peak_thrust_N", "motors", 0.5),
+        ),
+    ),
     # The manoeuvres of paper figs 11 and 8, flown by *your* design (anti-windup as the design says,
     # on by default): named apart from the figures (`uotcs run fig11`, the fig11 lesson), which fly
     # the paper's controllers without anti-windup, so one name never gives two answers (issue 23).
-    StudioTest("step_m30_0", "Elevation step −30° → 0° (the manoeuvre of paper fig. 11)",
-               "from rest at −30° (Lw by eq. 8) to level flight; the paper's FLC (anti-windup off, "
-               "`uotcs run fig11`): no overshoot, level in 8 s",
-               balance_at_deg=-30.0, initial=(0.0, -30.0, 0.0), changes=(SetpointChange("elevation", 0.0, 0.0),),
-               specs=_specs(*_STEP)),
-    StudioTest("step_m15_20", "Elevation step −15° → 20° (the manoeuvre of paper fig. 8)",
-               "from rest at −15° (Lw = 0.2235 m, the paper's group one) to 20°; the paper (anti-windup off, "
-               "`uotcs run fig8`): 28.5 % and 8.5–11 s",
-               initial=(0.0, -15.0, 0.0), changes=(SetpointChange("elevation", 0.0, 20.0),),
-               specs=_specs(("overshoot_pct", "elevation", 30.0), ("settling_time_s", "elevation", 12.0),
-                            *_STEP[2:])),
-    StudioTest("travel90", "Travel step 0° → 90°",
-               "level flight held by the trim thrust; the travel loop turns the rig a quarter turn",
-               duration_s=40.0, **_HELD, changes=(SetpointChange("travel", 1.0, 90.0),),
-               specs=_specs(("overshoot_pct", "travel", 10.0), ("settling_time_s", "travel", 30.0),
-                            ("steady_state_error_deg", "travel", 1.0), ("max_deviation_deg", "elevation", 5.0),
-                            ("peak_thrust_N", "motors", 0.5))),
-    StudioTest("ramp", "Elevation ramps 0° → 20° → 0°",
-               "level flight, then the setpoint climbs at 2°/s to 20°, holds, and comes back down",
-               duration_s=40.0, **_HELD,
-               changes=(SetpointChange("elevation", 2.0, 20.0, 10.0), SetpointChange("elevation", 22.0, 0.0, 10.0)),
-               specs=_specs(("tracking_error_deg", "elevation", 3.0), ("overshoot_pct", "elevation", 10.0),
-                            ("steady_state_error_deg", "elevation", 0.5), ("peak_thrust_N", "motors", 0.5))),
-    StudioTest("disturbance", "Disturbance rejection: torque pulses",
-               "level flight; the beam is pushed down (−0.1 N m for 0.5 s on elevation), then the rotor bar "
-               "is twisted (+0.02 N m for 0.2 s on pitch)", **_HELD,
-               pulses=(TorquePulse("elevation", 5.0, 0.5, -0.1), TorquePulse("pitch", 15.0, 0.2, 0.02)),
-               specs=_specs(("max_deviation_deg", "elevation", 3.0), ("recovery_time_s", "elevation", 5.0),
-                            ("max_deviation_deg", "pitch", 3.0), ("steady_state_error_deg", "elevation", 0.5),
-                            ("time_on_stop_s", "any", 0.0))),
-    StudioTest("verification", "Verification sequence (60 s)",
-               "the acceptance run: take off from −30° to 0°, climb to 20°, pitch 5° and back, descend to "
-               "−10°, and a push at the end", duration_s=60.0, balance_at_deg=-30.0, initial=(0.0, -30.0, 0.0),
-               changes=(SetpointChange("elevation", 0.0, 0.0), SetpointChange("elevation", 15.0, 20.0),
-                        SetpointChange("pitch", 27.0, 5.0), SetpointChange("pitch", 35.0, 0.0),
-                        SetpointChange("elevation", 40.0, -10.0)),
-               pulses=(TorquePulse("elevation", 52.0, 0.5, -0.1),),
-               specs=_specs(("overshoot_pct", "elevation", 15.0), ("settling_time_s", "elevation", 12.0),
-                            ("overshoot_pct", "pitch", 15.0), ("steady_state_error_deg", "elevation", 0.5),
-                            ("max_deviation_deg", "elevation", 3.0), ("peak_thrust_N", "motors", 0.5),
-                            ("time_on_stop_s", "any", 0.0))),
+    StudioTest(
+        "step_m30_0",
+        "Elevation step −30° → 0° (the manoeuvre of paper fig. 11)",
+        "from rest at −30° (Lw by eq. 8) to level flight; the paper's FLC (anti-windup off, "
+        "`uotcs run fig11`): no overshoot, level in 8 s",
+        balance_at_deg=-30.0,
+        initial=(0.0, -30.0, 0.0),
+        changes=(SetpointChange("elevation", 0.0, 0.0),),
+        specs=_specs(*_STEP),
+    ),
+    StudioTest(
+        "step_m15_20",
+        "Elevation step −15° → 20° (the manoeuvre of paper fig. 8)",
+        "from rest at −15° (Lw = 0.2235 m, the paper's group one) to 20°; the paper (anti-windup off, "
+        "`uotcs run fig8`): 28.5 % and 8.5–11 s",
+        initial=(0.0, -15.0, 0.0),
+        changes=(SetpointChange("elevation", 0.0, 20.0),),
+        specs=_specs(("overshoot_pct", "elevation", 30.0), ("settling_time_s", "elevation", 12.0), *_STEP[2:]),
+    ),
+    StudioTest(
+        "travel90",
+        "Travel step 0° → 90°",
+        "level flight held by the trim thrust; the travel loop turns the rig a quarter turn",
+        duration_s=40.0,
+        **_HELD,
+        changes=(SetpointChange("travel", 1.0, 90.0),),
+        specs=_specs(
+            ("overshoot_pct", "travel", 10.0),
+            ("settling_time_s", "travel", 30.0),
+            ("steady_state_error_deg", "travel", 1.0),
+            ("max_deviation_deg", "elevation", 5.0),
+            ("peak_thrust_N", "motors", 0.5),
+        ),
+    ),
+    StudioTest(
+        "ramp",
+        "Elevation ramps 0° → 20° → 0°",
+        "level flight, then the setpoint climbs at 2°/s to 20°, holds, and comes back down",
+        duration_s=40.0,
+        **_HELD,
+        changes=(SetpointChange("elevation", 2.0, 20.0, 10.0), SetpointChange("elevation", 22.0, 0.0, 10.0)),
+        specs=_specs(
+            ("tracking_error_deg", "elevation", 3.0),
+            ("overshoot_pct", "elevation", 10.0),
+            ("steady_state_error_deg", "elevation", 0.5),
+            ("peak_thrust_N", "motors", 0.5),
+        ),
+    ),
+    StudioTest(
+        "disturbance",
+        "Disturbance rejection: torque pulses",
+        "level flight; the beam is pushed down (−0.1 N m for 0.5 s on elevation), then the rotor bar "
+        "is twisted (+0.02 N m for 0.2 s on pitch)",
+        **_HELD,
+        pulses=(TorquePulse("elevation", 5.0, 0.5, -0.1), TorquePulse("pitch", 15.0, 0.2, 0.02)),
+        specs=_specs(
+            ("max_deviation_deg", "elevation", 3.0),
+            ("recovery_time_s", "elevation", 5.0),
+            ("max_deviation_deg", "pitch", 3.0),
+            ("steady_state_error_deg", "elevation", 0.5),
+            ("time_on_stop_s", "any", 0.0),
+        ),
+    ),
+    StudioTest(
+        "verification",
+        "Verification sequence (60 s)",
+        "the acceptance run: take off from −30° to 0°, climb to 20°, pitch 5° and back, descend to "
+        "−10°, and a push at the end",
+        duration_s=60.0,
+        balance_at_deg=-30.0,
+        initial=(0.0, -30.0, 0.0),
+        changes=(
+            SetpointChange("elevation", 0.0, 0.0),
+            SetpointChange("elevation", 15.0, 20.0),
+            SetpointChange("pitch", 27.0, 5.0),
+            SetpointChange("pitch", 35.0, 0.0),
+            SetpointChange("elevation", 40.0, -10.0),
+        ),
+        pulses=(TorquePulse("elevation", 52.0, 0.5, -0.1),),
+        specs=_specs(
+            ("overshoot_pct", "elevation", 15.0),
+            ("settling_time_s", "elevation", 12.0),
+            ("overshoot_pct", "pitch", 15.0),
+            ("steady_state_error_deg", "elevation", 0.5),
+            ("max_deviation_deg", "elevation", 3.0),
+            ("peak_thrust_N", "motors", 0.5),
+            ("time_on_stop_s", "any", 0.0),
+        ),
+    ),
     # The experiment `uotcs identify` is designed for (identify_design: what it excites, and why).
-    StudioTest("identification", f"Identification experiment ({identify_design.DURATION_S:g} s)",
-               "level flight held; 60 s of PRBS setpoint steps (elevation ±12° about −12°, 0°, 12°; pitch ±8°) "
-               "excite what `uotcs identify` fits, then 20 s of the verification's steps to predict; export the "
-               "run and fit it (docs/identification.md)", duration_s=identify_design.DURATION_S, **_HELD,
-               changes=tuple(SetpointChange(axis, t, deg) for axis, t, deg in identify_design.changes()),
-               specs=_specs(("time_on_stop_s", "any", 0.0), ("peak_thrust_N", "motors", 0.5))),
-    StudioTest("fault_rotor_loss", "Fault: the front rotor loses 30 % at once",
-               "level flight; at 5 s the front rotor's thrust drops to 70 % (a chipped propeller)", **_HELD,
-               faults=(ThrustLoss("front", 0.3, 5.0),),
-               specs=_specs(("max_deviation_deg", "elevation", 3.0), ("max_deviation_deg", "pitch", 5.0),
-                            ("steady_state_error_deg", "elevation", 0.5), ("steady_state_error_deg", "pitch", 0.5))),
-    StudioTest("fault_rotor_fade", "Fault: the back rotor fades to half its thrust",
-               "level flight; from 5 s the back rotor loses thrust gradually, 50 % after 10 s (a weak battery)",
-               **_HELD, faults=(ThrustLoss("back", 0.5, 5.0, 10.0),),
-               specs=_specs(("max_deviation_deg", "elevation", 2.0), ("max_deviation_deg", "pitch", 2.0),
-                            ("steady_state_error_deg", "elevation", 0.5))),
-    StudioTest("fault_travel_friction", "Fault: a dry travel bearing during a 90° turn",
-               "the travel step of travel90 with 0.05 N m s/rad of extra travel friction", duration_s=40.0, **_HELD,
-               changes=(SetpointChange("travel", 1.0, 90.0),), faults=(ExtraFriction(0.05, 0.0),),
-               specs=_specs(("settling_time_s", "travel", 30.0), ("steady_state_error_deg", "travel", 1.0),
-                            ("max_deviation_deg", "elevation", 5.0))),
-    StudioTest("fault_encoder_bias", "Fault: the elevation encoder reads 2° high",
-               "level flight; from 5 s the elevation encoder adds 2°: the loop holds what it sees, so the rig "
-               "flies 2° low (no feedback can see a sensor's bias: the steady-state spec fails by design)",
-               **_HELD, faults=(EncoderBias("elevation", 2.0, 5.0),),
-               specs=_specs(("steady_state_error_deg", "elevation", 0.5), ("max_deviation_deg", "pitch", 1.0))),
-    StudioTest("fault_encoder_stuck", "Fault: the elevation encoder sticks before a step",
-               "level flight; at 5 s the elevation encoder stops counting, at 8 s the setpoint steps to 10°: the "
-               "loop never sees the rig move and winds it up to the stop", **_HELD,
-               changes=(SetpointChange("elevation", 8.0, 10.0),), faults=(EncoderStuck("elevation", 5.0),),
-               specs=_specs(("overshoot_pct", "elevation", 20.0), ("time_on_stop_s", "any", 0.0))),
+    StudioTest(
+        "identification",
+        f"Identification experiment ({identify_design.DURATION_S:g} s)",
+        "level flight held; 60 s of PRBS setpoint steps (elevation ±12° about −12°, 0°, 12°; pitch ±8°) "
+        "excite what `uotcs identify` fits, then 20 s of the verification's steps to predict; export the "
+        "run and fit it (docs/identification.md)",
+        duration_s=identify_design.DURATION_S,
+        **_HELD,
+        changes=tuple(SetpointChange(axis, t, deg) for axis, t, deg in identify_design.changes()),
+        specs=_specs(("time_on_stop_s", "any", 0.0), ("peak_thrust_N", "motors", 0.5)),
+    ),
+    StudioTest(
+        "fault_rotor_loss",
+        "Fault: the front rotor loses 30 % at once",
+        "level flight; at 5 s the front rotor's thrust drops to 70 % (a chipped propeller)",
+        **_HELD,
+        faults=(ThrustLoss("front", 0.3, 5.0),),
+        specs=_specs(
+            ("max_deviation_deg", "elevation", 3.0),
+            ("max_deviation_deg", "pitch", 5.0),
+            ("steady_state_error_deg", "elevation", 0.5),
+            ("steady_state_error_deg", "pitch", 0.5),
+        ),
+    ),
+    StudioTest(
+        "fault_rotor_fade",
+        "Fault: the back rotor fades to half its thrust",
+        "level flight; from 5 s the back rotor loses thrust gradually, 50 % after 10 s (a weak battery)",
+        **_HELD,
+        faults=(ThrustLoss("back", 0.5, 5.0, 10.0),),
+        specs=_specs(
+            ("max_deviation_deg", "elevation", 2.0),
+            ("max_deviation_deg", "pitch", 2.0),
+            ("steady_state_error_deg", "elevation", 0.5),
+        ),
+    ),
+    StudioTest(
+        "fault_travel_friction",
+        "Fault: a dry travel bearing during a 90° turn",
+        "the travel step of travel90 with 0.05 N m s/rad of extra travel friction",
+        duration_s=40.0,
+        **_HELD,
+        changes=(SetpointChange("travel", 1.0, 90.0),),
+        faults=(ExtraFriction(0.05, 0.0),),
+        specs=_specs(
+            ("settling_time_s", "travel", 30.0),
+            ("steady_state_error_deg", "travel", 1.0),
+            ("max_deviation_deg", "elevation", 5.0),
+        ),
+    ),
+    StudioTest(
+        "fault_encoder_bias",
+        "Fault: the elevation encoder reads 2° high",
+        "level flight; from 5 s the elevation encoder adds 2°: the loop holds what it sees, so the rig "
+        "flies 2° low (no feedback can see a sensor's bias: the steady-state spec fails by design)",
+        **_HELD,
+        faults=(EncoderBias("elevation", 2.0, 5.0),),
+        specs=_specs(("steady_state_error_deg", "elevation", 0.5), ("max_deviation_deg", "pitch", 1.0)),
+    ),
+    StudioTest(
+        "fault_encoder_stuck",
+        "Fault: the elevation encoder sticks before a step",
+        "level flight; at 5 s the elevation encoder stops counting, at 8 s the setpoint steps to 10°: the "
+        "loop never sees the rig move and winds it up to the stop",
+        **_HELD,
+        changes=(SetpointChange("elevation", 8.0, 10.0),),
+        faults=(EncoderStuck("elevation", 5.0),),
+        specs=_specs(("overshoot_pct", "elevation", 20.0), ("time_on_stop_s", "any", 0.0)),
+    ),
 )
 
 #: The shipped tests by name (``uotcs test --list``).
@@ -343,7 +447,13 @@ def get_test(name: str) -> StudioTest:
     """A standard test by name; ValueError naming the valid ones."""
     if name not in STANDARD_TESTS:
         hint = {"fig11": "step_m30_0", "fig8": "step_m15_20"}.get(name)
-        hint = (f" ({name} is a paper figure: `uotcs run {name}` flies the paper's controllers, anti-windup off; "
-                f"the test of its manoeuvre for your design is {hint})") if hint else ""
+        hint = (
+            (
+                f" ({name} is a paper figure: `uotcs run {name}` flies the paper's controllers, anti-windup off; "
+                f"the test of its manoeuvre for your design is {hint})"
+            )
+            if hint
+            else ""
+        )
         raise ValueError(f"unknown test {name!r}{hint}; standard tests: {', '.join(STANDARD_TESTS)}")
     return STANDARD_TESTS[name]

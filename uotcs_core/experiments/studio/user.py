@@ -94,7 +94,8 @@ class UserSpec:
                     raise ControllerFileError(
                         f"{self.source}: {self.name}() needs an argument {name!r}; a controller is built as "
                         f"{self.name}(" + ", ".join(f"{a}=…" for a in CONSTRUCTOR_ARGS) + ") and may take any "
-                        "of these, or none")
+                        "of these, or none"
+                    )
             if takes_any:
                 kwargs = given
         try:
@@ -114,23 +115,28 @@ class UserController:
         self.obj, self.spec = obj, spec
         for method in ("reset", "update"):
             if not callable(getattr(obj, method, None)):
-                raise ControllerFileError(f"{spec.source}: {spec.name} has no method {method}(); a controller needs "
-                                          "period, reset() and update(t, x, ref) -> (Ff, Fb)")
+                raise ControllerFileError(
+                    f"{spec.source}: {spec.name} has no method {method}(); a controller needs "
+                    "period, reset() and update(t, x, ref) -> (Ff, Fb)"
+                )
         period = getattr(obj, "period", None)
         ok = isinstance(period, (int, float)) and not isinstance(period, bool) and math.isfinite(period)
         steps = period / DEFAULT_DT if ok else 0.0
         if not ok or not 0 < period <= _MAX_PERIOD or abs(steps - round(steps)) > 1e-9 * max(1.0, steps):
-            raise ControllerFileError(f"{spec.source}: {spec.name}.period = {period!r}: it must be the sample period "
-                                      f"in s, a multiple of {DEFAULT_DT * 1000:g} ms from {DEFAULT_DT:g} to "
-                                      f"{_MAX_PERIOD:g} s (e.g. 0.01)")
+            raise ControllerFileError(
+                f"{spec.source}: {spec.name}.period = {period!r}: it must be the sample period "
+                f"in s, a multiple of {DEFAULT_DT * 1000:g} ms from {DEFAULT_DT:g} to "
+                f"{_MAX_PERIOD:g} s (e.g. 0.01)"
+            )
         self.period = float(period)
 
     def _call(self, method: str, *args):
         try:
             return getattr(self.obj, method)(*args)
         except Exception as exc:
-            raise ControllerFileError(f"{self.spec.source}: {self.spec.name}.{method}() raised "
-                                      f"{_explain(exc, self.spec.source)}") from None
+            raise ControllerFileError(
+                f"{self.spec.source}: {self.spec.name}.{method}() raised {_explain(exc, self.spec.source)}"
+            ) from None
 
     def reset(self) -> None:
         self._call("reset")
@@ -142,8 +148,10 @@ class UserController:
         except (TypeError, ValueError):
             u = None
         if u is None or not np.all(np.isfinite(u)):
-            raise ControllerFileError(f"{self.spec.source}: {self.spec.name}.update() returned {out!r} at t = "
-                                      f"{float(t):.3f} s; it must return (Ff, Fb): two finite thrusts in N")
+            raise ControllerFileError(
+                f"{self.spec.source}: {self.spec.name}.update() returned {out!r} at t = "
+                f"{float(t):.3f} s; it must return (Ff, Fb): two finite thrusts in N"
+            )
         return u
 
 
@@ -170,6 +178,7 @@ def load_user_spec(text: str) -> UserSpec:
     if not isinstance(cls, type):
         classes = sorted(n for n, v in vars(module).items() if isinstance(v, type) and v.__module__ == module_name)
         what = "no class" if cls is None else f"{name} is a {type(cls).__name__}, not a class; no class"
-        raise ControllerFileError(f"{path_text}: {what} {name!r} in the file; classes there: "
-                                  f"{', '.join(classes) or '(none)'}")
+        raise ControllerFileError(
+            f"{path_text}: {what} {name!r} in the file; classes there: {', '.join(classes) or '(none)'}"
+        )
     return UserSpec(cls, str(path), name)
