@@ -287,7 +287,7 @@ def test_workers_each_run_their_studio_process_and_stop_it_with_them():
             c
             for w in R.child_pids(lab.proc.pid)
             for c in R.child_pids(w)
-            if b"studio_process" in Path(f"/proc/{c}/cmdline").read_bytes()
+            if b"uotcs_lab.studio.process" in Path(f"/proc/{c}/cmdline").read_bytes()
         ]
 
     try:

@@ -18,7 +18,7 @@ test's preparation and a notice each. Now:
   process, and the thread time of its part here: the result into the tab's widgets) is
   paid before the next job starts;
 * **off the GIL**: a job's computing goes to the studio's own process
-  (``app.studio_process``) through the ``compute`` callable it is given; what stays here
+  (``app.studio.process``) through the ``compute`` callable it is given; what stays here
   is putting results into widgets.
 
 Waiting work -- a flight's watch, a reload of the operator's controller file -- is not
@@ -84,7 +84,7 @@ class FairScheduler:
     Parameters
     ----------
     process : object with ``call(kind, *args, timeout) -> (value, cpu_s)``, optional
-        Where jobs compute (default: a :class:`~app.studio_process.StudioProcess`).
+        Where jobs compute (default: a :class:`~app.studio.process.StudioProcess`).
     budget : float
         CPU seconds per wall second the jobs may spend on average [cores].
     burst : float
@@ -141,7 +141,7 @@ class FairScheduler:
     def submit(self, owner, what: str, fn: Callable, *args) -> Future:
         """Queue ``fn(compute, *args)`` for ``owner``; BusyError if it has ``per_owner`` jobs.
 
-        ``compute(kind, *args)`` runs job ``kind`` of ``app.studio_process.JOBS`` in the
+        ``compute(kind, *args)`` runs job ``kind`` of ``app.studio.process.JOBS`` in the
         studio's process and returns its value (its exception raised as it is). The
         Future holds what ``fn`` returns; an exception of ``fn`` is logged and kept there.
         """

@@ -200,7 +200,7 @@ class StudioProcess:
 
     def __init__(self, module: str | None = None):
         # This package's own name: uotcs_lab when installed, app inside the repository.
-        self.module = module or f"{__package__}.studio_process"
+        self.module = module or f"{__package__}.process"  # this module (uotcs_lab.studio.process)
         self._lock = threading.Lock()
         self._proc: subprocess.Popen | None = None
         self._next = 0
@@ -312,4 +312,4 @@ def _read_exactly(fd: int, n: int, deadline: float) -> bytes:
 if __name__ == "__main__":
     # Serve as the package's module, not as __main__: the exceptions sent back must be
     # classes the lab can import (uotcs_lab.studio.process.StudioProcessError).
-    importlib.import_module(f"{__package__}.studio_process")._serve()
+    importlib.import_module(f"{__package__}.process")._serve()
