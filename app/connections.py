@@ -15,10 +15,13 @@ and 20 websockets that never read held 20 places for ~45 s. So:
   must answer a ping -- sent every :data:`PING_INTERVAL_S` -- within
   :data:`PONG_TIMEOUT_S`, the time to send what was queued before the ping included: one
   that reads nothing is closed (``app.http_door``), its place freed;
-* running out of descriptors is one log line a minute (:data:`DESCRIPTOR_LOG`), never a
-  traceback per connection, and the lab serves again as soon as connections close; a
-  process raises its soft descriptor limit to the hard one at start
-  (:func:`raise_descriptor_limit`), as servers usually do.
+* a process keeps :data:`DESCRIPTOR_RESERVE` descriptors for its own work: a connection
+  whose descriptor would eat into them is closed at once (:func:`descriptors_low`), so that
+  a session's lazy import, a file or a hub connection never finds none left (a worker whose
+  import of the Studio panel failed so could build no session again); running out is one
+  log line a minute (:data:`DESCRIPTOR_LOG`), never a traceback per connection, and the lab
+  serves again as soon as connections close; a process raises its soft descriptor limit to
+  the hard one at start (:func:`raise_descriptor_limit`), as servers usually do.
 
 The defaults never break a class behind one address: behind a NAT, a reverse proxy or
 JupyterHub's (whose connections all come from 127.0.0.1) the whole class is one address,
@@ -40,7 +43,8 @@ from .logs import LOG
 __all__ = ["AddressCounter", "address_key", "HANDSHAKE_TIMEOUT_S", "PING_INTERVAL_S", "PONG_TIMEOUT_S", "CONNECTIONS_PER_PLACE",
            "DEFAULT_CONNECTIONS_FLOOR", "MIN_CONNECTIONS_PER_ADDRESS",
            "MAX_CONNECTIONS_PER_ADDRESS", "default_connections_per_address",
-           "refusal_response", "raise_descriptor_limit", "descriptor_limit", "out_of_descriptors",
+           "refusal_response", "raise_descriptor_limit", "descriptor_limit", "descriptors_low", "DESCRIPTOR_RESERVE",
+           "BUSY_RESPONSE", "out_of_descriptors",
            "log_out_of_descriptors", "DESCRIPTOR_LOG"]
 
 # A browser sends its request as soon as TCP connects; 5 s still covers two lost packets
@@ -152,6 +156,11 @@ class AddressCounter:
 # ------------------------------------------------------------------ descriptors
 _OUT_OF = {errno.EMFILE, errno.ENFILE, errno.ENOBUFS, errno.ENOMEM}
 DESCRIPTOR_LOG = Throttle(60.0)  # the process's one line a minute about it, wherever it is noticed
+# Kept for the process's own work: asyncio accepts up to 100 connections in a row before the
+# first is looked at, and a worker's own needs are a hub connection per callback thread (32)
+# and a file or two.
+DESCRIPTOR_RESERVE = 128
+_limit: list[int] = []  # the soft limit, read once (only raise_descriptor_limit changes it)
 
 
 def out_of_descriptors(exc: BaseException) -> bool:
@@ -161,7 +170,21 @@ def out_of_descriptors(exc: BaseException) -> bool:
 
 def descriptor_limit() -> int:
     """This process's soft limit of open file descriptors."""
-    return resource.getrlimit(resource.RLIMIT_NOFILE)[0]
+    if not _limit:
+        _limit.append(resource.getrlimit(resource.RLIMIT_NOFILE)[0])
+    return _limit[0]
+
+
+def descriptors_low(fd: int) -> bool:
+    """Whether a connection's descriptor ``fd`` eats into :data:`DESCRIPTOR_RESERVE`: Linux
+    gives the lowest free number, so ``fd`` is at least how many are open."""
+    return fd >= descriptor_limit() - DESCRIPTOR_RESERVE
+
+
+_BUSY = b"The lab holds as many connections as it can just now; reload in a moment.\n"
+BUSY_RESPONSE = (b"HTTP/1.1 503 Service Unavailable\r\nContent-Type: text/plain; charset=utf-8\r\n"
+                 b"Connection: close\r\nRetry-After: 10\r\nContent-Length: " + str(len(_BUSY)).encode()
+                 + b"\r\n\r\n" + _BUSY)
 
 
 def log_out_of_descriptors(where: str, log=LOG) -> None:
@@ -185,4 +208,5 @@ def raise_descriptor_limit() -> int:
             soft = target
         except (ValueError, OSError):  # above fs.nr_open, or a sandbox forbids it: the soft limit stays
             pass
+    _limit[:] = [soft]
     return soft

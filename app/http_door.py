@@ -35,9 +35,11 @@ The door also owns each connection's life (``app.connections``), through the
   within ``PONG_TIMEOUT_S`` *counted from the ping's queueing*: websockets' own keepalive
   started its timeout only once the ping was written, which never happens while the
   write buffer of a socket that reads nothing stays full;
-* running out of descriptors, which asyncio's accept loop logged with a traceback for
-  each connection it could not accept (up to 100 a round, a round a second), is one
-  line a minute (:func:`quiet_accept_errors`).
+* a connection whose descriptor eats into the process's reserve
+  (``connections.DESCRIPTOR_RESERVE``) is answered 503 and closed likewise; running out
+  anyway, which asyncio's accept loop logged with a traceback for each connection it could
+  not accept (up to 100 a round, a round a second), is one line a minute
+  (:func:`quiet_accept_errors`).
 
 A refusal is one short log line (lab-wide at most one a minute per kind, with the number
 held back since), never a traceback; the client gets the status and one line of text.
@@ -51,8 +53,8 @@ import asyncio
 import http
 import logging
 
-from .connections import (HANDSHAKE_TIMEOUT_S, PING_INTERVAL_S, PONG_TIMEOUT_S, AddressCounter,
-                          log_out_of_descriptors, out_of_descriptors)
+from .connections import (BUSY_RESPONSE, HANDSHAKE_TIMEOUT_S, PING_INTERVAL_S, PONG_TIMEOUT_S, AddressCounter,
+                          descriptors_low, log_out_of_descriptors, out_of_descriptors)
 from .isolation import Throttle, short
 from .logs import LOG
 from .origins import ServedHosts, host_refusal
@@ -179,14 +181,21 @@ def _connection_class(door: HttpDoor):
         def connection_made(self, transport) -> None:
             peer = transport.get_extra_info("peername")
             self._address = str(peer[0]) if peer else "?"
-            if counter is not None and not counter.admit(self._address):
-                # Answered and closed here: websockets never sees it (no handler, no
-                # timeout task), and the descriptor goes as soon as the answer is out.
-                self._refused = True
-                transport.write(counter.response)
-                transport.close()
-                return
-            super().connection_made(transport)
+            sock = transport.get_extra_info("socket")
+            if sock is not None and descriptors_low(sock.fileno()):  # the process's own reserve
+                log_out_of_descriptors("new connections are answered 503 until others close")
+                self._refuse(transport, BUSY_RESPONSE)
+            elif counter is not None and not counter.admit(self._address):
+                self._refuse(transport, counter.response)
+            else:
+                super().connection_made(transport)
+
+        def _refuse(self, transport, response: bytes) -> None:
+            # Answered and closed here: websockets never sees it (no handler, no timeout
+            # task), and the descriptor goes as soon as the answer is out.
+            self._refused = True
+            transport.write(response)
+            transport.close()
 
         def data_received(self, data) -> None:
             if not self._refused:

@@ -50,7 +50,7 @@ def _worker_main(fd: int) -> int:
     from . import viser_compat
     from .class_hub import HubLink, connect_hub
     from .command_line import parse_args
-    from .connections import log_out_of_descriptors, raise_descriptor_limit
+    from .connections import BUSY_RESPONSE, descriptors_low, log_out_of_descriptors, raise_descriptor_limit
     from .main import Lab
 
     raise_descriptor_limit()
@@ -90,7 +90,16 @@ def _worker_main(fd: int) -> int:
             kind, rest = data[:1], data[1:]
             if kind == b"C":
                 on_close = (lambda cid=rest: say(b"c" + cid))
-                if fds:
+                if fds and descriptors_low(fds[0]):  # this process's own reserve (app.connections)
+                    conn = socket.socket(fileno=fds[0])
+                    try:
+                        conn.send(BUSY_RESPONSE, socket.MSG_DONTWAIT)
+                    except OSError:
+                        pass
+                    conn.close()
+                    log_out_of_descriptors("new connections are answered 503 until others close", log=log)
+                    on_close()
+                elif fds:
                     adopt(socket.socket(fileno=fds[0]), on_close)
                 else:  # MSG_CTRUNC: no descriptor left here to receive it in (the kernel closed it)
                     log_out_of_descriptors("a connection handed over by the parent was closed", log=log)

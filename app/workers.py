@@ -309,6 +309,12 @@ class WorkerPool:
                 conn.close()  # the worker holds its own copy now
 
     def _hand_over(self, conn: socket.socket, address: str) -> None:
+        from .connections import BUSY_RESPONSE, descriptors_low, log_out_of_descriptors
+
+        if descriptors_low(conn.fileno()):  # this process's own reserve (app.connections)
+            log_out_of_descriptors("new connections are answered 503 until others close")
+            _refuse(conn, BUSY_RESPONSE)
+            return
         if not self.connections.admit(address):  # one connection too many from there: 503, closed
             _refuse(conn, self.connections.response)
             return

@@ -111,8 +111,11 @@ def deaf_tab(port: int, source: str) -> socket.socket:
 def closed_by_lab(s: socket.socket) -> bool:
     """Whether the lab closed ``s`` (end of file or reset; a refusal's text is read past),
     at once: a socket with a timeout would wait it out even for MSG_DONTWAIT."""
-    timeout = s.gettimeout()
-    s.setblocking(False)
+    try:
+        timeout = s.gettimeout()
+        s.setblocking(False)
+    except OSError:  # closed here meanwhile
+        return True
     try:
         while True:
             if not s.recv(65536):
@@ -122,7 +125,10 @@ def closed_by_lab(s: socket.socket) -> bool:
     except OSError:
         return True
     finally:
-        s.settimeout(timeout)
+        try:
+            s.settimeout(timeout)
+        except OSError:
+            pass
 
 
 class TabFrom(R.Tab):

@@ -260,8 +260,9 @@ def test_workers_out_of_descriptors_say_it_in_a_line_and_serve_again(lab, clean)
     before = lab.stderr().count("out of file descriptors")
     socks = []
     try:
-        # 2 x 256 descriptors; 8 connections from each of 80 addresses (their limit), half a request each
-        for k in range(80):
+        # 2 x 256 descriptors, 128 of each the worker's reserve; 8 connections from each of 60
+        # addresses (their limit), half a request each
+        for k in range(60):
             for _ in range(CONNECTIONS):
                 socks.append(B.half_request(lab.port, f"127.0.12.{k + 1}"))
         assert wait_until(lambda: lab.stderr().count("out of file descriptors") > before, 10), lab.stderr()[-2000:]
@@ -271,9 +272,32 @@ def test_workers_out_of_descriptors_say_it_in_a_line_and_serve_again(lab, clean)
         for s in socks:
             s.close()
     probe.close()
-    assert B.served(lab.port, "127.0.13.2", timeout=30)
+    assert wait_until(lambda: _descriptors_back(lab.workers), 30), [_open_fds(w) for w in lab.workers]
+    _served_after(lab, "127.0.13.2")
     lines = [line for line in lab.stderr().splitlines() if "out of file descriptors" in line]
     assert len(lines) - before <= 2, lines  # one a minute in each worker at most
+
+
+def _open_fds(pid: int) -> int:
+    return len(os.listdir(f"/proc/{pid}/fd"))
+
+
+def _descriptors_back(pids) -> bool:
+    """The processes hold fewer descriptors than their limit less the reserve again (while
+    they do not, a new connection is answered 503: the lab's own work keeps its descriptors)."""
+    from uotcs_lab.connections import DESCRIPTOR_RESERVE
+
+    return all(_open_fds(pid) < NOFILE - DESCRIPTOR_RESERVE for pid in pids)
+
+
+def _served_after(lab, source: str) -> None:
+    """A tab from ``source`` gets its session (within a minute: a loaded machine), or the
+    failure says what it got and what the lab said."""
+    tab = B.TabFrom(lab.port, source, open_timeout=60)
+    try:
+        assert tab.has_session(60), (tab.state(), lab.stderr()[-2000:])
+    finally:
+        tab.close()
 
 
 # --------------------------------------------------------------------------- item 8: deaths
@@ -304,18 +328,21 @@ def test_a_killed_parents_workers_exit_quietly_and_remove_its_folder(lab, clean)
 
 # --------------------------------------------------------------------------- out of descriptors
 def test_out_of_descriptors_is_one_line_and_the_lab_serves_again():
-    lab = B.Lab(max_sessions=4, nofile=128, extra=("--max-connections-per-address", "64"))
+    lab = B.Lab(max_sessions=4, nofile=256, extra=("--max-connections-per-address", "64"))
     socks = []
     try:
-        for k in range(4):  # 200 connections that send half a request, from 4 addresses: 128 descriptors
-            for _ in range(50):  # and a backlog of 100 (connecting never waits)
+        # 240 connections that send half a request, from 4 addresses: 256 descriptors, 128 of them
+        # the lab's reserve, and a backlog of 100 (connecting never waits)
+        for k in range(4):
+            for _ in range(60):
                 socks.append(B.half_request(lab.port, f"127.0.10.{k + 1}"))
         assert wait_until(lambda: "out of file descriptors" in lab.stderr(), 10), lab.stderr()[-2000:]
         time.sleep(2.5)  # asyncio tries its accepts again every second meanwhile
         for s in socks:
             s.close()
         socks = []
-        assert B.served(lab.port, "127.0.10.99", timeout=30)
+        assert wait_until(lambda: _descriptors_back([lab.proc.pid]), 30), _open_fds(lab.proc.pid)
+        _served_after(lab, "127.0.10.99")
         err = lab.stderr()
         assert "Traceback" not in err and err.count("out of file descriptors") == 1, err[-3000:]
         assert len(err.splitlines()) <= 3, err[-3000:]
