@@ -214,9 +214,7 @@ class Lab:
         self.lesson = lesson
         self.lesson_dir = Path(lesson_dir) if lesson_dir is not None else _shipped_lessons()
         from .server.connections import default_connections_per_address
-        from .server.http_door import (
-            HttpDoor,
-        )  # hardening: every HTTP request names the lab in its Host (DNS rebinding)
+        from .server.http_door import HttpDoor
         from .server.origins import served_hosts
 
         # Before viser starts its server: the door also makes its connections (per-address
