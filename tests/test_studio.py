@@ -680,3 +680,12 @@ def test_a_rig_table_the_bench_refuses_is_a_lesson_error_naming_it(monkeypatch):
     monkeypatch.setattr(studio_files, "bench_of", refuse)
     with pytest.raises(LessonError, match="friction must be 3 numbers"):
         studio_files._plant("mine.toml", "bench", {"rotor_tau_s": 0.08})
+
+
+def test_the_studio_packages_api_is_its_api_module_loaded_at_first_use():
+    import uotcs_core.experiments.studio as pkg
+    from uotcs_core.experiments.studio import api
+
+    assert all(getattr(pkg, name) is getattr(api, name) for name in pkg.__all__)
+    with pytest.raises(AttributeError, match="no attribute 'nothing_here'"):
+        getattr(pkg, "nothing_here")

@@ -21,36 +21,5 @@ from .specs import SPEC_METRICS, Spec, SpecResult, evaluate_specs, load_specs, s
 from .tests import STANDARD_TESTS, Event, SetpointChange, StudioTest, get_test
 from .user import ControllerFileError, UserSpec, load_user_spec
 
-__all__ = [
-    "LoopAnalysis",
-    "Margins",
-    "analyze",
-    "operating_point",
-    "EncoderBias",
-    "EncoderStuck",
-    "ExtraFriction",
-    "ThrustLoss",
-    "TorquePulse",
-    "load_test",
-    "parse_test",
-    "RunList",
-    "TestRun",
-    "config_from_dict",
-    "config_to_dict",
-    "run_test",
-    "SPEC_METRICS",
-    "Spec",
-    "SpecResult",
-    "evaluate_specs",
-    "load_specs",
-    "spec_sheet_csv",
-    "spec_sheet_markdown",
-    "STANDARD_TESTS",
-    "Event",
-    "SetpointChange",
-    "StudioTest",
-    "get_test",
-    "ControllerFileError",
-    "UserSpec",
-    "load_user_spec",
-]
+# The names are the package's __all__ (uotcs_core/experiments/studio/__init__.py), which hands
+# them out from here at first use; a test checks that every one of them is defined here.
