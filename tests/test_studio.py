@@ -688,4 +688,4 @@ def test_the_studio_packages_api_is_its_api_module_loaded_at_first_use():
 
     assert all(getattr(pkg, name) is getattr(api, name) for name in pkg.__all__)
     with pytest.raises(AttributeError, match="no attribute 'nothing_here'"):
-        getattr(pkg, "nothing_here")
+        _ = pkg.nothing_here
