@@ -159,11 +159,14 @@ def test_the_monitor_and_a_mystery_fault_round_in_the_browser(browser, raw_tab):
         # --- revealed: the monitor (its switch still on) names the fault and marks the rotor
         page.get_by_text("Fault: back rotor thrust loss").first.wait_for(timeout=30_000)
         wait_until(lambda: "back rotor" in s.view.scene.marks, 10, page, "the mark")
-        page.wait_for_timeout(1500)  # a few of the 3D view's (throttled) frames
         close_toasts(page)
+        # The red guard ring around the back rotor, in the 3D view's pixels: the view draws at
+        # 5 fps and half resolution in the tests, so the ring's pixels (68-200 more red ones,
+        # seen) arrive over a few frames; without a ring the count stays where it was.
+        wait_until(lambda: _red(page) > before + 40, 15, page, "the red ring in the 3D view")
         after = _red(page)
         _shot(page, "3_revealed_and_marked")
-        assert after > before + 100, (before, after)  # the red guard ring around the back rotor
+        assert after > before + 40, (before, after)
         phase("marked")
         # --- the second student submits; the instructor's overview scores both
         raw.set_widget(raw.widget_uuid(COMPONENT_FIELD), NO_FAULT)
