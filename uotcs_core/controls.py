@@ -48,12 +48,6 @@ class Control:
         if self.limit is not None and self.limit not in LIMITS:
             raise ValueError(f"control {self.name!r}: unknown limit {self.limit!r}; valid: {list(LIMITS)}")
 
-    @property
-    def plural(self) -> bool:
-        """Whether the label names several things ("gains", "model and rig"): "are locked"."""
-        head = self.label.split(" (")[0]
-        return " and " in self.label or head.endswith("s")
-
 
 _CONTROLS: dict[str, Control] = {}
 
