@@ -17,6 +17,8 @@ from pathlib import Path
 
 import pytest
 
+from uotcs_lab.server.message_guard import NOTICE_BURST, NOTICE_RATE
+
 ROOT = Path(__file__).resolve().parents[1]
 _spec = importlib.util.spec_from_file_location("soak_reliability", ROOT / "benchmarks" / "soak_reliability.py")
 R = importlib.util.module_from_spec(_spec)
@@ -51,6 +53,15 @@ def _within(answer: float, base: float, factor: float = 3.0, slack: float = 1.5)
     return math.isfinite(base) and answer <= factor * base + slack
 
 
+def _wait_for(done, timeout: float = 10.0) -> bool:
+    end = time.monotonic() + timeout
+    while not done():
+        if time.monotonic() > end:
+            return False
+        time.sleep(0.05)
+    return True
+
+
 @pytest.fixture
 def clean(lab):
     """No traceback from what the test's tabs sent, and the lab still serves."""
@@ -69,10 +80,18 @@ def test_every_widget_refuses_values_it_cannot_send(lab, clean):
         assert out["widgets"] >= 40 and out["sent"] >= 300
         assert out["changed"] == []  # every widget shows (and holds) the value it had
         assert out["notices"] >= 40  # the notice budget's burst, at least
-        body = tab.notices("for “speed (x real time)”")[0]
+        # The battery spent the tab's notice budget, so which of its refusals were shown
+        # depends on this machine's pace (CI once showed none for the speed slider). The
+        # wording is checked on two refusals sent once the budget is full again.
+        time.sleep(NOTICE_BURST / NOTICE_RATE + 0.5)
+        t0 = time.monotonic()
+        speed = tab.uuid(R.SPEED)
+        for value in ("abc", "x" * 20000):
+            tab.set(speed, value)
+        assert _wait_for(lambda: len(tab.notices("for “speed (x real time)”", since=t0)) >= 2)
+        body, long = tab.notices("for “speed (x real time)”", since=t0)
         assert "is not a number; allowed a number from 0.25 to 4" in body
-        long = [n for n in tab.notices("20002 chars")]
-        assert long and all(len(n) < 1000 for n in long)  # a 20 kB value is never echoed whole
+        assert "20002 chars" in long and len(long) < 1000  # a 20 kB value is never echoed whole
         answer = R.answer_time(tab, tab.uuid(R.SPEED), 2.0)
         assert _within(answer, base), (answer, base)  # the tab still works, nothing piled up
     finally:
