@@ -10,7 +10,7 @@ import argparse
 import os
 from pathlib import Path
 
-__all__ = ["parse_args", "DEFAULT_MAX_SESSIONS", "LIGHTINGS", "LIGHTING_ENV"]
+__all__ = ["parse_args", "DEFAULT_MAX_SESSIONS", "LIGHTINGS", "LIGHTING_ENV", "LESSONS_ENV"]
 
 # What the 2-core development machine sustains at the 30 Hz scene target, in real time
 # (`python benchmarks/bench_lab.py --sessions N`, 2026-12-16): 30 tabs got 30.4-36.0 Hz over
@@ -31,6 +31,7 @@ class _Parser(argparse.ArgumentParser):
 
 LIGHTINGS = ("full", "plain")  # uotcs-lab --lighting
 LIGHTING_ENV = "UOTCS_LAB_LIGHTING"  # the default of --lighting when set
+LESSONS_ENV = "UOTCS_LAB_LESSONS"  # the default of --lessons when set (a course's shared folder)
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -99,8 +100,11 @@ def parse_args(argv=None) -> argparse.Namespace:
         "--lessons",
         metavar="DIR",
         type=Path,
+        # On a hub every student's lab starts with a fixed command line: the course's shared
+        # folder comes from the environment the spawner sets (docs/jupyterhub.md).
+        default=Path(os.environ[LESSONS_ENV]) if os.environ.get(LESSONS_ENV) else None,
         help="a folder of your own lesson files (NAME.toml): the picker offers them and "
-        "--lesson NAME looks there (default: the lessons shipped with the lab)",
+        f"--lesson NAME looks there (default: ${LESSONS_ENV} if set, else the lessons shipped with the lab)",
     )
     p.add_argument(
         "--lesson",
@@ -190,7 +194,10 @@ def parse_args(argv=None) -> argparse.Namespace:
             p.error(str(exc))
     if args.lessons is not None and not args.lessons.is_dir():
         what = "is not a folder" if args.lessons.exists() else "does not exist"
-        p.error(f"--lessons {args.lessons} {what}; allowed: a folder of lesson files (NAME.toml)")
+        given = f"--lessons {args.lessons}"
+        if os.environ.get(LESSONS_ENV) and Path(os.environ[LESSONS_ENV]) == args.lessons:
+            given = f"{LESSONS_ENV}={args.lessons}"
+        p.error(f"{given} {what}; allowed: a folder of lesson files (NAME.toml)")
     args.lesson_dir = args.lessons  # None: the shipped lessons (resolved later: the core is slow to import)
     if args.lesson is not None:
         try:

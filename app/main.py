@@ -198,6 +198,7 @@ class Lab:
         freeze: bool = False,
         connections_per_address: int | None = None,
         sessions_per_address: int | None = None,
+        course=None,
     ):
         if lighting not in LIGHTINGS:
             raise ValueError(f"lighting {lighting!r} is not one of {', '.join(LIGHTINGS)}")
@@ -284,7 +285,12 @@ class Lab:
             lesson_dir=self.lesson_dir,
             hub=hub,
             worker=self.worker,
+            course=course,
         )
+        # On JupyterHub (app.classroom.course_link): the course's class service, or alone, said so.
+        self.course = course
+        if course is not None:
+            course.on_change = self._course_changed
         from .live.own_controller import OwnController
 
         # uotcs-lab --controller: the operator's class; a file that does not load is logged
@@ -294,7 +300,9 @@ class Lab:
         self.server.on_client_disconnect(self._disconnect)
         self.warm_thread = None
         self._beat_thread = None
-        if self.shared:  # the other workers' tabs, actions and freed places, twice a second
+        if self.shared or course is not None:  # the other workers' (or the class's) tabs and actions, twice a second
+            if course is not None:
+                course.start()
             self._beat_thread = threading.Thread(target=self._class_beat, name="uotcs-lab-class", daemon=True)
             self._beat_thread.start()
         if warm:
@@ -326,6 +334,12 @@ class Lab:
             except Exception:
                 logging.getLogger("uotcs_lab").exception("the class beat of worker %d failed", self.worker)
             time.sleep(self.CLASS_BEAT_S)
+
+    def _course_changed(self, state: str, words: str) -> None:
+        from .classroom.course_link import CONNECTING
+
+        if state != CONNECTING:
+            self._tell_tabs("Your class", words)
 
     def _tell_tabs(self, title: str, body: str) -> None:
         from .notify import notify
@@ -490,16 +504,22 @@ class Lab:
         try:
             session = Session(self.loop.dt, client=client)
             refused = None
-            if self.lesson is not None:
+            lesson = self.desk.lesson_for_new_tab() or self.lesson
+            if lesson is not None:
                 try:
-                    session.inputs.apply_lesson(self.lesson)
+                    session.inputs.apply_lesson(lesson)
                 except RefusedChange as exc:  # the tab starts free and shows why
                     refused = exc
             session.view = build_session_ui(client, session, desk=self.desk, lesson_dir=self.lesson_dir, own=self.own)
             if self.own is not None and self.own.error is not None:
                 notify(client, f"Controller file not loaded: {self.own.name}", self.own.error, color="yellow")
+            if self.course is not None:  # in a course or alone, and why: the student knows which
+                from .classroom.course_link import CONNECTED
+
+                ok = self.course.state == CONNECTED
+                notify(client, "Your class", self.course.words(), color="green" if ok else "yellow", seconds=10.0)
             if refused is not None:
-                session.view.lesson.show_error(self.lesson.name, refused)
+                session.view.lesson.show_error(lesson.name, refused)
         except Exception as exc:
             with self._lock:
                 placed = client.client_id in self.sessions
@@ -629,6 +649,8 @@ class Lab:
             self._stopped = True
         self.loop.stop()
         self.reaper.stop()
+        if self.course is not None:
+            self.course.stop()
         self.server.stop()
 
 
@@ -771,6 +793,8 @@ def main(argv=None) -> int:
             return _main_with_workers(args, argv)
         finally:
             logger.removeHandler(handler)
+    from .classroom.course_link import CourseLink
+
     lab = None
     try:
         lab = Lab(
@@ -787,6 +811,7 @@ def main(argv=None) -> int:
             freeze=True,
             sessions_per_address=args.max_sessions_per_address,
             connections_per_address=args.max_connections_per_address,
+            course=CourseLink.from_environment(),
         )
         if not announce(lab, args):
             return 1

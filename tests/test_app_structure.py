@@ -137,6 +137,9 @@ def test_one_scheduler_the_loop():
         # loop: it steps nothing, it checks that each worker answers); the hub's server
         "server/workers.py": 3,
         "server/class_hub.py": 1,
+        # a course's lab on JupyterHub: its one exchange a second with the class service
+        # (network calls, kept off the loop and the class beat)
+        "classroom/course_link.py": 1,
     }
     assert "REFRESHER" not in "\n".join(p.read_text(encoding="utf-8") for p in SOURCES)
 

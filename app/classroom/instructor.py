@@ -326,6 +326,7 @@ class InstructorDesk:
         lesson_dir=LESSON_DIR,
         hub=None,
         worker: int = 0,
+        course=None,
     ):
         self._token = check_token_format(token) if token is not None else new_token()
         self.lesson_dir = lesson_dir
@@ -340,6 +341,9 @@ class InstructorDesk:
         self._opened: dict[int, float] = {}  # client_id -> when the tab connected (clock)
         # app.class_hub: the other worker processes of the lab (None: this process is the lab)
         self.hub, self.worker = hub, worker
+        # app.classroom.course_link: the course's class service on JupyterHub (None: no course)
+        self.course = course
+        self.pushed = None  # the lesson another process (or the class desk) pushed last
         self._others: tuple[list, int] = ([], 0)  # their rows and tab count, as of the last beat
         self._seq = 0  # the last action of another worker carried out here
         self._tools: dict[int, tuple] = {}  # id(session) -> (session, _Tools)
@@ -581,6 +585,8 @@ class InstructorDesk:
         tab = f"tab {client_id}" if client_id is not None else f"session {id(s) % 10000}"
         if self.hub is not None:  # tab numbers start at 0 in every worker process
             tab = f"tab {self.worker}.{client_id}" if client_id is not None else tab
+        if self.course is not None:  # one class of many labs: whose tab (and each student's own draw)
+            tab = f"{self.course.user} {tab}"
         return tab
 
     def _rows_here(self, viewer=None) -> list[Row]:
@@ -693,9 +699,16 @@ class InstructorDesk:
             self.hub.post(self.worker, action)
 
     def beat(self) -> None:
-        """Once a beat of a worker process (``Lab``'s class beat, off the loop thread):
-        publish this process's rows, read the others', and carry out the actions their
-        instructors' tabs did since the last beat."""
+        """Once a beat of a worker process or a course's lab (``Lab``'s class beat, off the
+        loop thread): publish this process's rows, read the others', and carry out the
+        actions their instructors' tabs -- or the course's class desk -- did since the last beat."""
+        if self.course is not None:
+            self.course.publish(self._rows_here(), len(self.clients()))
+            for action in self.course.take_actions():
+                try:
+                    self._carry_out(action)
+                except Exception:  # one bad action must not stop the others (or the beat)
+                    LOG.exception("carrying out the class desk's action %r failed", action[:1])
         if self.hub is None:
             return
         rows = self._rows_here()
@@ -712,12 +725,20 @@ class InstructorDesk:
         if changed:
             self._refresh_tools()
 
+    def lesson_for_new_tab(self):
+        """The lesson a tab built now starts in, beyond the lab's own ``--lesson``: in a course,
+        the one the class desk pushed last (a student who opens the lab after the push, or
+        whose lab started again, joins the class where it is); None otherwise."""
+        return self.pushed if self.course is not None else None
+
     def _carry_out(self, action: tuple) -> None:
         kind = action[0]
         if kind == "push":
             entry = next((e for e in catalog(self.own_dir) if e.name == action[1]), None)
             if entry is not None:  # the worker that posted it loaded it: the same folders here
-                self._install_here(load_lesson(entry.path, self.lesson_dir))
+                lesson = load_lesson(entry.path, self.lesson_dir)
+                self.pushed = lesson
+                self._install_here(lesson)
         elif kind == "control" and action[1] in CONTROL_NAMES and action[2] in ("locked", "unlocked", None):
             reason = check_reason(action[3]) if len(action) > 3 and action[2] == "locked" else ""
             self._set_control_here(action[1], action[2], reason)

@@ -65,6 +65,8 @@ def _worker_main(fd: int) -> int:
             except OSError:  # the parent is gone: its end of file says so to the main loop
                 pass
 
+    from ..classroom.course_link import CourseLink
+
     with viser_compat.recording_servers() as recorded:
         lab = Lab(
             "127.0.0.1",
@@ -82,6 +84,7 @@ def _worker_main(fd: int) -> int:
             worker=number,
             freeze=True,
             connections_per_address=args.max_connections_per_address,
+            course=CourseLink.from_environment(),  # on JupyterHub each worker joins the class itself
         )
     adopt = viser_compat.connection_adopter(lab.server, recorded)
     if adopt is None:
