@@ -200,7 +200,8 @@ class HubCourse:
 
 
 def process_usage(pid: int) -> tuple[float, float]:
-    """(CPU seconds so far, resident memory in MB) of process ``pid`` and its children."""
+    """(CPU seconds so far, resident memory in MB) of process ``pid`` (its own; the CPU of
+    children it waited for counts, as the kernel adds it)."""
     tick = os.sysconf("SC_CLK_TCK")
     page = os.sysconf("SC_PAGE_SIZE")
     stat = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()

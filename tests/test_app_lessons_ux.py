@@ -12,6 +12,8 @@ import pytest
 
 from uotcs_lab.live.loop import LabLoop
 from uotcs_lab.panels.step_table import metrics_markdown
+from uotcs_lab.classroom.instructor import NotInstructor
+from uotcs_lab.live.limits import RefusedChange
 from uotcs_lab.live.session import Session
 from uotcs_lab.live.step_events import StepEvent, input_changes
 
@@ -310,6 +312,16 @@ def test_broadcasts_stay_in_the_message_area_until_dismissed_and_push_defaults_t
         assert desk.default_lesson(a) == "fig12" and "Fig. 12" in desk.title_of("fig12")
         assert desk.send_results(a) > 0 and a.client.files[0][0] == "class_results.csv"
         assert a.client.files[0][1].decode().splitlines()[0].startswith("tab,name,lesson,title")
+        # The same rows as gradebook files (the class service offers them too).
+        assert desk.send_gradebook(a, "Moodle") > 0 and a.client.files[1][0] == "class_moodle_gradebook.csv"
+        moodle = a.client.files[1][1].decode().splitlines()
+        assert moodle == ["Username"]  # no lesson panel here, so no score: the students with one are test_gradebook's
+        desk.send_gradebook(a, "Canvas")
+        assert a.client.files[2][1].decode().startswith("Student,ID,SIS User ID,SIS Login ID,Section")
+        with pytest.raises(RefusedChange, match="allowed: Moodle, Canvas"):
+            desk.send_gradebook(a, "Blackboard")
+        with pytest.raises(NotInstructor):
+            desk.send_gradebook(b, "Moodle")
     finally:
         server.stop()
 

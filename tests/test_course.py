@@ -257,8 +257,33 @@ def test_a_lab_joins_the_class_carries_out_its_actions_and_a_late_tab_joins_the_
         assert notified(tab, "five minutes left", 15)
         late, late_session = open_session(lab, raw_tab)  # opened after the push: in the class's lesson
         assert late_session.inputs.snapshot().lesson.name == "fig11"
+        # A mystery fault round from the class desk: the tab gets its own draw (seeded by the
+        # hub user's tab name) and its round travels back in its row.
+        round_id = service.course.start_round("mystery_fault", seed=5)
+        assert notified(tab, "A mystery fault round", 15)
+        assert session.mystery is not None and session.mystery.round == round_id
+        from uotcs_core.experiments.mystery import Assignment
+
+        fields = service.course.round
+        expected = Assignment.checked(
+            fields["faults"], fields["onset_s"], fields["sizes"], 5, "mystery_fault", round_id
+        )
+        assert session.mystery.hidden_faults() == expected.draw("alice tab 0").faults()
+        assert wait_until(
+            lambda: [getattr(r.mystery, "round", None) for r in service.course.rows()] == [round_id, round_id], 15
+        )  # both tabs, the late one too
         time.sleep(2.5)  # a second each exchange: none brings the push again
         assert len([m for m in tab.messages if "Your instructor started" in json.dumps(m, default=str)]) == 1
     finally:
         lab.stop()
     assert link._thread is not None and not link._thread.is_alive()  # the lab's stop ends the link
+
+
+def test_the_docs_show_the_configuration_the_hub_test_runs():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    snippet = (root / "docs" / "jupyterhub" / "uotcs_class.py").read_text()
+    assert snippet in (root / "docs" / "jupyterhub.md").read_text()  # word for word
+    hub_test = (root / "benchmarks" / "jupyterhub_course.py").read_text()
+    assert 'SNIPPET = ROOT / "docs" / "jupyterhub" / "uotcs_class.py"' in hub_test and "exec(open(" in hub_test

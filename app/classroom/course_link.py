@@ -43,8 +43,13 @@ MAX_ACTIONS = 256  # kept for the desk's next beat; a burst beyond it keeps the 
 
 
 def _tuples(v):
-    """JSON's lists back as the tuples the desk's actions are (``InstructorDesk._carry_out``)."""
-    return tuple(_tuples(x) for x in v) if isinstance(v, list) else v
+    """JSON's lists back as the tuples the desk's actions are (``InstructorDesk._carry_out``),
+    also inside a round's fields (its size ranges: ``Assignment.checked`` takes tuples)."""
+    if isinstance(v, list):
+        return tuple(_tuples(x) for x in v)
+    if isinstance(v, dict):
+        return {k: _tuples(x) for k, x in v.items()}
+    return v
 
 
 class CourseLink:

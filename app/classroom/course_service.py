@@ -371,6 +371,11 @@ def main(argv=None) -> int:
     p.add_argument(
         "--instructors", default=INSTRUCTORS_GROUP, help="the hub group whose members get the desk (and admins)"
     )
+    p.add_argument(
+        "--ip",
+        default=None,
+        help="the address to listen on (default: the host of JUPYTERHUB_SERVICE_URL; Zero to JupyterHub: 0.0.0.0)",
+    )
     args = p.parse_args(argv)
     handler = logging.StreamHandler(sys.stderr)
     handler.setFormatter(logging.Formatter("uotcs-class: %(message)s"))
@@ -392,7 +397,7 @@ def main(argv=None) -> int:
     url = urlparse(os.environ["JUPYTERHUB_SERVICE_URL"])
     prefix = os.environ.get("JUPYTERHUB_SERVICE_PREFIX", f"/services/{SERVICE_NAME}/")
     app = make_app(Course(lessons), prefix, args.instructors)
-    app.listen(url.port or 80, url.hostname or "127.0.0.1", max_body_size=MAX_BODY * 2)
+    app.listen(url.port or 80, args.ip or url.hostname or "127.0.0.1", max_body_size=MAX_BODY * 2)
     LOG.info("serving the class desk at %s (instructors: the hub group %r and admins)", prefix, args.instructors)
     loop = IOLoop.current()
 

@@ -98,6 +98,8 @@ __all__ = [
     "lockout_words",
     "new_attempt_limiter",
     "QUEUE_UNLOCK_LABEL",
+    "GRADEBOOK_LABEL",
+    "GRADEBOOKS",
 ]
 
 MAX_MESSAGE = 200  # characters of a broadcast: a notification, not a letter
@@ -119,6 +121,8 @@ REQUIRE_NAME_LABEL = "require a name from every student"
 BROADCAST_LABEL = "broadcast message"
 CSV_LABEL = "download the class's results (CSV)"
 CSV_NAME = "class_results.csv"
+GRADEBOOK_LABEL = "the scores as a gradebook file"
+GRADEBOOKS = {"Moodle": "moodle_csv", "Canvas": "canvas_csv"}  # button -> app.classroom.gradebook's writer
 LOCK_CHOICES = {"lock": "locked", "unlock": "unlocked", "as the lesson says": None}
 
 
@@ -241,6 +245,7 @@ class _Tools:
             hint="Tabs without a name then see a notice; their rows say (no name)",
         )
         self.csv = gui.add_button(CSV_LABEL, hint="One line per tab and expected outcome")
+        self.gradebook = gui.add_button_group(GRADEBOOK_LABEL, tuple(GRADEBOOKS))
         offered = desk.offered() or ["(no lessons)"]
         running = desk.default_lesson(session)
         self.lesson = gui.add_dropdown(
@@ -260,6 +265,9 @@ class _Tools:
         self.send = gui.add_button(BROADCAST_LABEL)
         self.push.on_click(guarded(client, lambda: desk.push_lesson(session, self.lesson.value)))
         self.csv.on_click(guarded(client, lambda: desk.send_results(session)))
+        self.gradebook.on_click(
+            lambda event: guarded(client, lambda: desk.send_gradebook(session, event.target.value))(event)
+        )
         self.lesson.on_update(lambda _event: setattr(self.lesson_title, "content", desk.title_of(self.lesson.value)))
         self.lock.on_click(
             lambda event: guarded(
@@ -556,6 +564,19 @@ class InstructorDesk:
         data = results_csv(self.class_rows(session), self.name_required())
         if session.client is not None:
             session.client.send_file_download(CSV_NAME, data, save_immediately=True)
+        return len(data)
+
+    def send_gradebook(self, session, lms: str) -> int:
+        """Send the class's scores as ``lms``'s gradebook import file (``app.classroom.gradebook``:
+        one line per named student, one column per lesson and mystery round); returns its size."""
+        from . import gradebook
+
+        self._require(session, "downloading the gradebook file")
+        if lms not in GRADEBOOKS:
+            raise RefusedChange(f"gradebook {str(lms)[:40]!r}; allowed: {', '.join(GRADEBOOKS)}")
+        data = getattr(gradebook, GRADEBOOKS[lms])(self.class_rows(session))
+        if session.client is not None:
+            session.client.send_file_download(f"class_{lms.lower()}_gradebook.csv", data, save_immediately=True)
         return len(data)
 
     # ------------------------------------------------------------------ the class
