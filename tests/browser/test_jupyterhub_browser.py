@@ -183,6 +183,15 @@ def test_a_course_on_a_real_jupyterhub(course):
             assert forged.status == 403, forged.status
             report = alice.request.post(f"{hub.url}/services/{H.SERVICE}/api/lab", data="{}")
             assert report.status == 403, report.status
+            # With her token, alice's report is filed as alice's, whatever it claims, and its
+            # answer holds actions only: nothing of bob's.
+            status, answer = hub.api(
+                "POST",
+                f"/services/{H.SERVICE}/api/lab",
+                {"lab": "forged1", "rows": [], "tabs": 0, "after": 0},
+                token=hub.token_for("alice"),
+            )
+            assert status == 200 and set(answer) == {"seq", "epoch", "actions"} and "bob" not in str(answer), answer
             step("a student's browser and tokens are refused at the desk; a forged form does nothing")
 
         finally:
