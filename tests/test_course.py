@@ -287,3 +287,15 @@ def test_the_docs_show_the_configuration_the_hub_test_runs():
     assert snippet in (root / "docs" / "jupyterhub.md").read_text()  # word for word
     hub_test = (root / "benchmarks" / "jupyterhub_course.py").read_text()
     assert 'SNIPPET = ROOT / "docs" / "jupyterhub" / "uotcs_class.py"' in hub_test and "exec(open(" in hub_test
+
+
+def test_a_student_who_floods_the_service_is_refused_before_any_work_and_others_are_not():
+    from uotcs_lab.classroom.course import REPORT_BURST, REPORT_RATE
+
+    now = [0.0]
+    course = Course(clock=lambda: now[0])
+    assert all(course.may_report("mallory") for _ in range(int(REPORT_BURST)))
+    assert not course.may_report("mallory")
+    assert course.may_report("alice")  # her budget is her own
+    now[0] += 1.0
+    assert sum(course.may_report("mallory") for _ in range(10)) == int(REPORT_RATE)

@@ -33,15 +33,29 @@ from uotcs_core.controls import CONTROL_NAMES
 from uotcs_core.experiments.lessons import LessonError, load_lesson
 from uotcs_core.experiments.mystery import Assignment, MysteryError
 
+from ..server.isolation import TokenBucket
 from .lesson_catalog import catalog
 from .overview import Row
 from .wire import rows_from_json
 
-__all__ = ["Course", "CourseError", "LabEntry", "KEPT_ACTIONS", "GONE_AFTER_S", "LABS_PER_USER", "MAX_LABS"]
+__all__ = [
+    "Course",
+    "CourseError",
+    "LabEntry",
+    "KEPT_ACTIONS",
+    "GONE_AFTER_S",
+    "LABS_PER_USER",
+    "MAX_LABS",
+    "REPORT_RATE",
+    "REPORT_BURST",
+]
 
 KEPT_ACTIONS = 256
 GONE_AFTER_S = 15.0  # a lab exchanges every second; 15 missed exchanges: its server is gone
 LABS_PER_USER = 8  # a student's labs at once (named servers, --workers): more drops the oldest
+# Reports per user: a lab sends one a second (a few labs, a restart's burst fit); a student's
+# script sending more is refused before any work, so the service stays everyone's.
+REPORT_RATE, REPORT_BURST = 4.0, 20.0
 MAX_LABS = 5000  # in all: what a large course holds, and a bound for a token that floods
 
 
@@ -71,6 +85,7 @@ class Course:
         self.epoch = secrets.token_hex(6)
         self._lock = threading.Lock()
         self._labs: dict[tuple[str, str], LabEntry] = {}
+        self._budgets: dict[str, TokenBucket] = {}  # user -> their reports' budget
         self._actions: deque = deque(maxlen=KEPT_ACTIONS)  # (seq, action)
         self._seq = 0
         # the standing state a late lab gets
@@ -82,6 +97,17 @@ class Course:
         self._revealed = False
 
     # ------------------------------------------------------------------ the labs
+    def may_report(self, user: str) -> bool:
+        """Whether ``user``'s next report is within their budget (``REPORT_RATE`` a second);
+        asked before the report is read."""
+        with self._lock:
+            bucket = self._budgets.get(user)
+            if bucket is None:
+                if len(self._budgets) >= MAX_LABS:
+                    self._budgets.clear()  # a new budget for everyone: at worst a burst each
+                bucket = self._budgets[user] = TokenBucket(REPORT_RATE, REPORT_BURST, clock=self.clock)
+            return bucket.take()
+
     def report(self, user: str, lab, rows, tabs, after, epoch=None) -> dict:
         """A lab's exchange: keep its rows (checked, ``app.classroom.wire``) under ``user``
         and answer ``{"seq", "epoch", "actions"}`` -- the actions after ``after`` (the

@@ -38,7 +38,7 @@ from urllib.parse import urlparse
 
 from uotcs_core.controls import CONTROL_LABELS, CONTROL_NAMES
 
-from .course import Course, CourseError
+from .course import REPORT_RATE, Course, CourseError
 from .overview import results_csv, round_csv
 
 __all__ = ["make_app", "main", "SERVICE_NAME", "INSTRUCTORS_GROUP", "desk_page", "overview_html"]
@@ -225,6 +225,7 @@ def make_app(course: Course, prefix: str = "/", instructors: str = INSTRUCTORS_G
 
     auth = HubOAuth(api_token=os.environ.get("JUPYTERHUB_API_TOKEN", ""), cache_max_age=60)
     cache: dict[str, tuple[float, bool]] = {}
+    said: dict[str, str] = {}  # instructor -> what their last action did
 
     async def is_instructor(name: str) -> bool:
         hit = cache.get(name)
@@ -270,7 +271,7 @@ def make_app(course: Course, prefix: str = "/", instructors: str = INSTRUCTORS_G
         def get(self):
             xsrf = self.xsrf_token
             xsrf = xsrf.decode() if isinstance(xsrf, bytes) else xsrf
-            self.finish(desk_page(course, self.current_user["name"], xsrf, self.get_argument("m", "")))
+            self.finish(desk_page(course, self.current_user["name"], xsrf, said.pop(self.current_user["name"], "")))
 
     class Overview(Desk):
         @web.authenticated
@@ -290,9 +291,8 @@ def make_app(course: Course, prefix: str = "/", instructors: str = INSTRUCTORS_G
             except CourseError as exc:
                 words = f"Not done: {exc}"
             LOG.info("%s: %s", self.current_user["name"], words)
-            from urllib.parse import quote
-
-            self.redirect(url_path_join(prefix, f"?m={quote(words)}"))
+            said[self.current_user["name"]] = words  # shown once by the page it goes back to (not in its URL)
+            self.redirect(prefix)
 
     class Download(Desk):
         FILES = {"results.csv": "results", "rounds.csv": "rounds", "moodle.csv": "moodle", "canvas.csv": "canvas"}
@@ -324,6 +324,8 @@ def make_app(course: Course, prefix: str = "/", instructors: str = INSTRUCTORS_G
             user = self.get_current_user()
             if user is None or user.get("kind", "user") != "user":
                 raise web.HTTPError(403, "the hub does not know this token, or it is not a user's")
+            if not course.may_report(user["name"]):
+                raise web.HTTPError(429, "more than %g reports a second from one user", REPORT_RATE)
             if len(self.request.body) > MAX_BODY:
                 raise web.HTTPError(413, "a report of %d bytes; allowed: at most %d", len(self.request.body), MAX_BODY)
             try:
@@ -338,7 +340,7 @@ def make_app(course: Course, prefix: str = "/", instructors: str = INSTRUCTORS_G
                     body.get("after"),
                     body.get("epoch"),
                 )
-            except (ValueError, CourseError) as exc:  # WireError, CourseError and bad JSON are ValueErrors
+            except (ValueError, RecursionError) as exc:  # Wire/CourseError, bad JSON; JSON nested too deep
                 raise web.HTTPError(400, "%s", str(exc)[:300]) from None
             self.set_header("Cache-Control", "no-store")
             self.finish(json.dumps(answer))
