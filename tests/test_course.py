@@ -299,3 +299,14 @@ def test_a_student_who_floods_the_service_is_refused_before_any_work_and_others_
     assert course.may_report("alice")  # her budget is her own
     now[0] += 1.0
     assert sum(course.may_report("mallory") for _ in range(10)) == int(REPORT_RATE)
+
+
+def test_the_service_outside_a_hub_says_what_it_needs(monkeypatch, capsys, tmp_path):
+    from uotcs_lab.classroom import course_service
+
+    monkeypatch.delenv("JUPYTERHUB_SERVICE_URL", raising=False)
+    assert course_service.main([]) == 2
+    assert "JUPYTERHUB_SERVICE_URL is not set; JupyterHub starts this service" in capsys.readouterr().err
+    monkeypatch.setenv("JUPYTERHUB_SERVICE_URL", "http://127.0.0.1:1/")
+    assert course_service.main(["--lessons", str(tmp_path / "nowhere")]) == 2
+    assert "is not a folder" in capsys.readouterr().err

@@ -85,8 +85,22 @@ def test_every_imported_third_party_package_is_declared(wheel):
             elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
                 imported.add(node.module.split(".")[0])
     # sympy is imported only by the offline derivation (the `derive` extra), gymnasium only by
-    # uotcs_core.envs (the `gym` extra); each says so when missing
-    third_party = imported - stdlib - {"uotcs_core", "uotcs_lab", "sympy", "gymnasium"}
+    # uotcs_core.envs (the `gym` extra), jupyterhub and tornado only by the class service (the
+    # `jupyterhub` extra); each says so when missing
+    extras = {"sympy", "gymnasium", "jupyterhub", "tornado"}
+    third_party = imported - stdlib - {"uotcs_core", "uotcs_lab"} - extras
+    hub_users = sorted(
+        n
+        for n, data in wheel.items()
+        if n.endswith(".py")
+        and (
+            b"import jupyterhub" in data
+            or b"from jupyterhub" in data
+            or b"from tornado" in data
+            or b"import tornado" in data
+        )
+    )
+    assert hub_users == ["uotcs_lab/classroom/course_service.py"], hub_users
     assert third_party <= declared, f"imported but not declared: {sorted(third_party - declared)}"
 
 

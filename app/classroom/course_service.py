@@ -384,6 +384,11 @@ def main(argv=None) -> int:
     for name in ("uotcs_lab", "tornado.access"):
         logging.getLogger(name).addHandler(handler)
         logging.getLogger(name).setLevel(logging.INFO)
+    try:
+        import jupyterhub.services.auth  # noqa: F401 -- the hub's OAuth, and tornado with it
+    except ImportError:
+        print("uotcs-class-service: error: it needs JupyterHub: pip install 'uotcs-lab[jupyterhub]'", file=sys.stderr)
+        return 2
     if "JUPYTERHUB_SERVICE_URL" not in os.environ:
         print(
             "uotcs-class-service: error: JUPYTERHUB_SERVICE_URL is not set; JupyterHub starts this service",
