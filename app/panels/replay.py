@@ -20,7 +20,7 @@ from ..notify import NOT_APPLIED, notify
 from ..live.replay import Replay
 from ..live.session import Session
 from .common import guarded
-from .export import csv_bytes
+from .export import csv_bytes, rig_line
 
 __all__ = ["ReplayPanel", "REPLAY_BUTTONS", "TIMELINE_LABEL"]
 
@@ -151,7 +151,10 @@ class ReplayPanel:
         lo, hi = req.span
         stamp = time.strftime("%Y%m%d-%H%M%S")
         self.session.client.send_file_download(
-            f"uotcs_replay_{lo:.1f}-{hi:.1f}s_{stamp}.csv", csv_bytes(req.rows), save_immediately=True
+            f"uotcs_replay_{lo:.1f}-{hi:.1f}s_{stamp}.csv",
+            # with the rig's line, as the run's own CSV: the span is identification data too (`uotcs identify`)
+            csv_bytes(req.rows, rig_line(self.session.inputs.snapshot())),
+            save_immediately=True,
         )
 
     # ------------------------------------------------------------------ loop thread

@@ -125,7 +125,9 @@ def test_scrubbing_replays_the_rig_and_the_plots_and_exports_the_span(tab):
     assert span[0] == 0.0 and span[1] > t_r + 1.0  # from Home (0 s) to where the replay played
     with page.expect_download(timeout=15_000) as dl:
         page.get_by_role("button", name="download replayed span (CSV)").click()
-    rows = list(csv.DictReader(io.StringIO(open(dl.value.path()).read())))
+    text = open(dl.value.path()).read()
+    assert text.startswith("# uotcs rig: {")  # the rig it was flown on, as the run's CSV says it (`uotcs identify`)
+    rows = list(csv.DictReader(io.StringIO(text.split("\n", 1)[1])))
     t = [float(r["t_s"]) for r in rows]
     lo, hi = replay.span
     assert t[0] == pytest.approx(lo, abs=0.03) and t[-1] == pytest.approx(hi, abs=0.03) and len(t) > 40
