@@ -144,7 +144,9 @@ def cpu_words(before, after, seconds: float) -> str:
     )
 
 
-def scenario(flooders: int, workers: int, seconds: float, rate: float) -> dict:
+def scenario(flooders: int, workers: int, seconds: float, rate: float, cold_seconds: float = 4.0) -> dict:
+    """The three phases (module docstring); ``cold_seconds``: how long the watcher is probed
+    during the first run (0: not at all, only the run awaited; ``cold`` is then None)."""
     lab = LabProcess(max_sessions=2 * flooders + 4, extra=("--workers", str(workers)))
     tabs: list[Tab] = []
     try:
@@ -167,7 +169,7 @@ def scenario(flooders: int, workers: int, seconds: float, rate: float) -> dict:
         cold_tab, cold_uuid = first[0], simulate[0]
         t_click = time.monotonic()
         cold_tab.set(cold_uuid, True)
-        cold = probe(watcher, 4.0)
+        cold = probe(watcher, cold_seconds) if cold_seconds > 0 else None
         done = cold_tab.wait_for(lambda m: (wire_markdown(m) or "").startswith("Run 1: "), 60.0, since=t_click)
         cold_run_s = math.inf if done is None else done[0] - t_click
         time.sleep(1.0)

@@ -316,7 +316,9 @@ def test_another_tabs_scene_and_controls_hold_while_five_tabs_flood_simulate():
     lab's own work costs it a share of two cores a dozen processes want). Half the idle rate
     tells the two apart at any load seen; the benchmark's target on a quiet machine is 80 %."""
     F = _load("bench_fairness")
-    r = F.scenario(flooders=5, workers=1, seconds=5.0, rate=20.0)
+    # the first run probed for 1 s, not 4 (none of its figures is asserted here): the watcher's
+    # first echoes are behind it, and the run is awaited before the idle baseline as ever
+    r = F.scenario(flooders=5, workers=1, seconds=5.0, rate=20.0, cold_seconds=1.0)
     idle, during = r["idle"], r["during"]
     # the flood made the studio work (how much depends on the machine's load: tabs' turns are
     # test_tabs_take_turns_rather_than_clicks_first_come_first_served's)

@@ -268,9 +268,11 @@ def test_idle_connections_are_closed_early(lab, clean):
 def test_a_stopped_worker_gets_no_new_connections_until_it_answers_again(lab, clean):
     a, b = lab.workers
     for k, (stop, go) in enumerate(((a, b), (b, a))):  # then the other way round: the first one serves again
+        silent, back = lab.stderr().count("has not answered for"), lab.stderr().count("answers again")
         os.kill(stop, signal.SIGSTOP)
         try:
-            time.sleep(BEAT_TIMEOUT_S + 1.5)  # it has missed its beats by now
+            # it has missed its beats by now: the parent says so once it passes it over
+            wait_until(lambda: lab.stderr().count("has not answered for") > silent, BEAT_TIMEOUT_S + 10)
             tabs = _tabs(lab.port, [f"127.0.9.{10 * k + j}" for j in range(4)])
             try:
                 served = [t.has_session(30) for t in tabs]
@@ -280,7 +282,7 @@ def test_a_stopped_worker_gets_no_new_connections_until_it_answers_again(lab, cl
             assert all(served), f"worker {stop} stopped: {served.count(False)} of 4 tabs handed to it"
         finally:
             os.kill(stop, signal.SIGCONT)
-        time.sleep(1.0)  # it answers its beats again
+        wait_until(lambda: lab.stderr().count("answers again") > back, 10)  # it answers its beats again
     lines = lab.stderr()
     assert lines.count("has not answered for") >= 2 and lines.count("answers again") >= 2, lines[-2000:]
 

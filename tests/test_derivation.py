@@ -5,8 +5,7 @@ import pytest
 from uotcs_core.model import derivation
 
 
-@pytest.mark.slow
-@pytest.mark.timeout(300)  # sympy: 72 s at load 7
+@pytest.mark.slow  # sympy: 3.3 s at load 5 (41 s with trigsimp)
 def test_regenerating_gives_the_checked_in_code():
     pytest.importorskip("sympy")
     fresh = derivation.generate_source()

@@ -18,6 +18,7 @@ each a different "machine"), so the per-address record is exercised for real:
 from __future__ import annotations
 
 import importlib.util
+import math
 import re
 import threading
 import time
@@ -46,6 +47,7 @@ def lab():
 
 @pytest.fixture
 def clean(lab):
+    places_back()  # the previous test's tabs gave their places back
     before = lab.tracebacks()
     yield
     assert lab.proc.poll() is None, "uotcs-lab died"
@@ -139,10 +141,20 @@ def in_parallel(jobs) -> list:
     return out
 
 
+PLACES_BACK_S = 2.0  # after its tabs close, a test's places are back in the lab by then
+_closed_at = [-1e9]
+
+
 def closed_all(tabs) -> None:
     for t in tabs:
         t.close()
-    time.sleep(2.0)  # the places go back before the next test counts on them
+    _closed_at[0] = time.monotonic()
+
+
+def places_back() -> None:
+    """Wait until PLACES_BACK_S have passed since the last tabs closed (the next tabs count
+    on their places): at the start of what needs them, not after every close."""
+    time.sleep(max(0.0, PLACES_BACK_S - (time.monotonic() - _closed_at[0])))
 
 
 def compared(notes) -> int:
@@ -175,6 +187,7 @@ def test_wrong_tokens_of_other_addresses_and_tabs_never_lock_the_instructor_out(
         tabs += guessers
         far = sum(in_parallel([lambda g=g, k=k: guesses(g, 5, f"a{k}") for k, g in enumerate(guessers)]), [])
         closed_all(guessers)
+        places_back()
         # ... and 20 from four tabs of one proxy's address, until that address is locked out.
         proxy = [TabFrom(lab.port, "127.0.0.30") for _ in range(4)]
         tabs += proxy
@@ -206,14 +219,17 @@ def test_guesses_at_once_through_both_workers_never_pass_the_limits(lab, clean):
 
     def burst(tab: TabFrom, k: int) -> list[str]:
         """Seven wrong tokens as fast as a page sends them, all tabs at the same moment."""
-        field, button = tab.field(), tab.button()
+        field, button, speed = tab.field(), tab.button(), tab.uuid(R.SPEED)
         start.wait(120)
         t0 = time.monotonic()
         for i in range(7):
             tab.set(field, f"wrong-x{k}-{i:03d}-xxxxxxxxxxxx")
             tab.set(button, True)
             time.sleep(0.05)
-        time.sleep(8.0)  # every answer is in
+        # Every answer is in once a change sent after the clicks shows: a tab's callbacks run
+        # one at a time in the order their messages came (app.server.isolation.TabWorker), and
+        # its status line says the new speed after every notice the clicks sent.
+        assert math.isfinite(R.answer_time(tab, speed, 1.25, timeout=60.0)), "the tab never answered"
         return tab.notices("instructor token", since=t0)
 
     try:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import importlib.util
 import math
+import re
 import time
 from pathlib import Path
 
@@ -220,19 +221,31 @@ def test_guessing_the_token_by_reconnecting_is_limited(lab, clean):
     assert MAX_ATTEMPTS < ADDRESS_ATTEMPTS and len(compared) == ADDRESS_ATTEMPTS and len(refused) == 2, notes
     assert all("a tab opened since then may try once" in n for n in refused), refused  # no try at once
     # Locked out, the address still lets the instructor in: a tab opened since gets its one try
-    # once it has been open FRESH_WAIT_S -- a try no other tab's guesses can spend.
+    # once it has been open FRESH_WAIT_S -- a try no other tab's guesses can spend, nor its own
+    # try too early: that is refused with the seconds left, and the try is still there after them.
+    t_open = time.monotonic()
     tab = R.Tab(lab.port)
     try:
         field = tab.wait_for(
             lambda m: m.get("type") == "GuiTextMessage" and m["props"].get("label") == "instructor token", 30
         )
         assert field is not None, "no widget 'instructor token' within 30 s"
-        time.sleep(FRESH_WAIT_S + 2.0)
-        t0 = time.monotonic()
-        tab.set(field[1]["uuid"], R.TOKEN)
-        tab.set(tab.uuid("unlock instructor tools"), True)
-        assert tab.wait_for(lambda m: m.get("type") == "NotificationShowMessage", 10, since=t0)
-        assert tab.notices("Instructor tools unlocked", since=t0), tab.notices(since=t0)
+
+        def enter_token() -> tuple[float, list[str]]:
+            t0 = time.monotonic()
+            tab.set(field[1]["uuid"], R.TOKEN)
+            tab.set(tab.uuid("unlock instructor tools"), True)
+            assert tab.wait_for(lambda m: m.get("type") == "NotificationShowMessage", 10, since=t0)
+            return t0 - t_open, tab.notices(since=t0)
+
+        open_s, notes = enter_token()
+        left = re.search(r"a tab opened since then may try once, .*this tab may try in (\d+) s", notes[0])
+        if open_s < FRESH_WAIT_S:  # (a tab built slower than that may have waited long enough already)
+            assert left and not tab.notices("Instructor tools unlocked"), notes
+        if left:
+            time.sleep(int(left.group(1)) + 0.5)  # the lab's own count of this tab's seconds, rounded up
+            _, notes = enter_token()
+        assert any(n.startswith("Instructor tools unlocked") for n in notes), notes
     finally:
         tab.close()
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import zlib
 from dataclasses import replace
 from types import SimpleNamespace
 
@@ -136,23 +137,112 @@ def test_the_conclusions_are_made_from_the_cells():
     assert "the PID 1" in pid_wins and "The PID wins on: bench / fig11 (1.80×)" in pid_wins
 
 
-def test_bad_study_inputs_name_what_is_allowed():
+def test_bad_study_inputs_name_what_is_allowed(tmp_path):
     with pytest.raises(ValueError, match="allowed: paper, bench"):
         vd.verdict(plants=("moon",), progress=None)
     with pytest.raises(ValueError, match="unknown manoeuvre"):
         vd.verdict(manoeuvres=(vd.TUNED_ON, "loop-the-loop"), progress=None)
     assert run_uotcs("verdict", "--workers", "0").returncode == 2
+    r = run_uotcs("verdict", "--quick", "--plant", "paper", "--plant", "moon", "--out", str(tmp_path / "v"))
+    assert r.returncode == 2 and "--plant 'moon': not a plant of the study; allowed: 'paper', 'bench'" in r.stderr
+    assert not (tmp_path / "v").exists()  # refused before any work or output
+
+
+def _fake_score(name: str, plant: str, manoeuvre: str) -> float:
+    """A score that names its design, plant and manoeuvre (and ties now and then)."""
+    return float(zlib.crc32(f"{name}|{plant}|{manoeuvre}".encode()) % 97 + 1)
+
+
+def test_every_cell_is_scored_by_the_designs_of_its_plants_family(monkeypatch):
+    """The whole matrix (every plant of both families, every manoeuvre) with the tuning and
+    the flying stood in for: which designs are tuned, which fly on which plant, and that
+    each cell holds its own plant's and manoeuvre's scores of its family's designs. (The
+    quick form below flies for real, on one plant.)"""
+    tuned, flown = [], []
+
+    def tune_job(args):
+        kind, family, seed, budget = args
+        tuned.append(args)
+        return kind, family, seed, ControllerConfig(kind, kind), 1.0, 0.0
+
+    def score_job(args):
+        name, config, plant, manoeuvres = args
+        flown.append((name, plant))
+        return name, plant, {m: _fake_score(name, plant, m) for m in manoeuvres}
+
+    monkeypatch.setattr(vd, "_tune_job", tune_job)
+    monkeypatch.setattr(vd, "_score_job", score_job)
+    res = vd.verdict(budget="smoke", seeds=(0, 1), workers=1, progress=None)
+    plants = vd.study_plants()
+    family = {p: f for p, (_, f) in plants.items()}
+    assert sorted(tuned) == sorted((k, f, s, "smoke") for f in ("paper", "bench") for k in vd.KINDS for s in (0, 1))
+    paper_gains = [f"{k} (paper gains)" for k in vd.KINDS + (vd.REFERENCE,)]
+    expect_flown = [(n, p) for n in paper_gains for p in plants] + [
+        (f"{k} (tuned on {family[p]}, seed {s})", p) for p in plants for k in vd.KINDS for s in (0, 1)
+    ]
+    assert sorted(flown) == sorted(expect_flown)  # a tuned design flies only on its family's plants
+    assert list(res["plants"]) == list(plants) and list(res["manoeuvres"]) == [vd.TUNED_ON, *vd.HELD_OUT]
+    assert {p: v["tuned_on"] for p, v in res["plants"].items()} == family
+    assert set(res["cells"]) == {f"{p}|{m}" for p in plants for m in res["manoeuvres"]}
+    for key, cell in res["cells"].items():
+        p, m = key.split("|")
+        assert (cell["plant"], cell["manoeuvre"]) == (p, m)
+        for k in vd.KINDS:
+            assert cell["tuned"][k] == [_fake_score(f"{k} (tuned on {family[p]}, seed {s})", p, m) for s in (0, 1)]
+        assert cell["paper_gains"] == {n.split(" ")[0]: _fake_score(n, p, m) for n in paper_gains}
+        for a, b, _ in vd.PAIRS:
+            pair = cell["pairs"][f"{a}|{b}"]
+            assert pair["winner"] == {"A": a, "B": b, "none": None}[vd.winner(cell["tuned"][a], cell["tuned"][b])]
+            assert pair["ratio"] == pytest.approx(np.median(cell["tuned"][b]) / np.median(cell["tuned"][a]))
+        medians = {k: np.median(cell["tuned"][k]) for k in vd.KINDS}
+        assert medians[cell["best_median"]] == min(medians.values())
+        clear = all(
+            vd.winner(cell["tuned"][cell["best_median"]], cell["tuned"][k]) == "A"
+            for k in vd.KINDS
+            if k != cell["best_median"]
+        )
+        assert cell["best"] == (cell["best_median"] if clear else None)
+    assert set(res["measured_gains"]) == {n for n in paper_gains if not n.startswith(vd.REFERENCE)} | {
+        f"{k} (tuned on {f}, seed 0)" for k in vd.KINDS for f in ("paper", "bench")
+    }
+    assert res["conclusions"] == vd.conclusions(res)
+
+
+def test_the_bench_familys_jobs_tune_on_the_bench_and_fly_its_variants():
+    """What the quick form below leaves out (it flies the paper rig only), for real: a tuning
+    job of the bench family and the scoring of its design on a bench variant."""
+    kind, family, seed, config, J, seconds = vd._tune_job(("flc", "bench", 0, "smoke"))
+    assert (kind, family, seed, config.elevation) == ("flc", "bench", 0, "flc") and math.isfinite(J)
+    plants = vd.study_plants()
+    assert J == pytest.approx(ff.objective(ff.run_manoeuvre(config, plant=plants["bench"][0]))[0], rel=1e-9)
+    name, plant, scores = vd._score_job(
+        ("flc (tuned on bench, seed 0)", config, "bench, lag 200 ms", vd.QUICK["manoeuvres"])
+    )
+    assert (name, plant, list(scores)) == (
+        "flc (tuned on bench, seed 0)",
+        "bench, lag 200 ms",
+        list(vd.QUICK["manoeuvres"]),
+    )
+    lagged = plants["bench, lag 200 ms"][0]
+    assert scores[vd.TUNED_ON] == ff.objective(ff.run_manoeuvre(config, plant=lagged))[0] != J  # flown on the lag
+    assert all(math.isfinite(v) and v != ff.PENALTY for v in scores.values()), scores
 
 
 def test_the_quick_verdict_writes_its_matrix_sentences_and_picture(tmp_path):
-    r = run_uotcs("verdict", "--quick", "--workers", "1", "--out", str(tmp_path / "v"))  # one core: a good neighbour
+    # The quick form on its paper plant (the bench family's jobs, and both families at once,
+    # are the two tests above); one core: a good neighbour.
+    plant = "paper"
+    assert plant in vd.QUICK["plants"]
+    r = run_uotcs("verdict", "--quick", "--plant", plant, "--workers", "1", "--out", str(tmp_path / "v"))
     assert r.returncode == 0, r.stderr[-2000:]
     assert "verdict: tuning 1/" in r.stderr and "verdict: scoring" in r.stderr  # progress while it runs
     res = json.loads((tmp_path / "v" / "verdict.json").read_text())
     md = (tmp_path / "v" / "verdict.md").read_text()
     assert (tmp_path / "v" / "verdict.png").stat().st_size > 10_000
     assert set(res["manoeuvres"]) == set(vd.QUICK["manoeuvres"]) and res["manoeuvres"][vd.TUNED_ON] == "tuned on"
-    assert res["seeds"] == [0, 1] and set(res["plants"]) == set(vd.QUICK["plants"])
+    assert res["seeds"] == [0, 1] and list(res["plants"]) == [plant] and res["plants"][plant]["tuned_on"] == "paper"
+    assert {d["tuned_on"] for d in res["designs"].values()} == {None, "paper"}  # only its family's designs
+    assert set(res["cells"]) == {f"{plant}|{m}" for m in vd.QUICK["manoeuvres"]}
     assert {"numpy", "scipy", "numba"} <= set(res["environment"])
     for cell in res["cells"].values():
         for k in vd.KINDS:

@@ -258,10 +258,16 @@ def cmd_tune(args) -> int:
 
 
 def cmd_verdict(args) -> int:
-    from .experiments.verdict import verdict, verdict_markdown, write_verdict
+    from .experiments.verdict import study_plants, verdict, verdict_markdown, write_verdict
 
+    allowed = study_plants()
+    for name in args.plants or ():
+        if name not in allowed:
+            raise UsageError(
+                "--plant", repr(name), "not a plant of the study; allowed: " + ", ".join(map(repr, allowed))
+            )
     out = output_dir("--out", args.out)
-    result = verdict(quick=args.quick, budget=args.budget, workers=args.workers, progress=_say)
+    result = verdict(quick=args.quick, budget=args.budget, plants=args.plants, workers=args.workers, progress=_say)
     print("\n" + verdict_markdown(result))
     for kind, path in write_verdict(result, out).items():
         print(f"wrote {path}")
@@ -773,7 +779,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--quick",
         action="store_true",
-        help="the tests' form: smoke budget, seeds 0 and 1, three plants, two manoeuvres",
+        help="the quick form: smoke budget, seeds 0 and 1, two plants, two manoeuvres",
+    )
+    p.add_argument(
+        "--plant",
+        dest="plants",
+        action="append",
+        metavar="NAME",
+        help="fly only this plant of the study (repeat for more; quote names such as 'bench, lag 200 ms'; "
+        "default: every plant, or the quick form's two); the designs are tuned on its family's rig as usual",
     )
     p.add_argument(
         "--budget",

@@ -75,8 +75,10 @@ HELD_OUT = ("step_m30_0", "step_m15_20", "travel90", "disturbance")  # the studi
 SEEDS = ff.SEEDS
 LAGS_MS = (0, 50, 100, 150, 200)
 TUNING_PLANTS = ("paper", "bench")
-#: The quick form (the tests'): a smoke budget on two seeds, two plants (one per family:
-#: the bench designs fly the 200 ms lag), two manoeuvres; about a minute of one core.
+#: The quick form: a smoke budget on two seeds, two plants (one per family: the bench
+#: designs fly the 200 ms lag), two manoeuvres; about a minute of one core. The tests fly
+#: it on the paper rig only (``uotcs verdict --quick --plant paper``: a third of that), the
+#: bench family's jobs apart, and the matrix over both families with stand-in jobs.
 QUICK = {
     "budget": "smoke",
     "seeds": (0, 1),
