@@ -9,8 +9,8 @@ the hub's OAuth. Then, each checked where a user sees it: the desk lists both st
 hub name; a pushed lesson, a lock and a broadcast reach both labs; the results CSV and the
 Moodle and Canvas files hold both students; a student gets 403 at the desk (browser and
 token), a desk form without the hub's XSRF token does nothing, a lab report signed by a
-cookie is refused. (The lab's page and websocket behind jupyter-server-proxy, slider and all,
-are test_jupyter_proxy_browser.py's.)
+cookie is refused. And before all that, the lab itself behind the hub's two proxies: a
+student's slider moves the simulated rig (the lab's own CSV) and the picture.
 
 Without jupyterhub or configurable-http-proxy the test skips -- unless
 ``UOTCS_REQUIRE_JUPYTERHUB=1`` (.ci/run sets it and installs both), where it fails.
@@ -28,9 +28,11 @@ from pathlib import Path
 import pytest
 
 from conftest import CHROMIUM, FLAGS, spare_the_software_gpu
-from lab_page import wait_until
+from lab_page import close_toasts, raise_elevation_setpoint, wait_until
 
-pytestmark = pytest.mark.browser
+# Its own group: its pages assert on notices and the DOM, and one slider's picture, so they hold
+# beside the browser group's pages (tests/conftest.py), and the hub's minute runs beside them.
+pytestmark = [pytest.mark.browser, pytest.mark.xdist_group("jupyterhub")]
 
 ROOT = Path(__file__).resolve().parents[2]
 _spec = importlib.util.spec_from_file_location("jupyterhub_course", ROOT / "benchmarks" / "jupyterhub_course.py")
@@ -95,6 +97,14 @@ def test_a_course_on_a_real_jupyterhub(course):
                 assert f"/user/{user}/uotcs-lab/" in page.url
                 _notice(page, f"Connected to your class as {user}.", 30)
                 step(f"{user}'s lab open through the hub, joined the class")
+            # The lab itself behind the hub's proxies (jupyter-server-proxy's prefix, its websocket,
+            # the Host the lab answers to): a student's slider moves the simulated rig and the picture.
+            alice = students["alice"]
+            close_toasts(alice)
+            start, climbed, changed = raise_elevation_setpoint(alice, 6000)
+            assert climbed > start + 8.0, f"the simulated elevation went from {start:.1f}° to {climbed:.1f}°"
+            assert changed > 0.002, f"only {changed:.2%} of the view's pixels changed"
+            step("alice's slider moves her rig and its picture")
 
             teacher_ctx, desk = _login(browser, hub, H.INSTRUCTOR)
             desk.goto(f"{hub.url}/services/{H.SERVICE}/")
@@ -163,7 +173,6 @@ def test_a_course_on_a_real_jupyterhub(course):
             step("results CSV, Moodle and Canvas files hold both students")
 
             # A student is refused at the desk: in the browser, and with their own token.
-            alice = students["alice"]
             refused = alice.context.new_page()
             response = refused.goto(f"{hub.url}/services/{H.SERVICE}/")
             assert response.status == 403, response.status
@@ -201,4 +210,12 @@ def test_a_course_on_a_real_jupyterhub(course):
     for user, procs in usage.items():
         print(f"{user}'s lab: " + ", ".join(f"{cpu:.1f} CPU s, {rss:.0f} MB resident" for cpu, rss in procs))
     assert all(len(procs) == 1 for procs in usage.values()), usage  # one lab process per student
-    assert "Traceback" not in hub.log(), hub.log()[-4000:]
+    # No traceback through the lab's or the service's code. (The hub's own log also holds
+    # jupyter-server-proxy's when a closing browser drops a websocket mid-message, and the
+    # hub's health check racing its shutdown: theirs, not ours.)
+    ours = [
+        line
+        for line in hub.log().splitlines()
+        if 'File "' in line and (str(ROOT / "app") in line or "uotcs_lab" in line or "uotcs_core" in line)
+    ]
+    assert not ours, "\n".join(ours[:20])
