@@ -5,6 +5,8 @@ broken lesson shows its card while the server goes on serving every tab."""
 
 from __future__ import annotations
 
+import os
+
 import math
 import time
 
@@ -193,9 +195,16 @@ def test_a_linear_lesson_plays_within_the_lab_range_and_shows_its_headless_outco
     loop.add(s)
     run(loop, 0.2)
     assert s.run.lesson_step >= 1 and np.all(np.abs(np.degrees(s.inputs.snapshot().ref[1:])) <= 45.0 + 1e-9)
+    from uotcs_lab.studio.jobs import scheduler
+
+    jobs = scheduler()
+    finished = jobs.stats["finished"]
     _headless(lesson)
-    assert _wait(lambda: _headless(lesson) is not None, 30)
+    assert _wait(lambda: _headless(lesson) is not None, 60)
     assert [r.passed for r in _headless(lesson)] == [r.passed for r in run_lesson(lesson).results]
+    # Computed as a Studio run is: a job of the lab's fair scheduler, in the studio's own process
+    # (off the lab's GIL), charged to the lab's CPU budget.
+    assert jobs.stats["finished"] > finished and jobs.process.pid not in (None, os.getpid())
 
 
 # --------------------------------------------------------------------------- text

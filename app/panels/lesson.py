@@ -32,7 +32,7 @@ from uotcs_core.signals import AXES
 
 from .. import viser_compat
 from ..live.history import RECORD_PERIOD, History
-from ..server.isolation import start_long
+from ..studio.jobs import BusyError, TabJob
 from ..live.limits import ControlLocked, RefusedChange, control_list
 from ..logs import LOG
 from ..notify import for_students, notify
@@ -226,15 +226,22 @@ _HEADLESS: dict[int, tuple] = {}  # id(lesson) -> (lesson, statuses or None whil
 _HEADLESS_LOCK = threading.Lock()
 _STARTED: dict[int, float] = {}  # id(lesson) -> when its headless run was queued
 _HEADLESS_KEEP = 8
-HEADLESS_TIMEOUT_S = 60.0  # hardening: a run not done by then is reported as such (a thread cannot be stopped)
+HEADLESS_TIMEOUT_S = 60.0  # hardening: a run not done by then is reported as such
+HEADLESS_CPU_S = 30.0  # and the studio's process stops one after this much CPU (a studio run's budget)
 HEADLESS_LATE = f"**Expected outcomes** — *the headless run did not finish within {HEADLESS_TIMEOUT_S:g} s*"
 
 
-def _headless(lesson, owner=None):
+_NO_TAB = TabJob()  # the owner of a run asked for outside a tab (tests, scripts)
+
+
+def _headless(lesson, owner: TabJob | None = None):
     """The outcomes of the headless run of a ``linear`` lesson (None until computed).
 
-    hardening: the run goes to the long-work pool (``app.isolation.start_long``), one
-    per ``owner`` (the tab) at a time, never to a thread of its own per load."""
+    hardening: the run is computed as the Studio's are -- a job on the lab's fair scheduler
+    (``app.studio.jobs``: one per ``owner``, the tab, at a time; the lab's CPU budget) done in
+    the studio's process (``app.studio.process``, job "lesson"), off the lab's GIL and
+    stopped after ``HEADLESS_CPU_S`` of CPU -- never on a thread of the lab. ``owner`` is
+    the tab's ``LessonPanel.headless``, whose close drops a run still waiting."""
     with _HEADLESS_LOCK:
         entry = _HEADLESS.get(id(lesson))
         if entry is not None and entry[0] is lesson:
@@ -247,17 +254,19 @@ def _headless(lesson, owner=None):
             _STARTED.pop(oldest, None)
         _HEADLESS[id(lesson)] = (lesson, None)
 
-    def work() -> None:
+    def work(compute, lesson) -> None:
         try:
-            results = run_lesson(lesson).results
-        except Exception:  # shown as "not measurable" rather than never
-            LOG.exception("the headless run of lesson %r failed", lesson.name)
+            results = compute("lesson", lesson, HEADLESS_CPU_S)
+        except Exception as exc:  # shown as "not measurable" rather than never
+            LOG.warning("the headless run of lesson %r failed: %s", lesson.name, exc)
             results = ()
         with _HEADLESS_LOCK:
-            _HEADLESS[id(lesson)] = (lesson, results)
+            _HEADLESS[id(lesson)] = (lesson, tuple(results))
 
     _STARTED[id(lesson)] = time.monotonic()
-    if start_long(owner if owner is not None else id(lesson), work) is None:
+    try:
+        (owner if owner is not None else _NO_TAB).start(f"the headless run of {lesson.name}", work, lesson)
+    except BusyError:
         LOG.info("the headless run of lesson %r waits: the tab's previous one still runs", lesson.name)
         with _HEADLESS_LOCK:
             _HEADLESS.pop(id(lesson), None)  # asked again at the next tick
@@ -296,6 +305,7 @@ class LessonPanel:
         self.text = None
         self._uuids: dict[str, str] = {}
         self._final = None  # (run, lesson id) whose outcomes are all final: nothing left to measure
+        self.headless = TabJob()  # this tab's headless lesson runs on the studio's scheduler (one at a time)
         self._applied = None  # what apply_controls last applied (see there)
         self._pushes = 0
         self.report: Progress | None = None  # where the run stands, for the class overview (loop thread)
@@ -411,7 +421,7 @@ class LessonPanel:
         self.progress.content = schedule_markdown(lesson, 0, 0.0)
         self.outcomes.content = outcomes_markdown(evaluate_outcomes(lesson, [], np.empty((0, 3))))
         if lesson.linear:
-            _headless(lesson, self.session)
+            _headless(lesson, self.headless)
 
     # ------------------------------------------------------------------ locks
     def apply_controls(self, *, if_changed: bool = False) -> None:
@@ -486,7 +496,7 @@ class LessonPanel:
         self.bar.value = round(100.0 * min(t / lesson.duration_s, 1.0), 1)
         self.progress.content = schedule_markdown(lesson, max(s.lesson_step, 0), t)
         if lesson.linear:
-            results = _headless(lesson, self.session)
+            results = _headless(lesson, self.headless)
             if results is HEADLESS_LATE:
                 self.outcomes.content = results
                 return

@@ -283,6 +283,8 @@ class SessionView:
             self.inside.tick()
 
     def close(self) -> None:
+        if self.lesson is not None:
+            self.lesson.headless.cancel_waiting()  # a headless run still waiting will not run
         with self.lock:
             for scene in (self.scene, self.ghost_scene):
                 if scene is not None:

@@ -10,10 +10,11 @@ wires them in):
   by the newer one (the latest value wins, nothing piles up);
 * :class:`TokenBucket` and :class:`Throttle` -- the budget of a tab's incoming messages
   and "say it once a minute" for the notices and log lines about it;
-* :func:`start_long` -- work that may take seconds (a PNG render the browser must send,
-  a headless lesson run) goes to a small pool of its own, one job per owner, and bounds
-  its own wait (``get_render``'s timeout; the lesson panel's deadline); the callback
-  that asked returns at once.
+* :func:`start_long` -- work that may take seconds waiting (a PNG render the browser must
+  send, the Diagnose tab's monitor) goes to a small pool of its own, one job per owner, and
+  bounds its own wait (``get_render``'s timeout); the callback that asked returns at once.
+  Work that computes for seconds goes to the studio's scheduler and process instead
+  (``app.studio.jobs``: a headless lesson run too), off the lab's GIL.
 """
 
 from __future__ import annotations

@@ -102,7 +102,16 @@ def _analyze(test, design, plant, n_freq):
     return studio.analyze(test, design, plant=plant, n_freq=n_freq)
 
 
-JOBS = {"warm": _warm, "run": _run, "analyze": _analyze}
+def _lesson(lesson, cpu_s):
+    """The expected outcomes of ``lesson``'s headless run (``run_lesson``), within ``cpu_s``
+    seconds of CPU: a ``linear`` lesson's panel shows them (``app.panels.lesson``)."""
+    from uotcs_core.experiments.lessons import run_lesson
+
+    with _cpu_limit(cpu_s, f"the headless run of lesson {getattr(lesson, 'name', lesson)!r}"):
+        return run_lesson(lesson).results
+
+
+JOBS = {"warm": _warm, "run": _run, "analyze": _analyze, "lesson": _lesson}
 
 
 def _portable(exc: BaseException) -> BaseException:
