@@ -310,3 +310,24 @@ def test_the_service_outside_a_hub_says_what_it_needs(monkeypatch, capsys, tmp_p
     monkeypatch.setenv("JUPYTERHUB_SERVICE_URL", "http://127.0.0.1:1/")
     assert course_service.main(["--lessons", str(tmp_path / "nowhere")]) == 2
     assert "is not a folder" in capsys.readouterr().err
+
+
+def test_a_students_own_desk_never_reaches_the_class(service, raw_tab):
+    """The token of a student's own lab is the student's to read (their server's log): its
+    desk acts on that lab alone. The link only sends rows; nothing a lab does is posted."""
+    from uotcs_lab.main import Lab
+
+    link = CourseLink(service.url, "token-bob", "bob")
+    lab = Lab("127.0.0.1", 0, max_sessions=2, warm=False, course=link)
+    try:
+        tab, session = open_session(lab, raw_tab)
+        assert wait_until(lambda: link.state == CONNECTED, 15)
+        session.instructor = True  # as if bob typed his own lab's token
+        lab.desk.broadcast(session, "I am the instructor now")
+        lab.desk.set_control(session, "gains", "locked")
+        time.sleep(2.5)  # two exchanges
+        assert service.course.report("probe", "probe1", [], 0, 0)["seq"] == 0  # no action was ever posted
+        assert service.course.controls() == {}
+        assert [r.name for r in service.course.rows() if r.name == "bob"] == ["bob"]
+    finally:
+        lab.stop()
