@@ -87,15 +87,17 @@ def test_a_course_on_a_real_jupyterhub(course):
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=FLAGS)
         try:
+            for user in H.STUDENTS[1:]:  # their servers start meanwhile (the hub's API, as a spawn button does)
+                status, body = hub.api("POST", f"/hub/api/users/{user}/server")
+                assert status in (201, 202), (status, body)
             students = {}
             for user in H.STUDENTS:  # each logs in and starts the lab from the server's proxy
                 ctx, page = _login(browser, hub, user)
                 page.goto(f"{hub.url}/user/{user}/uotcs-lab/", timeout=180_000)
-                students[user] = page
-            for user, page in students.items():
                 page.get_by_text("elevation setpoint (deg)").first.wait_for(timeout=180_000)
                 assert f"/user/{user}/uotcs-lab/" in page.url
-                _notice(page, f"Connected to your class as {user}.", 30)
+                _notice(page, f"Connected to your class as {user}.", 30)  # shown for 10 s: read it now
+                students[user] = page
                 step(f"{user}'s lab open through the hub, joined the class")
             # The lab itself behind the hub's proxies (jupyter-server-proxy's prefix, its websocket,
             # the Host the lab answers to): a student's slider moves the simulated rig and the picture.
