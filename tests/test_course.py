@@ -13,6 +13,7 @@ import math
 import threading
 import time
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from pathlib import Path
 
 import pytest
 
@@ -24,6 +25,7 @@ from uotcs_lab.classroom.wire import MAX_ROWS, WireError, rows_from_json, rows_t
 from uotcs_core.experiments.mystery import Diagnosis, Draw, score
 from _labtools import notified, open_session, wait_until
 
+ROOT = Path(__file__).resolve().parents[1]
 TOKENS = {"token-alice": "alice", "token-bob": "bob"}
 
 
@@ -280,9 +282,7 @@ def test_a_lab_joins_the_class_carries_out_its_actions_and_a_late_tab_joins_the_
 
 
 def test_the_docs_show_the_configuration_the_hub_test_runs():
-    from pathlib import Path
-
-    root = Path(__file__).resolve().parents[1]
+    root = ROOT
     snippet = (root / "docs" / "jupyterhub" / "uotcs_class.py").read_text()
     assert snippet in (root / "docs" / "jupyterhub.md").read_text()  # word for word
     hub_test = (root / "benchmarks" / "jupyterhub_course.py").read_text()
@@ -331,3 +331,19 @@ def test_a_students_own_desk_never_reaches_the_class(service, raw_tab):
         assert [r.name for r in service.course.rows() if r.name == "bob"] == ["bob"]
     finally:
         lab.stop()
+
+
+def test_a_courses_shared_lessons_folder_comes_from_the_environment(monkeypatch, tmp_path, capsys):
+    from uotcs_lab.command_line import LESSONS_ENV, parse_args
+
+    monkeypatch.setenv(LESSONS_ENV, str(tmp_path))
+    assert parse_args([]).lesson_dir == tmp_path  # what jupyter-server-proxy's fixed command line gets
+    assert parse_args(["--lessons", str(ROOT / "lessons")]).lesson_dir == ROOT / "lessons"  # the flag wins
+    monkeypatch.setenv(LESSONS_ENV, str(tmp_path / "gone"))
+    with pytest.raises(SystemExit) as exc:
+        parse_args([])
+    assert exc.value.code == 2
+    assert f"{LESSONS_ENV}={tmp_path / 'gone'} does not exist" in capsys.readouterr().err
+    # The service offers the same folder's lessons (its --lessons, or the same variable).
+    (tmp_path / "week3.toml").write_text((ROOT / "lessons" / "fig11.toml").read_text())
+    assert "week3" in [e.name for e in Course(tmp_path).lessons()]

@@ -236,7 +236,11 @@ def make_app(course: Course, prefix: str = "/", instructors: str = INSTRUCTORS_G
         else:
             url = url_path_join(auth.api_url, "users", name)
             request = HTTPRequest(url, headers={"Authorization": f"token {auth.api_token}"}, request_timeout=10)
-            model = json.loads((await AsyncHTTPClient().fetch(request)).body)
+            try:
+                model = json.loads((await AsyncHTTPClient().fetch(request)).body)
+            except Exception as exc:  # the hub down or refusing: nobody is let in, one line in the log
+                LOG.warning("asking the hub whether %s is an instructor failed: %s", name, exc)
+                raise web.HTTPError(503, "the hub does not say who is an instructor just now; try again") from None
             admin, groups = bool(model.get("admin")), list(model.get("groups") or [])
         ok = admin or instructors in groups
         cache[name] = (time.monotonic(), ok)
