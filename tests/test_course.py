@@ -347,3 +347,17 @@ def test_a_courses_shared_lessons_folder_comes_from_the_environment(monkeypatch,
     # The service offers the same folder's lessons (its --lessons, or the same variable).
     (tmp_path / "week3.toml").write_text((ROOT / "lessons" / "fig11.toml").read_text())
     assert "week3" in [e.name for e in Course(tmp_path).lessons()]
+
+
+def test_the_desk_page_escapes_what_students_and_lessons_wrote_and_offers_the_pushed_lesson():
+    from uotcs_lab.classroom.course_service import desk_page
+
+    course = Course()
+    rows = rows_to_json(_rows()[:1])
+    rows[0]["tab"] = "<script>alert(1)</script>"
+    course.report("mallory<b>", "lab1", rows, 1, 0)
+    course.push("fig12")
+    page = desk_page(course, "teacher", "xsrf'\"<", "done <i>")
+    assert "<script>alert(1)" not in page and "&lt;script&gt;alert(1)&lt;/script&gt;" in page
+    assert "mallory&lt;b&gt;" in page and "done &lt;i&gt;" in page and "xsrf&#x27;&quot;&lt;" in page
+    assert "<option value='fig12' selected>" in page

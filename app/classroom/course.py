@@ -209,6 +209,11 @@ class Course:
             self._lesson = lesson.name
         return self._post(("push", lesson.name))
 
+    @property
+    def pushed(self) -> str | None:
+        """The lesson pushed last (None: none yet)."""
+        return self._lesson
+
     def set_control(self, name, state, reason="") -> int:
         from ..live.limits import RefusedChange
         from .instructor import check_reason

@@ -110,13 +110,15 @@ def _form(xsrf: str, what: str, body: str, button: str) -> str:
     )
 
 
-def _options(pairs) -> str:
-    return "".join(f"<option value='{_ESC(v)}'>{_ESC(t)}</option>" for v, t in pairs)
+def _options(pairs, selected=None) -> str:
+    return "".join(
+        f"<option value='{_ESC(v)}'{' selected' if v == selected else ''}>{_ESC(t)}</option>" for v, t in pairs
+    )
 
 
 def desk_page(course: Course, user: str, xsrf: str, message: str = "") -> str:
     """The instructor's desk: the class (refreshed every 2 s), the actions, the downloads."""
-    lessons = _options((e.name, f"{e.group}: {e.title} ({e.name})") for e in course.lessons())
+    lessons = _options(((e.name, f"{e.group}: {e.title} ({e.name})") for e in course.lessons()), course.pushed)
     controls = _options((n, CONTROL_LABELS[n]) for n in CONTROL_NAMES)
     rounds = _options((n, n) for n in course.offered_rounds())
     note = f"<p id='message' class='note'>{_ESC(message)}</p>" if message else ""
