@@ -57,11 +57,16 @@ def course(chromium_ready, tmp_path_factory):
     hub.stop()
 
 
-def _login(browser, hub, user: str):
+def _login(browser, hub, user: str, then: str = ""):
+    """``user`` logs in on the hub's page and lands on ``then`` (the hub's ``next``; for the
+    instructor the desk, with no server of their own started) or, without it, where the hub
+    sends them (their server, started)."""
+    from urllib.parse import quote
+
     ctx = browser.new_context(viewport=SIZE, accept_downloads=True)
     spare_the_software_gpu(ctx)
     page = ctx.new_page()
-    page.goto(f"{hub.url}/hub/login")
+    page.goto(f"{hub.url}/hub/login" + (f"?next={quote(then)}" if then else ""))
     page.locator("#username_input").fill(user)
     page.locator("#password_input").fill(H.PASSWORD)
     page.locator("#login_submit").click()
@@ -92,7 +97,7 @@ def test_a_course_on_a_real_jupyterhub(course):
                 assert status in (201, 202), (status, body)
             students = {}
             for user in H.STUDENTS:  # each logs in and starts the lab from the server's proxy
-                ctx, page = _login(browser, hub, user)
+                ctx, page = _login(browser, hub, user)  # the hub starts their server
                 page.goto(f"{hub.url}/user/{user}/uotcs-lab/", timeout=180_000)
                 page.get_by_text("elevation setpoint (deg)").first.wait_for(timeout=180_000)
                 assert f"/user/{user}/uotcs-lab/" in page.url
@@ -108,8 +113,7 @@ def test_a_course_on_a_real_jupyterhub(course):
             assert changed > 0.002, f"only {changed:.2%} of the view's pixels changed"
             step("alice's slider moves her rig and its picture")
 
-            teacher_ctx, desk = _login(browser, hub, H.INSTRUCTOR)
-            desk.goto(f"{hub.url}/services/{H.SERVICE}/")
+            teacher_ctx, desk = _login(browser, hub, H.INSTRUCTOR, f"/services/{H.SERVICE}/")
             desk.get_by_role("heading", name="UOTCS Lab · class desk").wait_for(timeout=30_000)
             for user in H.STUDENTS:  # by hub user name, refreshed by the page itself
                 desk.locator("#class td", has_text=user).first.wait_for(timeout=20_000)
