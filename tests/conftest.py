@@ -159,8 +159,7 @@ def pytest_collection_modifyitems(config, items):
     # rates or latencies (`timing`) go there too, never beside a page -- unless their module
     # keeps its own group (test_reliability: one lab process, its tests in order; xdist would
     # make a third group of both names); those compare with a baseline they measure themselves,
-    # so they hold beside a page too. The JupyterHub test keeps its own group as well: a minute
-    # of a hub's processes, whose pages assert on the DOM and one slider's picture. The wheel's tests share one worker too: two
+    # so they hold beside a page too. The wheel's tests share one worker too: two
     # `python -m build` runs of the one source tree at once race on its build/ and egg-info folders.
     for item in items:
         module = item.module.__name__.rsplit(".", 1)[-1]

@@ -30,9 +30,10 @@ import pytest
 from conftest import CHROMIUM, FLAGS, spare_the_software_gpu
 from lab_page import close_toasts, raise_elevation_setpoint, wait_until
 
-# Its own group: its pages assert on notices and the DOM, and one slider's picture, so they hold
-# beside the browser group's pages (tests/conftest.py), and the hub's minute runs beside them.
-pytestmark = [pytest.mark.browser, pytest.mark.xdist_group("jupyterhub")]
+# In the browser group (tests/conftest.py), never beside another test's pages: with a group of
+# its own its three pages ran beside the browser group's, the load reached 10 on 2 cores, and
+# README's command took 682 s against 528 s the run before (one clean-clone run each).
+pytestmark = pytest.mark.browser
 
 ROOT = Path(__file__).resolve().parents[2]
 _spec = importlib.util.spec_from_file_location("jupyterhub_course", ROOT / "benchmarks" / "jupyterhub_course.py")
