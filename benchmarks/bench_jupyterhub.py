@@ -63,11 +63,7 @@ def one_run(students: list[str], seconds: float) -> list[tuple[str, float, float
                 ctx = browser.new_context(viewport={"width": 1280, "height": 720})
                 spare_the_software_gpu(ctx)
                 page = ctx.new_page()
-                page.goto(f"{hub.url}/hub/login")
-                page.locator("#username_input").fill(user)
-                page.locator("#password_input").fill(H.PASSWORD)
-                page.locator("#login_submit").click()
-                page.wait_for_url(lambda url: "/hub/login" not in url, timeout=60_000)
+                hub.login(page, user)
                 page.goto(f"{hub.url}/user/{user}/uotcs-lab/", timeout=180_000)
                 pages.append(page)
             for page in pages:

@@ -161,6 +161,18 @@ class HubCourse:
         except ValueError:
             return status, raw.decode("utf-8", "replace")
 
+    def login(self, page, user: str, then: str = "", timeout_ms: float = 60_000) -> None:
+        """``user`` logs in on the hub's own page in ``page`` (a Playwright page) and lands on
+        ``then`` (the hub's ``next``) or, without it, where the hub sends them (their server,
+        started)."""
+        from urllib.parse import quote
+
+        page.goto(f"{self.url}/hub/login" + (f"?next={quote(then)}" if then else ""))
+        page.locator("#username_input").fill(user)
+        page.locator("#password_input").fill(PASSWORD)
+        page.locator("#login_submit").click()
+        page.wait_for_url(lambda url: "/hub/login" not in url, timeout=timeout_ms)
+
     def token_for(self, user: str) -> str:
         status, body = self.api("POST", f"/hub/api/users/{user}/tokens", {"note": "the hub test"})
         assert status in (200, 201), (status, body)

@@ -248,13 +248,13 @@ class Course:
         return self._name_required
 
     def broadcast(self, text) -> int:
-        from .instructor import MAX_MESSAGE
+        from ..live.limits import RefusedChange
+        from .instructor import check_message
 
-        message = " ".join(str(text if text is not None else "").split())
-        if not message:
-            raise CourseError(f"the message is empty; allowed: 1 to {MAX_MESSAGE} characters")
-        if len(message) > MAX_MESSAGE:
-            raise CourseError(f"the message has {len(message)} characters; allowed: at most {MAX_MESSAGE}")
+        try:
+            message = check_message(text)  # the lab's own desk's rule
+        except RefusedChange as exc:
+            raise CourseError(str(exc)) from None
         return self._post(("broadcast", message))
 
     # ------------------------------------------------------------------ mystery fault rounds

@@ -39,7 +39,7 @@ from urllib.parse import urlparse
 from uotcs_core.controls import CONTROL_LABELS, CONTROL_NAMES
 
 from .course import REPORT_RATE, Course, CourseError
-from .overview import results_csv, round_csv
+from .overview import results_csv, round_csv, where_text
 
 __all__ = ["make_app", "main", "SERVICE_NAME", "INSTRUCTORS_GROUP", "desk_page", "overview_html"]
 
@@ -53,13 +53,6 @@ _ESC = html.escape
 
 
 # ------------------------------------------------------------------ the page (no tornado)
-def _where(p) -> str:
-    if p is None:
-        return "free lab"
-    if p.finished:
-        return f"finished ({p.duration:g} s)"
-    steps = f"step {p.step} of {p.steps} · " if p.steps else ""
-    return f"{steps}{p.t:.0f} of {p.duration:g} s"
 
 
 def overview_html(course: Course) -> str:
@@ -78,7 +71,7 @@ def overview_html(course: Course) -> str:
         if r.mystery is not None and r.mystery.score is not None:
             mystery += " · " + ("correct" if r.mystery.score.correct else "not correct")
         lines.append(
-            f"<tr><td>{_ESC(r.name)}</td><td>{_ESC(r.tab)}</td><td>{lesson}</td><td>{_ESC(_where(p))}</td>"
+            f"<tr><td>{_ESC(r.name)}</td><td>{_ESC(r.tab)}</td><td>{lesson}</td><td>{_ESC('free lab' if p is None else where_text(p))}</td>"
             f"<td>{outcomes}</td><td>{mystery}</td></tr>"
         )
     live = sum(1 for _, (_, here) in students.items() if here)

@@ -93,6 +93,7 @@ __all__ = [
     "REQUIRE_NAME_LABEL",
     "MAX_REASON",
     "check_reason",
+    "check_message",
     "ADDRESS_ATTEMPTS",
     "FRESH_WAIT_S",
     "lockout_words",
@@ -170,6 +171,17 @@ def check_reason(text) -> str:
     if not reason.isprintable():
         raise RefusedChange("the reason holds a character that cannot be shown; allowed: one line of text")
     return reason
+
+
+def check_message(text) -> str:
+    """A broadcast as every tab shows it: one line (a notification has no room for layout),
+    1 to ``MAX_MESSAGE`` characters; RefusedChange saying why otherwise."""
+    message = " ".join(str(text if text is not None else "").split())
+    if not message:
+        raise RefusedChange(f"the message is empty; allowed: 1 to {MAX_MESSAGE} characters")
+    if len(message) > MAX_MESSAGE:
+        raise RefusedChange(f"the message has {len(message)} characters; allowed: at most {MAX_MESSAGE}")
+    return message
 
 
 def new_attempt_limiter(clock=time.monotonic) -> AttemptLimiter:
@@ -538,11 +550,7 @@ class InstructorDesk:
         """Show ``text`` (one line, 1 to ``MAX_MESSAGE`` characters) in every tab; returns
         how many tabs it went to."""
         self._require(session, "broadcasting")
-        message = " ".join(str(text).split())  # one line: a notification has no room for layout
-        if not message:
-            raise RefusedChange(f"the message is empty; allowed: 1 to {MAX_MESSAGE} characters")
-        if len(message) > MAX_MESSAGE:
-            raise RefusedChange(f"the message has {len(message)} characters; allowed: at most {MAX_MESSAGE}")
+        message = check_message(text)
         n = self._broadcast_here(message)
         self._share(("broadcast", message))
         return n + self._others[1]
@@ -723,28 +731,29 @@ class InstructorDesk:
         """Once a beat of a worker process or a course's lab (``Lab``'s class beat, off the
         loop thread): publish this process's rows, read the others', and carry out the
         actions their instructors' tabs -- or the course's class desk -- did since the last beat."""
+        if self.course is None and self.hub is None:
+            return
+        rows, tabs = self._rows_here(), len(self.clients())
         if self.course is not None:
-            self.course.publish(self._rows_here(), len(self.clients()))
-            for action in self.course.take_actions():
-                try:
-                    self._carry_out(action)
-                except Exception:  # one bad action must not stop the others (or the beat)
-                    LOG.exception("carrying out the class desk's action %r failed", action[:1])
+            self.course.publish(rows, tabs)
+            self._carry_out_all(self.course.take_actions(), "the class desk's")
         if self.hub is None:
             return
-        rows = self._rows_here()
-        self.hub.publish(self.worker, rows, len(self.clients()))
+        self.hub.publish(self.worker, rows, tabs)
         others = self.hub.others(self.worker)
         seq, actions = self.hub.actions(self.worker, self._seq)
         changed = others[1] != self._others[1] or len(others[0]) != len(self._others[0])
         self._others, self._seq = (list(others[0]), int(others[1])), seq
+        self._carry_out_all(actions, "another worker's")
+        if changed:
+            self._refresh_tools()
+
+    def _carry_out_all(self, actions, whose: str) -> None:
         for action in actions:
             try:
                 self._carry_out(action)
             except Exception:  # one bad action must not stop the others (or the beat)
-                LOG.exception("carrying out the instructor's action %r from another worker failed", action[:1])
-        if changed:
-            self._refresh_tools()
+                LOG.exception("carrying out %s instructor action %r failed", whose, action[:1])
 
     def lesson_for_new_tab(self):
         """The lesson a tab built now starts in, beyond the lab's own ``--lesson``: in a course,

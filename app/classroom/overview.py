@@ -28,6 +28,7 @@ __all__ = [
     "Row",
     "RoundResult",
     "overview_markdown",
+    "where_text",
     "results_csv",
     "CSV_COLUMNS",
     "round_markdown",
@@ -136,7 +137,8 @@ def _cell(text: str) -> str:
     return " ".join(safe_markdown(str(text).replace("|", "/")).split())
 
 
-def _where(p: Progress) -> str:
+def where_text(p: Progress) -> str:
+    """Where a lesson run stands, in words: "step 1 of 2 · 14 of 25 s", "finished (25 s)"."""
     if p.finished:
         return f"finished ({p.duration:g} s)"
     steps = f"step {p.step} of {p.steps} · " if p.steps else ""
@@ -161,7 +163,7 @@ def overview_markdown(rows: list[Row], name_required: bool = False) -> str:
             outcomes = "none listed" if p.t > 0 or p.finished else "—"
         else:
             outcomes = f"{passed} passed, {failed} failed" + (f", {open_} to come" if open_ else "")
-        lines.append(f"| {name} | {tab} | `{_cell(p.name)}` {_cell(p.title)} | {_where(p)} | {outcomes} |")
+        lines.append(f"| {name} | {tab} | `{_cell(p.name)}` {_cell(p.title)} | {where_text(p)} | {outcomes} |")
     return "\n".join(lines)
 
 

@@ -59,19 +59,11 @@ def course(chromium_ready, tmp_path_factory):
 
 
 def _login(browser, hub, user: str, then: str = ""):
-    """``user`` logs in on the hub's page and lands on ``then`` (the hub's ``next``; for the
-    instructor the desk, with no server of their own started) or, without it, where the hub
-    sends them (their server, started)."""
-    from urllib.parse import quote
-
+    """A browser context of ``user``'s own, logged in (``HubCourse.login``)."""
     ctx = browser.new_context(viewport=SIZE, accept_downloads=True)
     spare_the_software_gpu(ctx)
     page = ctx.new_page()
-    page.goto(f"{hub.url}/hub/login" + (f"?next={quote(then)}" if then else ""))
-    page.locator("#username_input").fill(user)
-    page.locator("#password_input").fill(H.PASSWORD)
-    page.locator("#login_submit").click()
-    page.wait_for_url(lambda url: "/hub/login" not in url, timeout=60_000)
+    hub.login(page, user, then)
     return ctx, page
 
 
