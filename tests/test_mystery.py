@@ -193,6 +193,9 @@ def _leaks(tab, session, draw) -> list[str]:
     texts = _strings(tab.messages)
     for h in input_widgets(session.client):  # the GUI state the server holds for the page
         texts += [str(getattr(h, a, "")) for a in ("value", "label", "hint")]
+    # The run's clock ("t = 6.7 s" in the status line and the lesson panel) passes the onset's
+    # reading by itself: that is the time, not the draw (CI once saw the onset's "6.7 s" there).
+    texts = [re.sub(r"t =\s*\d+\.\d s", "t = …", x) for x in texts]
     return [t for t in _tells(draw) if any(t in x for x in texts)]
 
 
